@@ -59,10 +59,14 @@ class IocConfig:
     #: Hand IPOPT the Lagrangian's Hessian assembled from per-sample second derivatives
     #: (ioc/_hessian.py) instead of casadi's Hessian of the mapped intervals: the same matrix.
     structured_hessian: bool = True
-    #: Compile the per-sample derivatives of the dynamics terms to C (gcc -O1, about 25 s of CPU
-    #: once per model, terms and energy formulation; cached in casadi_cache_dir, default
-    #: $ARMCAP_CACHE_DIR or ~/.cache/armcap/casadi): about 15x faster Hessians.
-    casadi_compile: bool = False
+    #: Compile the per-sample derivatives of the dynamics terms to C once per model, cost terms
+    #: and energy formulation (cached in casadi_cache_dir, default $ARMCAP_CACHE_DIR or
+    #: ~/.cache/armcap/casadi): 4x faster derivatives than casadi's virtual machine at
+    #: casadi_compile_level 0 (gcc -O0, about 2 s to build), 12x at level 1 (gcc -O1, about
+    #: 20 s to build; for long batch fits). Without a C compiler it logs a warning and runs in
+    #: the virtual machine.
+    casadi_compile: bool = True
+    casadi_compile_level: int = 0
     casadi_cache_dir: str = ""
     #: Bounds and initial guess of the free final time T.
     t_min_s: float = 0.05
@@ -138,6 +142,11 @@ class IocConfig:
             raise ValueError(f"tanh_mu: expected > 0, got {self.tanh_mu}")
         if not self.ipopt_tol > 0.0:
             raise ValueError(f"ipopt_tol: expected > 0, got {self.ipopt_tol}")
+        if self.casadi_compile_level not in (0, 1, 2, 3):
+            raise ValueError(
+                f"casadi_compile_level: expected 0, 1, 2 or 3 (gcc -O level), got "
+                f"{self.casadi_compile_level}"
+            )
         if self.ipopt_max_iter < 1:
             raise ValueError(f"ipopt_max_iter: expected >= 1, got {self.ipopt_max_iter}")
         if not 0.0 < self.t_min_s <= self.t_guess_s <= self.t_max_s:

@@ -1,26 +1,31 @@
 """Compile small casadi functions to C once, cached on disk by the hash of their code.
 
 casadi's JIT of the whole OCP generated hundreds of MB of C and never finished compiling; the
-per-sample derivative function of the dynamics (:mod:`._hessian`) is 1.2 MB of C, compiles in
-about 25 s of CPU with ``gcc -O1`` and then evaluates 15x faster than casadi's virtual machine
-(0.6 ms against 9.2 ms for the 40 samples of a 20-interval YuMi problem). The code depends on the
-model's numbers, the active terms and the energy formulation only (not on the knots), so one
-compile serves every solve, fit and process that shares them.
+per-sample derivative function of the dynamics (:mod:`._hessian`) is 1.1 MB of C. For the 40
+samples of a 20-interval YuMi problem it evaluates in 9 ms in casadi's virtual machine, 2.3 ms
+compiled with ``gcc -O0`` (1.8 s to build) and 0.7 ms with ``gcc -O1`` (17 s to build: the
+optimiser is slow on one 46 000-statement function), so level 0 is the default and level 1 the
+choice for long batch fits. The code depends on the model's numbers, the active terms and the
+energy formulation only (not on the knots or weights), so one build serves every solve, fit and
+process that shares them.
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
 import tempfile
-import warnings
 from pathlib import Path
 
 import casadi as ca
 
 __all__ = ["compiled", "default_cache_dir"]
+
+_log = logging.getLogger(__name__)
+_warned: set[str] = set()
 
 
 def default_cache_dir() -> Path:
@@ -31,16 +36,33 @@ def default_cache_dir() -> Path:
     return Path(base) / "armcap" / "casadi"
 
 
-def compiled(function: ca.Function, cache_dir: str | Path | None = None) -> ca.Function:
-    """The same function as compiled C (``gcc -O1``), built once per distinct code.
+def _fall_back(function: ca.Function, reason: str) -> ca.Function:
+    """``function`` itself, after one logged warning per reason and process."""
+    if reason not in _warned:
+        _warned.add(reason)
+        _log.warning(
+            "%s: casadi functions run in its virtual machine (about 4x slower IOC solves; "
+            "set casadi_compile = false in [ioc] to silence this)",
+            reason,
+        )
+    return function
 
-    Falls back to ``function`` itself, with a warning, when no C compiler works.
+
+def compiled(
+    function: ca.Function, cache_dir: str | Path | None = None, *, level: int = 0
+) -> ca.Function:
+    """The same function as compiled C (``gcc -O<level>``), built once per distinct code.
+
+    Falls back to ``function`` itself, with one logged warning, when no C compiler works.
 
     Parameters
     ----------
     function : casadi.Function
     cache_dir : path, optional
         Where the shared libraries live (default :func:`default_cache_dir`).
+    level : int
+        The compiler's optimisation level (0: fast to build; 1: about 3x faster code, about
+        10x longer to build).
     """
     folder = Path(cache_dir) if cache_dir else default_cache_dir()
     name = function.name()
@@ -50,29 +72,29 @@ def compiled(function: ca.Function, cache_dir: str | Path | None = None) -> ca.F
         gen.generate(f"{tmp}{os.sep}")
         source = Path(tmp) / f"{name}.c"
         digest = hashlib.sha256(source.read_bytes()).hexdigest()[:20]
-        library = folder / f"{name}_{digest}.so"
+        library = folder / f"{name}_{digest}_O{level}.so"
         if not library.exists():
             compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
             if compiler is None:
-                warnings.warn(
-                    f"no C compiler found: '{name}' runs in casadi's virtual machine",
-                    stacklevel=2,
-                )
-                return function
-            folder.mkdir(parents=True, exist_ok=True)
+                return _fall_back(function, "no C compiler found (gcc, cc or $CC)")
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                return _fall_back(function, f"cache folder {folder} unusable ({exc})")
             partial = folder / f"{library.name}.{os.getpid()}.tmp"
-            result = subprocess.run(
-                [compiler, "-O1", "-shared", "-fPIC", str(source), "-o", str(partial)],
-                capture_output=True,
-                text=True,
-                check=False,
-            )
-            if result.returncode != 0:
-                warnings.warn(
-                    f"compiling '{name}' with {compiler} failed ({result.stderr.strip()[:200]}): "
-                    "it runs in casadi's virtual machine",
-                    stacklevel=2,
+            try:
+                result = subprocess.run(
+                    [compiler, f"-O{level}", "-shared", "-fPIC", str(source), "-o", str(partial)],
+                    capture_output=True,
+                    text=True,
+                    check=False,
                 )
-                return function
+            except OSError as exc:
+                return _fall_back(function, f"running {compiler} failed ({exc})")
+            if result.returncode != 0:
+                partial.unlink(missing_ok=True)
+                return _fall_back(
+                    function, f"compiling with {compiler} failed ({result.stderr.strip()[:200]})"
+                )
             os.replace(partial, library)  # atomic: parallel builders never load half a file
     return ca.external(name, str(library))

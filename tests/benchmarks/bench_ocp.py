@@ -5,9 +5,10 @@ Run: ``python tests/benchmarks/bench_ocp.py [--knots 21] [--repeat 5] [--thesis-
 time is printed for reference only). Prints, each with its ratio and whether the target is met:
 
 1. one cold lower-level solve: casadi's own Hessian of the mapped intervals (the starting point),
-   the structured derivatives in casadi's virtual machine (default config), and compiled
-   (``casadi_compile``); IPOPT iterations, Hessian nonzeros, share of the time per derivative;
-   a limited-memory (quasi-Newton) Hessian and a looser tolerance for comparison; warm starts.
+   the structured derivatives in casadi's virtual machine (``casadi_compile = false``, as
+   without a C compiler), compiled with gcc -O0 (the default) and -O1; IPOPT iterations,
+   Hessian nonzeros, share of the time per derivative; a limited-memory (quasi-Newton)
+   Hessian and a looser tolerance for comparison; warm starts.
    Target: median <= 0.3 s cold.
 2. slack against tanh energy from several starts (duration guesses and IK seeds).
 3. the thesis's method re-implemented with SciPy (``bench_thesis_method.py``) against ours on
@@ -77,9 +78,10 @@ def built(cfg: IocConfig, fns: object) -> tuple[object, float]:
 def section_solve(args: argparse.Namespace, fns: object) -> tuple[object, float]:
     print(f"== 1. one cold lower-level solve (YuMi, {args.knots - 1} intervals) ==")
     variants = [
-        ("casadi Hessian (start)", {"structured_hessian": False}),
-        ("structured, casadi VM", {}),
-        ("structured, compiled", {"casadi_compile": True}),
+        ("casadi Hessian (start)", {"structured_hessian": False, "casadi_compile": False}),
+        ("structured, casadi VM", {"casadi_compile": False}),
+        ("compiled -O0 (default)", {}),
+        ("compiled -O1", {"casadi_compile_level": 1}),
     ]
     rows = {}
     for label, extra in variants:
@@ -99,20 +101,20 @@ def section_solve(args: argparse.Namespace, fns: object) -> tuple[object, float]
             + ", ".join(f"{k} {100 * v:.0f} %" for k, v in share.items())
         )
     base = rows["casadi Hessian (start)"][0]
-    for label in ("structured, casadi VM", "structured, compiled"):
+    for label in list(rows)[1:]:
         print(f"  speed-up {label}: {base / rows[label][0]:.1f}x")
-    best_cpu, best_r, best_ocp = rows["structured, compiled"]
+    best_cpu, best_r, best_ocp = rows["compiled -O0 (default)"]
     print(
-        f"  target median <= 0.3 s cold: compiled {best_cpu:.3f} s "
-        f"{'MET' if best_cpu <= 0.3 else 'NOT MET'}; casadi VM (default config) "
-        f"{rows['structured, casadi VM'][0]:.3f} s "
+        f"  target median <= 0.3 s cold: default config (compiled -O0) {best_cpu:.3f} s "
+        f"{'MET' if best_cpu <= 0.3 else 'NOT MET'}; -O1 {rows['compiled -O1'][0]:.3f} s; "
+        f"without a C compiler (casadi VM) {rows['structured, casadi VM'][0]:.3f} s "
         f"{'MET' if rows['structured, casadi VM'][0] <= 0.3 else 'NOT MET'}"
     )
     for label, extra in (
         ("tol 1e-4 (constr 1e-6)", {"ipopt_tol": 1e-4}),
         ("limited-memory Hessian", {}),
     ):
-        cfg = IocConfig(model="yumi", n_knots=args.knots, casadi_compile=True, **extra)  # type: ignore[arg-type]
+        cfg = IocConfig(model="yumi", n_knots=args.knots, **extra)  # type: ignore[arg-type]
         ocp, _ = built(cfg, fns)
         st = ocp._structure(True, True)  # noqa: SLF001
         if label.startswith("limited"):
@@ -155,7 +157,6 @@ def section_slack_tanh(args: argparse.Namespace, fns: object, ocp: object) -> No
         n_knots=args.knots,
         energy_abs="tanh",
         ipopt_max_iter=args.tanh_max_iter,
-        casadi_compile=True,
     )
     ocp_tanh = prepare_ocp(fns, config=cfg_tanh)  # type: ignore[arg-type]
     rng = np.random.default_rng(0)

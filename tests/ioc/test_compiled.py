@@ -32,6 +32,35 @@ def test_compiled_function_is_equal_and_cached(tmp_path: Path) -> None:
     assert len(list(tmp_path.glob("*.so"))) == 2
 
 
+def test_compile_levels_are_cached_apart_and_a_broken_compiler_falls_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from armcap.ioc import _compiled
+
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("tiny_level_fn", [x], [ca.sin(x)])
+    if shutil.which("gcc") or shutil.which("cc"):
+        _compiled.compiled(f, tmp_path, level=0)
+        _compiled.compiled(f, tmp_path, level=1)
+        assert sorted(p.name[-6:] for p in tmp_path.glob("*.so")) == ["_O0.so", "_O1.so"]
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setattr(_compiled, "_warned", set())
+    g = ca.Function("tiny_level_fn", [x], [ca.cos(x)])  # not cached: needs the compiler
+    with caplog.at_level("WARNING", logger=_compiled.__name__):
+        first = _compiled.compiled(g, tmp_path / "other")
+        second = _compiled.compiled(g, tmp_path / "other")
+    assert first is g and second is g  # the virtual machine's function, still usable
+    assert float(first(0.0)[0]) == 1.0
+    warnings = [r for r in caplog.records if "no-such-compiler" in r.getMessage()]
+    assert len(warnings) == 1 and "virtual machine" in warnings[0].getMessage()
+    assert not list((tmp_path / "other").glob("*.tmp"))  # no partial library left behind
+
+
+def test_the_config_rejects_an_unknown_compile_level() -> None:
+    with pytest.raises(ValueError, match="casadi_compile_level"):
+        IocConfig(casadi_compile_level=7)
+
+
 def test_dense_cost_of_an_ocp_solution_matches_its_quadrature() -> None:
     from armcap.ioc._thesis_method import dense_cost, ocp_trajectory
 

@@ -10,17 +10,18 @@ from armcap.ioc import COST_TERMS, arm_model_functions, prepare_ocp
 
 
 @pytest.mark.parametrize(
-    ("model", "energy_abs", "all_terms", "orientation"),
+    ("model", "energy_abs", "all_terms", "orientation", "compile_c"),
     [
-        ("yumi", "slack", False, (True, True)),
-        ("yumi", "tanh", True, (True, False)),
-        ("human", "slack", True, (False, False)),
+        ("yumi", "slack", False, (True, True), True),
+        ("yumi", "slack", False, (True, True), False),  # casadi's virtual machine
+        ("yumi", "tanh", True, (True, False), True),
+        ("human", "slack", True, (False, False), True),
     ],
 )
 def test_structured_derivatives_match_casadi(
-    model: str, energy_abs: str, all_terms: bool, orientation: tuple[bool, bool]
+    model: str, energy_abs: str, all_terms: bool, orientation: tuple[bool, bool], compile_c: bool
 ) -> None:
-    cfg = IocConfig(model=model, n_knots=5, energy_abs=energy_abs)  # type: ignore[arg-type]
+    cfg = IocConfig(model=model, n_knots=5, energy_abs=energy_abs, casadi_compile=compile_c)  # type: ignore[arg-type]
     ocp = prepare_ocp(arm_model_functions(cfg), config=cfg, terms=COST_TERMS if all_terms else None)
     st = ocp._structure(*orientation)  # noqa: SLF001 - the internal NLP is what is checked
     assert st.hess_lag is not None
