@@ -17,7 +17,15 @@ from ._alignment import (
     resample_linear,
 )
 from ._baselines import baseline_session
-from ._derived import arm_angles_rad, body2kinect_frames, invert_transforms, tcp_poses_in_body
+from ._derived import (
+    TRUNK_JOINTS,
+    arm_angles_rad,
+    body2kinect_frames,
+    invert_transforms,
+    tcp_poses_in_body,
+    trunk_body_frames,
+    trunk_template_m,
+)
 from ._errors import MissingCalibrationError, ProcessingError
 from ._files import METADATA_PROCESSING, process_file, processed_messages
 from ._fusion import (
@@ -65,6 +73,7 @@ __all__: list[str] = [
     "FUSED_POINTS",
     "METADATA_PROCESSING",
     "TORSO_JOINTS",
+    "TRUNK_JOINTS",
     "AlignedSession",
     "CausalKalman",
     "ClockFit",
@@ -122,4 +131,6 @@ __all__: list[str] = [
     "tcp_poses_in_body",
     "tcp_speed_m_s",
     "transition_matrices",
+    "trunk_body_frames",
+    "trunk_template_m",
 ]

@@ -8,6 +8,17 @@ Left arm: the joints are expressed in the body frame and mirrored through its x�
 (body y → −y) before the TCP and the arm angle are computed, so a left-arm session yields
 the quantities of the mirror-image right arm: the same formulas, proper rotations, and
 values directly comparable with right-arm data and models.
+
+Body frame by a rigid trunk fit (:func:`trunk_body_frames`, the pipeline's default): the
+four joints of the definition alone give a noisy frame (SpineMid is only 0.26 m above
+SpineBase, so its noise tilts z), and the TCP, expressed in that frame about 0.5 m away,
+inherits the tilt. The upper trunk (SpineBase, SpineMid, SpineShoulder, Neck, both
+shoulders) moves nearly as one rigid body, so its session template (each joint's median
+position in the per-frame body frame of the definition, re-framed so that the
+definition applied to the template is the identity) is fitted to every frame by
+weighted least squares (Kabsch), each joint weighted by the inverse of its noise
+variance. The frame keeps the definition's meaning (exactly, for a rigid trunk) and
+uses six joints instead of four, with a lever arm of 0.5 m instead of 0.26 m.
 """
 
 from __future__ import annotations
@@ -28,17 +39,33 @@ from ..capture import (
 )
 
 __all__ = [
+    "TRUNK_JOINTS",
     "ArmAngleReference",
     "arm_angles_rad",
     "body2kinect_frames",
     "invert_transforms",
     "tcp_poses_in_body",
+    "trunk_body_frames",
+    "trunk_template_m",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 ArmAngleReference = Literal["human", "yumi"]
 
 _MIRROR_Y = np.diag([1.0, -1.0, 1.0])
+
+#: The rigid upper trunk of :func:`trunk_body_frames` (the head turns and the hips
+#: belong to the pelvis, so neither is in it); the first four define the body frame.
+TRUNK_JOINTS: tuple[int, ...] = (
+    int(KinectJoint.SpineBase),
+    int(KinectJoint.SpineMid),
+    int(KinectJoint.ShoulderLeft),
+    int(KinectJoint.ShoulderRight),
+    int(KinectJoint.SpineShoulder),
+    int(KinectJoint.Neck),
+)
+#: Fewest frames with the whole trunk seen for a template; fewer: the definition's frames.
+_MIN_TEMPLATE_FRAMES = 10
 
 
 def _side(arm: str) -> str:
@@ -67,6 +94,91 @@ def body2kinect_frames(joints_m: FloatArray) -> FloatArray:
         j[:, KinectJoint.ShoulderLeft],
         j[:, KinectJoint.ShoulderRight],
     )
+
+
+def trunk_template_m(joints_m: FloatArray) -> FloatArray | None:
+    """The rigid trunk of a session in its own body frame.
+
+    Parameters
+    ----------
+    joints_m : ndarray of shape (n, 25, 3)
+        Kinect joints in the ``kinect`` frame (fused, smoothed).
+
+    Returns
+    -------
+    template_m : ndarray of shape (6, 3) or None
+        :data:`TRUNK_JOINTS` in the ``body`` frame: the per-coordinate median over the
+        frames that see the whole trunk of each joint in that frame's body frame, moved
+        so that the body frame of the template itself is the identity. None when fewer
+        than 10 frames see the whole trunk.
+    """
+    j = np.asarray(joints_m, float)
+    trunk = j[:, list(TRUNK_JOINTS)]
+    body2kinect = body2kinect_frames(j)
+    ok = np.all(np.isfinite(trunk), axis=(1, 2)) & np.all(np.isfinite(body2kinect), axis=(1, 2))
+    if np.count_nonzero(ok) < _MIN_TEMPLATE_FRAMES:
+        return None
+    in_body = transform_points(invert_transforms(body2kinect[ok])[:, None], trunk[ok])
+    template = np.median(in_body, axis=0)
+    own = body_frames(template[0], template[1], template[2], template[3])
+    if not np.all(np.isfinite(own)):
+        return None
+    return np.asarray(transform_points(invert_transforms(own), template), float)
+
+
+def trunk_body_frames(
+    joints_m: FloatArray,
+    sigma_m: FloatArray,
+    *,
+    template_m: FloatArray | None = None,
+) -> FloatArray:
+    """The body frame of every skeleton by a weighted rigid fit of the trunk.
+
+    Parameters
+    ----------
+    joints_m : ndarray of shape (n, 25, 3)
+        Kinect joints in the ``kinect`` frame; NaN joints get no weight.
+    sigma_m : ndarray of shape (6,)
+        Noise standard deviation of each of :data:`TRUNK_JOINTS` (m); the weights are
+        ``1 / sigma_m**2``.
+    template_m : ndarray of shape (6, 3), optional
+        The trunk in the body frame; by default :func:`trunk_template_m` of ``joints_m``.
+
+    Returns
+    -------
+    body2kinect : ndarray of shape (n, 4, 4)
+        The rigid motion taking the template onto the frame's trunk joints in the least
+        squares sense (weighted Kabsch); NaN in the top three rows (as in the definition)
+        where fewer than three trunk joints are known or they lie on a line. Without a
+        template (a session that never sees the whole trunk), the frames of the
+        definition (:func:`body2kinect_frames`).
+    """
+    j = np.asarray(joints_m, float)
+    template = trunk_template_m(j) if template_m is None else np.asarray(template_m, float)
+    if template is None:
+        return body2kinect_frames(j)
+    pts = j[:, list(TRUNK_JOINTS)]
+    known = np.all(np.isfinite(pts), axis=-1)
+    w = np.where(known, 1.0 / np.asarray(sigma_m, float) ** 2, 0.0)
+    total = w.sum(axis=1)
+    safe = np.where(total > 0, total, 1.0)
+    pts = np.where(known[..., None], pts, 0.0)
+    c_pts = np.einsum("nk,nki->ni", w, pts) / safe[:, None]
+    c_tpl = (w @ template) / safe[:, None]
+    h = np.einsum("nk,nki,nkj->nij", w, template[None] - c_tpl[:, None], pts - c_pts[:, None])
+    u, sv, vt = np.linalg.svd(h)
+    v, ut = np.swapaxes(vt, -1, -2), np.swapaxes(u, -1, -2)
+    d = np.ones((j.shape[0], 3))
+    d[:, 2] = np.sign(np.linalg.det(v @ ut))
+    rot = v @ (d[:, :, None] * ut)
+    out = np.zeros((j.shape[0], 4, 4))
+    out[:, :3, :3] = rot
+    out[:, :3, 3] = c_pts - np.einsum("nij,nj->ni", rot, c_tpl)
+    out[:, 3, 3] = 1.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        flat = ~(sv[:, 1] > 1e-6 * sv[:, 0])
+    out[(np.count_nonzero(known, axis=1) < 3) | flat, :3] = np.nan  # as body_frames
+    return out
 
 
 def _arm_in_body(joints_m: FloatArray, body2kinect: FloatArray, arm: str) -> dict[str, FloatArray]:

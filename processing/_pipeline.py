@@ -40,12 +40,19 @@ from ._alignment import (
     output_times_ns,
     resample_linear,
 )
-from ._derived import arm_angles_rad, body2kinect_frames, tcp_poses_in_body
+from ._derived import (
+    TRUNK_JOINTS,
+    arm_angles_rad,
+    body2kinect_frames,
+    tcp_poses_in_body,
+    trunk_body_frames,
+)
 from ._errors import MissingCalibrationError, ProcessingError
 from ._fusion import (
     fuse_positions,
     fused_joint_indices,
     kinect_confidence,
+    kinect_sigma_m,
     kinect_variance_m2,
     leap_points_m,
     leap_variance_m2,
@@ -746,6 +753,7 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
         n_gaps=gaps,
         n_gated=n_gated,
         method="smoothed",
+        body_frame=cfg.body_frame,
     )
 
 
@@ -809,10 +817,19 @@ def derive_session(
     n_gaps: int,
     n_gated: int,
     method: str,
+    body_frame: Literal["trunk_fit", "joints"] = "joints",
 ) -> ProcessedSession:
-    """Body frame, TCP and arm angle of joints on a grid, with flags and the summary."""
+    """Body frame, TCP and arm angle of joints on a grid, with flags and the summary.
+
+    ``body_frame`` as in :class:`~armcap.configs.ProcessingConfig` (the smoother passes
+    the config's; the unsmoothed baselines keep the definition's ``"joints"``).
+    """
     arm: Literal["right", "left"] = cfg.arm
-    body2kinect = body2kinect_frames(positions)
+    if body_frame == "trunk_fit":
+        sigma = kinect_sigma_m(spine_m=cfg.kinect_sigma_spine_m, hand_m=cfg.kinect_sigma_hand_m)
+        body2kinect = trunk_body_frames(positions, sigma[list(TRUNK_JOINTS)])
+    else:
+        body2kinect = body2kinect_frames(positions)
     tcp2body, quat = tcp_poses_in_body(positions, body2kinect, arm=arm)
     psi = arm_angles_rad(positions, body2kinect, arm=arm, reference=cfg.arm_angle_reference)
     body_ok = np.all(np.isfinite(body2kinect), axis=(1, 2))
