@@ -223,32 +223,56 @@ _POSE2SIM_SCRIPT = r"""
 import sys, time, numpy as np
 from Pose2Sim.filtering import kalman_filter
 data = np.load(sys.argv[1])
-rate = float(sys.argv[2])
-out = np.empty_like(data)
-t = time.process_time()
-for j in range(data.shape[1]):
-    out[:, j] = kalman_filter(
-        data[:, j], rate, 0.02, 50.0, nb_dimensions=3, nb_derivatives=3, smooth=True
-    )
-print(time.process_time() - t)
-np.save(sys.argv[3], out)
+rate, sigma_m = float(sys.argv[2]), float(sys.argv[3])
+outs, cpus = [], []
+for accel_step in (float(a) for a in sys.argv[4].split(",")):
+    out = np.empty_like(data)
+    t = time.process_time()
+    for j in range(data.shape[1]):
+        out[:, j] = kalman_filter(
+            data[:, j], rate, sigma_m, accel_step, nb_dimensions=3, nb_derivatives=3, smooth=True
+        )
+    cpus.append(time.process_time() - t)
+    outs.append(out)
+print(",".join(repr(c) for c in cpus))
+np.save(sys.argv[5], np.stack(outs))
 """
+#: Pose2Sim releases tried in turn (the latest first; an older one if it will not install).
+_POSE2SIM_PINS = ("Pose2Sim", "Pose2Sim<0.10")
+#: Both smoothers at the same settings: a measurement standard deviation of 2 cm (the
+#: Kinect's arm joints) and a constant-acceleration model with the pipeline's process
+#: noise (white jerk, 50 m^2/s^5), for every joint.
+_SIGMA_M = 0.02
+_JERK_PSD = 50.0
+#: Process noise densities (m^2/s^5) over which each smoother is tuned on a short session.
+_JERK_GRID = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
 
 
-def compare_pose2sim(s: Any, _result: Any) -> None:
+def _pose2sim_python() -> Path | None:
+    """Python of a venv (under the temp dir) with Pose2Sim installed, or None."""
     venv = Path(tempfile.gettempdir()) / "armcap-pose2sim-venv"
     py = venv / "bin" / "python"
+    check = [str(py), "-c", "import Pose2Sim.filtering"]
+    if py.exists() and subprocess.run(check, capture_output=True).returncode == 0:
+        return py
     try:
         if not py.exists():
             subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-            subprocess.run(
-                [str(py), "-m", "pip", "install", "-q", "Pose2Sim"], check=True, timeout=900
-            )
+        for pin in _POSE2SIM_PINS:
+            pip = [str(py), "-m", "pip", "install", "-q", pin]
+            installed = subprocess.run(pip, capture_output=True, timeout=1800).returncode == 0
+            if installed and subprocess.run(check, capture_output=True).returncode == 0:
+                return py
     except (subprocess.SubprocessError, OSError) as exc:
         print(f"Pose2Sim comparison skipped: could not install Pose2Sim ({exc})")
-        return
-    # the same array for both: the Kinect joints, NotTracked filled by interpolation
-    # (Pose2Sim treats exact zeros, and cannot take NaN, as missing)
+        return None
+    print(f"Pose2Sim comparison skipped: none of {_POSE2SIM_PINS} installs and imports")
+    return None
+
+
+def _pose2sim_input(s: Any) -> Any:
+    """The Kinect joints (frames x 25 x 3), NotTracked filled by linear interpolation:
+    Pose2Sim takes exact zeros (and NaN) as missing, so neither may occur."""
     pos = np.array(s.kinect.positions_m)
     for j in range(25):
         for c in range(3):
@@ -258,42 +282,103 @@ def compare_pose2sim(s: Any, _result: Any) -> None:
                 col[:] = 1.0
             elif bad.any():
                 col[bad] = np.interp(np.flatnonzero(bad), np.flatnonzero(~bad), col[~bad])
+    assert np.all(np.isfinite(pos)) and not np.any(pos == 0.0)
+    return pos
+
+
+def _run_pose2sim(py: Path, pos: Any, jerk_psd: Any) -> tuple[list[float], Any] | None:
+    """Pose2Sim at each process noise (as q, m^2/s^5): CPU seconds, (k, n, 25, 3)."""
+    steps = ",".join(repr(float(np.sqrt(q / 30.0))) for q in jerk_psd)
     with tempfile.TemporaryDirectory() as tmp:
         src, dst = Path(tmp) / "in.npy", Path(tmp) / "out.npy"
         np.save(src, pos)
-        proc = subprocess.run(
-            [str(py), "-c", _POSE2SIM_SCRIPT, str(src), "30", str(dst)],
-            capture_output=True,
-            text=True,
-        )
+        args = [str(py), "-c", _POSE2SIM_SCRIPT, str(src), "30", str(_SIGMA_M), steps, str(dst)]
+        proc = subprocess.run(args, capture_output=True, text=True)
         if proc.returncode != 0:
             print(f"Pose2Sim comparison skipped: {proc.stderr.strip().splitlines()[-1:]}")
-            return
-        theirs_s = float(proc.stdout.strip().splitlines()[-1])
-        theirs = np.load(dst)
-    t_s = (s.kinect.device_time_ns - s.kinect.device_time_ns[0]) / 1e9
+            return None
+        cpus = [float(c) for c in proc.stdout.strip().splitlines()[-1].split(",")]
+        return cpus, np.load(dst)
+
+
+def _run_ours(s: Any, pos: Any, jerk_psd: float, repeats: int = 3) -> tuple[float, Any]:
     from armcap.processing import Measurements, smooth_banded
 
-    var = np.full((pos.shape[0], 25), 0.02**2)
-    c = time.process_time()
-    ours = smooth_banded(
-        t_s,
-        [Measurements(t_s, pos, var, np.arange(25))],
-        n_points=25,
-        model="constant_acceleration",
-        process_noise=50.0,
-    ).x[..., 0]
-    ours_s = time.process_time() - c
-    truth = s.truth.kinect_truth()["joints_m"]
-    ok = np.isfinite(truth).all(axis=-1)
+    t_s = (s.kinect.device_time_ns - s.kinect.device_time_ns[0]) / 1e9
+    var = np.full((pos.shape[0], 25), _SIGMA_M**2)
+    cpus = []
+    for _ in range(repeats):
+        c = time.process_time()
+        ours = smooth_banded(
+            t_s,
+            [Measurements(t_s, pos, var, np.arange(25))],
+            n_points=25,
+            model="constant_acceleration",
+            process_noise=jerk_psd,
+        ).x[..., 0]
+        cpus.append(time.process_time() - c)
+    return min(cpus), ours
 
-    def rmse(x: Any) -> float:
+
+def compare_pose2sim(s: Any, _result: Any) -> None:
+    """Pose2Sim's ``kalman_filter`` (filterpy KalmanFilter + rts_smoother per joint)
+    against :func:`~armcap.processing.smooth_banded` on the same array.
+
+    Same settings: measurement sigma 2 cm for both (Pose2Sim's ``measurement_noise`` is
+    that standard deviation, R = sigma^2); the same constant-acceleration model. Pose2Sim's
+    ``process_noise`` is the standard deviation of the acceleration's change per frame
+    (filterpy ``Q_discrete_white_noise(3, dt, var=process_noise**2)``), ours the spectral
+    density q of a continuous white jerk (``Q_continuous_white_noise``): both give the
+    acceleration the same variance growth per frame when process_noise = sqrt(q * dt).
+    Pose2Sim assumes a constant frame rate (30 Hz); ours uses the time stamps (the
+    synthetic Kinect drops 1 % of its frames and jitters 1.5 ms).
+    """
+    py = _pose2sim_python()
+    if py is None:
+        return
+
+    def rmse(x: Any, sess: Any) -> float:
+        truth = sess.truth.kinect_truth()["joints_m"]
+        # where the Kinect measured the joint (not at filled-in NotTracked samples)
+        ok = np.isfinite(truth).all(axis=-1) & np.isfinite(sess.kinect.positions_m).all(axis=-1)
         return float(1e3 * np.sqrt(np.mean(np.sum((x - truth) ** 2, -1)[ok])))
 
-    print(
-        f"Pose2Sim kalman_filter: {theirs_s:.2f} s CPU, RMSE {rmse(theirs):.2f} mm; ours "
-        f"{ours_s:.3f} s, RMSE {rmse(ours):.2f} mm; ratio {theirs_s / ours_s:.0f}x (target 30x)"
-    )
+    # tuning (and a sanity check: Pose2Sim must beat its raw input) on a short session
+    short = generate_session(SyntheticConfig(duration_s=30.0, seed=0))
+    short_pos = _pose2sim_input(short)
+    got = _run_pose2sim(py, short_pos, _JERK_GRID)
+    if got is None:
+        return
+    theirs_grid = [rmse(x, short) for x in got[1]]
+    ours_grid = [rmse(_run_ours(short, short_pos, q, repeats=1)[1], short) for q in _JERK_GRID]
+    print(f"Pose2Sim check and tuning (30 s session, raw RMSE {rmse(short_pos, short):.2f} mm):")
+    for q, a, b in zip(_JERK_GRID, theirs_grid, ours_grid, strict=True):
+        print(
+            f"  q {q:6.1f} m^2/s^5 ({np.sqrt(q / 30.0):5.2f} m/s^2 per frame): Pose2Sim "
+            f"{a:6.2f} mm, ours {b:6.2f} mm"
+        )
+    q_theirs = _JERK_GRID[int(np.argmin(theirs_grid))]
+    q_ours = _JERK_GRID[int(np.argmin(ours_grid))]
+    pos = _pose2sim_input(s)
+    qs = sorted({_JERK_PSD, q_theirs})
+    got = _run_pose2sim(py, pos, qs)
+    if got is None:
+        return
+    shape = f"({pos.shape[0]} x 25 x 3, raw RMSE {rmse(pos, s):.2f} mm)"
+    for label, qt, qo in (
+        ("same settings", _JERK_PSD, _JERK_PSD),
+        ("each at its best", q_theirs, q_ours),
+    ):
+        theirs_s, theirs = got[0][qs.index(qt)], got[1][qs.index(qt)]
+        ours_s, ours = _run_ours(s, pos, qo)
+        ratio = theirs_s / ours_s
+        met = ratio >= 30.0 and rmse(ours, s) <= rmse(theirs, s)
+        print(
+            f"Pose2Sim kalman_filter vs ours, {label} (q {qt:g} / {qo:g}) on {shape}: Pose2Sim "
+            f"{theirs_s:.2f} s CPU, RMSE {rmse(theirs, s):.2f} mm; ours {ours_s:.3f} s CPU, "
+            f"RMSE {rmse(ours, s):.2f} mm; ratio {ratio:.0f}x (target >= 30x at equal or lower "
+            f"RMSE): {'MET' if met else 'NOT MET'}"
+        )
 
 
 def main() -> None:
