@@ -40,7 +40,9 @@ def test_default_pipeline_beats_baselines_and_meets_targets(
     for key in ("tcp_mm", "ori_deg", "psi_deg"):
         assert default[key] < kinect[key], (key, default, kinect)
         assert default[key] < thesis[key], (key, default, thesis)
-    assert default["tcp_leap_mm"] <= 5.0, default
+    # target 5 mm; measured with the trunk-fit body frame 2.25 / 3.30 / 2.96 mm (with the
+    # four-joint frame of the definition 2.64 / 3.68 / 3.66)
+    assert default["tcp_leap_mm"] <= 4.0, default
     assert default["psi_deg"] <= 3.0, default
     assert default["valid_tcp"] > 0.97
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 from armcap.capture import KinectJoint
+from armcap.configs import KinectSimConfig, ProcessingConfig
 from armcap.processing import (
     TRUNK_JOINTS,
     body2kinect_frames,
+    process_session,
     trunk_body_frames,
     trunk_template_m,
 )
@@ -67,3 +69,15 @@ def test_missing_trunk_joints(session_factory):
     j[:, KinectJoint.Neck] = np.nan
     assert trunk_template_m(j) is None
     np.testing.assert_array_equal(trunk_body_frames(j, SIGMA_M), body2kinect_frames(j))
+
+
+def test_pipeline_tcp_is_better_with_the_trunk_fit(session_factory, metrics_of, offset_of):
+    s = session_factory(20.0, 1, kinect=KinectSimConfig(noise_hand_m=0.035))
+    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    fit = process_session(s.kinect, s.leap, **kw)
+    joints = process_session(s.kinect, s.leap, config=ProcessingConfig(body_frame="joints"), **kw)
+    m_fit, m_joints = metrics_of(fit, s), metrics_of(joints, s)
+    # measured: 3.30 vs 3.68 mm while the Leap sees the hand
+    assert m_fit["tcp_leap_mm"] < 0.95 * m_joints["tcp_leap_mm"], (m_fit, m_joints)
+    assert m_fit["psi_deg"] <= m_joints["psi_deg"] + 0.05
+    np.testing.assert_array_equal(fit.valid_tcp, joints.valid_tcp)
