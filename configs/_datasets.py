@@ -36,6 +36,12 @@ class DatasetConfig:
     segment_kinect_start_speed_m_s: float = 0.08
     segment_kinect_stop_speed_m_s: float = 0.05
     segment_refine_window_s: float = 0.3
+    #: A speed peak inside a detected motion is a motion of its own only if the speed
+    #: falls below this fraction of the peak on both sides (before rising above it
+    #: again); a motion ends at the speed minimum before a peak that is not, so that a
+    #: sub-movement that never comes to rest (a correction, or tracking noise in a
+    #: pause) neither joins two motions nor counts as one.
+    segment_split_ratio: float = 0.25
     #: Prior scale of the path's bend in the refinement: ``∫|g''(m)|² dm`` of the hand
     #: path ``g`` (per unit of motion progress ``m``) is expected to be about
     #: ``(segment_bend_prior · path length)²``. Smaller values trust straight paths more.
@@ -75,6 +81,10 @@ class DatasetConfig:
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"{name}: expected >= 0, got {value}")
+        if not 0 <= self.segment_split_ratio < 1:
+            raise ValueError(
+                f"segment_split_ratio: expected in [0, 1), got {self.segment_split_ratio}"
+            )
         if not self.segment_bend_prior > 0:
             raise ValueError(f"segment_bend_prior: expected > 0, got {self.segment_bend_prior}")
         if self.export_trc_units not in ("mm", "m"):

@@ -8,8 +8,15 @@ Three steps, all over whole-session arrays:
 2. **Detection.** Hysteresis: a motion starts where the speed rises above
    ``segment_start_speed_m_s`` and runs, backwards and forwards, until it falls below
    ``segment_stop_speed_m_s``. Motions with less than ``segment_min_pause_s`` between
-   them are merged; motions shorter than ``segment_min_duration_s`` or whose TCP travels
-   less than ``segment_min_distance_m`` are dropped.
+   them are merged. A run is then split into rest-to-rest motions at its speed peaks
+   that stand alone (the speed falls below ``segment_split_ratio`` of the peak on both
+   sides before exceeding it); a motion ends at the speed minimum before a peak that
+   does not, and what lies between two motions belongs to neither (centimetre tracking
+   errors in a pause look like a small movement that never comes to rest, and used to
+   join two reaches into one), while what lies between a motion and rest belongs to
+   the motion (a reach whose speed has two peaks). Motions shorter than
+   ``segment_min_duration_s`` or whose TCP travels less than ``segment_min_distance_m``
+   are dropped.
 3. **Refinement.** A threshold crossing lags the true onset (a rest-to-rest motion leaves
    rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). Each
    motion's start and end are re-estimated together as the ``(t0, t1)`` whose model
@@ -25,7 +32,24 @@ Three steps, all over whole-session arrays:
    fit therefore carries a prior on the path's bend, ``∫|g''(m)|² dm`` against
    ``(segment_bend_prior · path length)²``, weighed by the positions' noise measured in
    the pauses (``segment_noise_correlation_s`` of frames counting as one sample): no
-   effect on noise-free data, a near-straight path on noisy data.
+   effect on noise-free data, a near-straight path on noisy data. The fit is robust:
+   three passes of iteratively reweighted least squares with Huber weights (threshold
+   2.5 standard deviations of the pauses' noise, at least 1 mm), so that frames with
+   centimetre errors weigh little.
+
+Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
+motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
+fall to near zero; its timing is close to minimum jerk (the refinement's model; a real
+reach that is not, e.g. with a long deceleration tail, gets boundaries where the model
+fits best, which can be a few tens of milliseconds inside the last millimetre of
+motion). Nothing here knows the synthetic world's reach durations or distances.
+
+Measured (``tests/benchmarks/bench_segmentation.py``, 16 synthetic 30 s sessions, 418
+reaches): on the true TCP every reach is found and nothing else, worst boundary 4.4 ms;
+on the processed TCP (``process_session``, ~3 mm error with centimetre excursions in
+some pauses) every reach and nothing else, median 10.7 ms, p90 40 ms, 28 of 836
+boundaries beyond 50 ms, worst 402 ms (a 6 cm error of the Kinect-only hand in a pause);
+without the split four pairs of reaches were merged (errors of 2 s).
 
 References
 ----------
@@ -188,10 +212,72 @@ def _hysteresis(speed: FloatArray, start: float, stop: float) -> list[tuple[int,
     return [(a, b) for a, b in _runs(above_stop) if above_start[a : b + 1].any()]
 
 
+def _split_run(speed: FloatArray, a: int, b: int, ratio: float) -> list[tuple[int, int]]:
+    """Split the hysteresis run ``speed[a..b]`` into its rest-to-rest motions.
+
+    A local maximum ``v`` of the speed is a motion's peak when, on each side, the speed
+    falls below ``ratio · v`` before rising above ``v`` (the run's ends count as rest);
+    the run's highest peak always is one. A motion spans its peak's region above
+    ``ratio · v``, extended outward while the speed keeps falling (down to the speed
+    minimum next to it, or the run's end). Peaks that are not motions' (sub-movements
+    that never come to rest) belong to no motion.
+    """
+    v = np.nan_to_num(speed[a : b + 1], nan=0.0)
+    n = v.size
+    interior = [i for i in range(1, n - 1) if v[i] >= v[i - 1] and v[i] > v[i + 1]]
+    top = int(np.argmax(v))
+    peaks = sorted(set(interior) | {top})
+    if len(peaks) == 1 or ratio <= 0:
+        return [(a, b)]
+
+    def drops(i: int, step: int) -> bool:
+        j, low = i + step, np.inf
+        while 0 <= j < n and v[j] <= v[i]:
+            low = min(low, v[j])
+            j += step
+        if not 0 <= j < n:
+            return True  # reached the run's end: rest
+        return bool(low < ratio * v[i])
+
+    spans: list[tuple[int, int]] = []
+    for i in peaks:
+        if i != top and not (drops(i, -1) and drops(i, +1)):
+            continue
+        level = ratio * v[i]
+        lo = i
+        while lo > 0 and v[lo - 1] > level:
+            lo -= 1
+        while lo > 0 and v[lo - 1] <= v[lo]:
+            lo -= 1
+        hi = i
+        while hi < n - 1 and v[hi + 1] > level:
+            hi += 1
+        while hi < n - 1 and v[hi + 1] <= v[hi]:
+            hi += 1
+        if spans and lo <= spans[-1][1]:  # touching at a shared minimum
+            lo = spans[-1][1] + 1
+        if hi > lo:
+            spans.append((lo, hi))
+    # What lies between the run's ends (rest) and its first or last motion belongs to
+    # that motion (a reach whose speed has two peaks); what lies between two motions
+    # belongs to neither.
+    spans[0] = (0, spans[0][1])
+    spans[-1] = (spans[-1][0], n - 1)
+    return [(a + lo, a + hi) for lo, hi in spans]
+
+
 def _min_jerk(s: FloatArray) -> FloatArray:
     s = np.clip(s, 0.0, 1.0)
     return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
+
+#: Huber threshold of the refinement: this many standard deviations of the pauses'
+#: noise (3-D), and at least _HUBER_FLOOR_M.
+_HUBER_SIGMAS = 2.5
+_HUBER_FLOOR_M = 1e-3
+
+#: Reweighting passes of the robust (Huber) refinement.
+_HUBER_ITERATIONS = 3
 
 #: Degree of the polynomial in the minimum-jerk profile that models the hand path.
 _PATH_DEGREE = 4
@@ -206,30 +292,77 @@ def _bend_matrix(degree: int) -> FloatArray:
     return q
 
 
-def _fit_cost(
-    t_s: FloatArray, p_m: FloatArray, t0: FloatArray, t1: FloatArray, bend_weight: float
-) -> FloatArray:
-    """Penalised least-squares cost of the rest-to-rest model for each (t0, t1) pair.
+def _fit(
+    t_s: FloatArray,
+    p_m: FloatArray,
+    t0: FloatArray,
+    t1: FloatArray,
+    bend_weight: float,
+    weights: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Penalised weighted least-squares fit of the rest-to-rest model per (t0, t1) pair.
 
     Model: ``p(t) = g(m(s))``, ``g(m) = Σ_k c_k m^k`` (k = 0.._PATH_DEGREE) with
     ``s = (t - t0) / (t1 - t0)`` clipped to [0, 1] and ``m`` the minimum-jerk profile; the
     3-vectors ``c_k`` are solved for. ``g`` is the hand path parametrised by the motion's
     progress (a joint-space minimum-jerk reach is exactly of this form, with a curved
-    ``g``). Cost: residual sum of squares plus ``bend_weight · ∫|g''|² dm``.
+    ``g``). Cost: weighted residual sum of squares plus ``bend_weight · ∫|g''|² dm``.
+
+    Returns
+    -------
+    cost : ndarray of shape (c,)
+    resid : ndarray of shape (c, n, 3)
     """
     s = (t_s[None, :] - t0[:, None]) / (t1 - t0)[:, None]
     m = _min_jerk(s)
     design = np.stack([m**k for k in range(_PATH_DEGREE + 1)], axis=-1)  # (c, n, d + 1)
     bend = _bend_matrix(_PATH_DEGREE)
-    xtx = np.einsum("cni,cnj->cij", design, design)
+    xtx = np.einsum("cni,n,cnj->cij", design, weights, design)
     xtx += 1e-12 * np.eye(_PATH_DEGREE + 1) + bend_weight * bend
-    xty = np.einsum("cni,nk->cik", design, p_m)
+    xty = np.einsum("cni,n,nk->cik", design, weights, p_m)
     coef = np.linalg.solve(xtx, xty)
     resid = p_m[None] - np.einsum("cni,cik->cnk", design, coef)
-    cost = np.einsum("cnk,cnk->c", resid, resid)
+    cost = np.einsum("cnk,n,cnk->c", resid, weights, resid)
     if bend_weight > 0:
         cost += bend_weight * np.einsum("cik,ij,cjk->c", coef, bend, coef)
-    return np.asarray(cost)
+    return np.asarray(cost), resid
+
+
+def _search(
+    t_s: FloatArray,
+    p_m: FloatArray,
+    b0: float,
+    b1: float,
+    *,
+    window_s: float,
+    dt_s: float,
+    bend_weight: float,
+    weights: FloatArray,
+) -> tuple[float, float]:
+    """Alternating 1-D grid searches for start and end, then a joint local refinement."""
+
+    def cost(t0: FloatArray, t1: FloatArray) -> FloatArray:
+        return _fit(t_s, p_m, t0, t1, bend_weight, weights)[0]
+
+    step = dt_s / 4.0
+    offsets = np.arange(-window_s, window_s + step / 2, step)
+    for _ in range(2):  # alternate 1-D searches: start, then end
+        t0 = b0 + offsets
+        t0 = t0[b1 - t0 > 4 * dt_s]
+        if t0.size:
+            b0 = float(t0[np.argmin(cost(t0, np.full(t0.size, b1)))])
+        t1 = b1 + offsets
+        t1 = t1[t1 - b0 > 4 * dt_s]
+        if t1.size:
+            b1 = float(t1[np.argmin(cost(np.full(t1.size, b0), t1))])
+    while step > dt_s / 20.0:  # joint local refinement
+        local = np.arange(-2, 3) * step
+        t0, t1 = (a.ravel() for a in np.meshgrid(b0 + local, b1 + local, indexing="ij"))
+        ok = t1 - t0 > 4 * dt_s
+        k = int(np.argmin(cost(t0[ok], t1[ok])))
+        b0, b1 = float(t0[ok][k]), float(t1[ok][k])
+        step /= 2.5
+    return b0, b1
 
 
 def _refine(
@@ -241,27 +374,33 @@ def _refine(
     window_s: float,
     dt_s: float,
     bend_weight: float,
+    huber_m: float,
 ) -> tuple[float, float]:
-    """Start and end of the best-fitting rest-to-rest model near ``(start_s, end_s)``."""
+    """Start and end of the best-fitting rest-to-rest model near ``(start_s, end_s)``.
+
+    Robust: iteratively reweighted least squares with Huber weights
+    ``min(1, huber_m / |r|)`` on each frame's residual ``r`` (metres), so that a
+    centimetre of tracking error in a pause does not drag a boundary.
+    """
+    weights = np.ones(t_s.size)
     b0, b1 = start_s, end_s
-    step = dt_s / 4.0
-    offsets = np.arange(-window_s, window_s + step / 2, step)
-    for _ in range(2):  # alternate 1-D searches: start, then end
-        t0 = b0 + offsets
-        t0 = t0[b1 - t0 > 4 * dt_s]
-        if t0.size:
-            b0 = float(t0[np.argmin(_fit_cost(t_s, p_m, t0, np.full(t0.size, b1), bend_weight))])
-        t1 = b1 + offsets
-        t1 = t1[t1 - b0 > 4 * dt_s]
-        if t1.size:
-            b1 = float(t1[np.argmin(_fit_cost(t_s, p_m, np.full(t1.size, b0), t1, bend_weight))])
-    while step > dt_s / 20.0:  # joint local refinement
-        local = np.arange(-2, 3) * step
-        t0, t1 = (a.ravel() for a in np.meshgrid(b0 + local, b1 + local, indexing="ij"))
-        ok = t1 - t0 > 4 * dt_s
-        k = int(np.argmin(_fit_cost(t_s, p_m, t0[ok], t1[ok], bend_weight)))
-        b0, b1 = float(t0[ok][k]), float(t1[ok][k])
-        step /= 2.5
+    for _ in range(_HUBER_ITERATIONS):
+        b0, b1 = _search(
+            t_s,
+            p_m,
+            b0,
+            b1,
+            window_s=window_s,
+            dt_s=dt_s,
+            bend_weight=bend_weight,
+            weights=weights,
+        )
+        if huber_m <= 0:
+            break
+        resid = _fit(t_s, p_m, np.array([b0]), np.array([b1]), bend_weight, weights)[1][0]
+        norm = np.linalg.norm(resid, axis=1)
+        weights = np.minimum(1.0, huber_m / np.maximum(norm, 1e-12))
+        window_s = min(window_s, 4 * dt_s)  # later passes stay near the first answer
     return b0, b1
 
 
@@ -321,6 +460,7 @@ def segment_motions(
                 merged[-1] = (pa, b)
                 continue
         merged.append((a, b))
+    merged = [m for a, b in merged for m in _split_run(speed, a, b, config.segment_split_ratio)]
 
     valid = np.all(np.isfinite(positions), axis=1)
     t_all_s = (times - times[0]) / 1e9
@@ -340,6 +480,7 @@ def segment_motions(
         ]
     noise_m2 = _rest_noise_m2(t_all_s, positions, valid, grid_s, merged, config)
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
+    huber_m = max(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
     kept: list[tuple[float, float, float]] = []  # (start_s, end_s, peak)
     for i, (a, b) in enumerate(merged):
         peak = float(np.nanmax(speed[a : b + 1]))
@@ -363,6 +504,7 @@ def segment_motions(
                 window_s=window_s,
                 dt_s=dt_s,
                 bend_weight=bend_weight,
+                huber_m=huber_m,
             )
         prev_end = kept[-1][1] if kept else 0.0
         start_s = max(start_s, prev_end, lo, 0.0)

@@ -1,9 +1,11 @@
 """Segmentation accuracy on processed and true TCP of synthetic sessions.
 
-Run: ``python tests/benchmarks/bench_segmentation.py [SEED ...]`` (default 0-5, 30 s,
+Run: ``python tests/benchmarks/bench_segmentation.py [SEED ...]`` (default 0-15, 30 s,
 default world). Each session is processed as ``armcap demo`` does (true calibration and
 clock offset); per seed it prints the reaches found, missed and extra and the boundary
-errors (ms), then the distribution over all boundaries.
+errors (ms), then per TCP (processed and true) the median, p90 and worst boundary error,
+the count of boundaries beyond 50 ms, and whether the issue's target ("every true segment
+is found, with start and end within 50 ms, and nothing else") is MET.
 """
 
 from __future__ import annotations
@@ -47,32 +49,41 @@ def errors_ms(found, truth_ns):
 
 
 def main() -> None:
-    seeds = [int(a) for a in sys.argv[1:]] or list(range(6))
+    seeds = [int(a) for a in sys.argv[1:]] or list(range(16))
     config = DatasetConfig()
     pooled: dict[str, list[np.ndarray]] = {"processed": [], "true": []}
+    counts = {name: [0, 0] for name in pooled}  # missed, extra
     for seed in seeds:
         times, tcp, truth_ns, true_tcp = processed(seed)
         rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1)))
         for name, positions in (("processed", tcp), ("true", true_tcp)):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             found = segment_motions(times, positions, config=config)
-            elapsed = time.perf_counter() - t0
+            elapsed = time.process_time() - t0
             err, extra = errors_ms(found, truth_ns)
             missed = int(np.isnan(err[:, 0]).sum())
+            counts[name][0] += missed
+            counts[name][1] += extra
             pooled[name].append(np.abs(err).ravel())
             worst = np.nanmax(np.abs(err), axis=1)
             print(
                 f"seed {seed} {name:9s} TCP RMSE {rmse_mm if name == 'processed' else 0:.1f} mm: "
                 f"{len(truth_ns)} reaches, missed {missed}, extra {extra}, "
-                f"{elapsed * 1e3:.0f} ms; worst boundary per reach (ms) "
+                f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) "
                 f"{np.round(worst).astype(int).tolist()}"
             )
+    print(
+        f"seeds {seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else seeds
+    )
     for name, parts in pooled.items():
         a = np.concatenate(parts)
+        missed, extra = counts[name]
+        over = int(np.sum(~(a < 50.0)))  # NaN (missed) counts as over
+        met = missed == 0 and extra == 0 and over == 0
         print(
-            f"{name:9s}: {a.size} boundaries, median {np.nanmedian(a):.1f} ms, "
-            f"p90 {np.nanpercentile(a, 90):.1f}, p98 {np.nanpercentile(a, 98):.1f}, "
-            f"max {np.nanmax(a):.1f}, within 50 ms {np.mean(a < 50):.1%}"
+            f"{name:9s} TCP: {a.size} boundaries, missed {missed}, extra {extra}, "
+            f"median {np.nanmedian(a):.1f} ms, p90 {np.nanpercentile(a, 90):.1f}, "
+            f"worst {np.nanmax(a):.1f}, over 50 ms {over}: target {'MET' if met else 'NOT MET'}"
         )
 
 
