@@ -19,6 +19,7 @@ from ._errors import CorruptDatasetError, DatasetError, DatasetWriteError, Schem
 from ._export import EXPORT_FORMATS, export_dataset, topic_tables, write_trc
 from ._foxglove import frame_transforms_message, point_cloud_message, pose_in_frame_message
 from ._info import DatasetInfo, TopicInfo, dataset_info
+from ._processed import DerivedTopic, derived_topics, write_processed_file
 from ._reader import (
     DatasetMessage,
     DatasetReader,
@@ -110,6 +111,7 @@ __all__ = [
     "DatasetReader",
     "DatasetWriteError",
     "DatasetWriter",
+    "DerivedTopic",
     "FusedJoints",
     "IocResultRow",
     "Issue",
@@ -133,6 +135,7 @@ __all__ = [
     "ValidationReport",
     "WriterStats",
     "dataset_info",
+    "derived_topics",
     "export_dataset",
     "file_descriptor_set",
     "frame_transforms_message",
@@ -148,6 +151,7 @@ __all__ = [
     "topic_tables",
     "trim",
     "validate_dataset",
+    "write_processed_file",
     "write_segments",
     "write_trc",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -14,8 +15,10 @@ import numpy.typing as npt
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Message, Schema
 
+from ._bulk_read import BulkReadUnavailable, TopicPayloads, read_topic_payloads
 from ._errors import CorruptDatasetError, DatasetError
 from ._info import DatasetInfo, dataset_info, recover_hint
+from ._raw_arrays import kinect_arrays_from_payloads, leap_arrays_from_payloads
 from ._scan import ScanDamage, scan_records
 from ._schemas import (
     ARMCAP_PACKAGE,
@@ -32,6 +35,7 @@ from ._schemas import (
     Tcp,
 )
 from ._topics import TOPIC_KINECT_FRAMES, TOPIC_LEAP_FRAMES
+from ._wire import WireFormatError
 
 __all__ = [
     "DatasetMessage",
@@ -191,6 +195,7 @@ class DatasetReader:
         self.info: DatasetInfo = dataset_info(self.path)
         self._file = self.path.open("rb")
         self._decoders: dict[str, Any] = {}
+        self._summary: Any = None
 
     def __enter__(self) -> DatasetReader:
         return self
@@ -352,6 +357,102 @@ class DatasetReader:
                 f"{self.path}: no topic '{topic}' (topics: {have})", path=str(self.path)
             )
 
+    # -- whole topics in bulk ------------------------------------------------------------
+
+    def bulk_summary(self) -> Any:
+        """The file's ``mcap.summary.Summary`` (chunk indexes and statistics).
+
+        Raises
+        ------
+        BulkReadUnavailable
+            The file has no summary section or no chunks (read message by message).
+        """
+        if self._summary is None:
+            if not (self.info.from_summary and self.info.chunk_count > 0):
+                raise BulkReadUnavailable(f"{self.path}: no summary section with chunks")
+            self._file.seek(0)
+            try:
+                summary = SeekingReader(self._file).get_summary()
+            except Exception as exc:
+                raise self._corrupt(exc) from exc
+            if summary is None or summary.statistics is None:
+                raise BulkReadUnavailable(f"{self.path}: no summary statistics")
+            self._summary = summary
+        return self._summary
+
+    @property
+    def bulk_readable(self) -> bool:
+        """Whether the file has the summary section that bulk reading and copying need."""
+        try:
+            self.bulk_summary()
+        except BulkReadUnavailable:
+            return False
+        return True
+
+    def bulk_file(self) -> Any:
+        """The open binary file (for bulk chunk copies; do not close it)."""
+        return self._file
+
+    def bulk_payloads(self, topics: Iterable[str]) -> dict[str, TopicPayloads]:
+        """The serialised messages of whole topics as slices of one buffer (log-time order).
+
+        Topics the file does not have are left out.
+
+        Raises
+        ------
+        BulkReadUnavailable
+            The file lacks the indexes this needs (use :meth:`messages`).
+        CorruptDatasetError
+            A chunk or index is damaged.
+        """
+        summary = self.bulk_summary()
+        try:
+            return read_topic_payloads(self._file, summary, list(topics))
+        except BulkReadUnavailable:
+            raise
+        except Exception as exc:
+            raise self._corrupt(exc) from exc
+
+    def read_raw_arrays(
+        self,
+        *,
+        body_id: int | None = None,
+        side: Literal["left", "right"] | None = None,
+        leap: bool = True,
+    ) -> tuple[KinectArrays, LeapArrays | None]:
+        """Both raw topics as arrays in one pass over the file.
+
+        The same as :meth:`read_kinect_arrays` and :meth:`read_leap_arrays` (the Leap
+        arrays are None without a Leap topic or with ``leap=False``), but the chunks are
+        decompressed once for both.
+
+        Raises
+        ------
+        DatasetError
+            The file has no Kinect topic, or ``body_id`` never appears.
+        """
+        self._require(TOPIC_KINECT_FRAMES)
+        want_leap = leap and TOPIC_LEAP_FRAMES in self.info.topics
+        topics = [TOPIC_KINECT_FRAMES, TOPIC_LEAP_FRAMES] if want_leap else [TOPIC_KINECT_FRAMES]
+        with contextlib.suppress(BulkReadUnavailable, WireFormatError):
+            payloads = self.bulk_payloads(topics)
+            kinect = kinect_arrays_from_payloads_checked(
+                payloads[TOPIC_KINECT_FRAMES], body_id=body_id, path=self.path
+            )
+            hands = None
+            if want_leap:
+                hands = leap_arrays_from_payloads_checked(payloads[TOPIC_LEAP_FRAMES], side=side)
+            return kinect, hands
+        items = [m for m in self.messages(topics, log_time_order=False)]
+        items.sort(key=lambda m: m.log_time_ns)  # stable: the reader's log-time order
+        kinect = kinect_arrays(
+            [m for m in items if m.topic == TOPIC_KINECT_FRAMES], body_id=body_id, path=self.path
+        )
+        hands = None
+        if want_leap:
+            hands = leap_arrays([m for m in items if m.topic == TOPIC_LEAP_FRAMES], side=side)
+        return kinect, hands
+
     def read_kinect_arrays(self, *, body_id: int | None = None) -> KinectArrays:
         """The whole ``/kinect/frames`` topic as arrays for one body.
 
@@ -367,6 +468,9 @@ class DatasetReader:
             The file has no Kinect topic, or ``body_id`` never appears.
         """
         self._require(TOPIC_KINECT_FRAMES)
+        with contextlib.suppress(BulkReadUnavailable, WireFormatError):
+            payloads = self.bulk_payloads([TOPIC_KINECT_FRAMES])[TOPIC_KINECT_FRAMES]
+            return kinect_arrays_from_payloads_checked(payloads, body_id=body_id, path=self.path)
         return kinect_arrays(
             list(self.messages(TOPIC_KINECT_FRAMES)), body_id=body_id, path=self.path
         )
@@ -380,7 +484,38 @@ class DatasetReader:
             Which hand; default the first hand of each frame.
         """
         self._require(TOPIC_LEAP_FRAMES)
+        with contextlib.suppress(BulkReadUnavailable, WireFormatError):
+            payloads = self.bulk_payloads([TOPIC_LEAP_FRAMES])[TOPIC_LEAP_FRAMES]
+            return leap_arrays_from_payloads_checked(payloads, side=side)
         return leap_arrays(list(self.messages(TOPIC_LEAP_FRAMES)), side=side)
+
+
+def kinect_arrays_from_payloads_checked(
+    payloads: TopicPayloads, *, body_id: int | None = None, path: str | Path = ""
+) -> KinectArrays:
+    """:class:`KinectArrays` decoded in bulk from ``/kinect/frames`` payloads.
+
+    Raises
+    ------
+    WireFormatError
+        Bytes outside armcap's layout: decode with :func:`kinect_arrays` instead.
+    DatasetError
+        ``body_id`` never appears.
+    """
+    return KinectArrays(**kinect_arrays_from_payloads(payloads, body_id=body_id, path=path))
+
+
+def leap_arrays_from_payloads_checked(
+    payloads: TopicPayloads, *, side: Literal["left", "right"] | None = None
+) -> LeapArrays:
+    """:class:`LeapArrays` decoded in bulk from ``/leap/frames`` payloads.
+
+    Raises
+    ------
+    WireFormatError
+        Bytes outside armcap's layout: decode with :func:`leap_arrays` instead.
+    """
+    return LeapArrays(**leap_arrays_from_payloads(payloads, side=side))
 
 
 def kinect_arrays(

@@ -1,0 +1,204 @@
+"""Whole topics of an MCAP file as byte arrays, located through the file's indexes.
+
+The ``mcap`` reader builds a Python object per record; for a whole session (tens of
+thousands of messages) that dominates the time. Here the chunks that hold the wanted
+topics are decompressed into one numpy buffer and every message is located from the
+message index records that follow each chunk (``(log_time, offset)`` pairs, read with
+``np.frombuffer``), so the cost is the decompression plus a few array operations per
+chunk. The message payloads are then decoded in bulk by :mod:`._wire`.
+
+This needs the summary section (chunk indexes) and message indexes covering every
+message of the topic (as every armcap writer and ``mcap.writer.Writer`` writes them); a
+file without them raises :class:`BulkReadUnavailable` and the caller uses the
+record-by-record reader instead.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass
+from typing import BinaryIO
+
+import numpy as np
+import numpy.typing as npt
+from mcap.records import ChunkIndex
+from mcap.summary import Summary
+
+from ._wire import PAD_BYTES
+
+__all__ = ["BulkReadUnavailable", "TopicPayloads", "decompress_chunk", "read_topic_payloads"]
+
+_OP_MESSAGE = 0x05
+_OP_CHUNK = 0x06
+_OP_MESSAGE_INDEX = 0x07
+_CHUNK_HEAD = struct.Struct("<BQQQQII")  # opcode, length, start, end, size, crc, len(compr.)
+_MESSAGE_HEAD = 31  # opcode 1, length 8, channel 2, sequence 4, log_time 8, publish_time 8
+
+IntArray = npt.NDArray[np.int64]
+
+
+class BulkReadUnavailable(Exception):
+    """The file lacks the indexes bulk reading needs (not an error: read message by message)."""
+
+
+@dataclass(frozen=True, slots=True)
+class TopicPayloads:
+    """Every message of one topic, as slices of one buffer, in ``log_time`` order.
+
+    Attributes
+    ----------
+    topic : str
+    buffer : ndarray of shape (n_bytes,), uint8
+        Decompressed chunk records, followed by ``PAD_BYTES`` zero bytes.
+    starts, ends : ndarray of shape (n,), int64
+        Message ``i``'s serialised payload is ``buffer[starts[i]:ends[i]]``.
+    log_time_ns, publish_time_ns : ndarray of shape (n,), int64
+    """
+
+    topic: str
+    buffer: npt.NDArray[np.uint8]
+    starts: IntArray
+    ends: IntArray
+    log_time_ns: IntArray
+    publish_time_ns: IntArray
+
+    def __len__(self) -> int:
+        return int(self.starts.size)
+
+
+def decompress_chunk(record: bytes | memoryview) -> tuple[bytes, int, int]:
+    """The records of a Chunk record (opcode and length included), CRC checked.
+
+    Returns
+    -------
+    data : bytes
+    message_start_time, message_end_time : int
+
+    Raises
+    ------
+    ValueError
+        Unknown compression, wrong size or CRC mismatch.
+    """
+    mv = memoryview(record)
+    op, _length, start, end, size, crc, n_comp = _CHUNK_HEAD.unpack_from(mv, 0)
+    if op != _OP_CHUNK:
+        raise ValueError(f"expected a Chunk record, found opcode {op:#x}")
+    pos = _CHUNK_HEAD.size
+    compression = bytes(mv[pos : pos + n_comp]).decode("utf-8")
+    pos += n_comp
+    (n_data,) = struct.unpack_from("<Q", mv, pos)
+    pos += 8
+    payload = mv[pos : pos + n_data]
+    if compression == "zstd":
+        import zstandard
+
+        data = zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
+    elif compression == "lz4":
+        import lz4.frame  # type: ignore[import-not-found]
+
+        data = lz4.frame.decompress(payload)
+    elif compression == "":
+        data = bytes(payload)
+    else:
+        raise ValueError(f"unknown chunk compression {compression!r}")
+    if len(data) != size:
+        raise ValueError(f"chunk decompresses to {len(data)} bytes, expected {size}")
+    if crc != 0 and zlib.crc32(data) != crc:
+        raise ValueError("chunk CRC mismatch")
+    return data, start, end
+
+
+def message_index(block: bytes | memoryview, pos: int) -> tuple[int, npt.NDArray[np.uint64]]:
+    """A MessageIndex record at ``pos``: (channel id, ``(n, 2)`` array of time, offset)."""
+    op, _length, channel_id, n_bytes = struct.unpack_from("<BQHI", block, pos)
+    if op != _OP_MESSAGE_INDEX:
+        raise ValueError(f"expected a MessageIndex record at byte {pos}, found opcode {op:#x}")
+    pairs = np.frombuffer(block, dtype="<u8", count=n_bytes // 8, offset=pos + 15)
+    return channel_id, pairs.reshape(-1, 2)
+
+
+def _u64(buf: npt.NDArray[np.uint8], pos: IntArray) -> IntArray:
+    raw = np.ascontiguousarray(np.lib.stride_tricks.sliding_window_view(buf, 8)[pos])
+    return raw.view("<u8").ravel().astype(np.int64)
+
+
+def read_topic_payloads(
+    f: BinaryIO, summary: Summary, topics: list[str]
+) -> dict[str, TopicPayloads]:
+    """Locate every message of ``topics`` (topics absent from the file are left out).
+
+    Parameters
+    ----------
+    f : binary file
+        The MCAP file (seekable).
+    summary : mcap.summary.Summary
+        Its summary section.
+    topics : list of str
+
+    Raises
+    ------
+    BulkReadUnavailable
+        The summary or message indexes do not cover every message of these topics.
+    ValueError
+        A chunk or index is damaged (the caller names the file).
+    """
+    ids = {ch.topic: ch.id for ch in summary.channels.values() if ch.topic in topics}
+    if not ids:
+        return {}
+    if summary.statistics is None:
+        raise BulkReadUnavailable("no statistics record")
+    wanted = set(ids.values())
+    chunks: list[ChunkIndex] = sorted(
+        (c for c in summary.chunk_indexes if wanted & set(c.message_index_offsets)),
+        key=lambda c: c.chunk_start_offset,
+    )
+    total = sum(c.uncompressed_size for c in chunks)
+    buf = np.zeros(total + PAD_BYTES, dtype=np.uint8)
+    base = 0
+    offsets: dict[int, list[IntArray]] = {cid: [] for cid in wanted}
+    for c in chunks:
+        f.seek(c.chunk_start_offset)
+        block = f.read(c.chunk_length + c.message_index_length)
+        if len(block) != c.chunk_length + c.message_index_length:
+            raise ValueError(f"file ends inside the chunk at byte {c.chunk_start_offset}")
+        data, _, _ = decompress_chunk(memoryview(block)[: c.chunk_length])
+        buf[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
+        for cid, at in c.message_index_offsets.items():
+            if cid not in wanted:
+                continue
+            found, pairs = message_index(block, at - c.chunk_start_offset)
+            if found != cid:
+                raise ValueError(f"message index of channel {cid} names channel {found}")
+            rel = np.sort(pairs[:, 1].astype(np.int64))  # file order within the chunk
+            if rel.size and (rel[-1] + _MESSAGE_HEAD > len(data) or rel[0] < 0):
+                raise ValueError("message index points outside its chunk")
+            offsets[cid].append(rel + base)
+        base += len(data)
+    counts = summary.statistics.channel_message_counts
+    out: dict[str, TopicPayloads] = {}
+    for topic, cid in ids.items():
+        pos = np.concatenate(offsets[cid]) if offsets[cid] else np.empty(0, dtype=np.int64)
+        if pos.size != counts.get(cid, 0):
+            raise BulkReadUnavailable(f"topic '{topic}': message indexes incomplete")
+        if np.any(buf[pos] != _OP_MESSAGE):
+            raise ValueError(f"topic '{topic}': message index points at a non-message record")
+        channel = buf[pos + 9].astype(np.int64) | (buf[pos + 10].astype(np.int64) << 8)
+        if np.any(channel != cid):
+            raise ValueError(f"topic '{topic}': message index points at another channel")
+        length = _u64(buf, pos + 1)
+        log_time = _u64(buf, pos + 15)
+        publish = _u64(buf, pos + 23)
+        ends = pos + 9 + length
+        if np.any(length < _MESSAGE_HEAD - 9) or np.any(ends > total):
+            raise ValueError(f"topic '{topic}': message record runs past its chunk")
+        order = np.argsort(log_time, kind="stable")
+        out[topic] = TopicPayloads(
+            topic=topic,
+            buffer=buf,
+            starts=(pos + _MESSAGE_HEAD)[order],
+            ends=ends[order],
+            log_time_ns=log_time[order],
+            publish_time_ns=publish[order],
+        )
+    return out

@@ -1,0 +1,414 @@
+"""The protobuf wire format, vectorised over many messages at once with numpy.
+
+Decoding: :func:`decode_fields` walks every message of a buffer in lockstep (one numpy
+step per field position, not per message), so tens of thousands of messages cost a few
+dozen array operations; :func:`packed_doubles` then reads a packed ``repeated double``
+field of every message as one ``(n, k)`` array straight from the bytes.
+
+Encoding: a message is a row of :class:`Piece` columns (tag plus value bytes, of a width
+that may differ per row); :func:`assemble` concatenates the pieces of every row into one
+buffer. The pieces reproduce protobuf's own serialisation byte for byte (fields in number
+order, proto3 defaults omitted, packed repeated scalars), which the tests check against
+``SerializeToString``.
+
+Wire types (https://protobuf.dev/programming-guides/encoding/): 0 varint, 1 fixed64,
+2 length-delimited, 5 fixed32. Groups (3, 4) are not used by armcap and are refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "PAD_BYTES",
+    "Piece",
+    "WireFields",
+    "WireFormatError",
+    "assemble",
+    "bool_piece",
+    "bytes_piece",
+    "constant_piece",
+    "decode_fields",
+    "double_piece",
+    "fixed_piece",
+    "packed_doubles",
+    "packed_doubles_piece",
+    "varint_piece",
+]
+
+#: Zero bytes a decoded buffer must carry past its last message (a varint read never
+#: runs off the end).
+PAD_BYTES = 16
+
+WT_VARINT, WT_FIXED64, WT_LEN, WT_FIXED32 = 0, 1, 2, 5
+
+UInt8Array = npt.NDArray[np.uint8]
+IntArray = npt.NDArray[np.int64]
+UIntArray = npt.NDArray[np.uint64]
+
+_SHIFTS = (7 * np.arange(10, dtype=np.uint64)).astype(np.uint64)
+_COLS10 = np.arange(10, dtype=np.int64)
+
+
+class WireFormatError(ValueError):
+    """Bytes that are not valid protobuf wire format (caught by the callers, who name the
+    file and topic)."""
+
+
+# -- decoding ---------------------------------------------------------------------------
+
+
+def _gather(buf: UInt8Array, pos: IntArray, width: int) -> UInt8Array:
+    """Bytes ``buf[pos[i] : pos[i] + width]`` as rows of an ``(n, width)`` array."""
+    if pos.size == 0:
+        return np.empty((0, width), dtype=np.uint8)
+    return np.lib.stride_tricks.sliding_window_view(buf, width)[pos]
+
+
+def _read_varints(buf: UInt8Array, pos: IntArray) -> tuple[UIntArray, IntArray]:
+    """Varints starting at ``pos``: (values, byte lengths)."""
+    first = buf[pos]
+    values = first.astype(np.uint64)
+    lengths = np.ones(pos.shape, dtype=np.int64)
+    long = np.flatnonzero(first >= 0x80)
+    if long.size:
+        # two bytes (lengths of arrays up to 16 kB) without the general gather
+        second = buf[pos[long] + 1]
+        two = second < 0x80
+        sel = long[two]
+        values[sel] = (values[sel] & np.uint64(0x7F)) | (second[two].astype(np.uint64) << 7)
+        lengths[sel] = 2
+        long = long[~two]
+    if long.size:
+        b = _gather(buf, pos[long], 10)
+        more = b >= 0x80
+        n = np.argmin(more, axis=1) + 1
+        if np.any(more.all(axis=1)):
+            raise WireFormatError("varint longer than 10 bytes")
+        keep = _COLS10[None, :] < n[:, None]
+        parts = np.where(keep, (b & 0x7F).astype(np.uint64) << _SHIFTS, np.uint64(0))
+        values[long] = np.bitwise_or.reduce(parts, axis=1)
+        lengths[long] = n
+    return values, lengths
+
+
+@dataclass(frozen=True, slots=True)
+class WireFields:
+    """Every field of many messages.
+
+    Fields are in step-major order: all first fields of every message, then all second
+    fields, and so on. Within one message they are therefore in wire order, so a fancy
+    assignment ``a[message[idx]] = idx`` keeps the last occurrence (protobuf's rule for
+    a singular field written twice) and children of one message keep their order.
+
+    Attributes
+    ----------
+    message : ndarray of shape (n_fields,), int64
+        Index of the message (into ``starts``) the field belongs to.
+    number : ndarray of shape (n_fields,), int64
+        Field number.
+    wire_type : ndarray of shape (n_fields,), int64
+    value : ndarray of shape (n_fields,), uint64
+        Varint value, or the raw little-endian bits of a fixed64/fixed32, or the payload
+        length of a length-delimited field.
+    offset : ndarray of shape (n_fields,), int64
+        Byte offset of the payload in the buffer (length-delimited fields).
+    by_number : dict of int to ndarray of int64
+        Indices of the fields of each number, in the order above.
+    """
+
+    message: IntArray
+    number: IntArray
+    wire_type: IntArray
+    value: UIntArray
+    offset: IntArray
+    by_number: dict[int, IntArray]
+
+    def select(self, number: int, wire_type: int) -> IntArray:
+        """Indices of the fields ``number``; :class:`WireFormatError` on another wire type."""
+        idx = self.by_number.get(number, _EMPTY)
+        if np.any(self.wire_type[idx] != wire_type):
+            raise WireFormatError(f"field {number}: unexpected wire type")
+        return idx
+
+    def last(self, number: int, wire_type: int, n_messages: int) -> tuple[IntArray, UIntArray]:
+        """Per message, the index of the last field ``number`` (-1: absent) and its value.
+
+        The last occurrence wins, as for a singular field in protobuf; absent is 0.
+        """
+        idx = self.select(number, wire_type)
+        where = np.full(n_messages, -1, dtype=np.int64)
+        where[self.message[idx]] = idx  # in wire order within a message: the last wins
+        values = np.zeros(n_messages, dtype=np.uint64)
+        ok = where >= 0
+        values[ok] = self.value[where[ok]]
+        return where, values
+
+
+_EMPTY = np.empty(0, dtype=np.int64)
+
+
+def _by_number(number: IntArray) -> dict[int, IntArray]:
+    order = np.argsort(number, kind="stable")
+    sorted_numbers = number[order]
+    cuts = np.flatnonzero(sorted_numbers[1:] != sorted_numbers[:-1]) + 1
+    groups = np.split(order, cuts)
+    return {int(number[g[0]]): g for g in groups if g.size}
+
+
+def decode_fields(buf: UInt8Array, starts: IntArray, ends: IntArray) -> WireFields:
+    """Split messages ``buf[starts[i]:ends[i]]`` into their fields.
+
+    Parameters
+    ----------
+    buf : ndarray of shape (n_bytes,), uint8
+        Ends with at least :data:`PAD_BYTES` bytes past the last message.
+    starts, ends : ndarray of shape (n_messages,), int64
+
+    Raises
+    ------
+    WireFormatError
+        A field runs past its message's end, a varint is too long, or a group is used.
+    """
+    starts = np.asarray(starts, dtype=np.int64)
+    ends = np.asarray(ends, dtype=np.int64)
+    cur = starts.copy()
+    active = np.flatnonzero(cur < ends)
+    out: list[tuple[IntArray, ...]] = []
+    while active.size:
+        c = cur[active]
+        tag, n_tag = _read_varints(buf, c)
+        wire = (tag & np.uint64(7)).astype(np.int64)
+        number = (tag >> np.uint64(3)).astype(np.int64)
+        pos = c + n_tag
+        value = np.zeros(active.size, dtype=np.uint64)
+        offset = pos.copy()
+        nxt = np.empty_like(pos)
+        is_var = wire == WT_VARINT
+        is_len = wire == WT_LEN
+        is_f64 = wire == WT_FIXED64
+        is_f32 = wire == WT_FIXED32
+        if not np.all(is_var | is_len | is_f64 | is_f32) or np.any(number == 0):
+            raise WireFormatError("group or invalid wire type or field number 0")
+        sel = np.flatnonzero(is_var)
+        if sel.size:
+            v, k = _read_varints(buf, pos[sel])
+            value[sel] = v
+            nxt[sel] = pos[sel] + k
+        sel = np.flatnonzero(is_len)
+        if sel.size:
+            v, k = _read_varints(buf, pos[sel])
+            if np.any(v > np.uint64(1 << 40)):
+                raise WireFormatError("length-delimited field too long")
+            value[sel] = v
+            offset[sel] = pos[sel] + k
+            nxt[sel] = offset[sel] + v.astype(np.int64)
+        for mask, width in ((is_f64, 8), (is_f32, 4)):
+            sel = np.flatnonzero(mask)
+            if sel.size:
+                raw = np.ascontiguousarray(_gather(buf, pos[sel], width))
+                value[sel] = raw.view("<u8" if width == 8 else "<u4").ravel()
+                nxt[sel] = pos[sel] + width
+        if np.any(nxt > ends[active]):
+            raise WireFormatError("field runs past the end of its message")
+        out.append((active, number, wire, value, offset))
+        cur[active] = nxt
+        active = active[nxt < ends[active]]
+    if not out:
+        return WireFields(_EMPTY, _EMPTY, _EMPTY, np.empty(0, dtype=np.uint64), _EMPTY, {})
+    message, number, wire, value, offset = (np.concatenate(c) for c in zip(*out, strict=True))
+    return WireFields(message, number, wire, value, offset, _by_number(number))
+
+
+def packed_doubles(
+    buf: UInt8Array, fields: WireFields, number: int, n_messages: int, count: int
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """A packed ``repeated double`` field of every message as an ``(n, count)`` array.
+
+    Returns
+    -------
+    values : ndarray of shape (n_messages, count)
+        NaN where the field is absent.
+    present : ndarray of shape (n_messages,), bool
+
+    Raises
+    ------
+    WireFormatError
+        A message holds the field more than once, or with another number of values
+        (the caller then falls back to decoding messages one by one).
+    """
+    idx = fields.select(number, WT_LEN)
+    msg = fields.message[idx]
+    if np.any(np.bincount(msg, minlength=1) > 1):
+        raise WireFormatError(f"field {number}: repeated more than once in a message")
+    if np.any(fields.value[idx] != np.uint64(8 * count)):
+        raise WireFormatError(f"field {number}: expected {count} doubles")
+    values = np.full((n_messages, count), np.nan)
+    present = np.zeros(n_messages, dtype=bool)
+    present[msg] = True
+    if idx.size:
+        raw = np.ascontiguousarray(_gather(buf, fields.offset[idx], 8 * count))
+        values[msg] = raw.view("<f8")
+    return values, present
+
+
+# -- encoding ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Piece:
+    """One column of encoded messages: the bytes of one field (or header) per row.
+
+    Attributes
+    ----------
+    data : ndarray of shape (n, width) or (1, width), uint8
+        Row ``i`` holds its bytes in ``data[i, :lengths[i]]`` (one row: the same for all).
+    lengths : ndarray of shape (n,) or (1,), int64
+        Bytes used per row; 0 omits the field.
+    """
+
+    data: UInt8Array
+    lengths: IntArray
+
+
+def _tag(number: int, wire_type: int) -> bytes:
+    out = bytearray()
+    v = (number << 3) | wire_type
+    while v >= 0x80:
+        out.append((v & 0x7F) | 0x80)
+        v >>= 7
+    out.append(v)
+    return bytes(out)
+
+
+def _varint_scalar(v: int) -> bytes:
+    out = bytearray()
+    while v >= 0x80:
+        out.append((v & 0x7F) | 0x80)
+        v >>= 7
+    out.append(v)
+    return bytes(out)
+
+
+def _encode_varints(values: UIntArray) -> tuple[UInt8Array, IntArray]:
+    values = np.asarray(values, dtype=np.uint64)
+    # bytes needed: 1 + floor(bit_length - 1) // 7, at least 1
+    septets = (values[:, None] >> _SHIFTS[None, :]) & np.uint64(0x7F)
+    nonzero = (values[:, None] >> _SHIFTS[None, :]) != 0
+    lengths = np.maximum(nonzero.sum(axis=1), 1).astype(np.int64)
+    cont = _COLS10[None, :] < (lengths[:, None] - 1)
+    data = (septets | (cont.astype(np.uint64) << np.uint64(7))).astype(np.uint8)
+    return data, lengths
+
+
+def _with_tag(tag: bytes, body: UInt8Array, body_lengths: IntArray) -> Piece:
+    n, w = body.shape
+    data = np.empty((n, len(tag) + w), dtype=np.uint8)
+    data[:, : len(tag)] = np.frombuffer(tag, dtype=np.uint8)
+    data[:, len(tag) :] = body
+    lengths = np.where(body_lengths > 0, body_lengths + len(tag), 0)
+    return Piece(data, lengths.astype(np.int64))
+
+
+def varint_piece(number: int, values: npt.ArrayLike, *, omit_default: bool = True) -> Piece:
+    """An ``int64``/``uint64``/``uint32`` field (negative int64: 10 bytes, as protobuf).
+
+    ``omit_default``: proto3 implicit presence, 0 is not written.
+    """
+    v = np.asarray(values).astype(np.int64).view(np.uint64)
+    body, lengths = _encode_varints(v)
+    if omit_default:
+        lengths = np.where(v == 0, 0, lengths)
+    return _with_tag(_tag(number, WT_VARINT), body, lengths)
+
+
+def double_piece(number: int, values: npt.ArrayLike) -> Piece:
+    """A singular ``double`` (omitted when its bits are zero: +0.0, as protobuf does)."""
+    v = np.ascontiguousarray(values, dtype="<f8")
+    body = v.view(np.uint8).reshape(-1, 8)
+    lengths = np.where(v.view(np.uint64) == 0, 0, 8).astype(np.int64)
+    return _with_tag(_tag(number, WT_FIXED64), body, lengths)
+
+
+def bool_piece(number: int, values: npt.ArrayLike) -> Piece:
+    """A ``bool`` (False is not written)."""
+    v = np.asarray(values, dtype=bool)
+    body = v.astype(np.uint8)[:, None]
+    return _with_tag(_tag(number, WT_VARINT), body, v.astype(np.int64))
+
+
+def packed_doubles_piece(number: int, values: npt.ArrayLike) -> Piece:
+    """A packed ``repeated double`` of ``k`` values per row, ``values`` of shape (n, k)."""
+    v = np.ascontiguousarray(values, dtype="<f8")
+    n, k = v.shape
+    return bytes_piece(number, v.view(np.uint8).reshape(n, 8 * k))
+
+
+def bytes_piece(number: int, values: npt.ArrayLike) -> Piece:
+    """A ``bytes`` field of ``k`` bytes per row, ``values`` of shape (n, k), uint8."""
+    v = np.ascontiguousarray(values, dtype=np.uint8)
+    n, k = v.shape
+    head = _tag(number, WT_LEN) + _varint_scalar(k)
+    if k == 0:
+        return Piece(np.zeros((1, 0), dtype=np.uint8), np.zeros(1, dtype=np.int64))
+    data = np.empty((n, len(head) + k), dtype=np.uint8)
+    data[:, : len(head)] = np.frombuffer(head, dtype=np.uint8)
+    data[:, len(head) :] = v
+    return Piece(data, np.full(n, len(head) + k, dtype=np.int64))
+
+
+def constant_piece(number: int, payload: bytes) -> Piece:
+    """A ``string``/``bytes`` field with the same value in every row (empty: omitted)."""
+    if not payload:
+        return Piece(np.zeros((1, 0), dtype=np.uint8), np.zeros(1, dtype=np.int64))
+    raw = _tag(number, WT_LEN) + _varint_scalar(len(payload)) + payload
+    return Piece(np.frombuffer(raw, dtype=np.uint8)[None, :].copy(), np.array([len(raw)]))
+
+
+def fixed_piece(values: npt.ArrayLike, dtype: str) -> Piece:
+    """Raw little-endian fixed-width values without a tag (e.g. an MCAP record header)."""
+    v = np.ascontiguousarray(values, dtype=dtype)
+    width = v.dtype.itemsize
+    return Piece(v.view(np.uint8).reshape(-1, width), np.array([width]))
+
+
+def row_lengths(pieces: list[Piece], n: int) -> IntArray:
+    """Total bytes per row."""
+    total = np.zeros(n, dtype=np.int64)
+    for p in pieces:
+        total += p.lengths
+    return total
+
+
+def assemble(pieces: list[Piece], n: int) -> tuple[UInt8Array, IntArray]:
+    """Concatenate the pieces of every row into one buffer.
+
+    Rows are built in runs of equal piece widths, each run as one 2-D array, so the cost
+    is a few array copies per run (a session has one or a handful of runs).
+
+    Returns
+    -------
+    buffer : ndarray of shape (n_bytes,), uint8
+    offsets : ndarray of shape (n + 1,), int64
+        Row ``i`` is ``buffer[offsets[i]:offsets[i + 1]]``.
+    """
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    if n == 0:
+        return np.empty(0, dtype=np.uint8), offsets
+    lens = np.stack([np.broadcast_to(p.lengths, (n,)) for p in pieces], axis=1)
+    np.cumsum(lens.sum(axis=1), out=offsets[1:])
+    change = np.flatnonzero(np.any(lens[1:] != lens[:-1], axis=1)) + 1
+    bounds = np.concatenate(([0], change, [n]))
+    buffer = np.empty(int(offsets[-1]), dtype=np.uint8)
+    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        widths = lens[a].tolist()
+        block = buffer[offsets[a] : offsets[b]].reshape(b - a, sum(widths))
+        col = 0
+        for p, w in zip(pieces, widths, strict=True):
+            if w:
+                block[:, col : col + w] = p.data[a:b, :w] if p.data.shape[0] > 1 else p.data[:, :w]
+                col += w
+    return buffer, offsets
