@@ -1,0 +1,362 @@
+"""Bulk MCAP I/O: vectorised protobuf wire bytes, whole-topic arrays, bulk-written datasets.
+
+Every bulk path is checked against the message-by-message path it replaces: the same bytes
+as ``SerializeToString``, the same arrays as ``kinect_arrays``/``leap_arrays``, the same
+messages in a processed file, and a file the plain ``mcap`` library reads with CRCs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from armcap.capture import record_session
+from armcap.configs import CaptureConfig
+from armcap.datasets import (
+    TOPIC_KINECT_FRAMES,
+    TOPIC_LEAP_FRAMES,
+    TOPIC_SEGMENTS,
+    ArmAngle,
+    BodyFrame,
+    DatasetReader,
+    DatasetWriter,
+    FusedJoints,
+    KinectFrame,
+    LeapFrame,
+    Segment,
+    Tcp,
+    derived_topics,
+    kinect_arrays,
+    leap_arrays,
+    recover,
+)
+from armcap.datasets._bulk_write import BulkWriter, message_records
+from armcap.datasets._wire import (
+    PAD_BYTES,
+    WireFormatError,
+    assemble,
+    decode_fields,
+    varint_piece,
+)
+from armcap.processing import process_file
+from mcap.reader import make_reader
+from mcap.records import Channel, Schema
+from mcap_protobuf.decoder import DecoderFactory
+
+EDGE_TIMES = np.array([0, 1, 127, 128, 16_383, 16_384, -1, -(2**40), 2**62, 2**63 - 1])
+
+
+def _rows(buf, offsets):
+    return [bytes(buf[offsets[i] : offsets[i + 1]]) for i in range(len(offsets) - 1)]
+
+
+def test_derived_message_bytes_equal_protobuf_serialisation():
+    rng = np.random.default_rng(0)
+    n = EDGE_TIMES.size
+    pos = rng.normal(size=(n, 25, 3))
+    pos[2] = np.nan
+    conf = rng.random((n, 25))
+    conf[3] = 0.0
+    flags = rng.integers(0, 4, (n, 25)).astype(np.uint8)
+    body = rng.normal(size=(n, 4, 4))
+    body_ok = rng.random(n) > 0.5
+    tcp, quat = rng.normal(size=(n, 3)), rng.normal(size=(n, 4))
+    tcp_ok = ~body_ok
+    psi = np.array([0.0, -0.0, np.nan, 1.5, -np.pi, np.inf, 0.0, 2.0, 1e-300, 3.0])
+    topics = derived_topics(
+        EDGE_TIMES,
+        positions_m=pos,
+        confidence=conf,
+        joint_flags=flags,
+        body2frame=body,
+        body_valid=body_ok,
+        tcp_position_m=tcp,
+        tcp_quat_wxyz=quat,
+        tcp_valid=tcp_ok,
+        arm_angle_rad=psi,
+        arm_angle_reference="yumi",
+    )
+    expected = {
+        FusedJoints: lambda i, t: FusedJoints(
+            time_ns=t,
+            positions_m=pos[i].ravel().tolist(),
+            confidence=conf[i].tolist(),
+            flags=flags[i].tobytes(),
+            frame="kinect",
+        ),
+        BodyFrame: lambda i, t: BodyFrame(
+            time_ns=t, body2frame=body[i].ravel().tolist(), valid=bool(body_ok[i]), frame="kinect"
+        ),
+        Tcp: lambda i, t: Tcp(
+            time_ns=t, position_m=tcp[i].tolist(), quat_wxyz=quat[i].tolist(), valid=bool(tcp_ok[i])
+        ),
+        ArmAngle: lambda i, t: ArmAngle(
+            time_ns=t, arm_angle_rad=psi[i], valid=bool(np.isfinite(psi[i])), reference="yumi"
+        ),
+    }
+    for topic in topics:
+        rows = _rows(*assemble(topic.pieces, n))
+        for i, t in enumerate(EDGE_TIMES.tolist()):
+            assert rows[i] == expected[topic.message_class](i, t).SerializeToString(), (
+                topic.topic,
+                i,
+            )
+
+
+def test_decode_fields_reads_back_varints_and_rejects_truncation():
+    buf, offsets = assemble([varint_piece(1, EDGE_TIMES), varint_piece(7, EDGE_TIMES[::-1])], 10)
+    padded = np.concatenate([buf, np.zeros(PAD_BYTES, np.uint8)])
+    fields = decode_fields(padded, offsets[:-1], offsets[1:])
+    where, first = fields.last(1, 0, 10)
+    assert np.array_equal(first.view(np.int64), EDGE_TIMES)
+    assert where[0] == -1  # time 0 is a proto3 default: not on the wire
+    assert np.array_equal(fields.last(7, 0, 10)[1].view(np.int64), EDGE_TIMES[::-1])
+    with pytest.raises(WireFormatError, match="past the end"):
+        decode_fields(padded, offsets[:-1], offsets[1:] - 1)
+    with pytest.raises(WireFormatError, match="wire type"):
+        fields.select(1, 2)
+
+
+def _kinect_frames(rng, n):
+    out = []
+    for i in range(n):
+        msg = KinectFrame(device_time_ns=10**15 + i * 33_333_333, frame_index=i)
+        if i % 3:
+            msg.host_time_ns = 5 * 10**9 + i * 33_000_000
+        ids = [] if i % 7 == 3 else [5] if i % 2 else [9, 5]  # body 5 in most frames
+        for body_id in ids:
+            pos = rng.normal(size=(25, 3))
+            state = rng.integers(0, 3, 25).astype(np.uint8)
+            pos[state == 0] = np.nan
+            b = msg.bodies.add(
+                body_id=body_id, positions_m=pos.ravel().tolist(), tracking_state=state.tobytes()
+            )
+            if body_id == 9:
+                b.orientations_wxyz.extend(rng.normal(size=100).tolist())
+        out.append(msg)
+    return out
+
+
+def _leap_frames(rng, n):
+    out = []
+    for i in range(n):
+        msg = LeapFrame(device_time_ns=i * 9_000_000, frame_id=i)
+        sides = [] if i % 5 == 0 else ["left", "right"] if i % 2 else ["right"]
+        for k, side in enumerate(sides):
+            h = msg.hands.add(
+                hand_id=100 + 2 * i + k,
+                side=side,
+                confidence=float(rng.random()),
+                finger_joints_m=rng.normal(size=75).tolist(),
+                finger_tips_m=rng.normal(size=15).tolist(),
+                pinch_strength=float(rng.random()) if i % 3 else 0.0,
+                grab_strength=float(rng.random()),
+            )
+            for name in ("palm_position_m", "palm_normal", "direction"):
+                getattr(h, name).extend(rng.normal(size=3).tolist())
+            for name in ("palm_velocity_m_s", "wrist_m", "elbow_m"):
+                getattr(h, name).extend([np.nan, 1.0, -0.0])
+        out.append(msg)
+    return out
+
+
+@pytest.fixture
+def raw_file(tmp_path):
+    rng = np.random.default_rng(7)
+    path = tmp_path / "raw.mcap"
+    kin, leap = _kinect_frames(rng, 120), _leap_frames(rng, 400)
+    with DatasetWriter(path, chunk_size_bytes=20_000, fsync=False) as w:
+        items = [(33_000_000 * i + 7, TOPIC_KINECT_FRAMES, m) for i, m in enumerate(kin)]
+        items += [(9_000_000 * i, TOPIC_LEAP_FRAMES, m) for i, m in enumerate(leap)]
+        items[5] = (items[4][0] - 1, *items[5][1:])  # one Kinect frame out of log-time order
+        for t, topic, msg in items:  # topic by topic: arrays must come out in log-time order
+            w.write(topic, msg, log_time_ns=t, publish_time_ns=t + 3)
+    return path
+
+
+def _assert_same(a, b):
+    for name in a.__slots__:
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and x.shape == y.shape, name
+            np.testing.assert_array_equal(x, y, err_msg=name)
+        else:
+            assert x == y, name
+
+
+@pytest.mark.parametrize(("body_id", "side"), [(None, None), (9, "left"), (5, "right")])
+def test_bulk_arrays_equal_message_by_message_arrays(raw_file, body_id, side):
+    with DatasetReader(raw_file) as reader:
+        assert reader.bulk_readable and reader.info.chunk_count > 3
+        kinect, leap = reader.read_raw_arrays(body_id=body_id, side=side)
+        slow_k = kinect_arrays(
+            list(reader.messages(TOPIC_KINECT_FRAMES)), body_id=body_id, path=raw_file
+        )
+        slow_l = leap_arrays(list(reader.messages(TOPIC_LEAP_FRAMES)), side=side)
+        _assert_same(kinect, slow_k)
+        _assert_same(leap, slow_l)
+        _assert_same(reader.read_kinect_arrays(body_id=body_id), slow_k)
+        _assert_same(reader.read_leap_arrays(side=side), slow_l)
+    assert kinect.body_id == (5 if body_id is None else body_id)
+    assert np.all(np.diff(kinect.times_ns) >= 0)
+    has_9 = body_id == 9
+    expected = sum(1 for i in range(120) if i % 7 != 3 and not (has_9 and i % 2))
+    assert kinect.present.sum() == expected
+    assert leap.present.sum() == (sum(1 for i in range(400) if i % 5 and (side != "left" or i % 2)))
+
+
+def test_unexpected_layout_falls_back_to_message_decoding(tmp_path):
+    path = tmp_path / "odd.mcap"
+    with DatasetWriter(path, fsync=False) as w:
+        for i in range(5):
+            msg = KinectFrame(device_time_ns=i, frame_index=i)
+            n_joints = 24 if i == 2 else 25  # one body of another size
+            msg.bodies.add(
+                body_id=1, positions_m=[0.5] * (3 * n_joints), tracking_state=bytes([2] * n_joints)
+            )
+            w.write(TOPIC_KINECT_FRAMES, msg, log_time_ns=i)
+    with DatasetReader(path) as reader, pytest.raises(ValueError, match="reshape|broadcast"):
+        reader.read_kinect_arrays()  # the old path's error, not a silently wrong array
+
+
+def test_bulk_writer_chunks_are_readable_by_mcap_with_crcs(tmp_path):
+    path = tmp_path / "bulk.mcap"
+    n = 3000
+    t = np.arange(n, dtype=np.int64) * 1000 + 5
+    seg = [Segment(index=i, start_ns=int(t[i]), end_ns=int(t[i]) + 9, label="r") for i in range(n)]
+    data = [np.frombuffer(s.SerializeToString(), np.uint8) for s in seg]
+    width = max(d.size for d in data)
+    mat = np.zeros((n, width), np.uint8)
+    lens = np.array([d.size for d in data])
+    for i, d in enumerate(data):
+        mat[i, : d.size] = d
+    from armcap.datasets import file_descriptor_set
+    from armcap.datasets._wire import Piece
+
+    with path.open("wb") as f:
+        w = BulkWriter(f, chunk_size_bytes=10_000, library="test")
+        w.add_metadata("armcap.session", {"subject": "x"})
+        fds = file_descriptor_set(Segment).SerializeToString()
+        w.add_schema(Schema(id=1, name="armcap.v1.Segment", encoding="protobuf", data=fds))
+        w.add_channel(
+            Channel(
+                id=1, topic=TOPIC_SEGMENTS, message_encoding="protobuf", schema_id=1, metadata={}
+            )
+        )
+        records, offsets = message_records(1, t, t + 1, [Piece(mat, lens)])
+        w.add_messages(1, records, offsets, t)
+        w.finish()
+    with path.open("rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        got = [
+            (m.log_time, m.publish_time, p.index) for _, _, m, p in reader.iter_decoded_messages()
+        ]
+        summary = reader.get_summary()
+    assert got == [(int(t[i]), int(t[i]) + 1, i) for i in range(n)]
+    assert len(summary.chunk_indexes) > 5
+    with DatasetReader(path) as reader:
+        assert reader.info.topics[TOPIC_SEGMENTS].messages == n
+        window = list(reader.messages(TOPIC_SEGMENTS, start_ns=int(t[100]), end_ns=int(t[200])))
+        assert [m.message.index for m in window] == list(range(100, 200))
+
+
+@pytest.fixture(scope="module")
+def synthetic_raw(tmp_path_factory):
+    from armcap.capture import generate_session
+    from armcap.configs import SyntheticConfig
+
+    s = generate_session(SyntheticConfig(duration_s=6.0, seed=2))
+    path = tmp_path_factory.mktemp("bulk") / "raw.mcap"
+    record_session([s.kinect_source(), s.leap_source()], path, config=CaptureConfig(fsync=False))
+    return s, path
+
+
+def _messages(path):
+    with DatasetReader(path) as reader:
+        return (
+            {
+                t: [
+                    (m.log_time_ns, m.publish_time_ns, m.message.SerializeToString())
+                    for m in reader.messages(t)
+                ]
+                for t in reader.topics
+            },
+            {k: dict(v) for k, v in reader.metadata.items()},
+            reader.attachments(),
+            {t: (i.schema_name, dict(i.channel_metadata)) for t, i in reader.info.topics.items()},
+        )
+
+
+def test_bulk_processed_file_equals_message_by_message_file(synthetic_raw, tmp_path, monkeypatch):
+    s, raw = synthetic_raw
+    fast, slow = tmp_path / "fast.mcap", tmp_path / "slow.mcap"
+    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False, "calibration_toml": "x = 1\n"}
+    result = process_file(raw, fast, **kwargs)
+    with monkeypatch.context() as m:
+        m.setattr(DatasetReader, "bulk_readable", property(lambda self: False))
+        process_file(raw, slow, **kwargs)
+    a, b = _messages(fast), _messages(slow)
+    assert a == b
+    assert len(a[0]["/fused/joints"]) == len(result) == len(s.kinect)
+    with fast.open("rb") as f:  # the plain mcap library, CRCs checked, schemas from the file
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        n = sum(1 for _ in reader.iter_decoded_messages())
+    assert n == sum(len(v) for v in a[0].values())
+
+
+def _copy_without_summary(src, dst):
+    from mcap.writer import IndexType, Writer
+
+    with src.open("rb") as f, dst.open("wb") as out:
+        reader = make_reader(f)
+        w = Writer(
+            out,
+            index_types=IndexType.NONE,
+            repeat_channels=False,
+            repeat_schemas=False,
+            use_statistics=False,
+            use_summary_offsets=False,
+        )
+        w.start()
+        with DatasetReader(src) as raw:
+            for name, record in raw.metadata.items():
+                w.add_metadata(name, dict(record))
+        ids = {}
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            if channel.id not in ids:
+                sid = w.register_schema(schema.name, schema.encoding, schema.data)
+                ids[channel.id] = w.register_channel(
+                    channel.topic, channel.message_encoding, sid, dict(channel.metadata)
+                )
+            w.add_message(ids[channel.id], msg.log_time, msg.data, msg.publish_time)
+        w.finish()
+
+
+def test_file_without_summary_is_processed_message_by_message(synthetic_raw, tmp_path):
+    s, raw = synthetic_raw
+    plain = tmp_path / "nosummary.mcap"
+    _copy_without_summary(raw, plain)
+    with DatasetReader(plain) as r:
+        assert not r.info.from_summary and not r.bulk_readable
+    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
+    process_file(raw, tmp_path / "a.mcap", **kwargs)
+    process_file(plain, tmp_path / "b.mcap", **kwargs)
+    a, b = _messages(tmp_path / "a.mcap"), _messages(tmp_path / "b.mcap")
+    assert a[0] == b[0] and a[3] == b[3]
+
+
+def test_truncated_bulk_file_is_recoverable(synthetic_raw, tmp_path):
+    s, raw = synthetic_raw
+    out = tmp_path / "out.mcap"
+    process_file(raw, out, leap2kinect=s.truth.leap2kinect, fsync=False)
+    whole = out.read_bytes()
+    half = tmp_path / "half.mcap"
+    with out.open("rb") as f:
+        last = max(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
+    half.write_bytes(whole[: last + 100])  # inside the last chunk (/derived/arm_angle)
+    recover(half, tmp_path / "fixed.mcap")
+    with DatasetReader(tmp_path / "fixed.mcap") as r:
+        counts = {t: i.messages for t, i in r.info.topics.items()}
+        kinect = r.read_kinect_arrays()
+    assert counts[TOPIC_KINECT_FRAMES] == counts["/fused/joints"] == len(s.kinect)
+    assert counts.get("/derived/arm_angle", 0) == 0
+    np.testing.assert_array_equal(kinect.positions_m, s.kinect.positions_m)
