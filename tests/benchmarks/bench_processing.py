@@ -36,6 +36,7 @@ from armcap.configs import (
     ProcessingConfig,
     SyntheticConfig,
 )
+from armcap.datasets import DatasetReader
 from armcap.processing import (
     OnlineProcessor,
     baseline_session,
@@ -206,12 +207,28 @@ def speed(minutes: float, pose2sim: bool) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "raw.mcap"
         record_session([s.kinect_source(), s.leap_source()], raw, config=CaptureConfig(fsync=False))
-        w, c = time.perf_counter(), time.process_time()
-        process_file(raw, Path(tmp) / "out.mcap", leap2kinect=l2k, clock_offset_ns=off, fsync=False)
-        wall, cpu = time.perf_counter() - w, time.process_time() - c
+        out = Path(tmp) / "out.mcap"
+        stages: dict[str, list[float]] = {"total": [], "wall": [], "read": [], "process": []}
+        for _ in range(3):
+            w, c = time.perf_counter(), time.process_time()
+            process_file(raw, out, leap2kinect=l2k, clock_offset_ns=off, fsync=False)
+            stages["wall"].append(time.perf_counter() - w)
+            stages["total"].append(time.process_time() - c)
+            c = time.process_time()
+            with DatasetReader(raw) as reader:  # the read stage alone, as process_file does it
+                kinect, leap = reader.read_raw_arrays(side="right")
+            stages["read"].append(time.process_time() - c)
+            c = time.process_time()
+            process_session(kinect, leap, leap2kinect=l2k, clock_offset_ns=off)
+            stages["process"].append(time.process_time() - c)
+        cpu, wall = min(stages["total"]), min(stages["wall"])
+        read_s, proc_s = min(stages["read"]), min(stages["process"])
         print(
-            f"whole file raw MCAP -> dataset MCAP: {wall:.2f} s wall ({real_s / wall:.0f}x), "
-            f"{cpu:.2f} s CPU ({real_s / cpu:.0f}x); target 300x"
+            f"whole file raw MCAP -> dataset MCAP ({raw.stat().st_size / 1e6:.0f} MB in, "
+            f"{out.stat().st_size / 1e6:.0f} MB out): {wall:.2f} s wall ({real_s / wall:.0f}x), "
+            f"{cpu:.2f} s CPU ({real_s / cpu:.0f}x; read {read_s:.2f} + process {proc_s:.2f} "
+            f"+ write {max(cpu - read_s - proc_s, 0.0):.2f}); target 300x: "
+            f"{'MET' if real_s / cpu >= 300 else 'NOT MET'}"
         )
     if not pose2sim:
         print("Pose2Sim comparison skipped (run with --pose2sim to install it in a venv)")
