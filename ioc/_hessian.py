@@ -23,9 +23,10 @@ energy, the integration defects), built by casadi in SX. Jerk and end-pose const
 added by casadi's own SX Hessian. The result is the same matrix as casadi's (a test checks it to
 1e-9) with the block structure explicit: one dense 22 x 22 block per knot, and a h-slack column.
 The gradient and the slack rows of the Jacobian (the joint powers) use the same chain rule with
-per-sample first derivatives. With ``config.casadi_compile`` the per-sample functions run as
-compiled C (:mod:`._compiled`): per 20-interval YuMi iteration the Hessian takes 1.3 ms instead
-of 9.3 ms (casadi's MX Hessian: 30 ms), the Jacobian 0.55 ms instead of 6 ms.
+per-sample first derivatives. With ``config.casadi_compile`` (the default) the per-sample
+functions run as compiled C (:mod:`._compiled`): per 20-interval YuMi iteration the Hessian
+takes about 2.3 ms at gcc -O0 and 1.3 ms at -O1 instead of 9.3 ms in casadi's virtual machine
+(casadi's MX Hessian: 30 ms).
 """
 
 from __future__ import annotations

@@ -12,8 +12,10 @@ solver is built per problem structure and reused for any weights, poses and init
 
 Speed (YuMi, 20 intervals, one core, ``tests/benchmarks/bench_ocp.py``): IPOPT's derivatives
 come from :mod:`._hessian` (per-sample second derivatives of the dynamics, exact chain rule;
-the same matrices as casadi's, 2.6x cheaper solves in casadi's virtual machine, 7x with
-``casadi_compile``): a cold solve takes 32 iterations and about 0.56 s of CPU, 0.2 s compiled.
+the same matrices as casadi's), with the per-sample functions compiled to C by default
+(``casadi_compile``; :mod:`._compiled`): a cold solve takes 32 iterations and 0.27 s of CPU
+(gcc -O0, the default), 0.22 s (-O1), 0.72 s in casadi's virtual machine, 1.6 s with casadi's
+own Hessian of the mapped intervals.
 Tried and not kept: scaling h, qd, u and the slacks to O(1) (32 -> 37-68 iterations), other
 barrier strategies (loqo, probing, monotone: 37-77), a limited-memory Hessian (no convergence in
 300 iterations), casadi's ``expand`` (1.3x cheaper Hessians than the MX map, 5 s to build).
