@@ -16,12 +16,13 @@ share their measurement variance, so they share one covariance matrix: the filte
   points); the reference for tests.
 - :func:`smooth_banded`: the same smoothed means as one sparse solve. The RTS smoother
   computes the maximum a posteriori trajectory of a linear Gaussian model, whose
-  information matrix is block tridiagonal; with all points stacked it is one banded
-  symmetric positive definite system, solved by LAPACK (``scipy.linalg.solveh_banded``)
-  in O(n) without any per-frame Python. Measurements may fall anywhere between the grid
-  nodes: the position there is the exact conditional mean of the model between two
-  nodes (a cubic or quintic Hermite interpolant), so asynchronous sensors (Kinect at
-  30 Hz, Leap at ~110 Hz) enter one smoother on the output grid.
+  information matrix is block tridiagonal, one symmetric positive definite chain per
+  point, solved by a compiled block Cholesky recursion over all points at once
+  (:mod:`._smoother_kernels`, numba) in O(n) without any per-frame Python.
+  Measurements may fall anywhere between the grid nodes: the position there is the
+  exact conditional mean of the model between two nodes (a cubic or quintic Hermite
+  interpolant), so asynchronous sensors (Kinect at 30 Hz, Leap at ~110 Hz) enter one
+  smoother on the output grid.
 
 References
 ----------
@@ -37,7 +38,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import linalg
 from scipy.stats import chi2
 
 __all__ = [
@@ -410,138 +410,90 @@ def smooth_banded(
     SmoothResult
         With measurements only on the nodes and ``prior_*`` equal to the filter's
         prior, ``x`` equals :func:`rts_smooth`'s means (and filterpy's).
+
+    Notes
+    -----
+    The system is block tridiagonal per point and solved by a compiled block Cholesky
+    (Thomas) recursion over all points at once (:mod:`._smoother_kernels`); on the
+    10-minute synthetic session (25 points, 18 000 nodes, constant acceleration) one
+    solve takes about 10 ms of CPU against 0.15–0.2 s for LAPACK's banded Cholesky.
     """
+    from . import _smoother_kernels as kern  # numba: imported on first use
+
     grid = np.asarray(grid_s, float)
     n = grid.size
     d = state_dim(model)
-    u = 2 * d - 1
-    n_blocks = n_points * n
-    ab, rhs = _dynamics_band(
-        grid, n_points, model, process_noise, prior_mean, prior_cov, links, d, u
-    )
     placed = [_place_set(m, grid, model, edge_tol_s, n) for m in measurements]
+    system = _System.build(
+        grid, n_points, model, process_noise, prior_mean, prior_cov, links, placed, d
+    )
     for p in placed:
-        _add_measurements(ab, rhs, p, p.ok, d, u, n_blocks, 1.0)
+        system.add(p, p.ok, 1.0)
+    y = system.solve()
     threshold = None if gate_probability is None else gate_threshold(gate_probability)
     gating = threshold is not None and gate_iterations > 0 and any(np.any(p.ok) for p in placed)
-    if gating:
-        y = _solve_banded(ab, rhs.copy(order="F"), u, overwrite=False)
-    else:
-        y = _solve_banded(ab, rhs, u)
     gated = [np.zeros(p.ok.shape, bool) for p in placed]
-    d2_all = [_residual_d2(y, p, d, p.ok) for p in placed]
+    d2_all = [_residual_d2(y, p, p.ok) for p in placed]
     for _ in range(gate_iterations if gating else 0):
         assert threshold is not None
-        r_rows: list[IntArray] = []
-        r_vals: list[FloatArray] = []
-        changed_blocks: list[IntArray] = []
+        changes: list[tuple[_Placed, BoolArray, float]] = []
         for i, (p, d2) in enumerate(zip(placed, d2_all, strict=True)):
             # only local maxima in time: an outlier drags its neighbours' residuals up,
             # and they are judged again after the next solve (already gated ones aside);
             # a gated measurement that fits the new solution is taken back
-            d2f = np.where(np.isfinite(d2) & ~gated[i], d2, -np.inf)
-            prev = np.concatenate([np.full((1, d2f.shape[1]), -np.inf), d2f[:-1]])
-            nxt = np.concatenate([d2f[1:], np.full((1, d2f.shape[1]), -np.inf)])
-            local = (d2f >= prev) & (d2f >= nxt)
-            new = p.ok & (d2 > threshold) & local & ~gated[i]
-            back = gated[i] & (d2 <= threshold)
+            with np.errstate(invalid="ignore"):
+                over = d2 > threshold
+                new = p.ok & over & ~gated[i]
+                if np.any(new):
+                    d2f = np.where(np.isfinite(d2) & ~gated[i], d2, -np.inf)
+                    local = np.ones(d2f.shape, bool)
+                    local[1:] = d2f[1:] >= d2f[:-1]
+                    local[:-1] &= d2f[:-1] >= d2f[1:]
+                    new &= local
+                back = gated[i] & ~over
             if not (np.any(new) or np.any(back)):
                 continue
             gated[i] = (gated[i] | new) & ~back
             for sel, sign in ((new, -1.0), (back, 1.0)):
-                _add_measurements(ab, rhs, p, sel, d, u, n_blocks, sign)
-                rows, vals = _residual_rows(y, p, sel, d, sign)
-                r_rows.append(rows)
-                r_vals.append(vals)
-            blocks = p.block[new | back]
-            changed_blocks.append(blocks)
-            if not p.on_node:
-                changed_blocks.append(blocks + 1)
-        if not changed_blocks:
+                if np.any(sel):
+                    system.add(p, sel, sign)
+                    changes.append((p, sel, sign))
+        if not changes:
             break
-        rows_w = _resolve_windows(
-            ab,
-            y,
-            np.concatenate(r_rows),
-            np.concatenate(r_vals),
-            np.concatenate(changed_blocks),
-            n,
-            d,
-            u,
-        )
-        touched = np.zeros(n_blocks + 1, bool)
-        touched[rows_w[::d] // d] = True
+        touched = system.resolve_windows(y, changes)
         for i, p in enumerate(placed):
-            near = p.ok & (touched[p.block] | (touched[p.block + 1] if not p.on_node else False))
-            d2_all[i] = _residual_d2(y, p, d, near, d2_all[i])
-    x = y.reshape(n_points, n, d, 3)
-    out: FloatArray = np.moveaxis(x, -1, 2).transpose(1, 0, 2, 3)  # a view
+            near = touched[p.node[:, None], p.points[None, :]]
+            if not p.on_node:
+                near |= touched[p.node[:, None] + 1, p.points[None, :]]
+            d2_all[i] = _residual_d2(y, p, p.ok & near, d2_all[i])
+    del kern
+    out: FloatArray = y.transpose(0, 3, 2, 1)  # (n, d, 3, P) -> (n, P, 3, d), a view
     return SmoothResult(out, tuple(gated), tuple(d2_all))
 
 
-def _dynamics_band(
-    grid: FloatArray,
-    n_points: int,
-    model: MotionModel | str,
-    process_noise: float | FloatArray,
-    prior_mean: FloatArray | None,
-    prior_cov: FloatArray | None,
-    links: BoolArray | None,
-    d: int,
-    u: int,
-) -> tuple[FloatArray, FloatArray]:
-    """Band (u + 1, size) and right-hand side (size, 3) of the dynamics and the priors.
-
-    Unknowns are ordered (point, node, state); the band is LAPACK's upper storage
-    (``ab[u + i - j, j] = A[i, j]``), both Fortran-ordered.
-    """
-    n = grid.size
-    size = n_points * n * d
-    if prior_cov is None:
-        prior_cov = np.diag([1.0, 100.0, 1e4][:d])
-    p0_inv = np.linalg.inv(np.broadcast_to(np.asarray(prior_cov, float), (n_points, d, d)))
-    link = np.ones((n_points, max(n - 1, 0)), bool) if links is None else np.asarray(links, bool)
-    q_point = np.broadcast_to(np.asarray(process_noise, float), (n_points,))
-    # a prior wherever a segment starts: node 0 and every node without a link into it
-    seg_start = np.concatenate([np.ones((n_points, 1), bool), ~link], axis=1)  # (P, n)
-
-    # information matrix of dynamics and priors, filled band entry by band entry: the
-    # blocks are shared by all points up to the factor 1/q_p (Q = q_p Q_1) and the links
-    ab = np.zeros((u + 1, size), order="F")
-    if n > 1:
-        dt = np.diff(grid)
-        fs = transition_matrices(dt, model)
-        q_inv = np.linalg.inv(process_covariances(dt, model, 1.0))
-        ft_qi = np.swapaxes(fs, -1, -2) @ q_inv
-        ftqf = ft_qi @ fs
-        wl = np.where(link, 1.0 / q_point[:, None], 0.0)  # (P, n - 1)
-    has_starts = bool(np.any(seg_start[:, 1:]))
-    entry = np.empty((n_points, n))
-    for i in range(d):
-        for j in range(i, d):
-            if has_starts:
-                np.multiply(seg_start, p0_inv[:, i, j][:, None], out=entry)
-            else:
-                entry[:] = 0.0
-                entry[:, 0] = p0_inv[:, i, j]
-            if n > 1:
-                entry[:, :-1] += wl * ftqf[:, i, j]
-                entry[:, 1:] += wl * q_inv[:, i, j]
-            ab[u + i - j, j::d] = entry.ravel()
-        if n > 1:
-            for j in range(d):
-                np.multiply(wl, -ft_qi[:, i, j], out=entry[:, :-1])
-                entry[:, -1] = 0.0
-                ab[u + i - d - j, d + j :: d] = entry.ravel()[:-1]
-    # prior right-hand side, rows (point, node, state), columns x, y, z
-    rhs = np.zeros((size, 3), order="F")
-    starts_p, starts_k = np.nonzero(seg_start)
-    if prior_mean is not None:
-        pm = np.asarray(prior_mean, float)
-        mean_s = pm[starts_k, starts_p] if pm.ndim == 4 else pm[starts_p]
-        rows = ((starts_p * n + starts_k) * d)[:, None] + np.arange(d)
-        rhs[rows.ravel()] = np.einsum("sij,scj->sic", p0_inv[starts_p], mean_s).reshape(-1, 3)
-    return ab, rhs
+def _inverse_process_matrices(
+    dt: FloatArray, model: MotionModel | str
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Q⁻¹, FᵀQ⁻¹F and FᵀQ⁻¹ (n, d, d) of unit process noise over steps ``dt`` (closed form)."""
+    h = np.asarray(dt, float)
+    d = state_dim(model)
+    qi = np.empty(h.shape + (d, d))
+    if d == 2:
+        coef = {(0, 0): (12.0, 3), (0, 1): (-6.0, 2), (1, 1): (4.0, 1)}
+    else:
+        coef = {
+            (0, 0): (720.0, 5),
+            (0, 1): (-360.0, 4),
+            (0, 2): (60.0, 3),
+            (1, 1): (192.0, 3),
+            (1, 2): (-36.0, 2),
+            (2, 2): (9.0, 1),
+        }
+    for (i, j), (c, power) in coef.items():
+        qi[..., i, j] = qi[..., j, i] = c / h**power
+    f = transition_matrices(h, model)
+    ftqi = np.swapaxes(f, -1, -2) @ qi
+    return qi, ftqi @ f, ftqi
 
 
 @dataclass(frozen=True, slots=True)
@@ -552,8 +504,9 @@ class _Placed:
     z: FloatArray  # (m, kp, 3)
     var: FloatArray  # (m, kp)
     ok: BoolArray  # (m, kp) usable
-    block: IntArray  # (m, kp) global block (point · n + node) of node k
-    on_node: bool  # every measurement sits on a node (block is that node)
+    node: IntArray  # (m,) node k (the node itself when on_node)
+    points: IntArray  # (kp,) the smoother's point of each column
+    on_node: bool  # every measurement sits on a node
 
 
 def _place_set(
@@ -566,140 +519,34 @@ def _place_set(
     if n < 2 or np.all(on):
         # on the nodes (the last node is reached with s = 1 from the interval before it)
         node = k + (s == 1.0) if n >= 2 else k
-        w_m = np.zeros((t.size, 2 * d))
-        w_m[:, 0] = 1.0
+        w_m = np.zeros((1, 2 * d))
         on_node = True
     else:
         node = k
         w_m = hermite_weights(s, grid[k + 1] - grid[k], model)  # (m, 2d)
         on_node = False
-    z = np.asarray(m.z_m, float)
-    var = np.asarray(m.var_m2, float)
+    z = np.ascontiguousarray(m.z_m, dtype=float)
+    var = np.ascontiguousarray(m.var_m2, dtype=float)
     with np.errstate(invalid="ignore"):
-        ok = inside[:, None] & np.isfinite(var) & np.all(np.isfinite(z), axis=-1)
-    pts = np.asarray(m.points, np.int64)
-    block = pts[None, :] * n + node[:, None]
-    return _Placed(w_m, z, var, ok, block, on_node)
-
-
-def _add_measurements(
-    ab: FloatArray,
-    rhs: FloatArray,
-    p: _Placed,
-    sel: BoolArray,
-    d: int,
-    u: int,
-    n_blocks: int,
-    sign: float,
-) -> None:
-    """Add (sign = 1) or remove (-1) w·wᵀ/σ² and w·z/σ² of the selected measurements."""
-    mi, pi = np.nonzero(sel)
-    cnt = mi.size
-    if cnt == 0:
-        return
-    blk = p.block[mi, pi]
-    prec = sign / p.var[mi, pi]
-    zc = p.z[mi, pi] * prec[:, None]  # (cnt, 3)
-    dense = cnt > n_blocks // 16
-
-    def add(row: int, col0: int, bi: IntArray, vals: FloatArray) -> None:
-        # ab[row, col0 + bi·d] += vals
-        if dense:
-            ab[row, col0::d] += np.bincount(bi, vals, n_blocks)[: ab[row, col0::d].size]
-        else:
-            np.add.at(ab[row], col0 + bi * d, vals)
-
-    def add_rhs(si: int, bi: IntArray, vals: FloatArray) -> None:
-        if dense:
-            for c in range(3):
-                rhs[si::d, c] += np.bincount(bi, vals[:, c], n_blocks)
-        else:
-            np.add.at(rhs, si + bi * d, vals)
-
-    if p.on_node:
-        add(u, 0, blk, prec)
-        add_rhs(0, blk, zc)
-        return
-    w = p.w[mi]  # (cnt, 2d)
-    nxt = blk + 1
-    for i in range(2 * d):
-        wi = prec * w[:, i]
-        bi, si = (blk, i) if i < d else (nxt, i - d)
-        for j in range(i, 2 * d):
-            wij = wi * w[:, j]
-            sj = j if j < d else j - d
-            if i < d <= j:
-                # state si of node k and state sj of node k + 1
-                add(u + si - d - sj, d + sj, blk, wij)
-            else:
-                lo, hi = (si, sj) if si <= sj else (sj, si)
-                add(u + lo - hi, hi, bi, wij)
-        add_rhs(si, bi, zc * w[:, i : i + 1])
-
-
-def _predict(y: FloatArray, p: _Placed, mi: IntArray, pi: IntArray, d: int) -> FloatArray:
-    """Predicted positions (cnt, 3) of the measurements (mi, pi) from the solution y."""
-    blk = p.block[mi, pi]
-    if p.on_node:
-        return np.stack([np.take(y[:, c], blk * d) for c in range(3)], axis=-1)
-    w = p.w[mi]
-    pred = np.zeros((3, mi.size))
-    for c in range(3):
-        yc = y[:, c]
-        for s in range(d):
-            pred[c] += w[:, s] * np.take(yc, blk * d + s)
-            pred[c] += w[:, d + s] * np.take(yc, (blk + 1) * d + s)
-    return pred.T
+        ok = np.isfinite(var) & np.isfinite(z).all(axis=-1)
+    if not np.all(inside):
+        ok &= inside[:, None]
+    pts = np.ascontiguousarray(m.points, dtype=np.int64)
+    return _Placed(w_m, z, var, ok, np.ascontiguousarray(node, np.int64), pts, on_node)
 
 
 def _residual_d2(
-    y: FloatArray, p: _Placed, d: int, sel: BoolArray, out: FloatArray | None = None
+    y: FloatArray, p: _Placed, sel: BoolArray, out: FloatArray | None = None
 ) -> FloatArray:
     """Squared residual over variance, summed over coordinates (m, kp); NaN if unused.
 
     Only the ``sel`` entries are (re)computed; the others are NaN or kept from ``out``.
     """
+    from . import _smoother_kernels as kern
+
     d2 = np.full(p.ok.shape, np.nan) if out is None else out
-    mi, pi = np.nonzero(sel)
-    if mi.size:
-        pred = _predict(y, p, mi, pi, d)
-        d2[mi, pi] = np.sum((p.z[mi, pi] - pred) ** 2, axis=-1) / p.var[mi, pi]
+    kern.residual_d2(y, sel, p.node, p.w, p.on_node, p.z, p.var, p.points, d2)
     return d2
-
-
-def _residual_rows(
-    y: FloatArray, p: _Placed, sel: BoolArray, d: int, sign: float
-) -> tuple[IntArray, FloatArray]:
-    """Change of the residual b − A·y when the ``sel`` measurements are added (sign 1) or
-    removed (−1): sign·w·(z − wᵀy)/σ², as (rows, values (rows, 3))."""
-    mi, pi = np.nonzero(sel)
-    if mi.size == 0:
-        return np.zeros(0, np.int64), np.zeros((0, 3))
-    blk = p.block[mi, pi]
-    res = (p.z[mi, pi] - _predict(y, p, mi, pi, d)) * (sign / p.var[mi, pi])[:, None]
-    if p.on_node:
-        return blk * d, res
-    w = p.w[mi]  # (cnt, 2d)
-    rows = np.concatenate([blk * d + s for s in range(d)] + [(blk + 1) * d + s for s in range(d)])
-    vals = np.concatenate([w[:, i : i + 1] * res for i in range(2 * d)])
-    return rows, vals
-
-
-def _solve_banded(ab: FloatArray, rhs: FloatArray, u: int, overwrite: bool = True) -> FloatArray:
-    """Solve the banded SPD system, Jacobi-scaled (``rhs`` is overwritten; ``ab`` too
-    unless ``overwrite`` is False)."""
-    # Jacobi scaling: positions, velocities and accelerations differ by orders of magnitude
-    scale = 1.0 / np.sqrt(ab[u])
-    sab = ab if overwrite else np.empty_like(ab, order="F")
-    for r in range(u):
-        shift = u - r
-        np.multiply(ab[r, shift:], scale[shift:] * scale[:-shift], out=sab[r, shift:])
-        sab[r, :shift] = 0.0
-    sab[u] = 1.0
-    rhs *= scale[:, None]
-    y = linalg.solveh_banded(sab, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False)
-    y *= scale[:, None]
-    return np.asarray(y)
 
 
 #: A windowed re-solve is accepted when the change of the positions at its edges is
@@ -707,79 +554,227 @@ def _solve_banded(ab: FloatArray, rhs: FloatArray, u: int, overwrite: bool = Tru
 _WINDOW_TOL_M = 1e-10
 
 
-def _resolve_windows(
-    ab: FloatArray,
-    y: FloatArray,
-    r_rows: IntArray,
-    r_vals: FloatArray,
-    changed: IntArray,
-    n: int,
-    d: int,
-    u: int,
-    width: int = 64,
-) -> IntArray:
-    """Update ``y`` (in place) after local changes of the system near blocks ``changed``.
+@dataclass(frozen=True, slots=True)
+class _System:
+    """The smoother's linear system in compact form (see :mod:`._smoother_kernels`)."""
 
-    ``y`` solved the system before the change; the residual of the changed system is
-    ``r_vals`` at ``r_rows`` (zero elsewhere). The correction is solved only on windows
-    of nodes around the changed blocks, the rest of ``y`` held fixed; a window whose
-    correction has not died out at its edges is widened and solved again, up to the
-    whole trajectory of its point. Returns the rows updated.
-    """
-    point = changed // n
-    node = changed % n
-    widths = np.full(changed.size, width, np.int64)
-    r_full = np.zeros((ab.shape[1], 3))
-    np.add.at(r_full, r_rows, r_vals)
-    y_old = y
-    while True:
-        lo = point * n + np.maximum(node - widths, 0)
-        hi = point * n + np.minimum(node + widths, n - 1)
-        order = np.argsort(lo, kind="stable")
-        lo_s, hi_s = lo[order], hi[order]
-        start = np.ones(lo_s.size, bool)
-        start[1:] = lo_s[1:] > np.maximum.accumulate(hi_s)[:-1] + 1
-        win_of = np.cumsum(start) - 1  # window of each (sorted) change
-        w_lo = lo_s[start]
-        w_hi = np.maximum.reduceat(hi_s, np.flatnonzero(start))
-        n_blk = w_hi - w_lo + 1
-        lens = n_blk * d
-        offs = np.cumsum(lens) - lens
-        total = int(lens.sum())
-        rows = np.arange(total) - np.repeat(offs, lens) + np.repeat(w_lo * d, lens)
-        sub = np.asfortranarray(ab[:, rows])
-        for i in range(1, u + 1):  # no coupling across window starts
-            for c in range(i):
-                at = offs + c
-                sub[u - i, at[at < total]] = 0.0
-        delta = _solve_banded(sub, np.asfortranarray(r_full[rows]), u)
-        # edge check: the largest position change within a few nodes of each inner edge
-        pos = np.abs(delta[::d]).max(axis=1)  # per block of the windows
-        blk_off = offs // d
-        edge = np.maximum(1, np.minimum(8, n_blk // 4))
-        fail = np.zeros(w_lo.size, bool)
-        worst = np.zeros(w_lo.size)
-        for first in (True, False):
-            inner = (w_lo % n > 0) if first else (w_hi % n < n - 1)
-            idx = np.flatnonzero(inner)
-            if idx.size == 0:
+    n: int
+    d: int
+    qi: FloatArray  # (n - 1, d, d) dynamics of unit process noise per interval
+    ftqf: FloatArray
+    ftqi: FloatArray
+    wl: FloatArray  # (n - 1, P) link / q_point
+    p0i: FloatArray  # (P, d, d) prior information
+    start_id: IntArray  # (n, P) row of prior_r at a segment start, else -1
+    prior_r: FloatArray  # (starts, d, 3) prior information times prior mean
+    nd_prec: FloatArray  # (n, P) on-node measurement precision sums
+    nd_rz: FloatArray  # (n, 3, P)
+    slot: IntArray  # (P,) slot of each point in the interval terms, -1 for none
+    iv_m: FloatArray  # (n, 2d, 2d, slots) interval terms of off-node measurements
+    iv_rz: FloatArray  # (n, 2d, 3, slots)
+    links: BoolArray  # (P, n - 1)
+
+    @classmethod
+    def build(
+        cls,
+        grid: FloatArray,
+        n_points: int,
+        model: MotionModel | str,
+        process_noise: float | FloatArray,
+        prior_mean: FloatArray | None,
+        prior_cov: FloatArray | None,
+        links: BoolArray | None,
+        placed: list[_Placed],
+        d: int,
+    ) -> _System:
+        n = grid.size
+        if prior_cov is None:
+            prior_cov = np.diag([1.0, 100.0, 1e4][:d])
+        pc = np.broadcast_to(np.asarray(prior_cov, float), (n_points, d, d))
+        p0i = np.ascontiguousarray(np.linalg.inv(pc[:1]) if _all_same(pc) else np.linalg.inv(pc))
+        p0i = np.ascontiguousarray(np.broadcast_to(p0i, (n_points, d, d)))
+        link = np.ones((n_points, max(n - 1, 0)), bool) if links is None else np.asarray(links)
+        q_point = np.broadcast_to(np.asarray(process_noise, float), (n_points,))
+        qi, ftqf, ftqi = _inverse_process_matrices(np.diff(grid), model)
+        wl = np.where(link.T, 1.0 / q_point[None, :], 0.0)
+        # a prior wherever a segment starts: node 0 and every node without a link into it
+        start_id = np.full((n, n_points), -1, np.int64)
+        start_id[0] = np.arange(n_points)
+        cut_k, cut_p = np.nonzero(~link.T)
+        start_id[cut_k + 1, cut_p] = n_points + np.arange(cut_k.size)
+        starts_k = np.concatenate([np.zeros(n_points, np.int64), cut_k + 1])
+        starts_p = np.concatenate([np.arange(n_points), cut_p])
+        prior_r = np.zeros((starts_k.size, d, 3))
+        if prior_mean is not None:
+            pm = np.asarray(prior_mean, float)
+            mean_s = pm[starts_k, starts_p] if pm.ndim == 4 else pm[starts_p]
+            prior_r = np.einsum("sij,scj->sic", p0i[starts_p], mean_s)
+        slot = np.full(n_points, -1, np.int64)
+        off = [p.points for p in placed if not p.on_node]
+        off_pts = np.unique(np.concatenate(off)) if off else np.zeros(0, np.int64)
+        slot[off_pts] = np.arange(off_pts.size)
+        s = max(off_pts.size, 1)
+        return cls(
+            n,
+            d,
+            np.ascontiguousarray(qi),
+            np.ascontiguousarray(ftqf),
+            np.ascontiguousarray(ftqi),
+            np.ascontiguousarray(wl),
+            p0i,
+            start_id,
+            np.ascontiguousarray(prior_r),
+            np.zeros((n, n_points)),
+            np.zeros((n, 3, n_points)),
+            slot,
+            np.zeros((n, 2 * d, 2 * d, s)),
+            np.zeros((n, 2 * d, 3, s)),
+            link,
+        )
+
+    def add(self, p: _Placed, sel: BoolArray, sign: float) -> None:
+        """Add (sign 1) or remove (−1) the ``sel`` measurements of one set."""
+        from . import _smoother_kernels as kern
+
+        kern.accumulate(
+            sel, p.node, p.w, p.on_node, p.z, p.var, p.points, sign,
+            self.nd_prec, self.nd_rz, self.slot, self.iv_m, self.iv_rz,
+        )  # fmt: skip
+
+    def _args(self) -> tuple[FloatArray, ...]:
+        return (self.qi, self.ftqf, self.ftqi, self.wl, self.p0i, self.start_id)
+
+    def solve(self) -> FloatArray:
+        """States (n, d, 3, P) of the whole system."""
+        from . import _smoother_kernels as kern
+
+        n_p = self.wl.shape[1] if self.n > 1 else self.p0i.shape[0]
+        x = np.empty((self.n, self.d, 3, n_p))
+        g = np.empty((self.n, self.d, self.d, n_p))
+        wl = self.wl if self.n > 1 else np.zeros((1, n_p))
+        dyn = (self.qi, self.ftqf, self.ftqi) if self.n > 1 else _empty_dynamics(self.d)
+        solve = kern.chain_solve3 if self.d == 3 else kern.chain_solve
+        scratch = np.zeros((2, 3, 3, n_p)) if self.d == 3 else np.zeros((4, self.d, 3, n_p))
+        bad = solve(
+            x, g, scratch, *dyn, wl, self.p0i, self.start_id, self.prior_r,
+            self.nd_prec, self.nd_rz, self.slot, self.iv_m, self.iv_rz,
+        )  # fmt: skip
+        if bad >= 0:
+            raise np.linalg.LinAlgError(
+                f"smooth_banded: the information matrix is not positive definite at node {bad}"
+            )
+        return x
+
+    def resolve_windows(
+        self, y: FloatArray, changes: list[tuple[_Placed, BoolArray, float]], width: int = 64
+    ) -> BoolArray:
+        """Update ``y`` (in place) after the measurement changes (already applied to the
+        system); returns the (n, P) nodes updated.
+
+        ``y`` solved the system before the change; the residual of the changed system is
+        sign·w·(z − wᵀy)/σ² at the changed measurements' nodes. The correction is solved
+        only on windows of nodes around them, the rest of ``y`` held fixed; a window
+        whose correction has not died out at its edges is widened and solved again, up
+        to the whole trajectory of its point.
+        """
+        from . import _smoother_kernels as kern
+
+        n, d = self.n, self.d
+        # residual contributions: (point, node, state, values (3,)) of every change
+        r_pt, r_node, r_state, r_val = [], [], [], []
+        for p, sel, sign in changes:
+            mi, ci = np.nonzero(sel)
+            pred = np.empty((mi.size, 3))
+            kern.predict(y, mi, ci, p.node, p.w, p.on_node, p.points, pred)
+            res = (p.z[mi, ci] - pred) * (sign / p.var[mi, ci])[:, None]
+            pts, nodes = p.points[ci], p.node[mi]
+            if p.on_node:
+                r_pt.append(pts)
+                r_node.append(nodes)
+                r_state.append(np.zeros(mi.size, np.int64))
+                r_val.append(res)
                 continue
-            e = edge[idx]
-            base = blk_off[idx] if first else blk_off[idx] + n_blk[idx] - e
-            e_off = np.cumsum(e) - e
-            sel = np.repeat(base, e) + np.arange(int(e.sum())) - np.repeat(e_off, e)
-            at_edge = np.maximum.reduceat(pos[sel], e_off)
-            worst[idx] = np.maximum(worst[idx], at_edge)
-            fail[idx] |= at_edge > _WINDOW_TOL_M
-        if not np.any(fail):
-            y_old[rows] += delta
-            return rows
-        # widen by the decay seen so far: edge / peak fell over half the window width
-        peak = np.maximum.reduceat(pos, blk_off)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            need = np.log(peak / _WINDOW_TOL_M) / np.log(peak / worst)
-        grow = np.clip(np.nan_to_num(1.25 * need, nan=2.0, posinf=8.0), 2.0, 8.0)
-        widths[order] = np.ceil(widths[order] * np.where(fail[win_of], grow[win_of], 1.0))
+            for a in range(2 * d):
+                r_pt.append(pts)
+                r_node.append(nodes + a // d)
+                r_state.append(np.full(mi.size, a % d, np.int64))
+                r_val.append(p.w[mi, a, None] * res)
+        point = np.concatenate(r_pt)
+        node = np.concatenate(r_node)
+        state = np.concatenate(r_state)
+        vals = np.concatenate(r_val)
+        key = point * n + node
+        widths = np.full(key.size, width, np.int64)
+        touched = np.zeros((n, self.wl.shape[1] if n > 1 else 1), bool)
+        while True:
+            lo = point * n + np.maximum(node - widths, 0)
+            hi = point * n + np.minimum(node + widths, n - 1)
+            order = np.argsort(lo, kind="stable")
+            lo_s, hi_s = lo[order], hi[order]
+            start = np.ones(lo_s.size, bool)
+            start[1:] = (lo_s[1:] > np.maximum.accumulate(hi_s)[:-1] + 1) | (
+                lo_s[1:] // n != lo_s[:-1] // n
+            )
+            win_of = np.cumsum(start) - 1  # window of each (sorted) change
+            w_lo = lo_s[start]
+            w_hi = np.maximum.reduceat(hi_s, np.flatnonzero(start))
+            w_pt = w_lo // n
+            n_blk = w_hi - w_lo + 1
+            offs = np.cumsum(n_blk) - n_blk
+            total = int(n_blk.sum())
+            r = np.zeros((total, d, 3))
+            at = offs[win_of] + key[order] - w_lo[win_of]
+            np.add.at(r, (at, state[order]), vals[order])
+            delta = np.empty((total, d, 3))
+            scratch = np.zeros((2, 3, 3, 1)) if d == 3 else np.zeros((4, d, 3, 1))
+            solve = kern.window_solve3 if d == 3 else kern.window_solve
+            bad = solve(
+                w_pt, w_lo % n, w_hi % n, offs, r, delta[..., None],
+                np.empty((total, d, d, 1)), scratch, *self._args(),
+                self.nd_prec, self.slot, self.iv_m,
+            )  # fmt: skip
+            if bad >= 0:
+                raise np.linalg.LinAlgError(
+                    "smooth_banded: a re-solve window is not positive definite"
+                )
+            # edge check: the largest position change within a few nodes of each inner edge
+            pos = np.abs(delta[:, 0]).max(axis=1)  # per node of the windows
+            edge = np.maximum(1, np.minimum(8, n_blk // 4))
+            fail = np.zeros(w_lo.size, bool)
+            worst = np.zeros(w_lo.size)
+            for first in (True, False):
+                inner = (w_lo % n > 0) if first else (w_hi % n < n - 1)
+                idx = np.flatnonzero(inner)
+                if idx.size == 0:
+                    continue
+                e = edge[idx]
+                base = offs[idx] if first else offs[idx] + n_blk[idx] - e
+                e_off = np.cumsum(e) - e
+                sel = np.repeat(base, e) + np.arange(int(e.sum())) - np.repeat(e_off, e)
+                at_edge = np.maximum.reduceat(pos[sel], e_off)
+                worst[idx] = np.maximum(worst[idx], at_edge)
+                fail[idx] |= at_edge > _WINDOW_TOL_M
+            if not np.any(fail):
+                nodes = np.arange(total) - np.repeat(offs, n_blk) + np.repeat(w_lo % n, n_blk)
+                pts = np.repeat(w_pt, n_blk)
+                y[nodes, :, :, pts] += delta
+                touched[nodes, pts] = True
+                return touched
+            # widen by the decay seen so far: edge / peak fell over half the window width
+            peak = np.maximum.reduceat(pos, offs)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                need = np.log(peak / _WINDOW_TOL_M) / np.log(peak / worst)
+            grow = np.clip(np.nan_to_num(1.25 * need, nan=2.0, posinf=8.0), 2.0, 8.0)
+            widths[order] = np.ceil(widths[order] * np.where(fail[win_of], grow[win_of], 1.0))
+
+
+def _all_same(a: FloatArray) -> bool:
+    return bool(a.shape[0] <= 1 or np.all(a == a[:1]))
+
+
+def _empty_dynamics(d: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    z = np.zeros((1, d, d))
+    return z, z, z
 
 
 # -- causal filter (online) -------------------------------------------------------------

@@ -1,0 +1,551 @@
+"""Compiled kernels of :func:`~armcap.processing.smooth_banded` (numba, cached on disk).
+
+The smoother's information matrix is block tridiagonal per point (blocks of the state
+dimension d: 2 for constant velocity, 3 for constant acceleration) and the points are
+independent, so the solve is a block Thomas (block LDLᵀ) recursion along time, run for
+all points at once with the point index innermost: independent chains side by side keep
+the processor busy where one chain alone would wait on its own divisions and square
+roots. The system is never stored: every block is assembled on the fly from the
+dynamics (per interval, shared by all points up to the factor 1/q_p), the priors at
+segment starts, and accumulated measurement terms (on-node sums, and per interval the
+2d × 2d terms of measurements between two nodes).
+
+Why compiled: the assembled band has 25 points × 18 000 nodes × 3 states = 1.35 M rows
+per 10 minutes; LAPACK's banded Cholesky (``pbtrf`` + ``pbtrs``, bandwidth 5, 3
+right-hand sides) takes 0.15–0.2 s on it, more than the whole pipeline's budget
+(5000× real time: 0.12 s), because it runs one BLAS call per column on one chain.
+
+Layouts (all C order): states ``x[node, state, coord, point]``; on-node sums
+``nd_prec[node, point]``, ``nd_rz[node, coord, point]``; interval terms
+``iv_m[node, 2d, 2d, slot]``, ``iv_rz[node, 2d, coord, slot]`` for the points with a slot
+(``slot[point] >= 0``); dynamics per interval ``qi``, ``ftqf``, ``ftqi`` of shape
+(n - 1, d, d) for unit process noise, ``wl[interval, point]`` = link / q_point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: No reference counting: the kernels allocate nothing (scratch comes from the caller), and
+#: numba's inlining would otherwise incref/decref every array argument of a helper at
+#: every inner iteration (atomic operations: 3x slower).
+_jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+_inline = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, inline="always")
+
+__all__ = [
+    "accumulate",
+    "chain_solve",
+    "chain_solve3",
+    "predict",
+    "residual_d2",
+    "window_solve",
+    "window_solve3",
+]
+
+
+@_inline
+def _assemble(k, p, j, n, d, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
+              slot, iv_m, iv_rz, s_out, b_out, r_out, with_rhs):  # fmt: skip
+    """Write block (k, k) (upper), (k, k + 1) and, if ``with_rhs``, the right-hand side of
+    point p into column j of the scratch arrays."""
+    for i in range(d):
+        for m in range(i, d):
+            s_out[i, m, j] = 0.0
+    if k > 0:
+        w = wl[k - 1, p]
+        if w != 0.0:
+            for i in range(d):
+                for m in range(i, d):
+                    s_out[i, m, j] += w * qi[k - 1, i, m]
+    if k < n - 1:
+        w = wl[k, p]
+        for i in range(d):
+            for m in range(i, d):
+                s_out[i, m, j] += w * ftqf[k, i, m]
+            for m in range(d):
+                b_out[i, m, j] = -w * ftqi[k, i, m]
+    sid = start_id[k, p]
+    if sid >= 0:
+        for i in range(d):
+            for m in range(i, d):
+                s_out[i, m, j] += p0i[p, i, m]
+    s_out[0, 0, j] += nd_prec[k, p]
+    s = slot[p]
+    if s >= 0:
+        if k < n - 1:
+            for i in range(d):
+                for m in range(i, d):
+                    s_out[i, m, j] += iv_m[k, i, m, s]
+                for m in range(d):
+                    b_out[i, m, j] += iv_m[k, i, d + m, s]
+        if k > 0:
+            for i in range(d):
+                for m in range(i, d):
+                    s_out[i, m, j] += iv_m[k - 1, d + i, d + m, s]
+    if with_rhs:
+        for i in range(d):
+            for c in range(3):
+                r_out[i, c, j] = 0.0
+        for c in range(3):
+            r_out[0, c, j] = nd_rz[k, c, p]
+        if sid >= 0:
+            for i in range(d):
+                for c in range(3):
+                    r_out[i, c, j] += prior_r[sid, i, c]
+        if s >= 0:
+            if k < n - 1:
+                for i in range(d):
+                    for c in range(3):
+                        r_out[i, c, j] += iv_rz[k, i, c, s]
+            if k > 0:
+                for i in range(d):
+                    for c in range(3):
+                        r_out[i, c, j] += iv_rz[k - 1, d + i, c, s]
+
+
+@_inline
+def _eliminate(nj, d, has_prev, has_next, s, b, b_prev, r, g_prev, z_prev, g_out, z_out):
+    """One forward step of the block Thomas recursion for columns 0..nj-1.
+
+    Ŝ = S − B_prevᵀ G_prev, r̂ = r − B_prevᵀ z_prev; then G = Ŝ⁻¹ B, z = Ŝ⁻¹ r̂ (Cholesky of
+    Ŝ). Returns False if a pivot is not positive.
+    """
+    if has_prev:
+        for i in range(d):
+            for m in range(i, d):
+                for q in range(d):
+                    for j in range(nj):
+                        s[i, m, j] -= b_prev[q, i, j] * g_prev[q, m, j]
+            for c in range(3):
+                for q in range(d):
+                    for j in range(nj):
+                        r[i, c, j] -= b_prev[q, i, j] * z_prev[q, c, j]
+    # Cholesky Ŝ = Uᵀ U in place (upper; the diagonal holds 1 / U_ii)
+    for i in range(d):
+        for j in range(nj):
+            a = s[i, i, j]
+            for q in range(i):
+                a -= s[q, i, j] * s[q, i, j]
+            if not a > 0.0:
+                return False
+            inv = 1.0 / np.sqrt(a)
+            s[i, i, j] = inv
+            for m in range(i + 1, d):
+                v = s[i, m, j]
+                for q in range(i):
+                    v -= s[q, i, j] * s[q, m, j]
+                s[i, m, j] = v * inv
+    # forward Uᵀ y = rhs, then back U x = y, for the columns of B and r
+    for i in range(d):
+        for j in range(nj):
+            inv = s[i, i, j]
+            for c in range(3):
+                v = r[i, c, j]
+                for q in range(i):
+                    v -= s[q, i, j] * z_out[q, c, j]
+                z_out[i, c, j] = v * inv
+            if has_next:
+                for m in range(d):
+                    v = b[i, m, j]
+                    for q in range(i):
+                        v -= s[q, i, j] * g_out[q, m, j]
+                    g_out[i, m, j] = v * inv
+    for i in range(d - 1, -1, -1):
+        for j in range(nj):
+            inv = s[i, i, j]
+            for c in range(3):
+                v = z_out[i, c, j]
+                for q in range(i + 1, d):
+                    v -= s[i, q, j] * z_out[q, c, j]
+                z_out[i, c, j] = v * inv
+            if has_next:
+                for m in range(d):
+                    v = g_out[i, m, j]
+                    for q in range(i + 1, d):
+                        v -= s[i, q, j] * g_out[q, m, j]
+                    g_out[i, m, j] = v * inv
+    return True
+
+
+@_jit
+def chain_solve(x, g, scratch, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
+                slot, iv_m, iv_rz):  # fmt: skip
+    """Solve the whole system into ``x`` (n, d, 3, P); ``g`` (n, d, d, P) and ``scratch``
+    (4, d, max(d, 3), P) are scratch.
+
+    Returns -1 on success, else the first node with a non-positive pivot.
+    """
+    n, d, _, n_p = x.shape
+    s = scratch[0]
+    b = scratch[1]
+    b_prev = scratch[2]
+    r = scratch[3]
+    for k in range(n):
+        for p in range(n_p):
+            _assemble(k, p, p, n, d, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec,
+                      nd_rz, slot, iv_m, iv_rz, s, b, r, True)  # fmt: skip
+        kp = max(k - 1, 0)
+        if not _eliminate(n_p, d, k > 0, k < n - 1, s, b, b_prev, r, g[kp], x[kp], g[k], x[k]):
+            return k
+        b_prev, b = b, b_prev
+    for k in range(n - 2, -1, -1):
+        for i in range(d):
+            for c in range(3):
+                for q in range(d):
+                    for p in range(n_p):
+                        x[k, i, c, p] -= g[k, i, q, p] * x[k + 1, q, c, p]
+    return -1
+
+
+@_jit
+def window_solve(w_point, w_lo, w_hi, offs, r, z_all, g_all, scratch, qi, ftqf, ftqi, wl,
+                 p0i, start_id, nd_prec, slot, iv_m):  # fmt: skip
+    """Solve the system restricted to windows of nodes, the states outside held fixed.
+
+    Window i covers nodes ``w_lo[i] .. w_hi[i]`` of point ``w_point[i]``; its right-hand
+    side is ``r[offs[i]: offs[i] + w_hi[i] - w_lo[i] + 1]`` (nodes, d, 3) and its solution
+    goes to the same rows of ``z_all`` (nodes, d, 3, 1); ``g_all`` (nodes, d, d, 1) and
+    ``scratch`` (4, d, max(d, 3), 1) are scratch. Returns -1, or the first failing window.
+    """
+    n = nd_prec.shape[0]
+    d = r.shape[1]
+    s = scratch[0]
+    b = scratch[1]
+    b_prev = scratch[2]
+    rr = scratch[3]
+    dummy = r[:1]
+    nd_rz = scratch[0]
+    for w in range(w_point.size):
+        p = w_point[w]
+        lo, hi, o = w_lo[w], w_hi[w], offs[w]
+        for k in range(lo, hi + 1):
+            i0 = o + k - lo
+            _assemble(k, p, 0, n, d, qi, ftqf, ftqi, wl, p0i, start_id, dummy, nd_prec,
+                      nd_rz, slot, iv_m, iv_m, s, b, rr, False)  # fmt: skip
+            for i in range(d):
+                for c in range(3):
+                    rr[i, c, 0] = r[i0, i, c]
+            ip = max(i0 - 1, o)
+            ok = _eliminate(1, d, k > lo, k < hi, s, b, b_prev, rr, g_all[ip], z_all[ip],
+                            g_all[i0], z_all[i0])  # fmt: skip
+            if not ok:
+                return w
+            b_prev, b = b, b_prev
+        for k in range(hi - 1, lo - 1, -1):
+            i0 = o + k - lo
+            for i in range(d):
+                for c in range(3):
+                    for q in range(d):
+                        z_all[i0, i, c, 0] -= g_all[i0, i, q, 0] * z_all[i0 + 1, q, c, 0]
+    return -1
+
+
+# -- constant acceleration (d = 3), unrolled: the default model -------------------------
+
+
+@_inline
+def _dyn3(k, n, qi, ftqf, ftqi):
+    """The dynamics of unit process noise around node k: Q⁻¹ of the interval before it
+    (6, upper), FᵀQ⁻¹F (6, upper) and FᵀQ⁻¹ (9) of the interval after it; zeros where
+    there is no such interval. Loaded once per node, shared by all points."""
+    q = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    f = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if k > 0:
+        j = k - 1
+        q = (qi[j, 0, 0], qi[j, 0, 1], qi[j, 0, 2], qi[j, 1, 1], qi[j, 1, 2], qi[j, 2, 2])
+    if k < n - 1:
+        f = (ftqf[k, 0, 0], ftqf[k, 0, 1], ftqf[k, 0, 2], ftqf[k, 1, 1], ftqf[k, 1, 2],
+             ftqf[k, 2, 2])  # fmt: skip
+        e = (ftqi[k, 0, 0], ftqi[k, 0, 1], ftqi[k, 0, 2], ftqi[k, 1, 0], ftqi[k, 1, 1],
+             ftqi[k, 1, 2], ftqi[k, 2, 0], ftqi[k, 2, 1], ftqi[k, 2, 2])  # fmt: skip
+    return q, f, e
+
+
+@_inline
+def _block3(dyn, k, p, n, wl, p0i, start_id, nd_prec, slot, iv_m):
+    """Upper diagonal block (6) and the block to node k + 1 (9) of point p at node k."""
+    q, f, e = dyn
+    wa = wl[k - 1, p] if k > 0 else 0.0
+    wb = wl[k, p] if k < n - 1 else 0.0
+    s00 = wa * q[0] + wb * f[0] + nd_prec[k, p]
+    s01 = wa * q[1] + wb * f[1]
+    s02 = wa * q[2] + wb * f[2]
+    s11 = wa * q[3] + wb * f[3]
+    s12 = wa * q[4] + wb * f[4]
+    s22 = wa * q[5] + wb * f[5]
+    b00, b01, b02 = -wb * e[0], -wb * e[1], -wb * e[2]
+    b10, b11, b12 = -wb * e[3], -wb * e[4], -wb * e[5]
+    b20, b21, b22 = -wb * e[6], -wb * e[7], -wb * e[8]
+    if start_id[k, p] >= 0:
+        s00 += p0i[p, 0, 0]
+        s01 += p0i[p, 0, 1]
+        s02 += p0i[p, 0, 2]
+        s11 += p0i[p, 1, 1]
+        s12 += p0i[p, 1, 2]
+        s22 += p0i[p, 2, 2]
+    sl = slot[p]
+    if sl >= 0:
+        if k < n - 1:
+            s00 += iv_m[k, 0, 0, sl]
+            s01 += iv_m[k, 0, 1, sl]
+            s02 += iv_m[k, 0, 2, sl]
+            s11 += iv_m[k, 1, 1, sl]
+            s12 += iv_m[k, 1, 2, sl]
+            s22 += iv_m[k, 2, 2, sl]
+            b00 += iv_m[k, 0, 3, sl]
+            b01 += iv_m[k, 0, 4, sl]
+            b02 += iv_m[k, 0, 5, sl]
+            b10 += iv_m[k, 1, 3, sl]
+            b11 += iv_m[k, 1, 4, sl]
+            b12 += iv_m[k, 1, 5, sl]
+            b20 += iv_m[k, 2, 3, sl]
+            b21 += iv_m[k, 2, 4, sl]
+            b22 += iv_m[k, 2, 5, sl]
+        if k > 0:
+            s00 += iv_m[k - 1, 3, 3, sl]
+            s01 += iv_m[k - 1, 3, 4, sl]
+            s02 += iv_m[k - 1, 3, 5, sl]
+            s11 += iv_m[k - 1, 4, 4, sl]
+            s12 += iv_m[k - 1, 4, 5, sl]
+            s22 += iv_m[k - 1, 5, 5, sl]
+    return (s00, s01, s02, s11, s12, s22, b00, b01, b02, b10, b11, b12, b20, b21, b22)
+
+
+@_inline
+def _rhs3(k, p, n, c, nd_rz, start_id, prior_r, slot, iv_rz):
+    """Right-hand side (3) of coordinate c of point p at node k."""
+    r0 = nd_rz[k, c, p]
+    r1 = r2 = 0.0
+    sid = start_id[k, p]
+    if sid >= 0:
+        r0 += prior_r[sid, 0, c]
+        r1 += prior_r[sid, 1, c]
+        r2 += prior_r[sid, 2, c]
+    sl = slot[p]
+    if sl >= 0:
+        if k < n - 1:
+            r0 += iv_rz[k, 0, c, sl]
+            r1 += iv_rz[k, 1, c, sl]
+            r2 += iv_rz[k, 2, c, sl]
+        if k > 0:
+            r0 += iv_rz[k - 1, 3, c, sl]
+            r1 += iv_rz[k - 1, 4, c, sl]
+            r2 += iv_rz[k - 1, 5, c, sl]
+    return r0, r1, r2
+
+
+@_inline
+def _chol_solve3(u, v0, v1, v2):
+    """Ŝ x = v with Ŝ = UᵀU, u = (1/u00, u01, u02, 1/u11, u12, 1/u22)."""
+    y0 = v0 * u[0]
+    y1 = (v1 - u[1] * y0) * u[3]
+    y2 = (v2 - u[2] * y0 - u[4] * y1) * u[5]
+    x2 = y2 * u[5]
+    x1 = (y1 - u[4] * x2) * u[3]
+    x0 = (y0 - u[1] * x1 - u[2] * x2) * u[0]
+    return x0, x1, x2
+
+
+@_inline
+def _eliminate3(blk, rhs, has_prev, has_next, bp, gp, zp, ip, g, z, io, p):
+    """One block Thomas step for point column p: Ŝ = S − B_prevᵀ G_prev, r̂ = r −
+    B_prevᵀ z_prev; G = Ŝ⁻¹ B into ``g[io, :, :, p]``, z = Ŝ⁻¹ r̂ into ``z[io, :, :, p]``.
+
+    ``bp[:, :, p]`` holds B_prev, ``gp[ip]`` and ``zp[ip]`` G_prev and z_prev; ``rhs``
+    is (r0, r1, r2) per coordinate (9 values, coordinate-major). Returns False if a
+    pivot is not positive.
+    """
+    s00, s01, s02, s11, s12, s22 = blk[0], blk[1], blk[2], blk[3], blk[4], blk[5]
+    r00, r10, r20 = rhs[0], rhs[1], rhs[2]
+    r01, r11, r21 = rhs[3], rhs[4], rhs[5]
+    r02, r12, r22 = rhs[6], rhs[7], rhs[8]
+    if has_prev:
+        a00, a01, a02 = bp[0, 0, p], bp[0, 1, p], bp[0, 2, p]
+        a10, a11, a12 = bp[1, 0, p], bp[1, 1, p], bp[1, 2, p]
+        a20, a21, a22 = bp[2, 0, p], bp[2, 1, p], bp[2, 2, p]
+        g00, g01, g02 = gp[ip, 0, 0, p], gp[ip, 0, 1, p], gp[ip, 0, 2, p]
+        g10, g11, g12 = gp[ip, 1, 0, p], gp[ip, 1, 1, p], gp[ip, 1, 2, p]
+        g20, g21, g22 = gp[ip, 2, 0, p], gp[ip, 2, 1, p], gp[ip, 2, 2, p]
+        s00 -= a00 * g00 + a10 * g10 + a20 * g20
+        s01 -= a00 * g01 + a10 * g11 + a20 * g21
+        s02 -= a00 * g02 + a10 * g12 + a20 * g22
+        s11 -= a01 * g01 + a11 * g11 + a21 * g21
+        s12 -= a01 * g02 + a11 * g12 + a21 * g22
+        s22 -= a02 * g02 + a12 * g12 + a22 * g22
+        z00, z01, z02 = zp[ip, 0, 0, p], zp[ip, 0, 1, p], zp[ip, 0, 2, p]
+        z10, z11, z12 = zp[ip, 1, 0, p], zp[ip, 1, 1, p], zp[ip, 1, 2, p]
+        z20, z21, z22 = zp[ip, 2, 0, p], zp[ip, 2, 1, p], zp[ip, 2, 2, p]
+        r00 -= a00 * z00 + a10 * z10 + a20 * z20
+        r10 -= a01 * z00 + a11 * z10 + a21 * z20
+        r20 -= a02 * z00 + a12 * z10 + a22 * z20
+        r01 -= a00 * z01 + a10 * z11 + a20 * z21
+        r11 -= a01 * z01 + a11 * z11 + a21 * z21
+        r21 -= a02 * z01 + a12 * z11 + a22 * z21
+        r02 -= a00 * z02 + a10 * z12 + a20 * z22
+        r12 -= a01 * z02 + a11 * z12 + a21 * z22
+        r22 -= a02 * z02 + a12 * z12 + a22 * z22
+    if not s00 > 0.0:
+        return False
+    u00 = np.sqrt(s00)
+    i00 = 1.0 / u00
+    u01 = s01 * i00
+    u02 = s02 * i00
+    t = s11 - u01 * u01
+    if not t > 0.0:
+        return False
+    i11 = 1.0 / np.sqrt(t)
+    u12 = (s12 - u01 * u02) * i11
+    t = s22 - u02 * u02 - u12 * u12
+    if not t > 0.0:
+        return False
+    i22 = 1.0 / np.sqrt(t)
+    u = (i00, u01, u02, i11, u12, i22)
+    x0, x1, x2 = _chol_solve3(u, r00, r10, r20)
+    z[io, 0, 0, p], z[io, 1, 0, p], z[io, 2, 0, p] = x0, x1, x2
+    x0, x1, x2 = _chol_solve3(u, r01, r11, r21)
+    z[io, 0, 1, p], z[io, 1, 1, p], z[io, 2, 1, p] = x0, x1, x2
+    x0, x1, x2 = _chol_solve3(u, r02, r12, r22)
+    z[io, 0, 2, p], z[io, 1, 2, p], z[io, 2, 2, p] = x0, x1, x2
+    if has_next:
+        x0, x1, x2 = _chol_solve3(u, blk[6], blk[9], blk[12])
+        g[io, 0, 0, p], g[io, 1, 0, p], g[io, 2, 0, p] = x0, x1, x2
+        x0, x1, x2 = _chol_solve3(u, blk[7], blk[10], blk[13])
+        g[io, 0, 1, p], g[io, 1, 1, p], g[io, 2, 1, p] = x0, x1, x2
+        x0, x1, x2 = _chol_solve3(u, blk[8], blk[11], blk[14])
+        g[io, 0, 2, p], g[io, 1, 2, p], g[io, 2, 2, p] = x0, x1, x2
+    return True
+
+
+@_inline
+def _back3(x, g, k, p):
+    """x_k −= G_k x_{k+1} for point column p (all three coordinates)."""
+    g00, g01, g02 = g[k, 0, 0, p], g[k, 0, 1, p], g[k, 0, 2, p]
+    g10, g11, g12 = g[k, 1, 0, p], g[k, 1, 1, p], g[k, 1, 2, p]
+    g20, g21, g22 = g[k, 2, 0, p], g[k, 2, 1, p], g[k, 2, 2, p]
+    for c in range(3):
+        y0, y1, y2 = x[k + 1, 0, c, p], x[k + 1, 1, c, p], x[k + 1, 2, c, p]
+        x[k, 0, c, p] -= g00 * y0 + g01 * y1 + g02 * y2
+        x[k, 1, c, p] -= g10 * y0 + g11 * y1 + g12 * y2
+        x[k, 2, c, p] -= g20 * y0 + g21 * y1 + g22 * y2
+
+
+@_jit
+def chain_solve3(x, g, bb, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
+                 slot, iv_m, iv_rz):  # fmt: skip
+    """:func:`chain_solve` for d = 3, unrolled; ``bb`` (2, 3, 3, P) is scratch."""
+    n, _, _, n_p = x.shape
+    for k in range(n):
+        cur = bb[k & 1]
+        prev = bb[1 - (k & 1)]
+        kp = max(k - 1, 0)
+        dyn = _dyn3(k, n, qi, ftqf, ftqi)
+        for p in range(n_p):
+            blk = _block3(dyn, k, p, n, wl, p0i, start_id, nd_prec, slot, iv_m)
+            ra = _rhs3(k, p, n, 0, nd_rz, start_id, prior_r, slot, iv_rz)
+            rb = _rhs3(k, p, n, 1, nd_rz, start_id, prior_r, slot, iv_rz)
+            rc = _rhs3(k, p, n, 2, nd_rz, start_id, prior_r, slot, iv_rz)
+            rhs = (ra[0], ra[1], ra[2], rb[0], rb[1], rb[2], rc[0], rc[1], rc[2])
+            if not _eliminate3(blk, rhs, k > 0, k < n - 1, prev, g, x, kp, g, x, k, p):
+                return k
+            cur[0, 0, p], cur[0, 1, p], cur[0, 2, p] = blk[6], blk[7], blk[8]
+            cur[1, 0, p], cur[1, 1, p], cur[1, 2, p] = blk[9], blk[10], blk[11]
+            cur[2, 0, p], cur[2, 1, p], cur[2, 2, p] = blk[12], blk[13], blk[14]
+    for k in range(n - 2, -1, -1):
+        for p in range(n_p):
+            _back3(x, g, k, p)
+    return -1
+
+
+@_jit
+def window_solve3(w_point, w_lo, w_hi, offs, r, z_all, g_all, bb, qi, ftqf, ftqi, wl, p0i,
+                  start_id, nd_prec, slot, iv_m):  # fmt: skip
+    """:func:`window_solve` for d = 3, unrolled; ``bb`` (2, 3, 3, 1) is scratch."""
+    n = nd_prec.shape[0]
+    for w in range(w_point.size):
+        p = w_point[w]
+        lo, hi, o = w_lo[w], w_hi[w], offs[w]
+        for k in range(lo, hi + 1):
+            i0 = o + k - lo
+            cur = bb[(k - lo) & 1]
+            prev = bb[1 - ((k - lo) & 1)]
+            blk = _block3(_dyn3(k, n, qi, ftqf, ftqi), k, p, n, wl, p0i, start_id, nd_prec,
+                          slot, iv_m)  # fmt: skip
+            rhs = (r[i0, 0, 0], r[i0, 1, 0], r[i0, 2, 0], r[i0, 0, 1], r[i0, 1, 1],
+                   r[i0, 2, 1], r[i0, 0, 2], r[i0, 1, 2], r[i0, 2, 2])  # fmt: skip
+            ip = max(i0 - 1, o)
+            if not _eliminate3(blk, rhs, k > lo, k < hi, prev, g_all, z_all, ip, g_all,
+                               z_all, i0, 0):  # fmt: skip
+                return w
+            cur[0, 0, 0], cur[0, 1, 0], cur[0, 2, 0] = blk[6], blk[7], blk[8]
+            cur[1, 0, 0], cur[1, 1, 0], cur[1, 2, 0] = blk[9], blk[10], blk[11]
+            cur[2, 0, 0], cur[2, 1, 0], cur[2, 2, 0] = blk[12], blk[13], blk[14]
+        for k in range(hi - 1, lo - 1, -1):
+            _back3(z_all, g_all, o + k - lo, 0)
+    return -1
+
+
+@_jit
+def accumulate(sel, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, iv_m, iv_rz):
+    """Add (sign 1) or remove (−1) the measurements ``sel`` (m, kp) of one set.
+
+    On the nodes they add 1/σ² and z/σ² to ``nd_prec``/``nd_rz``; between two nodes
+    w·wᵀ/σ² and w·z/σ² to the interval terms of their point's slot.
+    """
+    d2 = w.shape[1]
+    for m in range(sel.shape[0]):
+        k = node[m]
+        for col in range(sel.shape[1]):
+            if not sel[m, col]:
+                continue
+            p = pts[col]
+            prec = sign / var[m, col]
+            if on_node:
+                nd_prec[k, p] += prec
+                for c in range(3):
+                    nd_rz[k, c, p] += prec * z[m, col, c]
+            else:
+                s = slot[p]
+                for a in range(d2):
+                    wa = prec * w[m, a]
+                    for bb in range(d2):
+                        iv_m[k, a, bb, s] += wa * w[m, bb]
+                    for c in range(3):
+                        iv_rz[k, a, c, s] += wa * z[m, col, c]
+
+
+@_inline
+def _predict_one(x, m, p, k, w, on_node, c):
+    if on_node:
+        return x[k, 0, c, p]
+    d = x.shape[1]
+    v = 0.0
+    for a in range(d):
+        v += w[m, a] * x[k, a, c, p] + w[m, d + a] * x[k + 1, a, c, p]
+    return v
+
+
+@_jit
+def predict(x, mi, ci, node, w, on_node, pts, out):
+    """Predicted positions ``out`` (cnt, 3) of the measurements (mi, ci) from states x."""
+    for e in range(mi.size):
+        m = mi[e]
+        for c in range(3):
+            out[e, c] = _predict_one(x, m, pts[ci[e]], node[m], w, on_node, c)
+
+
+@_jit
+def residual_d2(x, sel, node, w, on_node, z, var, pts, out):
+    """Squared residual over variance summed over coordinates, ``out[sel]`` (m, kp)."""
+    for m in range(sel.shape[0]):
+        k = node[m]
+        for col in range(sel.shape[1]):
+            if not sel[m, col]:
+                continue
+            p = pts[col]
+            acc = 0.0
+            for c in range(3):
+                r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
+                acc += r * r
+            out[m, col] = acc / var[m, col]
