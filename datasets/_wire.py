@@ -44,6 +44,7 @@ __all__ = [
 PAD_BYTES = 16
 
 WT_VARINT, WT_FIXED64, WT_LEN, WT_FIXED32 = 0, 1, 2, 5
+_WIRE_TYPES = (WT_VARINT, WT_FIXED64, WT_LEN, WT_FIXED32)
 
 UInt8Array = npt.NDArray[np.uint8]
 IntArray = npt.NDArray[np.int64]
@@ -184,34 +185,41 @@ def decode_fields(buf: UInt8Array, starts: IntArray, ends: IntArray) -> WireFiel
         wire = (tag & np.uint64(7)).astype(np.int64)
         number = (tag >> np.uint64(3)).astype(np.int64)
         pos = c + n_tag
+        if np.any(number == 0):
+            raise WireFormatError("field number 0")
+        uniform = bool(np.all(wire == wire[0]))  # usual: the same field in every message
+        kinds = [int(wire[0])] if uniform else np.unique(wire).tolist()
+        if not set(kinds) <= set(_WIRE_TYPES):
+            raise WireFormatError("group or invalid wire type")
         value = np.zeros(active.size, dtype=np.uint64)
-        offset = pos.copy()
+        offset = pos if uniform else pos.copy()  # payload start; LEN: after the length
         nxt = np.empty_like(pos)
-        is_var = wire == WT_VARINT
-        is_len = wire == WT_LEN
-        is_f64 = wire == WT_FIXED64
-        is_f32 = wire == WT_FIXED32
-        if not np.all(is_var | is_len | is_f64 | is_f32) or np.any(number == 0):
-            raise WireFormatError("group or invalid wire type or field number 0")
-        sel = np.flatnonzero(is_var)
-        if sel.size:
-            v, k = _read_varints(buf, pos[sel])
-            value[sel] = v
-            nxt[sel] = pos[sel] + k
-        sel = np.flatnonzero(is_len)
-        if sel.size:
-            v, k = _read_varints(buf, pos[sel])
-            if np.any(v > np.uint64(1 << 40)):
-                raise WireFormatError("length-delimited field too long")
-            value[sel] = v
-            offset[sel] = pos[sel] + k
-            nxt[sel] = offset[sel] + v.astype(np.int64)
-        for mask, width in ((is_f64, 8), (is_f32, 4)):
-            sel = np.flatnonzero(mask)
-            if sel.size:
-                raw = np.ascontiguousarray(_gather(buf, pos[sel], width))
-                value[sel] = raw.view("<u8" if width == 8 else "<u4").ravel()
-                nxt[sel] = pos[sel] + width
+        for kind in kinds:
+            sel = None if uniform else np.flatnonzero(wire == kind)
+            p = pos if sel is None else pos[sel]
+            if kind == WT_VARINT:
+                v, k = _read_varints(buf, p)
+                step = p + k
+            elif kind == WT_LEN:
+                v, k = _read_varints(buf, p)
+                if np.any(v > np.uint64(1 << 40)):
+                    raise WireFormatError("length-delimited field too long")
+                start = p + k
+                if sel is None:
+                    offset = start
+                else:
+                    offset[sel] = start
+                step = start + v.astype(np.int64)
+            else:
+                width = 8 if kind == WT_FIXED64 else 4
+                raw = np.ascontiguousarray(_gather(buf, p, width))
+                v = raw.view("<u8" if width == 8 else "<u4").ravel().astype(np.uint64)
+                step = p + width
+            if sel is None:
+                value, nxt = v, step
+            else:
+                value[sel] = v
+                nxt[sel] = step
         if np.any(nxt > ends[active]):
             raise WireFormatError("field runs past the end of its message")
         out.append((active, number, wire, value, offset))
