@@ -95,7 +95,7 @@ def decompress_chunk(record: bytes | memoryview) -> tuple[bytes, int, int]:
 
         data = zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
     elif compression == "lz4":
-        import lz4.frame  # type: ignore[import-not-found]
+        import lz4.frame
 
         data = lz4.frame.decompress(payload)
     elif compression == "":

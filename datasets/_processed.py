@@ -185,7 +185,10 @@ def write_processed_file(
     attachments: Mapping[str, bytes],
     fsync: bool = True,
 ) -> None:
-    """Write ``out_path``: the raw file's messages (but ``/session``) plus ``topics``.
+    """Write ``out_path``: the raw file's messages plus ``topics``.
+
+    The raw file's ``/session`` message and its messages on the topics of ``topics`` (a
+    dataset processed again) are left out; everything else is copied.
 
     Parameters
     ----------
@@ -240,7 +243,7 @@ def _write(
         w.add_schema(schema)
     for channel in summary.channels.values():
         w.add_channel(channel)
-    by_topic = {ch.topic: ch.id for ch in summary.channels.values()}
+    by_topic: dict[str, int] = {ch.topic: ch.id for ch in summary.channels.values()}
     next_schema = max(summary.schemas, default=0) + 1
     next_channel = max(summary.channels, default=0) + 1
     meta = {"schema_version": str(SCHEMA_VERSION)}
@@ -279,7 +282,7 @@ def _write(
         by_topic[topic] = next_channel
         next_schema += 1
         next_channel += 1
-        return next_channel - 1
+        return int(next_channel - 1)
 
     # /session: one message stamped like the earliest raw message (as DatasetWriter does)
     session_id = channel_for(TOPIC_SESSION, SessionInfo)
@@ -298,7 +301,9 @@ def _write(
         session_id, [first_ns], [first_ns], [Piece(data[None, :], np.array([data.size]))]
     )
     w.add_messages(session_id, records, offsets, [first_ns])
-    _copy_raw_chunks(raw, summary, w, drop={session_id})
+    # a processed file processed again: its old derived messages are replaced, not doubled
+    drop = {session_id} | {by_topic[t.topic] for t in topics if t.topic in by_topic}
+    _copy_raw_chunks(raw, summary, w, drop=drop)
     for t in topics:
         cid = channel_for(t.topic, t.message_class)
         records, offsets = message_records(cid, t.log_time_ns, t.log_time_ns, t.pieces)

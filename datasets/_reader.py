@@ -572,7 +572,7 @@ def kinect_arrays(
         positions_m=positions,
         states=states,
     )
-    return KinectArrays(body_id=body_id, **arrays)  # type: ignore[arg-type]
+    return KinectArrays(body_id=body_id, **arrays)
 
 
 def leap_arrays(
@@ -641,4 +641,4 @@ def leap_arrays(
         grab_strength=grab,
         **vec,
     )
-    return LeapArrays(side=side, **arrays)  # type: ignore[arg-type]
+    return LeapArrays(side=side, **arrays)

@@ -18,6 +18,7 @@ Wire types (https://protobuf.dev/programming-guides/encoding/): 0 varint, 1 fixe
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -178,7 +179,7 @@ def decode_fields(buf: UInt8Array, starts: IntArray, ends: IntArray) -> WireFiel
     ends = np.asarray(ends, dtype=np.int64)
     cur = starts.copy()
     active = np.flatnonzero(cur < ends)
-    out: list[tuple[IntArray, ...]] = []
+    out: list[tuple[npt.NDArray[Any], ...]] = []
     while active.size:
         c = cur[active]
         tag, n_tag = _read_varints(buf, c)

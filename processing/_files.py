@@ -255,7 +255,9 @@ def _process_by_message(
     raw_path = reader.path
     # one pass over the file, in file order (much faster than the reader's merge by
     # log time), then a stable sort by log time: the reader's log-time order
-    raw_items = [m for m in reader.messages(log_time_order=False) if m.topic != TOPIC_SESSION]
+    # the old /session and derived messages (a dataset processed again) are replaced
+    replaced = {TOPIC_SESSION, TOPIC_FUSED_JOINTS, TOPIC_BODY_FRAME, TOPIC_TCP, TOPIC_ARM_ANGLE}
+    raw_items = [m for m in reader.messages(log_time_order=False) if m.topic not in replaced]
     raw_items.sort(key=lambda m: m.log_time_ns)
     kinect = kinect_arrays([m for m in raw_items if m.topic == TOPIC_KINECT_FRAMES], path=raw_path)
     leap = None

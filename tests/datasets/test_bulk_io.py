@@ -303,6 +303,17 @@ def test_bulk_processed_file_equals_message_by_message_file(synthetic_raw, tmp_p
     assert n == sum(len(v) for v in a[0].values())
 
 
+def test_processing_a_processed_dataset_replaces_its_derived_topics(synthetic_raw, tmp_path):
+    s, raw = synthetic_raw
+    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
+    once, twice = tmp_path / "once.mcap", tmp_path / "twice.mcap"
+    process_file(raw, once, **kwargs)
+    process_file(once, twice, **kwargs)
+    a, b = _messages(once), _messages(twice)
+    assert {t: len(v) for t, v in a[0].items()} == {t: len(v) for t, v in b[0].items()}
+    assert a[0] == b[0]
+
+
 def _copy_without_summary(src, dst):
     from mcap.writer import IndexType, Writer
 
