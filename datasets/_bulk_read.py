@@ -27,7 +27,14 @@ from mcap.summary import Summary
 
 from ._wire import PAD_BYTES
 
-__all__ = ["BulkReadUnavailable", "TopicPayloads", "decompress_chunk", "read_topic_payloads"]
+__all__ = [
+    "BulkReadUnavailable",
+    "TopicPayloads",
+    "check_message_indexes",
+    "decompress_chunk",
+    "message_index",
+    "read_topic_payloads",
+]
 
 _OP_MESSAGE = 0x05
 _OP_CHUNK = 0x06
@@ -116,6 +123,33 @@ def message_index(block: bytes | memoryview, pos: int) -> tuple[int, npt.NDArray
         raise ValueError(f"expected a MessageIndex record at byte {pos}, found opcode {op:#x}")
     pairs = np.frombuffer(block, dtype="<u8", count=n_bytes // 8, offset=pos + 15)
     return channel_id, pairs.reshape(-1, 2)
+
+
+def check_message_indexes(f: BinaryIO, summary: Summary) -> None:
+    """Raise :class:`BulkReadUnavailable` unless the message indexes list every message.
+
+    Reads only the MessageIndex records (a few bytes per message), not the chunks.
+    """
+    if summary.statistics is None or not summary.chunk_indexes:
+        raise BulkReadUnavailable("no statistics or no chunk indexes")
+    counts: dict[int, int] = {}
+    for c in summary.chunk_indexes:
+        if not c.message_index_offsets:
+            continue
+        f.seek(c.chunk_start_offset + c.chunk_length)
+        block = f.read(c.message_index_length)
+        base = c.chunk_start_offset + c.chunk_length
+        for cid, at in c.message_index_offsets.items():
+            try:
+                op, _length, found, n_bytes = struct.unpack_from("<BQHI", block, at - base)
+            except struct.error as exc:
+                raise BulkReadUnavailable(f"message index of channel {cid}: {exc}") from exc
+            if op != _OP_MESSAGE_INDEX or found != cid:
+                raise BulkReadUnavailable(f"no message index of channel {cid} at byte {at}")
+            counts[cid] = counts.get(cid, 0) + n_bytes // 16
+    expected = {k: v for k, v in summary.statistics.channel_message_counts.items() if v}
+    if counts != expected:
+        raise BulkReadUnavailable("message indexes do not list every message")
 
 
 def _u64(buf: npt.NDArray[np.uint8], pos: IntArray) -> IntArray:

@@ -15,7 +15,12 @@ import numpy.typing as npt
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Message, Schema
 
-from ._bulk_read import BulkReadUnavailable, TopicPayloads, read_topic_payloads
+from ._bulk_read import (
+    BulkReadUnavailable,
+    TopicPayloads,
+    check_message_indexes,
+    read_topic_payloads,
+)
 from ._errors import CorruptDatasetError, DatasetError
 from ._info import DatasetInfo, dataset_info, recover_hint
 from ._raw_arrays import kinect_arrays_from_payloads, leap_arrays_from_payloads
@@ -365,7 +370,8 @@ class DatasetReader:
         Raises
         ------
         BulkReadUnavailable
-            The file has no summary section or no chunks (read message by message).
+            The file has no summary section, no chunks, or message indexes that do not
+            list every message (read message by message).
         """
         if self._summary is None:
             if not (self.info.from_summary and self.info.chunk_count > 0):
@@ -377,6 +383,7 @@ class DatasetReader:
                 raise self._corrupt(exc) from exc
             if summary is None or summary.statistics is None:
                 raise BulkReadUnavailable(f"{self.path}: no summary statistics")
+            check_message_indexes(self._file, summary)
             self._summary = summary
         return self._summary
 

@@ -314,17 +314,19 @@ def test_processing_a_processed_dataset_replaces_its_derived_topics(synthetic_ra
     assert a[0] == b[0]
 
 
-def _copy_without_summary(src, dst):
+def _copy_without_summary(src, dst, *, chunk_index_only=False):
     from mcap.writer import IndexType, Writer
 
     with src.open("rb") as f, dst.open("wb") as out:
         reader = make_reader(f)
         w = Writer(
             out,
-            index_types=IndexType.NONE,
-            repeat_channels=False,
-            repeat_schemas=False,
-            use_statistics=False,
+            index_types=(IndexType.ALL & ~IndexType.MESSAGE)
+            if chunk_index_only
+            else IndexType.NONE,
+            repeat_channels=chunk_index_only,
+            repeat_schemas=chunk_index_only,
+            use_statistics=chunk_index_only,
             use_summary_offsets=False,
         )
         w.start()
@@ -342,12 +344,16 @@ def _copy_without_summary(src, dst):
         w.finish()
 
 
-def test_file_without_summary_is_processed_message_by_message(synthetic_raw, tmp_path):
+@pytest.mark.parametrize("chunk_index_only", [False, True])
+def test_file_without_summary_is_processed_message_by_message(
+    synthetic_raw, tmp_path, chunk_index_only
+):
     s, raw = synthetic_raw
     plain = tmp_path / "nosummary.mcap"
-    _copy_without_summary(raw, plain)
+    _copy_without_summary(raw, plain, chunk_index_only=chunk_index_only)
     with DatasetReader(plain) as r:
-        assert not r.info.from_summary and not r.bulk_readable
+        # no summary, or a summary without message indexes: no bulk path
+        assert r.info.from_summary == chunk_index_only and not r.bulk_readable
     kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
     process_file(raw, tmp_path / "a.mcap", **kwargs)
     process_file(plain, tmp_path / "b.mcap", **kwargs)
