@@ -407,52 +407,89 @@ class ProcessedSession:
 
 
 @dataclass(frozen=True, slots=True)
-class _Coverage:
+class _Sweep:
+    """Coverage of the grid, (n, 25) per node and joint (see :mod:`._coverage_kernels`)."""
+
     measured: BoolArray
     bridged: BoolArray
     confidence: FloatArray
-    nearest_m: FloatArray
-    runs: int
+    leap_near: BoolArray  # a usable Leap sample within the tolerance
+    near_src: npt.NDArray[np.int8]  # nearest usable sample: 0 Kinect, 1 Leap, -1 none
+    near_idx: IntArray  # its row in its source
+    runs: int  # bridged runs summed over the joints
 
     @property
     def valid(self) -> BoolArray:
         return self.measured | self.bridged
 
+    def nearest(
+        self,
+        kinect_m: FloatArray,
+        leap_m: FloatArray | None,
+        leap_joints: IntArray,
+        nodes: IntArray,
+        joints: IntArray,
+    ) -> FloatArray:
+        """The nearest usable sample (the next one on a tie) at (nodes, joints); 0 if none."""
+        src = self.near_src[nodes, joints]
+        idx = self.near_idx[nodes, joints]
+        out = np.zeros((nodes.size, 3))
+        sel = src == 0
+        out[sel] = kinect_m[idx[sel], joints[sel]]
+        sel = src == 1
+        if leap_m is not None and np.any(sel):
+            col_of = np.full(KINECT_N_JOINTS, -1)
+            col_of[leap_joints] = np.arange(leap_joints.size)
+            out[sel] = leap_m[idx[sel], col_of[joints[sel]]]
+        return out
 
-def _coverage(
+
+def _coverage_sweep(
     grid_ns: IntArray,
-    times_ns: list[IntArray],
-    conf: list[FloatArray],
-    points_m: list[FloatArray],
+    k_time_ns: IntArray,
+    k_use: BoolArray,
+    k_conf: FloatArray,
+    l_time_ns: IntArray | None,
+    l_use: BoolArray | None,
+    l_conf: FloatArray,
+    l_joints: IntArray,
     *,
     tol_ns: float,
     max_gap_ns: float,
-) -> _Coverage:
-    """Measured / interpolated masks, confidence, nearest measurement, bridged-gap count."""
+) -> _Sweep:
+    """Measured / bridged masks, confidence, Leap nearness and nearest sample of every
+    grid node and joint, from the Kinect's usable samples ``k_use`` (m, 25) and, when
+    given, the Leap's ``l_use`` (m_l, 5) of the joints ``l_joints``."""
+    from . import _coverage_kernels as kern  # numba: imported on first use
+
     n = grid_ns.size
-    t = np.concatenate(times_ns)
-    if t.size == 0:
-        z = np.zeros(n, bool)
-        return _Coverage(z, z, np.zeros(n), np.full((n, 3), np.nan), 0)
-    c = np.concatenate(conf)
-    p = np.concatenate(points_m)
-    order = np.argsort(t, kind="stable")
-    t, c, p = t[order], c[order], p[order]
-    nxt = np.searchsorted(t, grid_ns, side="left")
-    prv = nxt - 1
-    has_n, has_p = nxt < t.size, prv >= 0
-    i_n = np.clip(nxt, 0, t.size - 1)
-    i_p = np.clip(prv, 0, t.size - 1)
-    d_n = np.where(has_n, t[i_n] - grid_ns, np.inf)
-    d_p = np.where(has_p, grid_ns - t[i_p], np.inf)
-    measured = np.minimum(d_n, d_p) <= tol_ns
-    bridged = ~measured & has_n & has_p & ((t[i_n] - t[i_p]) <= max_gap_ns)
-    # the best confidence among the (at most two) neighbours inside the tolerance
-    near = np.maximum(np.where(d_n <= tol_ns, c[i_n], 0.0), np.where(d_p <= tol_ns, c[i_p], 0.0))
-    confidence = np.where(measured, near, np.where(bridged, 0.5 * np.minimum(c[i_n], c[i_p]), 0.0))
-    nearest = np.where((d_n <= d_p)[:, None], p[i_n], p[i_p])
-    runs = int(np.count_nonzero(bridged[1:] & ~bridged[:-1]) + int(bridged[0]))
-    return _Coverage(measured, bridged, confidence, nearest, runs)
+    shape = (n, KINECT_N_JOINTS)
+    grid = np.ascontiguousarray(grid_ns, np.int64)
+    k_t = np.ascontiguousarray(k_time_ns, np.int64)
+    k_use = np.ascontiguousarray(k_use, bool)
+    if l_time_ns is None or l_use is None:
+        l_t = np.zeros(0, np.int64)
+        l_use = np.zeros((0, l_joints.size), bool)
+        l_conf = np.zeros(0)
+    else:
+        l_t = np.ascontiguousarray(l_time_ns, np.int64)
+        l_use = np.ascontiguousarray(l_use, bool)
+    k_next = np.empty(shape, np.int64)
+    l_next = np.empty((n, l_joints.size), np.int64)
+    kern.next_usable(k_t, k_use, grid, k_next)
+    if l_t.size:
+        kern.next_usable(l_t, l_use, grid, l_next)
+    measured, bridged, leap_near = (np.empty(shape, bool) for _ in range(3))
+    confidence = np.empty(shape)
+    near_src = np.empty(shape, np.int8)
+    near_idx = np.empty(shape, np.int64)
+    runs = kern.coverage_sweep(
+        grid, k_t, k_use, np.ascontiguousarray(k_conf, np.float64), l_t, l_use,
+        np.ascontiguousarray(l_conf, np.float64), np.ascontiguousarray(l_joints, np.int64),
+        float(tol_ns), float(max_gap_ns), k_next, l_next, measured, bridged, confidence,
+        leap_near, near_src, near_idx,
+    )  # fmt: skip
+    return _Sweep(measured, bridged, confidence, leap_near, near_src, near_idx, int(runs))
 
 
 def _near(grid_ns: IntArray, times_ns: IntArray, tol_ns: float) -> BoolArray:
@@ -464,127 +501,6 @@ def _near(grid_ns: IntArray, times_ns: IntArray, tol_ns: float) -> BoolArray:
     d = np.minimum(np.abs(times_ns[nxt] - grid_ns), np.abs(grid_ns - times_ns[prv]))
     near: BoolArray = d <= tol_ns
     return near
-
-
-def _neighbours(times_ns: IntArray, use: BoolArray, grid_ns: IntArray) -> tuple[IntArray, IntArray]:
-    """Per grid time and column: the first usable sample at or after it, and the last
-    usable sample before it (indices into ``times_ns``; -1 where none).
-
-    times_ns : (m,) increasing; use : (m, c) usable samples; returns two (n, c) arrays.
-    """
-    m = times_ns.size
-    idx = np.arange(m)[:, None]
-    nxt = np.empty((m + 1, use.shape[1]), np.int64)
-    nxt[-1] = m
-    nxt[:-1] = np.where(use, idx, m)
-    nxt = np.minimum.accumulate(nxt[::-1], axis=0)[::-1]
-    prv = np.empty((m + 1, use.shape[1]), np.int64)
-    prv[0] = -1
-    prv[1:] = np.maximum.accumulate(np.where(use, idx, -1), axis=0)
-    pos = np.searchsorted(times_ns, grid_ns, side="left")
-    n_idx, p_idx = nxt[pos], prv[pos]  # prv is shifted by one: prv[pos] = last index < pos
-    n_idx[n_idx == m] = -1
-    return n_idx, p_idx
-
-
-@dataclass(frozen=True, slots=True)
-class _Source:
-    """One sensor's samples of some joints, for :func:`_coverage_all`."""
-
-    times_ns: IntArray  # (m,)
-    use: BoolArray  # (m, c)
-    conf: FloatArray  # (m, c)
-    points_m: FloatArray  # (m, c, 3)
-    joints: IntArray  # (c,) Kinect joint of each column
-
-
-@dataclass(frozen=True, slots=True)
-class _Union:
-    """Per grid node and joint, which source and sample is the next (at or after) and
-    the previous (before) usable one of the sources' union; source -1 where none."""
-
-    src_n: npt.NDArray[np.int8]
-    idx_n: IntArray
-    src_p: npt.NDArray[np.int8]
-    idx_p: IntArray
-    d_n: FloatArray
-    d_p: FloatArray
-
-    def nearest(self, sources: list[_Source], nodes: IntArray, joints: IntArray) -> FloatArray:
-        """The nearest usable sample (next one on a tie) at (nodes, joints); 0 if none."""
-        use_next = self.d_n[nodes, joints] <= self.d_p[nodes, joints]
-        src = np.where(use_next, self.src_n[nodes, joints], self.src_p[nodes, joints])
-        idx = np.where(use_next, self.idx_n[nodes, joints], self.idx_p[nodes, joints])
-        out = np.zeros((nodes.size, 3))
-        for s_id, source in enumerate(sources):
-            sel = src == s_id
-            if np.any(sel):
-                col_of = np.full(KINECT_N_JOINTS, -1)
-                col_of[source.joints] = np.arange(source.joints.size)
-                out[sel] = source.points_m[idx[sel], col_of[joints[sel]]]
-        return out
-
-
-def _coverage_all(
-    grid_ns: IntArray, sources: list[_Source], *, tol_ns: float, max_gap_ns: float
-) -> tuple[_Coverage, BoolArray, _Union]:
-    """:func:`_coverage` of all 25 joints at once, from one or two sources.
-
-    Returns the coverage with (n, 25) masks and confidences and ``runs`` summed over the
-    joints (``nearest_m`` empty: see :meth:`_Union.nearest`), (n, 25) "a sample of the
-    last source lies within ``tol_ns``" (the Leap flag when the last source is the
-    Leap), and the union's neighbours.
-    """
-    n = grid_ns.size
-    shape = (n, KINECT_N_JOINTS)
-    g = grid_ns.astype(np.float64)[:, None]
-    t_n = np.full(shape, np.inf)
-    t_p = np.full(shape, -np.inf)
-    c_n = np.zeros(shape)
-    c_p = np.zeros(shape)
-    src_n = np.full(shape, -1, np.int8)
-    src_p = np.full(shape, -1, np.int8)
-    idx_n = np.zeros(shape, np.int64)
-    idx_p = np.zeros(shape, np.int64)
-    last_near = np.zeros(shape, bool)
-    for s_id, src in enumerate(sources):
-        if src.times_ns.size == 0:
-            continue
-        n_idx, p_idx = _neighbours(src.times_ns, src.use, grid_ns)
-        t = src.times_ns.astype(np.float64)
-        n_cols = src.use.shape[1]
-        conf = np.ascontiguousarray(src.conf).ravel()
-        cols = np.arange(n_cols)[None, :]
-        full = n_cols == KINECT_N_JOINTS and np.array_equal(src.joints, np.arange(n_cols))
-        j = slice(None) if full else src.joints
-        has_n, has_p = n_idx >= 0, p_idx >= 0
-        tn = np.where(has_n, t[n_idx], np.inf)  # n_idx = -1 reads t[-1]: masked
-        tp = np.where(has_p, t[p_idx], -np.inf)
-        cn = np.where(has_n, conf[n_idx * n_cols + cols], 0.0)
-        cp = np.where(has_p, conf[p_idx * n_cols + cols], 0.0)
-        # ties: the union of the sources sorted stably, the earlier source first
-        bn = tn < t_n[:, j]
-        bp = has_p & (tp >= t_p[:, j])
-        t_n[:, j] = np.where(bn, tn, t_n[:, j])
-        c_n[:, j] = np.where(bn, cn, c_n[:, j])
-        src_n[:, j] = np.where(bn, s_id, src_n[:, j])
-        idx_n[:, j] = np.where(bn, n_idx, idx_n[:, j])
-        t_p[:, j] = np.where(bp, tp, t_p[:, j])
-        c_p[:, j] = np.where(bp, cp, c_p[:, j])
-        src_p[:, j] = np.where(bp, s_id, src_p[:, j])
-        idx_p[:, j] = np.where(bp, p_idx, idx_p[:, j])
-        last_near = np.zeros(shape, bool)
-        last_near[:, j] = np.minimum(tn - g, g - tp) <= tol_ns
-    d_n = t_n - g
-    d_p = g - t_p
-    measured = np.minimum(d_n, d_p) <= tol_ns
-    with np.errstate(invalid="ignore"):
-        bridged = ~measured & np.isfinite(d_n) & np.isfinite(d_p) & ((t_n - t_p) <= max_gap_ns)
-    near = np.maximum(np.where(d_n <= tol_ns, c_n, 0.0), np.where(d_p <= tol_ns, c_p, 0.0))
-    confidence = np.where(measured, near, np.where(bridged, 0.5 * np.minimum(c_n, c_p), 0.0))
-    runs = int(np.count_nonzero(bridged[1:] & ~bridged[:-1]) + np.count_nonzero(bridged[0]))
-    cov = _Coverage(measured, bridged, confidence, np.zeros((0, 3)), runs)
-    return cov, last_near, _Union(src_n, idx_n, src_p, idx_p, d_n, d_p)
 
 
 # -- the pipeline --------------------------------------------------------------------------
@@ -667,27 +583,24 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     with_leap = use_leap and cfg.fusion == "inverse_variance"
     k_ok = np.isfinite(k_var) & np.all(np.isfinite(k_z), axis=-1)
     l_ok = np.isfinite(aligned.leap_var_m2) & np.all(np.isfinite(aligned.leap_m), axis=-1)
-    joints = np.arange(KINECT_N_JOINTS)
+    l_conf = np.ascontiguousarray(aligned.leap_conf, dtype=np.float64)
 
-    def sources(k_use: BoolArray, l_use: BoolArray | None) -> list[_Source]:
-        out = [_Source(aligned.kinect_time_ns, k_use, k_conf, k_z, joints)]
-        if with_leap and l_use is not None:
-            out.append(
-                _Source(
-                    aligned.leap_time_ns,
-                    l_use,
-                    aligned.leap_conf[:, None] * np.ones((1, fused.size)),
-                    aligned.leap_m,
-                    fused,
-                )
-            )
-        return out
-
-    def coverage(k_use: BoolArray, l_use: BoolArray | None) -> tuple[_Coverage, BoolArray, _Union]:
-        return _coverage_all(grid_ns, sources(k_use, l_use), tol_ns=tol_ns, max_gap_ns=max_gap_ns)
+    def coverage(k_use: BoolArray, l_use: BoolArray | None) -> _Sweep:
+        return _coverage_sweep(
+            grid_ns,
+            aligned.kinect_time_ns,
+            k_use,
+            k_conf,
+            aligned.leap_time_ns if with_leap else None,
+            l_use if with_leap else None,
+            l_conf,
+            fused,
+            tol_ns=tol_ns,
+            max_gap_ns=max_gap_ns,
+        )
 
     # segments: the dynamics link only nodes inside a covered stretch of each joint
-    first, _, union = coverage(k_ok, l_ok)
+    first = coverage(k_ok, l_ok)
     covered = first.valid.T  # (25, n)
     links = covered[:, :-1] & covered[:, 1:]
     d = state_dim(cfg.kalman_model)
@@ -695,7 +608,9 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     prior = np.zeros((n, KINECT_N_JOINTS, 3, d))
     seg_start = np.concatenate([np.ones((KINECT_N_JOINTS, 1), bool), ~links], axis=1)
     sp, sk = np.nonzero(seg_start)
-    prior[sk, sp, :, 0] = np.nan_to_num(union.nearest(sources(k_ok, l_ok), sk, sp), nan=0.0)
+    prior[sk, sp, :, 0] = np.nan_to_num(
+        first.nearest(k_z, aligned.leap_m if with_leap else None, fused, sk, sp), nan=0.0
+    )
 
     sets = [
         Measurements((aligned.kinect_time_ns - t0) / 1e9, k_z, k_var, np.arange(KINECT_N_JOINTS))
@@ -723,14 +638,14 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     # coverage after gating: confidence and flags per joint
     k_gated = result.gated[0]
     l_use = (l_ok & ~result.gated[1]) if with_leap else None
-    cov, leap_near, _ = coverage(k_ok & ~k_gated, l_use)
+    cov = coverage(k_ok & ~k_gated, l_use)
     valid = cov.valid
     confidence = cov.confidence
     gaps = cov.runs
     n_interp = int(np.count_nonzero(cov.bridged))
-    flags = np.where(cov.bridged, np.uint8(JointFlag.INTERPOLATED), np.uint8(0)).astype(np.uint8)
+    flags = cov.bridged.view(np.uint8) * np.uint8(JointFlag.INTERPOLATED)
     if with_leap:
-        flags[leap_near & valid] |= np.uint8(JointFlag.LEAP)
+        flags |= (cov.leap_near & valid).view(np.uint8) * np.uint8(JointFlag.LEAP)
     for j in np.flatnonzero(np.any(k_gated, axis=0)):
         gated_t = aligned.kinect_time_ns[k_gated[:, j]]
         flags[_near(grid_ns, gated_t, tol_ns) & valid[:, j], j] |= np.uint8(
