@@ -11,8 +11,8 @@ read in bulk (the raw topics decoded straight from the chunk bytes into arrays) 
 written in bulk (raw chunks copied byte for byte, derived topics serialised by numpy),
 see :func:`armcap.datasets.write_processed_file`; a file without one (a crash that was
 not recovered) is read and written message by message, with the same result. Measured on
-a 10-minute synthetic session (18k Kinect and 66k Leap frames, 64 MB) on one core: read
-and write went from 5.9 s to about 0.6 s of CPU; processing is the rest.
+a 10-minute synthetic session (18k Kinect and 66k Leap frames, 64 MB in, 78 MB out) on one
+core, CPU: read 2.3 -> 0.35 s, write 1.6-2.0 -> 0.12 s; processing is the rest.
 """
 
 from __future__ import annotations
