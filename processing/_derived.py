@@ -112,14 +112,14 @@ def trunk_template_m(joints_m: FloatArray) -> FloatArray | None:
         so that the body frame of the template itself is the identity. None when fewer
         than 10 frames see the whole trunk.
     """
-    j = np.asarray(joints_m, float)
-    trunk = j[:, list(TRUNK_JOINTS)]
-    body2kinect = body2kinect_frames(j)
-    ok = np.all(np.isfinite(trunk), axis=(1, 2)) & np.all(np.isfinite(body2kinect), axis=(1, 2))
-    if np.count_nonzero(ok) < _MIN_TEMPLATE_FRAMES:
+    from . import _derived_kernels as kern  # numba: imported on first use
+
+    j = np.ascontiguousarray(joints_m, dtype=float)
+    in_body = np.empty((j.shape[0], len(TRUNK_JOINTS), 3))
+    count = kern.trunk_in_body(j, np.asarray(TRUNK_JOINTS, np.int64), in_body)
+    if count < _MIN_TEMPLATE_FRAMES:
         return None
-    in_body = transform_points(invert_transforms(body2kinect[ok])[:, None], trunk[ok])
-    template = np.median(in_body, axis=0)
+    template = np.median(in_body[:count], axis=0)
     own = body_frames(template[0], template[1], template[2], template[3])
     if not np.all(np.isfinite(own)):
         return None
@@ -157,9 +157,22 @@ def trunk_body_frames(
     template = trunk_template_m(j) if template_m is None else np.asarray(template_m, float)
     if template is None:
         return body2kinect_frames(j)
-    pts = j[:, list(TRUNK_JOINTS)]
+    from . import _derived_kernels as kern  # numba: imported on first use
+
+    trunk = np.asarray(TRUNK_JOINTS, np.int64)
+    w_joint = 1.0 / np.asarray(sigma_m, float) ** 2
+    out = np.empty((j.shape[0], 4, 4))
+    slow = np.empty(j.shape[0], bool)
+    jc = np.ascontiguousarray(j)
+    if kern.trunk_fit(jc, trunk, w_joint, np.ascontiguousarray(template), out, slow):
+        out[slow] = _trunk_fit_svd(jc[slow][:, trunk], w_joint, template)
+    return out
+
+
+def _trunk_fit_svd(pts: FloatArray, w_joint: FloatArray, template: FloatArray) -> FloatArray:
+    """:func:`trunk_body_frames` by a batched SVD (the frames the compiled fit leaves)."""
     known = np.all(np.isfinite(pts), axis=-1)
-    w = np.where(known, 1.0 / np.asarray(sigma_m, float) ** 2, 0.0)
+    w = np.where(known, w_joint, 0.0)
     total = w.sum(axis=1)
     safe = np.where(total > 0, total, 1.0)
     pts = np.where(known[..., None], pts, 0.0)
@@ -168,10 +181,10 @@ def trunk_body_frames(
     h = np.einsum("nk,nki,nkj->nij", w, template[None] - c_tpl[:, None], pts - c_pts[:, None])
     u, sv, vt = np.linalg.svd(h)
     v, ut = np.swapaxes(vt, -1, -2), np.swapaxes(u, -1, -2)
-    d = np.ones((j.shape[0], 3))
+    d = np.ones((pts.shape[0], 3))
     d[:, 2] = np.sign(np.linalg.det(v @ ut))
     rot = v @ (d[:, :, None] * ut)
-    out = np.zeros((j.shape[0], 4, 4))
+    out = np.zeros((pts.shape[0], 4, 4))
     out[:, :3, :3] = rot
     out[:, :3, 3] = c_pts - np.einsum("nij,nj->ni", rot, c_tpl)
     out[:, 3, 3] = 1.0

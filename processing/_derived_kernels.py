@@ -1,0 +1,218 @@
+"""Compiled per-frame kernels of :mod:`._derived` (numba, cached on disk).
+
+:func:`trunk_fit` is the weighted Kabsch fit of :func:`~armcap.processing.trunk_body_frames`
+without a batched SVD: the Kabsch rotation V·diag(1, 1, sign det(VUᵀ))·Uᵀ of the
+cross-covariance H = U S Vᵀ is, when det H > 0, the orthogonal polar factor of Hᵀ, which
+the scaled Newton iteration X ← (γX + X⁻ᵀ/γ)/2 reaches to rounding in a handful of
+steps (Higham, *Functions of Matrices*, ch. 8). Frames where that does not clearly apply
+(det H ≤ 0, a cross-covariance that might be flat by the SVD's test, no convergence) are
+returned to the caller, which solves them by the SVD as before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["trunk_fit"]
+
+_jit = njit(cache=True, nogil=True, error_model="numpy")
+
+#: Frames whose lower bound on σ₁/σ₀ is below this go to the SVD (its flat test is 1e-6).
+_CLEAR_RATIO = 1e-4
+
+
+@_jit
+def _polar3(a, x):
+    """Orthogonal polar factor of the 3×3 ``a`` (det > 0) into ``x``; False if no
+    convergence."""
+    for i in range(3):
+        for j in range(3):
+            x[i, j] = a[i, j]
+    scale = True
+    for _ in range(60):
+        c00 = x[1, 1] * x[2, 2] - x[1, 2] * x[2, 1]
+        c01 = x[1, 2] * x[2, 0] - x[1, 0] * x[2, 2]
+        c02 = x[1, 0] * x[2, 1] - x[1, 1] * x[2, 0]
+        c10 = x[0, 2] * x[2, 1] - x[0, 1] * x[2, 2]
+        c11 = x[0, 0] * x[2, 2] - x[0, 2] * x[2, 0]
+        c12 = x[0, 1] * x[2, 0] - x[0, 0] * x[2, 1]
+        c20 = x[0, 1] * x[1, 2] - x[0, 2] * x[1, 1]
+        c21 = x[0, 2] * x[1, 0] - x[0, 0] * x[1, 2]
+        c22 = x[0, 0] * x[1, 1] - x[0, 1] * x[1, 0]
+        det = x[0, 0] * c00 + x[0, 1] * c01 + x[0, 2] * c02
+        if not det > 0.0:
+            return False
+        # X⁻ᵀ = cofactor matrix / det
+        inv = 1.0 / det
+        g = 1.0
+        if scale:
+            nx = 0.0
+            ni = 0.0
+            for i in range(3):
+                for j in range(3):
+                    nx += x[i, j] * x[i, j]
+            ni = (
+                c00 * c00 + c01 * c01 + c02 * c02 + c10 * c10 + c11 * c11 + c12 * c12
+                + c20 * c20 + c21 * c21 + c22 * c22
+            ) * inv * inv  # fmt: skip
+            g = np.sqrt(np.sqrt(ni / nx))
+        h = 0.5 * g
+        k = 0.5 * inv / g
+        n00 = h * x[0, 0] + k * c00
+        n01 = h * x[0, 1] + k * c01
+        n02 = h * x[0, 2] + k * c02
+        n10 = h * x[1, 0] + k * c10
+        n11 = h * x[1, 1] + k * c11
+        n12 = h * x[1, 2] + k * c12
+        n20 = h * x[2, 0] + k * c20
+        n21 = h * x[2, 1] + k * c21
+        n22 = h * x[2, 2] + k * c22
+        diff = (
+            (n00 - x[0, 0]) ** 2 + (n01 - x[0, 1]) ** 2 + (n02 - x[0, 2]) ** 2
+            + (n10 - x[1, 0]) ** 2 + (n11 - x[1, 1]) ** 2 + (n12 - x[1, 2]) ** 2
+            + (n20 - x[2, 0]) ** 2 + (n21 - x[2, 1]) ** 2 + (n22 - x[2, 2]) ** 2
+        )  # fmt: skip
+        x[0, 0], x[0, 1], x[0, 2] = n00, n01, n02
+        x[1, 0], x[1, 1], x[1, 2] = n10, n11, n12
+        x[2, 0], x[2, 1], x[2, 2] = n20, n21, n22
+        if diff < 1e-4:
+            scale = False  # near the answer: plain Newton, quadratic convergence
+        if diff < 1e-26:
+            return True
+    return False
+
+
+@_jit
+def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
+    """Weighted Kabsch fit of ``template`` (T, 3) onto the ``trunk`` joints (T,) of every
+    frame of ``joints_m`` (n, 25, 3), weights ``w_joint`` (T,) where the joint is finite.
+
+    Writes ``out`` (n, 4, 4) (top rows NaN with fewer than three known joints) and sets
+    ``slow[f]`` for the frames left to the SVD (their ``out`` untouched); returns their
+    count.
+    """
+    n = joints_m.shape[0]
+    n_t = trunk.size
+    h = np.empty((3, 3))
+    a = np.empty((3, 3))
+    r = np.empty((3, 3))
+    w = np.empty(n_t)
+    n_slow = 0
+    for f in range(n):
+        slow[f] = False
+        total = 0.0
+        known = 0
+        for k in range(n_t):
+            p = joints_m[f, trunk[k]]
+            if np.isfinite(p[0]) and np.isfinite(p[1]) and np.isfinite(p[2]):
+                w[k] = w_joint[k]
+                total += w[k]
+                known += 1
+            else:
+                w[k] = 0.0
+        for i in range(4):
+            for j in range(4):
+                out[f, i, j] = 0.0
+        out[f, 3, 3] = 1.0
+        if known < 3:
+            for i in range(3):
+                for j in range(4):
+                    out[f, i, j] = np.nan
+            continue
+        cp = np.zeros(3)
+        ct = np.zeros(3)
+        for k in range(n_t):
+            if w[k] != 0.0:
+                for i in range(3):
+                    cp[i] += w[k] * joints_m[f, trunk[k], i]
+                    ct[i] += w[k] * template[k, i]
+        for i in range(3):
+            cp[i] /= total
+            ct[i] /= total
+        for i in range(3):
+            for j in range(3):
+                h[i, j] = 0.0
+        for k in range(n_t):
+            if w[k] != 0.0:
+                for i in range(3):
+                    ti = w[k] * (template[k, i] - ct[i])
+                    for j in range(3):
+                        h[i, j] += ti * (joints_m[f, trunk[k], j] - cp[j])
+        # Hᵀ, and bounds: σ₀² ≤ ‖H‖²_F ≤ 3σ₀², σ₀σ₁ ≤ ‖cof H‖_F ≤ √3 σ₀σ₁
+        nf = 0.0
+        for i in range(3):
+            for j in range(3):
+                a[i, j] = h[j, i]
+                nf += h[i, j] * h[i, j]
+        c00 = h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1]
+        c01 = h[1, 2] * h[2, 0] - h[1, 0] * h[2, 2]
+        c02 = h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0]
+        c10 = h[0, 2] * h[2, 1] - h[0, 1] * h[2, 2]
+        c11 = h[0, 0] * h[2, 2] - h[0, 2] * h[2, 0]
+        c12 = h[0, 1] * h[2, 0] - h[0, 0] * h[2, 1]
+        c20 = h[0, 1] * h[1, 2] - h[0, 2] * h[1, 1]
+        c21 = h[0, 2] * h[1, 0] - h[0, 0] * h[1, 2]
+        c22 = h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]
+        det = h[0, 0] * c00 + h[0, 1] * c01 + h[0, 2] * c02
+        nc = np.sqrt(
+            c00 * c00 + c01 * c01 + c02 * c02 + c10 * c10 + c11 * c11 + c12 * c12
+            + c20 * c20 + c21 * c21 + c22 * c22
+        )  # fmt: skip
+        clear = det > 0.0 and nc > _CLEAR_RATIO * np.sqrt(3.0) * nf
+        if not (clear and _polar3(a, r)):
+            slow[f] = True
+            n_slow += 1
+            continue
+        for i in range(3):
+            v = cp[i]
+            for j in range(3):
+                out[f, i, j] = r[i, j]
+                v -= r[i, j] * ct[j]
+            out[f, i, 3] = v
+    return n_slow
+
+
+@_jit
+def _unit(v0, v1, v2):
+    """v / |v|, NaN below 1e-9 (as the capture geometry's ``_normalise``)."""
+    nrm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if nrm < 1e-9 or not np.isfinite(nrm):
+        return np.nan, np.nan, np.nan
+    return v0 / nrm, v1 / nrm, v2 / nrm
+
+
+@_jit
+def trunk_in_body(joints_m, trunk, out):
+    """The ``trunk`` joints (T,) of every frame that sees them all and has a body frame
+    (SpineBase, SpineMid, ShoulderLeft, ShoulderRight = ``trunk[:4]``), expressed in that
+    frame: rows ``out[:count]`` (count, T, 3) in frame order; returns the count."""
+    n = joints_m.shape[0]
+    n_t = trunk.size
+    count = 0
+    for f in range(n):
+        ok = True
+        for k in range(n_t):
+            for i in range(3):
+                if not np.isfinite(joints_m[f, trunk[k], i]):
+                    ok = False
+        if not ok:
+            continue
+        b = joints_m[f, trunk[0]]
+        m = joints_m[f, trunk[1]]
+        sl = joints_m[f, trunk[2]]
+        sr = joints_m[f, trunk[3]]
+        z0, z1, z2 = _unit(m[0] - b[0], m[1] - b[1], m[2] - b[2])
+        a0, a1, a2 = sr[0] - sl[0], sr[1] - sl[1], sr[2] - sl[2]
+        x0, x1, x2 = _unit(z1 * a2 - z2 * a1, z2 * a0 - z0 * a2, z0 * a1 - z1 * a0)
+        y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+        if not (np.isfinite(x0 + x1 + x2) and np.isfinite(z0 + z1 + z2)):
+            continue
+        for k in range(n_t):
+            p = joints_m[f, trunk[k]]
+            d0, d1, d2 = p[0] - b[0], p[1] - b[1], p[2] - b[2]
+            out[count, k, 0] = x0 * d0 + x1 * d1 + x2 * d2
+            out[count, k, 1] = y0 * d0 + y1 * d1 + y2 * d2
+            out[count, k, 2] = z0 * d0 + z1 * d1 + z2 * d2
+        count += 1
+    return count

@@ -1,0 +1,59 @@
+"""The compiled trunk fit and template equal the batched-SVD / numpy computations."""
+
+from __future__ import annotations
+
+import numpy as np
+from armcap.capture import body_frames, transform_points
+from armcap.processing import TRUNK_JOINTS, invert_transforms, trunk_body_frames
+from armcap.processing._derived import _trunk_fit_svd, body2kinect_frames, trunk_template_m
+
+
+def _skeletons(rng, n=400):
+    template = np.array(
+        [
+            [0, 0, 0],
+            [0, 0, 0.26],
+            [0.0, 0.18, 0.5],
+            [0.0, -0.18, 0.5],
+            [0.02, 0, 0.52],
+            [0.03, 0, 0.6],
+        ]  # fmt: skip
+    )
+    joints = rng.normal(0, 0.3, (n, 25, 3))
+    for f in range(n):
+        a = rng.normal(0, 0.4, 3)
+        k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+        r = np.linalg.matrix_power(np.eye(3) + k / 64, 64)
+        r = np.linalg.qr(r)[0] * np.sign(np.diag(np.linalg.qr(r)[1]))
+        joints[f, list(TRUNK_JOINTS)] = template @ r.T + rng.normal(0, 0.01, (6, 3)) + [0, 0, 2]
+    joints[5, list(TRUNK_JOINTS)[:4]] = np.nan  # two known joints: undefined
+    joints[6, list(TRUNK_JOINTS)[1:3]] = np.nan  # four known
+    joints[7, list(TRUNK_JOINTS)] = [0, 0, 2] + np.arange(6)[:, None] * [0.1, 0, 0]  # a line
+    joints[8, list(TRUNK_JOINTS)] = joints[8, list(TRUNK_JOINTS)] * [1, 1, -1]  # mirrored
+    return joints, template
+
+
+def test_trunk_fit_equals_the_svd_fit():
+    joints, template = _skeletons(np.random.default_rng(4))
+    sigma = np.array([0.01, 0.012, 0.015, 0.015, 0.011, 0.013])
+    got = trunk_body_frames(joints, sigma, template_m=template)
+    ref = _trunk_fit_svd(joints[:, list(TRUNK_JOINTS)], 1.0 / sigma**2, template)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    assert np.all(np.isnan(got[[5, 7], :3])) and np.all(np.isfinite(got[[6, 8]]))
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12, equal_nan=True)
+    rot = got[~np.isnan(got[:, 0, 0]), :3, :3]
+    np.testing.assert_allclose(rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), rot.shape),
+                               atol=1e-12)  # fmt: skip
+    assert np.all(np.linalg.det(rot) > 0)
+
+
+def test_trunk_template_equals_numpy():
+    joints, _ = _skeletons(np.random.default_rng(5))
+    trunk = joints[:, list(TRUNK_JOINTS)]
+    b2k = body2kinect_frames(joints)
+    ok = np.all(np.isfinite(trunk), axis=(1, 2)) & np.all(np.isfinite(b2k), axis=(1, 2))
+    in_body = transform_points(invert_transforms(b2k[ok])[:, None], trunk[ok])
+    ref = np.median(in_body, axis=0)
+    got = trunk_template_m(joints)
+    own = invert_transforms(body_frames(ref[0], ref[1], ref[2], ref[3]))
+    np.testing.assert_allclose(got, transform_points(own, ref), atol=1e-12)
