@@ -204,9 +204,11 @@ def fit_clock(
     k = int(min(n_windows, max(2, device.size // 8)))
     edges = np.linspace(x[0], x[-1], k + 1)
     window = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, k - 1)
-    order = np.lexsort((resid, window))
-    first = np.concatenate([[True], window[order][1:] != window[order][:-1]])
-    env = order[first]
+    # the first frame of least residual per window (x increases: windows are contiguous)
+    starts = np.concatenate([[0], np.flatnonzero(window[1:] != window[:-1]) + 1])
+    counts = np.diff(np.append(starts, window.size))
+    at_min = np.flatnonzero(resid == np.repeat(np.minimum.reduceat(resid, starts), counts))
+    env = at_min[np.concatenate([[True], window[at_min][1:] != window[at_min][:-1]])]
     ex, ey = x[env], y[env]
     if env.size >= 2:
         i, j = np.triu_indices(env.size, 1)

@@ -199,8 +199,9 @@ def _arm_in_body(joints_m: FloatArray, body2kinect: FloatArray, arm: str) -> dic
     side = _side(arm)
     names = ("Shoulder", "Elbow", "Wrist", "Hand", "HandTip", "Thumb")
     idx = [int(KinectJoint[name + side]) for name in names]
-    kinect2body = invert_transforms(body2kinect)
-    pts = transform_points(kinect2body[:, None], np.asarray(joints_m, float)[:, idx])
+    b2k = np.asarray(body2kinect, float)
+    # Rᵀ(p − t) as row vectors: (p − t) R
+    pts = (np.asarray(joints_m, float)[:, idx] - b2k[:, None, :3, 3]) @ b2k[:, :3, :3]
     if arm == "left":
         pts = pts @ _MIRROR_Y
     return dict(zip(names, np.moveaxis(pts, 1, 0), strict=True))
@@ -215,6 +216,22 @@ def invert_transforms(a2b: FloatArray) -> FloatArray:
     out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, a2b[..., :3, 3])
     out[..., 3, 3] = 1.0
     return out
+
+
+def tcp_and_arm_angle(
+    joints_m: FloatArray,
+    body2kinect: FloatArray,
+    *,
+    arm: Literal["right", "left"] = "right",
+    reference: ArmAngleReference = "human",
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`tcp_poses_in_body` and :func:`arm_angles_rad` with the arm moved into the
+    body frame once: (tcp2body, quat_wxyz, psi_rad)."""
+    if reference not in ("human", "yumi"):
+        raise ValueError(f"reference: expected 'human' or 'yumi', got {reference!r}")
+    pts = _arm_in_body(joints_m, body2kinect, arm)
+    tcp2body, quat = _tcp_poses(pts)
+    return tcp2body, quat, _arm_angles(pts, reference)
 
 
 def tcp_poses_in_body(
@@ -237,7 +254,10 @@ def tcp_poses_in_body(
     quat_wxyz : ndarray of shape (n, 4)
         Orientation of ``tcp2body``, sign continuous over time (across NaN rows too).
     """
-    pts = _arm_in_body(joints_m, body2kinect, arm)
+    return _tcp_poses(_arm_in_body(joints_m, body2kinect, arm))
+
+
+def _tcp_poses(pts: dict[str, FloatArray]) -> tuple[FloatArray, FloatArray]:
     tcp2body = tcp_frames(pts["HandTip"], pts["Thumb"], pts["Hand"], pts["Wrist"])
     bad = ~np.all(np.isfinite(tcp2body), axis=(1, 2))
     tcp2body[bad] = np.nan
@@ -272,7 +292,10 @@ def arm_angles_rad(
     """
     if reference not in ("human", "yumi"):
         raise ValueError(f"reference: expected 'human' or 'yumi', got {reference!r}")
-    pts = _arm_in_body(joints_m, body2kinect, arm)
+    return _arm_angles(_arm_in_body(joints_m, body2kinect, arm), reference)
+
+
+def _arm_angles(pts: dict[str, FloatArray], reference: str) -> FloatArray:
     axis = np.array([0.0, 0.0, 1.0]) if reference == "human" else np.array([0.0, 1.0, 0.0])
     with np.errstate(invalid="ignore"):
         return arm_angle_rad(pts["Shoulder"], pts["Elbow"], pts["Wrist"], axis)

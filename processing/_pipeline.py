@@ -27,7 +27,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from ..capture import KINECT_N_JOINTS, KinectJoint, transform_points
+from ..capture import KINECT_N_JOINTS, KinectJoint
 from ..configs import ProcessingConfig
 from ._alignment import (
     ClockFit,
@@ -42,9 +42,8 @@ from ._alignment import (
 )
 from ._derived import (
     TRUNK_JOINTS,
-    arm_angles_rad,
     body2kinect_frames,
-    tcp_poses_in_body,
+    tcp_and_arm_angle,
     trunk_body_frames,
 )
 from ._errors import MissingCalibrationError, ProcessingError
@@ -234,7 +233,7 @@ def align_session(
         l_var = leap_variance_m2(
             l_conf, pts_leap, sigma_m=cfg.leap_sigma_m, best_range_m=cfg.leap_best_range_m
         )
-        l_pts = transform_points(l2k, pts_leap)
+        l_pts = pts_leap @ l2k[:3, :3].T + l2k[:3, 3]  # one transform: a plain matmul
         if clock_offset_ns is None and cfg.estimate_lag:
             lag_ns = _estimate_leap_lag(k_time, k_pos, k_state, l_time, l_pts, cfg)
             if lag_ns != 0:
@@ -745,8 +744,9 @@ def derive_session(
         body2kinect = trunk_body_frames(positions, sigma[list(TRUNK_JOINTS)])
     else:
         body2kinect = body2kinect_frames(positions)
-    tcp2body, quat = tcp_poses_in_body(positions, body2kinect, arm=arm)
-    psi = arm_angles_rad(positions, body2kinect, arm=arm, reference=cfg.arm_angle_reference)
+    tcp2body, quat, psi = tcp_and_arm_angle(
+        positions, body2kinect, arm=arm, reference=cfg.arm_angle_reference
+    )
     body_ok = np.all(np.isfinite(body2kinect), axis=(1, 2))
     tcp_ok = np.all(np.isfinite(tcp2body), axis=(1, 2))
     psi_ok = np.isfinite(psi)
