@@ -262,7 +262,10 @@ _POSE2SIM_PINS = ("Pose2Sim", "Pose2Sim<0.10")
 _SIGMA_M = 0.02
 _JERK_PSD = 50.0
 #: Process noise densities (m^2/s^5) over which each smoother is tuned on a short session.
-_JERK_GRID = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
+_JERK_GRID = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
+#: Sessions (seeds, 120 s each) on which the accuracy of the two is compared: one session's
+#: difference (about +-0.03 mm either way) is within the spread between noise realisations.
+_ACCURACY_SEEDS = (0, 1, 2, 3, 4)
 
 
 def _pose2sim_python() -> Path | None:
@@ -382,20 +385,41 @@ def compare_pose2sim(s: Any, _result: Any) -> None:
     if got is None:
         return
     shape = f"({pos.shape[0]} x 25 x 3, raw RMSE {rmse(pos, s):.2f} mm)"
+    ratios = []
     for label, qt, qo in (
         ("same settings", _JERK_PSD, _JERK_PSD),
         ("each at its best", q_theirs, q_ours),
     ):
         theirs_s, theirs = got[0][qs.index(qt)], got[1][qs.index(qt)]
         ours_s, ours = _run_ours(s, pos, qo)
-        ratio = theirs_s / ours_s
-        met = ratio >= 30.0 and rmse(ours, s) <= rmse(theirs, s)
+        ratios.append(theirs_s / ours_s)
         print(
             f"Pose2Sim kalman_filter vs ours, {label} (q {qt:g} / {qo:g}) on {shape}: Pose2Sim "
             f"{theirs_s:.2f} s CPU, RMSE {rmse(theirs, s):.2f} mm; ours {ours_s:.3f} s CPU, "
-            f"RMSE {rmse(ours, s):.2f} mm; ratio {ratio:.0f}x (target >= 30x at equal or lower "
-            f"RMSE): {'MET' if met else 'NOT MET'}"
+            f"RMSE {rmse(ours, s):.2f} mm; ratio {theirs_s / ours_s:.0f}x"
         )
+    # accuracy over several sessions, both at Pose2Sim's best setting
+    theirs_mm, ours_mm = [], []
+    for seed in _ACCURACY_SEEDS:
+        sess = generate_session(SyntheticConfig(duration_s=120.0, seed=seed))
+        p = _pose2sim_input(sess)
+        run = _run_pose2sim(py, p, [q_theirs])
+        if run is None:
+            return
+        theirs_mm.append(rmse(run[1][0], sess))
+        ours_mm.append(rmse(_run_ours(sess, p, q_theirs, repeats=1)[1], sess))
+        print(
+            f"  seed {seed} (120 s, q {q_theirs:g}): Pose2Sim {theirs_mm[-1]:.3f} mm, ours "
+            f"{ours_mm[-1]:.3f} mm ({ours_mm[-1] - theirs_mm[-1]:+.3f})"
+        )
+    mean_theirs, mean_ours = float(np.mean(theirs_mm)), float(np.mean(ours_mm))
+    met = min(ratios) >= 30.0 and mean_ours <= mean_theirs
+    print(
+        f"Pose2Sim vs ours: {min(ratios):.0f}x faster (10-minute array, the slower of the two "
+        f"settings); RMSE over {len(_ACCURACY_SEEDS)} sessions Pose2Sim {mean_theirs:.3f} mm, "
+        f"ours {mean_ours:.3f} mm; target >= 30x at equal or lower RMSE: "
+        f"{'MET' if met else 'NOT MET'}"
+    )
 
 
 def main() -> None:
