@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..capture import KINECT_N_JOINTS, KinectJoint, TrackingState
+from ._inputs import finite_points
 
 __all__ = [
     "FUSED_POINTS",
@@ -200,10 +201,11 @@ def leap_variance_m2(
     c = np.clip(np.asarray(confidence, float), 0.0, 1.0)
     pts = np.asarray(points_leap_m, float)
     factor = np.array([LEAP_POINT_SIGMA_FACTOR[name] for _, name in FUSED_POINTS])
-    r = np.linalg.norm(pts, axis=-1)
+    x, y, z = pts[..., 0], pts[..., 1], pts[..., 2]
+    r = np.sqrt(x * x + y * y + z * z)  # np.linalg.norm(axis=-1), without its slow reduce
     range_factor = 1.0 + np.maximum(0.0, r - best_range_m) / best_range_m
     sigma = sigma_m * factor[None, :] * (1.0 + 2.0 * (1.0 - c))[:, None] * range_factor
-    ok = (c[:, None] > 0) & np.all(np.isfinite(pts), axis=-1)
+    ok = (c[:, None] > 0) & finite_points(pts)
     return np.where(ok, sigma**2, np.inf)
 
 

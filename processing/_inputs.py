@@ -76,6 +76,14 @@ class LeapInput:
         return int(np.count_nonzero(self.confidence > 0))
 
 
+def finite_points(points: FloatArray) -> npt.NDArray[np.bool_]:
+    """Points (..., 3) with all three coordinates finite (...,): np.all(np.isfinite(p),
+    axis=-1) without numpy's slow reduction over a trailing axis of 3."""
+    fin = np.isfinite(points)
+    out: npt.NDArray[np.bool_] = fin[..., 0] & fin[..., 1] & fin[..., 2]
+    return out
+
+
 def _get(obj: Any, *names: str) -> Any:
     for name in names:
         if hasattr(obj, name):
@@ -107,7 +115,7 @@ def kinect_input(obj: Any) -> KinectInput:
     if host is not None:
         _check("host_time_ns", host, (n,), "kinect")
     # a joint is missing when NotTracked or not finite, never at the origin
-    missing = (state == 0) | ~np.all(np.isfinite(positions), axis=-1)
+    missing = (state == 0) | ~finite_points(positions)
     if np.any(missing & (state != 0)):
         state = np.where(missing, 0, state).astype(np.uint8)
     if np.any(missing & np.isfinite(positions[..., 0])):

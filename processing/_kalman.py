@@ -40,6 +40,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.stats import chi2
 
+from ._inputs import finite_points
+
 __all__ = [
     "CausalKalman",
     "KalmanResult",
@@ -528,7 +530,7 @@ def _place_set(
     z = np.ascontiguousarray(m.z_m, dtype=float)
     var = np.ascontiguousarray(m.var_m2, dtype=float)
     with np.errstate(invalid="ignore"):
-        ok = np.isfinite(var) & np.isfinite(z).all(axis=-1)
+        ok = np.isfinite(var) & finite_points(z)
     if not np.all(inside):
         ok &= inside[:, None]
     pts = np.ascontiguousarray(m.points, dtype=np.int64)

@@ -56,7 +56,7 @@ from ._fusion import (
     leap_points_m,
     leap_variance_m2,
 )
-from ._inputs import kinect_input, leap_input
+from ._inputs import finite_points, kinect_input, leap_input
 from ._kalman import Measurements, smooth_banded, state_dim
 
 __all__ = [
@@ -580,8 +580,8 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     if use_leap and cfg.fusion == "thesis_blend":
         k_z, k_var, k_conf = _thesis_blend(aligned, cfg.max_gap_s)
     with_leap = use_leap and cfg.fusion == "inverse_variance"
-    k_ok = np.isfinite(k_var) & np.all(np.isfinite(k_z), axis=-1)
-    l_ok = np.isfinite(aligned.leap_var_m2) & np.all(np.isfinite(aligned.leap_m), axis=-1)
+    k_ok = np.isfinite(k_var) & finite_points(k_z)
+    l_ok = np.isfinite(aligned.leap_var_m2) & finite_points(aligned.leap_m)
     l_conf = np.ascontiguousarray(aligned.leap_conf, dtype=np.float64)
 
     def coverage(k_use: BoolArray, l_use: BoolArray | None) -> _Sweep:
