@@ -188,6 +188,48 @@ def online_lag(duration_s: float) -> None:
     )
 
 
+def offline_split(s: Any, l2k: Any, off: int, repeats: int = 3) -> dict[str, float]:
+    """CPU seconds per stage of process_session (the run with the least total): time
+    alignment, coverage (2 passes), smoother (fusion, gating), derived quantities, rest."""
+    import armcap.processing._pipeline as pipeline
+
+    names = {
+        "_coverage_sweep": "coverage",
+        "smooth_banded": "smoother",
+        "derive_session": "derived",
+    }
+    acc: dict[str, float] = {}
+    saved = {name: getattr(pipeline, name) for name in names}
+
+    def timed(name: str) -> Any:
+        def run(*args: Any, **kwargs: Any) -> Any:
+            c = time.process_time()
+            try:
+                return saved[name](*args, **kwargs)
+            finally:
+                acc[names[name]] = acc.get(names[name], 0.0) + time.process_time() - c
+
+        return run
+
+    best: dict[str, float] = {}
+    try:
+        for name in names:
+            setattr(pipeline, name, timed(name))
+        for _ in range(repeats):
+            acc.clear()
+            c = time.process_time()
+            aligned = pipeline.align_session(s.kinect, s.leap, leap2kinect=l2k, clock_offset_ns=off)
+            acc["alignment"] = time.process_time() - c
+            pipeline.smooth_session(aligned, ProcessingConfig())
+            total = time.process_time() - c
+            if not best or total < best["total"]:
+                best = {**acc, "rest": total - sum(acc.values()), "total": total}
+    finally:
+        for name, fn in saved.items():
+            setattr(pipeline, name, fn)
+    return best
+
+
 def speed(minutes: float, pose2sim: bool) -> None:
     print(f"\n== speed ({minutes:.0f}-minute synthetic session) ==")
     s = generate_session(SyntheticConfig(duration_s=60.0 * minutes, seed=3))
@@ -202,8 +244,11 @@ def speed(minutes: float, pose2sim: bool) -> None:
         cpus.append(time.process_time() - c)
     print(
         f"offline arrays -> derived arrays: {min(walls):.3f} s wall ({real_s / min(walls):.0f}x "
-        f"real time), {min(cpus):.3f} s CPU ({real_s / min(cpus):.0f}x); target 5000x"
+        f"real time), {min(cpus):.3f} s CPU ({real_s / min(cpus):.0f}x); target 5000x: "
+        f"{'MET' if real_s / min(cpus) >= 5000 else 'NOT MET'}"
     )
+    split = offline_split(s, l2k, off)
+    print("  CPU split (best of 3, s): " + ", ".join(f"{k} {v:.3f}" for k, v in split.items()))
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "raw.mcap"
         record_session([s.kinect_source(), s.leap_source()], raw, config=CaptureConfig(fsync=False))
