@@ -410,7 +410,8 @@ def smooth_banded(
     Returns
     -------
     SmoothResult
-        With measurements only on the nodes and ``prior_*`` equal to the filter's
+        Points without a single usable measurement are NaN throughout. With measurements
+        only on the nodes and ``prior_*`` equal to the filter's
         prior, ``x`` equals :func:`rts_smooth`'s means (and filterpy's).
 
     Notes
@@ -426,6 +427,14 @@ def smooth_banded(
     n = grid.size
     d = state_dim(model)
     placed = [_place_set(m, grid, model, edge_tol_s, n) for m in measurements]
+    # a point without one usable measurement is unknown: its chain is cut (a prior-only
+    # chain of many nodes is numerically singular) and its states returned as NaN
+    observed = np.zeros(n_points, bool)
+    for p in placed:
+        observed[p.points[np.any(p.ok, axis=0)]] = True
+    if not observed.all() and n > 1:
+        links = np.ones((n_points, n - 1), bool) if links is None else np.array(links, bool)
+        links[~observed] = False
     system = _System.build(
         grid, n_points, model, process_noise, prior_mean, prior_cov, links, placed, d
     )
@@ -470,6 +479,7 @@ def smooth_banded(
             d2_all[i] = _residual_d2(y, p, p.ok & near, d2_all[i])
     del kern
     out: FloatArray = y.transpose(0, 3, 2, 1)  # (n, d, 3, P) -> (n, P, 3, d), a view
+    out[:, ~observed] = np.nan
     return SmoothResult(out, tuple(gated), tuple(d2_all))
 
 

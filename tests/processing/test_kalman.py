@@ -194,3 +194,28 @@ def test_causal_filter_gates_a_spike():
         assert gated[0] == (k == 40)
     assert kf.n_gated == 1
     assert abs(kf.positions()[0, 0]) < 0.01
+
+
+@pytest.mark.parametrize("model", ["constant_velocity", "constant_acceleration"])
+def test_a_point_never_measured_is_nan_and_leaves_the_others_alone(model: str) -> None:
+    rng = np.random.default_rng(3)
+    t = np.arange(300) / 30.0
+    truth = np.stack([np.sin(t), np.cos(t), 0.5 * t], axis=-1)  # (n, 3)
+    z = truth[:, None, :] + rng.normal(0.0, 0.01, (300, 3, 3))
+    z[:, 1] = np.nan  # never measured (a joint outside the field of view all session)
+    z[100:160, 2] = np.nan  # a two-second gap
+    var = np.full((300, 3), 1e-4)
+    both = smooth_banded(
+        t, [Measurements(t, z, var, np.arange(3))], n_points=3, model=model, process_noise=1.0
+    ).x[..., 0]
+    assert np.all(np.isnan(both[:, 1]))
+    assert np.all(np.isfinite(both[:, [0, 2]]))
+    alone = smooth_banded(
+        t,
+        [Measurements(t, z[:, [0, 2]], var[:, [0, 2]], np.arange(2))],
+        n_points=2,
+        model=model,
+        process_noise=1.0,
+    ).x[..., 0]
+    np.testing.assert_allclose(both[:, [0, 2]], alone, atol=1e-9)
+    assert np.sqrt(np.mean((both[:, 0] - truth) ** 2)) < 0.01  # smoothed below the noise
