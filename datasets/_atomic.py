@@ -15,8 +15,9 @@ __all__ = ["atomic_output"]
 
 
 @contextlib.contextmanager
-def atomic_output(out: Path) -> Iterator[IO[bytes]]:
-    """A temporary file beside ``out``, renamed onto it when the block succeeds."""
+def atomic_output(out: Path, *, fsync: bool = True) -> Iterator[IO[bytes]]:
+    """A temporary file beside ``out``, renamed onto it when the block succeeds (after an
+    ``fsync`` unless told otherwise); removed when it fails."""
     folder = out.parent if str(out.parent) else Path(".")
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
@@ -27,7 +28,8 @@ def atomic_output(out: Path) -> Iterator[IO[bytes]]:
         with os.fdopen(fd, "wb") as stream:
             yield stream
             stream.flush()
-            os.fsync(stream.fileno())
+            if fsync:
+                os.fsync(stream.fileno())
         os.replace(tmp, out)
     except OSError as exc:
         with contextlib.suppress(OSError):

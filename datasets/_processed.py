@@ -12,8 +12,6 @@ message counts as one written message by message with :class:`DatasetWriter`.
 
 from __future__ import annotations
 
-import contextlib
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +22,7 @@ import numpy.typing as npt
 from mcap.records import Channel, Schema
 
 from .. import __version__
+from ._atomic import atomic_output
 from ._bulk_read import decompress_chunk, message_index
 from ._bulk_write import BulkWriter, message_records
 from ._errors import DatasetWriteError
@@ -195,7 +194,7 @@ def write_processed_file(
     raw : DatasetReader
         An open raw session with a summary section (see ``DatasetReader.bulk_summary``).
     out_path : str or Path
-        Replaced; removed again if writing fails.
+        Replaced only when complete (written to a temporary file beside it and renamed).
     session : mapping of str to str
         The new ``armcap.session`` record (also logged on ``/session``).
     topics : list of DerivedTopic
@@ -212,20 +211,10 @@ def write_processed_file(
     """
     out_path = Path(out_path)
     summary = raw.bulk_summary()
-    try:
-        with out_path.open("wb") as stream:
-            _write(raw, summary, stream, session, topics, metadata, attachments)
-            stream.flush()
-            if fsync:
-                os.fsync(stream.fileno())
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            out_path.unlink()
-        raise DatasetWriteError(f"{out_path}: cannot write: {exc}", path=str(out_path)) from exc
-    except BaseException:
-        with contextlib.suppress(OSError):
-            out_path.unlink()
-        raise
+    # beside the target, renamed onto it when complete: a failure (or a kill) never leaves a
+    # partial dataset, and an existing one stays as it was
+    with atomic_output(out_path, fsync=fsync) as stream:
+        _write(raw, summary, stream, session, topics, metadata, attachments)
 
 
 def _write(

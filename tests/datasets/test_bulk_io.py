@@ -377,3 +377,27 @@ def test_truncated_bulk_file_is_recoverable(synthetic_raw, tmp_path):
     assert counts[TOPIC_KINECT_FRAMES] == counts["/fused/joints"] == len(s.kinect)
     assert counts.get("/derived/arm_angle", 0) == 0
     np.testing.assert_array_equal(kinect.positions_m, s.kinect.positions_m)
+
+
+def test_a_failed_bulk_write_leaves_the_previous_output_and_no_partial_file(
+    synthetic_raw, tmp_path, monkeypatch
+):
+    from armcap.datasets import DatasetWriteError, _processed
+
+    s, raw = synthetic_raw
+    out = tmp_path / "dataset.mcap"
+    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
+    process_file(raw, out, **kwargs)
+    before = out.read_bytes()
+    real_write = _processed._write
+
+    def half_then_fail(raw_reader, summary, stream, *args):
+        real_write(raw_reader, summary, stream, *args)
+        stream.truncate(stream.tell() // 2)
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(_processed, "_write", half_then_fail)
+    with pytest.raises(DatasetWriteError, match="dataset.mcap: cannot write"):
+        process_file(raw, out, **kwargs)
+    assert out.read_bytes() == before  # the earlier dataset is untouched
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset.mcap"]  # no temp file left
