@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from ..datasets._skeleton import KINECT_N_JOINTS
+from ..datasets._skeleton import KINECT_N_JOINTS, LEAP_HAND_VECTORS
 
 __all__ = ["KinectBody", "KinectFrame", "LeapFrame", "LeapHand", "nan_array"]
 
@@ -176,14 +176,7 @@ class LeapHand:
             raise ValueError(f"confidence: expected a value in [0, 1], got {conf}")
         object.__setattr__(self, "confidence", conf)
         object.__setattr__(self, "hand_id", int(self.hand_id))
-        for name in (
-            "palm_position_m",
-            "palm_normal",
-            "direction",
-            "palm_velocity_m_s",
-            "wrist_m",
-            "elbow_m",
-        ):
+        for name in LEAP_HAND_VECTORS:
             object.__setattr__(
                 self, name, _frozen_array(getattr(self, name), (3,), np.float64, name)
             )

@@ -14,7 +14,7 @@ import numpy as np
 from ..datasets import TOPIC_KINECT_FRAMES, TOPIC_LEAP_FRAMES
 from ..datasets import KinectFrame as KinectFrameMessage
 from ..datasets import LeapFrame as LeapFrameMessage
-from ..datasets._skeleton import KINECT_N_JOINTS
+from ..datasets._skeleton import KINECT_N_JOINTS, LEAP_HAND_VECTORS
 from ._frame import KinectBody, KinectFrame, LeapFrame, LeapHand
 
 __all__ = [
@@ -26,15 +26,6 @@ __all__ = [
     "leap_frame_to_message",
     "topic_of_frame",
 ]
-
-_LEAP_VECTORS = (
-    "palm_position_m",
-    "palm_normal",
-    "direction",
-    "palm_velocity_m_s",
-    "wrist_m",
-    "elbow_m",
-)
 
 
 def _flat(arr: np.ndarray) -> list[float]:
@@ -116,7 +107,7 @@ def leap_frame_to_message(frame: LeapFrame) -> Any:
             pinch_strength=hand.pinch_strength,
             grab_strength=hand.grab_strength,
         )
-        for name in _LEAP_VECTORS:
+        for name in LEAP_HAND_VECTORS:
             getattr(h, name).extend(_flat(getattr(hand, name)))
     return msg
 
@@ -125,7 +116,9 @@ def leap_frame_from_message(msg: Any) -> LeapFrame:
     """The :class:`LeapFrame` record of an ``armcap.v1.LeapFrame`` message."""
     hands = []
     for h in msg.hands:
-        vectors = {name: np.asarray(getattr(h, name), dtype=np.float64) for name in _LEAP_VECTORS}
+        vectors = {
+            name: np.asarray(getattr(h, name), dtype=np.float64) for name in LEAP_HAND_VECTORS
+        }
         hands.append(
             LeapHand(
                 hand_id=int(h.hand_id),

@@ -20,20 +20,13 @@ import numpy.typing as npt
 
 from ._bulk_read import TopicPayloads
 from ._errors import DatasetError
+from ._skeleton import LEAP_HAND_VECTORS
 from ._topics import TOPIC_KINECT_FRAMES
 from ._wire import WT_FIXED64, WT_LEN, WT_VARINT, WireFields, WireFormatError, decode_fields
 
 __all__ = ["kinect_arrays_from_payloads", "leap_arrays_from_payloads"]
 
 _N_KINECT = 25
-_LEAP_VECTORS = (
-    "palm_position_m",
-    "palm_normal",
-    "direction",
-    "palm_velocity_m_s",
-    "wrist_m",
-    "elbow_m",
-)
 
 
 def _frozen(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -209,7 +202,7 @@ def leap_arrays_from_payloads(
     pinch[present] = scalar(12, WT_FIXED64, lambda v: v.view(np.float64))
     grab[present] = scalar(13, WT_FIXED64, lambda v: v.view(np.float64))
     vec = {}
-    for number, name in enumerate(_LEAP_VECTORS, start=4):
+    for number, name in enumerate(LEAP_HAND_VECTORS, start=4):
         arr = full((3,), np.nan)
         arr[present] = _packed(p, sub, number, rows, n_sub, 3)
         vec[name] = arr

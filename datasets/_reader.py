@@ -39,6 +39,7 @@ from ._schemas import (
     SessionInfo,
     Tcp,
 )
+from ._skeleton import LEAP_HAND_VECTORS
 from ._topics import TOPIC_KINECT_FRAMES, TOPIC_LEAP_FRAMES
 from ._wire import WireFormatError
 
@@ -594,17 +595,7 @@ def leap_arrays(
     side : {"left", "right"}, optional
     """
     n = len(items)
-    vec = {
-        name: np.full((n, 3), np.nan)
-        for name in (
-            "palm_position_m",
-            "palm_normal",
-            "direction",
-            "palm_velocity_m_s",
-            "wrist_m",
-            "elbow_m",
-        )
-    }
+    vec = {name: np.full((n, 3), np.nan) for name in LEAP_HAND_VECTORS}
     joints = np.full((n, 5, 5, 3), np.nan)
     tips = np.full((n, 5, 3), np.nan)
     pinch = np.full(n, np.nan)

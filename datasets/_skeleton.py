@@ -15,6 +15,7 @@ __all__ = [
     "LEAP_BONE_NAMES",
     "LEAP_FINGER_JOINT_NAMES",
     "LEAP_FINGER_NAMES",
+    "LEAP_HAND_VECTORS",
     "KinectJoint",
     "TrackingState",
     "kinect_joint_index",
@@ -96,6 +97,16 @@ LEAP_FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky
 LEAP_BONE_NAMES: tuple[str, ...] = ("metacarpal", "proximal", "intermediate", "distal")
 #: The five joints bounding the four bones: carp → mcp → pip → dip → btip.
 LEAP_FINGER_JOINT_NAMES: tuple[str, ...] = ("carp", "mcp", "pip", "dip", "btip")
+#: The 3-vectors of a Leap hand (LeapHand record fields), in the order of the LeapHand
+#: message's fields 4 to 9 (datasets/_schemas.py).
+LEAP_HAND_VECTORS: tuple[str, ...] = (
+    "palm_position_m",
+    "palm_normal",
+    "direction",
+    "palm_velocity_m_s",
+    "wrist_m",
+    "elbow_m",
+)
 
 
 def kinect_joint_index(name: str) -> int:
