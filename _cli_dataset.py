@@ -298,6 +298,27 @@ def _kinect_fallback(reader: Any, arm: str) -> tuple[Any, Any, str]:
     return times[idx], positions[idx], what
 
 
+def _tcp_sigma_from_flags(reader: Any, times_ns: Any, arm: str, processing: Any) -> Any:
+    """Per-TCP-frame noise (m) from the ``/fused/joints`` flags at the same log times.
+
+    A TCP frame without a fused-joints message at its time gets the Kinect hand noise.
+    """
+    import numpy as np
+
+    from .capture import KINECT_N_JOINTS
+    from .datasets import TOPIC_FUSED_JOINTS
+    from .processing import tcp_sigma_m
+
+    flags = np.zeros((times_ns.size, KINECT_N_JOINTS), dtype=np.uint8)
+    row = {int(t): i for i, t in enumerate(times_ns)}
+    for m in reader.messages(TOPIC_FUSED_JOINTS):
+        i = row.get(int(m.log_time_ns))
+        if i is not None:
+            f = np.frombuffer(m.message.flags, dtype=np.uint8)[:KINECT_N_JOINTS]
+            flags[i, : f.size] = f
+    return tcp_sigma_m(flags, arm=arm, config=processing)
+
+
 def run_segment(args: argparse.Namespace) -> int:
     """Segment a file and write its /segments records."""
     import dataclasses
@@ -305,6 +326,7 @@ def run_segment(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .datasets import (
+        TOPIC_FUSED_JOINTS,
         TOPIC_KINECT_FRAMES,
         TOPIC_TCP,
         DatasetError,
@@ -314,7 +336,9 @@ def run_segment(args: argparse.Namespace) -> int:
     )
     from .processing import segment_motions
 
-    config = config_from_args(args).datasets
+    full_config = config_from_args(args)
+    config = full_config.datasets
+    sigma_m = None
     with DatasetReader(args.file) as reader:
         if TOPIC_TCP in reader.info.topics:
             rows = [
@@ -324,6 +348,10 @@ def run_segment(args: argparse.Namespace) -> int:
             times = np.array([r[0] for r in rows], dtype=np.int64)
             positions = np.array([r[1] for r in rows], dtype=np.float64).reshape(-1, 3)
             source = f"{TOPIC_TCP} (TCP in the body frame)"
+            if TOPIC_FUSED_JOINTS in reader.info.topics:
+                arm = reader.session.get("arm", "right")
+                sigma_m = _tcp_sigma_from_flags(reader, times, arm, full_config.processing)
+                source += ", weighted by the Leap flags of /fused/joints"
         elif TOPIC_KINECT_FRAMES in reader.info.topics:
             arm = reader.session.get("arm", "right")
             times, positions, source = _kinect_fallback(reader, arm)
@@ -339,7 +367,7 @@ def run_segment(args: argparse.Namespace) -> int:
                 path=str(args.file),
             )
         start = reader.info.start_ns or 0
-    found = segment_motions(times, positions, config=config)
+    found = segment_motions(times, positions, config=config, sigma_m=sigma_m)
     records = [SegmentRecord(m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s) for m in found]
     out = write_segments(args.file, records, args.out)
     if args.json:

@@ -67,7 +67,7 @@ from ._pipeline import (
     process_session,
     smooth_session,
 )
-from ._segmentation import MotionSegment, segment_motions, tcp_speed_m_s
+from ._segmentation import MotionSegment, segment_motions, tcp_sigma_m, tcp_speed_m_s
 
 __all__: list[str] = [
     "FUSED_POINTS",
@@ -129,6 +129,7 @@ __all__: list[str] = [
     "smooth_session",
     "state_dim",
     "tcp_poses_in_body",
+    "tcp_sigma_m",
     "tcp_speed_m_s",
     "transition_matrices",
     "trunk_body_frames",

@@ -37,6 +37,14 @@ Three steps, all over whole-session arrays:
    2.5 standard deviations of the pauses' noise, at least 1 mm), so that frames with
    centimetre errors weigh little.
 
+   The noise of a processed TCP is not uniform: ~3 mm where the Leap saw the hand,
+   ~13 mm RMS (up to 6 cm, often a slow bias of the Inferred Kinect hand) where only the
+   Kinect did. Given each frame's noise ``sigma_m`` (:func:`tcp_sigma_m` derives it from
+   the ``/fused/joints`` Leap flags and the smoother's measurement noises), a frame
+   weighs ``(σ_ref / σ)²`` and its Huber threshold grows by ``σ / σ_ref`` (``σ_ref`` the
+   median; the pauses' noise is measured on frames at or below it). Kinect-only frames in
+   a pause then no longer drag the boundary of a reach whose frames the Leap saw.
+
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
 fall to near zero; its timing is close to minimum jerk (the refinement's model; a real
@@ -44,12 +52,16 @@ reach that is not, e.g. with a long deceleration tail, gets boundaries where the
 fits best, which can be a few tens of milliseconds inside the last millimetre of
 motion). Nothing here knows the synthetic world's reach durations or distances.
 
-Measured (``tests/benchmarks/bench_segmentation.py``, 16 synthetic 30 s sessions, 418
-reaches): on the true TCP every reach is found and nothing else, worst boundary 4.4 ms;
-on the processed TCP (``process_session``, ~3 mm error with centimetre excursions in
-some pauses) every reach and nothing else, median 10.7 ms, p90 40 ms, 28 of 836
-boundaries beyond 50 ms, worst 402 ms (a 6 cm error of the Kinect-only hand in a pause);
-without the split four pairs of reaches were merged (errors of 2 s).
+Measured (``tests/benchmarks/bench_segmentation.py``, 16 synthetic 30 s sessions, 209
+reaches, 418 boundaries): on the true TCP every reach is found and nothing else, worst
+boundary 4.4 ms; on the processed TCP (``process_session``, ~3 mm error with centimetre
+excursions where only the Kinect saw the hand) every reach and nothing else, with
+``sigma_m`` from the Leap flags median 10.0 ms, p90 34 ms, 16 of 418 boundaries beyond
+50 ms, worst 214 ms; without it (uniform weights) median 10.7 ms, p90 40 ms, 28 beyond
+50 ms, worst 402 ms (a 6 cm error of the Kinect-only hand in a pause). The 16 left are
+all where the Leap saw the hand: short reaches whose first ~150 ms move less than the
+1-2 mm drifting error of the processed TCP. Without the split four pairs of reaches were
+merged (errors of 2 s).
 
 References
 ----------
@@ -66,10 +78,12 @@ import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
-from ..configs import DatasetConfig
+from ..capture import KINECT_N_JOINTS, KinectJoint
+from ..configs import DatasetConfig, ProcessingConfig
 from ._errors import ProcessingError
+from ._pipeline import JointFlag
 
-__all__ = ["MotionSegment", "segment_motions", "tcp_speed_m_s"]
+__all__ = ["MotionSegment", "segment_motions", "tcp_sigma_m", "tcp_speed_m_s"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -196,6 +210,45 @@ def tcp_speed_m_s(
         near = np.convolve(missing.astype(float), np.ones(2 * reach + 1), mode="same") > 0
         speed[near] = np.nan
     return grid, speed
+
+
+def tcp_sigma_m(
+    joint_flags: npt.NDArray[np.uint8], *, arm: str, config: ProcessingConfig
+) -> FloatArray:
+    """Per-frame noise of a processed TCP, from which sensor measured the hand.
+
+    Parameters
+    ----------
+    joint_flags : ndarray of shape (n, 25), uint8
+        ``/fused/joints`` flags (:class:`~armcap.processing.JointFlag`; bit ``LEAP``: the
+        Leap contributed to that joint in that frame).
+    arm : {"right", "left"}
+        The arm whose HandTip and Thumb define the TCP.
+    config : ProcessingConfig
+        ``leap_sigma_m`` where the Leap contributed to both HandTip and Thumb, else
+        ``kinect_sigma_hand_m`` (the measurement noise the smoother assumes).
+
+    Returns
+    -------
+    sigma_m : ndarray of shape (n,)
+        For :func:`segment_motions`' ``sigma_m``.
+
+    Raises
+    ------
+    ProcessingError
+        ``joint_flags`` not of shape (n, 25) or ``arm`` not "right"/"left".
+    """
+    flags = np.asarray(joint_flags)
+    if flags.ndim != 2 or flags.shape[1] != KINECT_N_JOINTS:
+        raise ProcessingError(
+            f"joint_flags: expected shape (n, {KINECT_N_JOINTS}), got {flags.shape}"
+        )
+    if arm not in ("right", "left"):
+        raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
+    side = "Right" if arm == "right" else "Left"
+    tcp_joints = [int(KinectJoint["HandTip" + side]), int(KinectJoint["Thumb" + side])]
+    leap = np.all((flags[:, tcp_joints] & np.uint8(JointFlag.LEAP)) != 0, axis=1)
+    return np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
 
 
 def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -375,14 +428,18 @@ def _refine(
     dt_s: float,
     bend_weight: float,
     huber_m: float,
+    scale: FloatArray | None = None,
 ) -> tuple[float, float]:
     """Start and end of the best-fitting rest-to-rest model near ``(start_s, end_s)``.
 
     Robust: iteratively reweighted least squares with Huber weights
     ``min(1, huber_m / |r|)`` on each frame's residual ``r`` (metres), so that a
-    centimetre of tracking error in a pause does not drag a boundary.
+    centimetre of tracking error in a pause does not drag a boundary. ``scale`` (n,)
+    is each frame's noise relative to the reference noise (1: typical): the frame
+    weighs ``1 / scale²`` and its Huber threshold is ``scale · huber_m``.
     """
-    weights = np.ones(t_s.size)
+    base = np.ones(t_s.size) if scale is None else 1.0 / scale**2
+    weights = base.copy()
     b0, b1 = start_s, end_s
     for _ in range(_HUBER_ITERATIONS):
         b0, b1 = _search(
@@ -399,13 +456,18 @@ def _refine(
             break
         resid = _fit(t_s, p_m, np.array([b0]), np.array([b1]), bend_weight, weights)[1][0]
         norm = np.linalg.norm(resid, axis=1)
-        weights = np.minimum(1.0, huber_m / np.maximum(norm, 1e-12))
+        limit = huber_m if scale is None else huber_m * scale
+        weights = base * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
         window_s = min(window_s, 4 * dt_s)  # later passes stay near the first answer
     return b0, b1
 
 
 def segment_motions(
-    times_ns: IntArray, tcp_position_m: FloatArray, *, config: DatasetConfig
+    times_ns: IntArray,
+    tcp_position_m: FloatArray,
+    *,
+    config: DatasetConfig,
+    sigma_m: FloatArray | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
 
@@ -417,6 +479,12 @@ def segment_motions(
         TCP positions in one fixed frame (e.g. ``body``), metres; NaN for missing frames.
     config : DatasetConfig
         Thresholds (``segment_*``).
+    sigma_m : ndarray of shape (n,), optional
+        Each frame's position noise (metres, any common scale: only ratios matter), e.g.
+        small where the Leap saw the hand and large where only the Kinect did. The
+        refinement weighs a frame by ``(σ_ref / σ)²`` and scales its Huber threshold by
+        ``σ / σ_ref`` (``σ_ref`` the median over valid frames, whose pauses set the
+        reference noise). None (default): every frame alike.
 
     Returns
     -------
@@ -426,7 +494,8 @@ def segment_motions(
     Raises
     ------
     ProcessingError
-        Times not strictly increasing or positions of the wrong shape.
+        Times not strictly increasing, positions of the wrong shape, or ``sigma_m`` not
+        of shape (n,) with positive values (NaN allowed only on NaN positions).
 
     Examples
     --------
@@ -441,6 +510,8 @@ def segment_motions(
     [(1.0, 2.0)]
     """
     times, positions = _check_inputs(times_ns, tcp_position_m)
+    valid = np.all(np.isfinite(positions), axis=1)
+    scale = _noise_scale(sigma_m, valid)
     grid, speed = tcp_speed_m_s(
         times,
         positions,
@@ -462,7 +533,6 @@ def segment_motions(
         merged.append((a, b))
     merged = [m for a, b in merged for m in _split_run(speed, a, b, config.segment_split_ratio)]
 
-    valid = np.all(np.isfinite(positions), axis=1)
     t_all_s = (times - times[0]) / 1e9
     grid_s = (grid - times[0]) / 1e9
     dt_s = float(np.median(np.diff(t_all_s)))
@@ -478,7 +548,8 @@ def segment_motions(
             if grid_s[a] - first_s >= config.segment_min_pause_s
             and last_s - grid_s[b] >= config.segment_min_pause_s
         ]
-    noise_m2 = _rest_noise_m2(t_all_s, positions, valid, grid_s, merged, config)
+    typical = valid if scale is None else valid & (scale <= 1.0)
+    noise_m2 = _rest_noise_m2(t_all_s, positions, typical, grid_s, merged, config)
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
     huber_m = max(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
     kept: list[tuple[float, float, float]] = []  # (start_s, end_s, peak)
@@ -505,6 +576,7 @@ def segment_motions(
                 dt_s=dt_s,
                 bend_weight=bend_weight,
                 huber_m=huber_m,
+                scale=None if scale is None else scale[sel],
             )
         prev_end = kept[-1][1] if kept else 0.0
         start_s = max(start_s, prev_end, lo, 0.0)
@@ -526,6 +598,24 @@ def segment_motions(
             continue
         out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance))
     return tuple(out)
+
+
+def _noise_scale(sigma_m: FloatArray | None, valid: npt.NDArray[np.bool_]) -> FloatArray | None:
+    """``sigma_m`` relative to its median over the valid frames; None without it."""
+    if sigma_m is None:
+        return None
+    sigma = np.asarray(sigma_m, dtype=np.float64)
+    if sigma.shape != valid.shape:
+        raise ProcessingError(f"sigma_m: expected shape {valid.shape}, got {sigma.shape}")
+    bad = valid & ~(sigma > 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ProcessingError(
+            f"sigma_m: frame {i} has a position but sigma {float(sigma[i])} (expected > 0)"
+        )
+    if not valid.any():
+        return None
+    return np.where(valid, sigma / float(np.median(sigma[valid])), 1.0)
 
 
 def _position_at(

@@ -3,9 +3,12 @@
 Run: ``python tests/benchmarks/bench_segmentation.py [SEED ...]`` (default 0-15, 30 s,
 default world). Each session is processed as ``armcap demo`` does (true calibration and
 clock offset); per seed it prints the reaches found, missed and extra and the boundary
-errors (ms), then per TCP (processed and true) the median, p90 and worst boundary error,
+errors (ms), then per TCP the median, p90 and worst boundary error,
 the count of boundaries beyond 50 ms, and whether the issue's target ("every true segment
-is found, with start and end within 50 ms, and nothing else") is MET.
+is found, with start and end within 50 ms, and nothing else") is MET. The TCPs: the
+processed one segmented with per-frame noise from the ``/fused/joints`` Leap flags
+(``tcp_sigma_m``, as ``armcap dataset segment`` does), the same without it
+(``processed-uniform``), and the true one.
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ import time
 
 import numpy as np
 from armcap.capture import generate_session
-from armcap.configs import DatasetConfig, SyntheticConfig
-from armcap.processing import process_session, segment_motions
+from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
+from armcap.processing import process_session, segment_motions, tcp_sigma_m
 
 
 def processed(seed: int, duration_s: float = 30.0):
@@ -31,7 +34,8 @@ def processed(seed: int, duration_s: float = 30.0):
     times = result.time_ns
     truth_ns = np.interp(truth.segments_s, truth.kinect_t_s, times.astype(float))
     true_tcp = truth.motion.evaluate(truth.kinect_t_s)["tcp2body"][:, :3, 3]
-    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp
+    sigma_m = tcp_sigma_m(result.joint_flags, arm=result.arm, config=ProcessingConfig())
+    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m
 
 
 def errors_ms(found, truth_ns):
@@ -51,14 +55,19 @@ def errors_ms(found, truth_ns):
 def main() -> None:
     seeds = [int(a) for a in sys.argv[1:]] or list(range(16))
     config = DatasetConfig()
-    pooled: dict[str, list[np.ndarray]] = {"processed": [], "true": []}
+    pooled: dict[str, list[np.ndarray]] = {"processed": [], "processed-uniform": [], "true": []}
     counts = {name: [0, 0] for name in pooled}  # missed, extra
     for seed in seeds:
-        times, tcp, truth_ns, true_tcp = processed(seed)
+        times, tcp, truth_ns, true_tcp, sigma_m = processed(seed)
         rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1)))
-        for name, positions in (("processed", tcp), ("true", true_tcp)):
+        runs = (
+            ("processed", tcp, sigma_m),
+            ("processed-uniform", tcp, None),
+            ("true", true_tcp, None),
+        )
+        for name, positions, sigma in runs:
             t0 = time.process_time()
-            found = segment_motions(times, positions, config=config)
+            found = segment_motions(times, positions, config=config, sigma_m=sigma)
             elapsed = time.process_time() - t0
             err, extra = errors_ms(found, truth_ns)
             missed = int(np.isnan(err[:, 0]).sum())
@@ -67,7 +76,7 @@ def main() -> None:
             pooled[name].append(np.abs(err).ravel())
             worst = np.nanmax(np.abs(err), axis=1)
             print(
-                f"seed {seed} {name:9s} TCP RMSE {rmse_mm if name == 'processed' else 0:.1f} mm: "
+                f"seed {seed} {name:17s} TCP RMSE {0 if name == 'true' else rmse_mm:.1f} mm: "
                 f"{len(truth_ns)} reaches, missed {missed}, extra {extra}, "
                 f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) "
                 f"{np.round(worst).astype(int).tolist()}"
@@ -81,7 +90,7 @@ def main() -> None:
         over = int(np.sum(~(a < 50.0)))  # NaN (missed) counts as over
         met = missed == 0 and extra == 0 and over == 0
         print(
-            f"{name:9s} TCP: {a.size} boundaries, missed {missed}, extra {extra}, "
+            f"{name:17s} TCP: {a.size} boundaries, missed {missed}, extra {extra}, "
             f"median {np.nanmedian(a):.1f} ms, p90 {np.nanpercentile(a, 90):.1f}, "
             f"worst {np.nanmax(a):.1f}, over 50 ms {over}: target {'MET' if met else 'NOT MET'}"
         )

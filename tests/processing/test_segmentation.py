@@ -4,9 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from armcap.capture import generate_session
-from armcap.configs import DatasetConfig, SyntheticConfig
-from armcap.processing import process_session, segment_motions, tcp_speed_m_s
+from armcap.capture import KinectJoint, generate_session
+from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
+from armcap.processing import (
+    JointFlag,
+    process_session,
+    segment_motions,
+    tcp_sigma_m,
+    tcp_speed_m_s,
+)
 from armcap.processing._errors import ProcessingError
 from armcap.processing._segmentation import _rest_noise_m2
 
@@ -233,3 +239,121 @@ def test_bad_inputs_name_the_problem() -> None:
         segment_motions(np.arange(3), np.zeros((3, 2)), config=CONFIG)
     with pytest.raises(ValueError, match="segment_stop_speed_m_s must not exceed"):
         DatasetConfig(segment_start_speed_m_s=0.01, segment_stop_speed_m_s=0.02)
+
+
+# -- per-frame noise (sigma_m) ----------------------------------------------------------
+
+
+def _processed(seed: int, duration_s: float = 30.0):
+    session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
+    truth = session.truth
+    first = int(session.leap.device_time_ns[0])
+    t0_s = float(truth.true_s_from_leap_device_ns(np.array([first]))[0])
+    offset_ns = int(round(t0_s * 1e9)) + truth.kinect_clock_offset_ns - first
+    result = process_session(
+        session.kinect, session.leap, leap2kinect=truth.leap2kinect, clock_offset_ns=offset_ns
+    )
+    truth_ns = np.interp(truth.segments_s, truth.kinect_t_s, result.time_ns.astype(float))
+    return result, truth_ns
+
+
+def test_tcp_sigma_follows_the_leap_flags_of_the_tcp_joints() -> None:
+    flags = np.zeros((4, 25), dtype=np.uint8)
+    tip, thumb = int(KinectJoint.HandTipRight), int(KinectJoint.ThumbRight)
+    flags[0, [tip, thumb]] = JointFlag.LEAP
+    flags[1, tip] = JointFlag.LEAP  # the thumb from the Kinect alone: Kinect noise
+    flags[2, [tip, thumb]] = JointFlag.LEAP | JointFlag.INTERPOLATED
+    flags[3, [int(KinectJoint.HandTipLeft), int(KinectJoint.ThumbLeft)]] = JointFlag.LEAP
+    cfg = ProcessingConfig()
+    leap, kinect = cfg.leap_sigma_m, cfg.kinect_sigma_hand_m
+    np.testing.assert_array_equal(
+        tcp_sigma_m(flags, arm="right", config=cfg), [leap, kinect, leap, kinect]
+    )
+    np.testing.assert_array_equal(
+        tcp_sigma_m(flags, arm="left", config=cfg), [kinect, kinect, kinect, leap]
+    )
+    with pytest.raises(ProcessingError, match=r"joint_flags: expected shape \(n, 25\)"):
+        tcp_sigma_m(flags[:, :10], arm="right", config=cfg)
+    with pytest.raises(ProcessingError, match="arm: expected 'right' or 'left', got 'up'"):
+        tcp_sigma_m(flags, arm="up", config=cfg)
+
+
+def test_uniform_sigma_changes_nothing() -> None:
+    # Only ratios matter: a constant sigma is the default behaviour, exactly.
+    t, p = _min_jerk_track([(1.0, 2.2), (3.0, 4.5)])
+    p = p + np.random.default_rng(3).normal(0, 0.002, p.shape)
+    p[10] = np.nan
+    sigma = np.full(t.size, 0.04)
+    sigma[10] = np.nan  # allowed where the position is missing
+    assert segment_motions(t, p, config=CONFIG, sigma_m=sigma) == segment_motions(
+        t, p, config=CONFIG
+    )
+
+
+def test_bad_sigma_is_a_clear_error() -> None:
+    t, p = _min_jerk_track([(1.0, 2.2)])
+    with pytest.raises(
+        ProcessingError, match=rf"sigma_m: expected shape \({t.size},\), got \(3,\)"
+    ):
+        segment_motions(t, p, config=CONFIG, sigma_m=np.ones(3))
+    sigma = np.ones(t.size)
+    sigma[7] = 0.0
+    with pytest.raises(ProcessingError, match="sigma_m: frame 7 has a position but sigma 0.0"):
+        segment_motions(t, p, config=CONFIG, sigma_m=sigma)
+
+
+def test_biased_kinect_only_frames_in_a_pause_weigh_less() -> None:
+    # A reach ends at 2.2 s; in the pause after it, 0.4 s of frames (Kinect only) carry a
+    # bias growing from 0 to 1 cm. Weighted by their noise they no longer drag the end.
+    spans = [(1.0, 2.2), (4.0, 5.2)]
+    t, p = _min_jerk_track(spans)
+    p = p + np.random.default_rng(5).normal(0, 0.001, p.shape)
+    t_s = t / 1e9
+    bad = (t_s > 2.2) & (t_s < 2.6)
+    p[bad, 0] += 0.01 * (t_s[bad] - 2.2) / 0.4
+    sigma = np.where(bad, ProcessingConfig().kinect_sigma_hand_m, ProcessingConfig().leap_sigma_m)
+    truth = (np.array(spans) * 1e9).astype(np.int64)
+    weighted = _match(segment_motions(t, p, config=CONFIG, sigma_m=sigma), truth)
+    uniform = _match(segment_motions(t, p, config=CONFIG), truth)
+    assert weighted[1] < 20.0 < uniform[1]  # the first reach's end
+    assert weighted.max() < 20.0
+
+
+def test_processed_tcp_with_leap_flags_meets_50_ms_where_uniform_did_not() -> None:
+    # Seed 7: the Leap lost the hand around reaches 5 and 6; the Kinect-only hand in the
+    # pause between them put a boundary 0.4 s off without the per-frame noise.
+    result, truth_ns = _processed(7)
+    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
+    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=ProcessingConfig())
+    assert 0 < np.mean(sigma > ProcessingConfig().leap_sigma_m) < 0.2  # some Kinect-only
+    weighted = _match(segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma), truth_ns)
+    uniform = _match(segment_motions(result.time_ns, tcp, config=CONFIG), truth_ns)
+    assert weighted.max() < 50.0
+    assert uniform.max() > 200.0
+
+
+def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsys) -> None:
+    # `armcap dataset segment` on a processed file reads /fused/joints' Leap flags and
+    # segments exactly as segment_motions does with tcp_sigma_m.
+    import json
+
+    from armcap._cli import main
+    from armcap.capture import record_session
+    from armcap.configs import CaptureConfig
+    from armcap.processing import process_file
+
+    session = generate_session(SyntheticConfig(duration_s=30.0, seed=7))
+    raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
+    sources = [session.kinect_source(), session.leap_source()]
+    record_session(sources, raw, config=CaptureConfig(fsync=False))
+    result = process_file(raw, out, leap2kinect=session.truth.leap2kinect, fsync=False)
+    assert main(["dataset", "segment", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert "weighted by the Leap flags of /fused/joints" in data["source"]
+    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
+    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=ProcessingConfig())
+    expected = segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma)
+    uniform = segment_motions(result.time_ns, tcp, config=CONFIG)
+    got = [(s["start_ns"], s["end_ns"]) for s in data["segments"]]
+    assert got == [(s.start_ns, s.end_ns) for s in expected]
+    assert got != [(s.start_ns, s.end_ns) for s in uniform]
