@@ -432,11 +432,14 @@ def smooth_banded(
     observed = np.zeros(n_points, bool)
     for p in placed:
         observed[p.points[np.any(p.ok, axis=0)]] = True
-    if not observed.all() and n > 1:
+    # the compiled constant-acceleration solver skips them (their columns are never
+    # touched); the generic one solves them as chains cut at every node
+    solved = observed if d == 3 else np.ones(n_points, bool)
+    if not observed.all() and n > 1 and d != 3:
         links = np.ones((n_points, n - 1), bool) if links is None else np.array(links, bool)
         links[~observed] = False
     system = _System.build(
-        grid, n_points, model, process_noise, prior_mean, prior_cov, links, placed, d
+        grid, n_points, model, process_noise, prior_mean, prior_cov, links, placed, d, solved
     )
     for p in placed:
         system.add(p, p.ok, 1.0)
@@ -473,10 +476,9 @@ def smooth_banded(
             break
         touched = system.resolve_windows(y, changes)
         for i, p in enumerate(placed):
-            near = touched[p.node[:, None], p.points[None, :]]
-            if not p.on_node:
-                near |= touched[p.node[:, None] + 1, p.points[None, :]]
-            d2_all[i] = _residual_d2(y, p, p.ok & near, d2_all[i])
+            kern.residual_d2_near(
+                y, p.ok, touched, p.node, p.w, p.on_node, p.z, p.var, p.points, d2_all[i]
+            )
     del kern
     out: FloatArray = y.transpose(0, 3, 2, 1)  # (n, d, 3, P) -> (n, P, 3, d), a view
     out[:, ~observed] = np.nan
@@ -585,6 +587,7 @@ class _System:
     iv_m: FloatArray  # (n, 2d, 2d, slots) interval terms of off-node measurements
     iv_rz: FloatArray  # (n, 2d, 3, slots)
     links: BoolArray  # (P, n - 1)
+    cols: IntArray  # the points solved (the others' columns of the solution are left unset)
 
     @classmethod
     def build(
@@ -598,6 +601,7 @@ class _System:
         links: BoolArray | None,
         placed: list[_Placed],
         d: int,
+        solved: BoolArray,
     ) -> _System:
         n = grid.size
         if prior_cov is None:
@@ -612,15 +616,18 @@ class _System:
         # a prior wherever a segment starts: node 0 and every node without a link into it
         start_id = np.full((n, n_points), -1, np.int64)
         start_id[0] = np.arange(n_points)
-        cut_k, cut_p = np.nonzero(~link.T)
+        cut_k, cut_p = np.nonzero(~link.T & solved)
         start_id[cut_k + 1, cut_p] = n_points + np.arange(cut_k.size)
         starts_k = np.concatenate([np.zeros(n_points, np.int64), cut_k + 1])
         starts_p = np.concatenate([np.arange(n_points), cut_p])
         prior_r = np.zeros((starts_k.size, d, 3))
         if prior_mean is not None:
+            from . import _smoother_kernels as kern
+
             pm = np.asarray(prior_mean, float)
-            mean_s = pm[starts_k, starts_p] if pm.ndim == 4 else pm[starts_p]
-            prior_r = np.einsum("sij,scj->sic", p0i[starts_p], mean_s)
+            pm4 = np.ascontiguousarray(pm if pm.ndim == 4 else pm[None])
+            kern.prior_rhs(p0i, starts_k if pm.ndim == 4 else 0 * starts_k, starts_p, pm4,
+                           prior_r)  # fmt: skip
         slot = np.full(n_points, -1, np.int64)
         off = [p.points for p in placed if not p.on_node]
         off_pts = np.unique(np.concatenate(off)) if off else np.zeros(0, np.int64)
@@ -642,6 +649,7 @@ class _System:
             np.zeros((n, 2 * d, 2 * d, s)),
             np.zeros((n, 2 * d, 3, s)),
             link,
+            np.flatnonzero(solved),
         )
 
     def add(self, p: _Placed, sel: BoolArray, sign: float) -> None:
@@ -665,12 +673,13 @@ class _System:
         g = np.empty((self.n, self.d, self.d, n_p))
         wl = self.wl if self.n > 1 else np.zeros((1, n_p))
         dyn = (self.qi, self.ftqf, self.ftqi) if self.n > 1 else _empty_dynamics(self.d)
-        solve = kern.chain_solve3 if self.d == 3 else kern.chain_solve
         scratch = np.zeros((2, 3, 3, n_p)) if self.d == 3 else np.zeros((4, self.d, 3, n_p))
-        bad = solve(
-            x, g, scratch, *dyn, wl, self.p0i, self.start_id, self.prior_r,
-            self.nd_prec, self.nd_rz, self.slot, self.iv_m, self.iv_rz,
-        )  # fmt: skip
+        args = (self.p0i, self.start_id, self.prior_r, self.nd_prec, self.nd_rz, self.slot)
+        if self.d == 3:
+            bad = kern.chain_solve3(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz,
+                                    self.cols)  # fmt: skip
+        else:
+            bad = kern.chain_solve(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz)
         if bad >= 0:
             raise np.linalg.LinAlgError(
                 f"smooth_banded: the information matrix is not positive definite at node {bad}"

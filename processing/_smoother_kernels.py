@@ -38,7 +38,9 @@ __all__ = [
     "chain_solve",
     "chain_solve3",
     "predict",
+    "prior_rhs",
     "residual_d2",
+    "residual_d2_near",
     "window_solve",
     "window_solve3",
 ]
@@ -433,15 +435,17 @@ def _back3(x, g, k, p):
 
 @_jit
 def chain_solve3(x, g, bb, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
-                 slot, iv_m, iv_rz):  # fmt: skip
-    """:func:`chain_solve` for d = 3, unrolled; ``bb`` (2, 3, 3, P) is scratch."""
-    n, _, _, n_p = x.shape
+                 slot, iv_m, iv_rz, cols):  # fmt: skip
+    """:func:`chain_solve` for d = 3, unrolled, of the points ``cols`` only (the other
+    columns of ``x`` are left as they are); ``bb`` (2, 3, 3, P) is scratch."""
+    n = x.shape[0]
     for k in range(n):
         cur = bb[k & 1]
         prev = bb[1 - (k & 1)]
         kp = max(k - 1, 0)
         dyn = _dyn3(k, n, qi, ftqf, ftqi)
-        for p in range(n_p):
+        for j in range(cols.size):
+            p = cols[j]
             blk = _block3(dyn, k, p, n, wl, p0i, start_id, nd_prec, slot, iv_m)
             ra = _rhs3(k, p, n, 0, nd_rz, start_id, prior_r, slot, iv_rz)
             rb = _rhs3(k, p, n, 1, nd_rz, start_id, prior_r, slot, iv_rz)
@@ -453,8 +457,8 @@ def chain_solve3(x, g, bb, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, 
             cur[1, 0, p], cur[1, 1, p], cur[1, 2, p] = blk[9], blk[10], blk[11]
             cur[2, 0, p], cur[2, 1, p], cur[2, 2, p] = blk[12], blk[13], blk[14]
     for k in range(n - 2, -1, -1):
-        for p in range(n_p):
-            _back3(x, g, k, p)
+        for j in range(cols.size):
+            _back3(x, g, k, cols[j])
     return -1
 
 
@@ -544,6 +548,40 @@ def residual_d2(x, sel, node, w, on_node, z, var, pts, out):
             if not sel[m, col]:
                 continue
             p = pts[col]
+            acc = 0.0
+            for c in range(3):
+                r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
+                acc += r * r
+            out[m, col] = acc / var[m, col]
+
+
+@_jit
+def prior_rhs(p0i, starts_k, starts_p, mean, out):
+    """Prior information times prior mean ``out`` (s, d, 3) at the segment starts: the
+    start of row i is node ``starts_k[i]`` of point ``starts_p[i]``, ``mean`` (n, P, 3, d)."""
+    d = out.shape[1]
+    for i in range(starts_k.size):
+        k, p = starts_k[i], starts_p[i]
+        for a in range(d):
+            for c in range(3):
+                v = 0.0
+                for b in range(d):
+                    v += p0i[p, a, b] * mean[k, p, c, b]
+                out[i, a, c] = v
+
+
+@_jit
+def residual_d2_near(x, ok, touched, node, w, on_node, z, var, pts, out):
+    """:func:`residual_d2` of the ``ok`` measurements whose nodes (k, and k + 1 between
+    nodes) are ``touched`` (n, P); the others of ``out`` are kept."""
+    for m in range(ok.shape[0]):
+        k = node[m]
+        for col in range(ok.shape[1]):
+            if not ok[m, col]:
+                continue
+            p = pts[col]
+            if not (touched[k, p] or (not on_node and touched[k + 1, p])):
+                continue
             acc = 0.0
             for c in range(3):
                 r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
