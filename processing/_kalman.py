@@ -434,13 +434,15 @@ def smooth_banded(
         observed[p.points[np.any(p.ok, axis=0)]] = True
     # the compiled constant-acceleration solver skips them (their columns are never
     # touched); the generic one solves them as chains cut at every node
-    solved = observed if d == 3 else np.ones(n_points, bool)
-    if not observed.all() and n > 1 and d != 3:
+    fast = d == 3 and n > 1 and _fast_sets(placed)
+    solved = observed if fast else np.ones(n_points, bool)
+    if not observed.all() and n > 1 and not fast:
         links = np.ones((n_points, n - 1), bool) if links is None else np.array(links, bool)
         links[~observed] = False
     system = _System.build(
-        grid, n_points, model, process_noise, prior_mean, prior_cov, links, placed, d, solved
-    )
+        grid, n_points, model, process_noise, prior_mean, prior_cov, links, placed, d, solved,
+        fast,
+    )  # fmt: skip
     for p in placed:
         system.add(p, p.ok, 1.0)
     y = system.solve()
@@ -483,6 +485,18 @@ def smooth_banded(
     out: FloatArray = y.transpose(0, 3, 2, 1)  # (n, d, 3, P) -> (n, P, 3, d), a view
     out[:, ~observed] = np.nan
     return SmoothResult(out, tuple(gated), tuple(d2_all))
+
+
+def _fast_sets(placed: list[_Placed]) -> bool:
+    """Whether the compiled constant-acceleration kernels take these sets as they are: at
+    most one set between the nodes, each of its points once, its nodes in time order."""
+    off = [p for p in placed if not p.on_node]
+    if len(off) > 1:
+        return False
+    return not off or (
+        np.unique(off[0].points).size == off[0].points.size
+        and bool(np.all(off[0].node[1:] >= off[0].node[:-1]))
+    )
 
 
 def _inverse_process_matrices(
@@ -588,6 +602,13 @@ class _System:
     iv_rz: FloatArray  # (n, 2d, 3, slots)
     links: BoolArray  # (P, n - 1)
     cols: IntArray  # the points solved (the others' columns of the solution are left unset)
+    #: the compiled constant-acceleration path: no interval terms (``iv_*`` empty), the
+    #: one set between nodes ``off`` enters the kernels as it is, with ``act`` (m, kp) its
+    #: measurements in use and ``lo`` (n + 1,) its first row in each interval
+    fast: bool
+    off: _Placed | None
+    act: BoolArray
+    lo: IntArray
 
     @classmethod
     def build(
@@ -602,6 +623,7 @@ class _System:
         placed: list[_Placed],
         d: int,
         solved: BoolArray,
+        fast: bool = False,
     ) -> _System:
         n = grid.size
         if prior_cov is None:
@@ -629,10 +651,23 @@ class _System:
             kern.prior_rhs(p0i, starts_k if pm.ndim == 4 else 0 * starts_k, starts_p, pm4,
                            prior_r)  # fmt: skip
         slot = np.full(n_points, -1, np.int64)
-        off = [p.points for p in placed if not p.on_node]
-        off_pts = np.unique(np.concatenate(off)) if off else np.zeros(0, np.int64)
-        slot[off_pts] = np.arange(off_pts.size)
-        s = max(off_pts.size, 1)
+        off_set = next((p for p in placed if not p.on_node), None)
+        if fast:
+            # slot = the point's column in the set between nodes
+            iv_shape = (0, 2 * d, 2 * d, 1)
+            lo = np.zeros(n + 1, np.int64)
+            act = np.zeros((0, 1), bool)
+            if off_set is not None:
+                slot[off_set.points] = np.arange(off_set.points.size)
+                lo = np.searchsorted(off_set.node, np.arange(n + 1)).astype(np.int64)
+                act = np.zeros(off_set.ok.shape, bool)
+        else:
+            off = [p.points for p in placed if not p.on_node]
+            off_pts = np.unique(np.concatenate(off)) if off else np.zeros(0, np.int64)
+            slot[off_pts] = np.arange(off_pts.size)
+            iv_shape = (n, 2 * d, 2 * d, max(off_pts.size, 1))
+            lo = np.zeros(0, np.int64)
+            act = np.zeros((0, 1), bool)
         return cls(
             n,
             d,
@@ -646,16 +681,23 @@ class _System:
             np.zeros((n, n_points)),
             np.zeros((n, 3, n_points)),
             slot,
-            np.zeros((n, 2 * d, 2 * d, s)),
-            np.zeros((n, 2 * d, 3, s)),
+            np.zeros(iv_shape),
+            np.zeros(iv_shape[:2] + (3,) + iv_shape[3:]),
             link,
             np.flatnonzero(solved),
+            fast,
+            off_set,
+            act,
+            lo,
         )
 
     def add(self, p: _Placed, sel: BoolArray, sign: float) -> None:
         """Add (sign 1) or remove (−1) the ``sel`` measurements of one set."""
         from . import _smoother_kernels as kern
 
+        if self.fast and p is self.off:
+            self.act[sel] = sign > 0  # the kernels sum these measurements themselves
+            return
         kern.accumulate(
             sel, p.node, p.w, p.on_node, p.z, p.var, p.points, sign,
             self.nd_prec, self.nd_rz, self.slot, self.iv_m, self.iv_rz,
@@ -663,6 +705,12 @@ class _System:
 
     def _args(self) -> tuple[FloatArray, ...]:
         return (self.qi, self.ftqf, self.ftqi, self.wl, self.p0i, self.start_id)
+
+    def _off_args(self) -> tuple[npt.NDArray[np.generic], ...]:
+        """The set between nodes as the fast kernels take it (dummies if there is none)."""
+        if self.off is None:
+            return (self.lo, np.zeros((1, 6)), np.zeros((1, 1, 3)), np.ones((1, 1)), self.act)
+        return (self.lo, self.off.w, self.off.z, self.off.var, self.act)
 
     def solve(self) -> FloatArray:
         """States (n, d, 3, P) of the whole system."""
@@ -673,10 +721,10 @@ class _System:
         g = np.empty((self.n, self.d, self.d, n_p))
         wl = self.wl if self.n > 1 else np.zeros((1, n_p))
         dyn = (self.qi, self.ftqf, self.ftqi) if self.n > 1 else _empty_dynamics(self.d)
-        scratch = np.zeros((2, 3, 3, n_p)) if self.d == 3 else np.zeros((4, self.d, 3, n_p))
+        scratch = np.zeros((2, 3, 3, n_p)) if self.fast else np.zeros((4, self.d, 3, n_p))
         args = (self.p0i, self.start_id, self.prior_r, self.nd_prec, self.nd_rz, self.slot)
-        if self.d == 3:
-            bad = kern.chain_solve3(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz,
+        if self.fast:
+            bad = kern.chain_solve3(x, g, scratch, *dyn, wl, *args, *self._off_args(),
                                     self.cols)  # fmt: skip
         else:
             bad = kern.chain_solve(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz)
@@ -747,13 +795,17 @@ class _System:
             at = offs[win_of] + key[order] - w_lo[win_of]
             np.add.at(r, (at, state[order]), vals[order])
             delta = np.empty((total, d, 3))
-            scratch = np.zeros((2, 3, 3, 1)) if d == 3 else np.zeros((4, d, 3, 1))
-            solve = kern.window_solve3 if d == 3 else kern.window_solve
-            bad = solve(
-                w_pt, w_lo % n, w_hi % n, offs, r, delta[..., None],
-                np.empty((total, d, d, 1)), scratch, *self._args(),
-                self.nd_prec, self.slot, self.iv_m,
-            )  # fmt: skip
+            win = (w_pt, w_lo % n, w_hi % n, offs, r, delta[..., None])
+            if self.fast:
+                bad = kern.window_solve3(
+                    *win, np.empty((total, d, d, 1)), np.zeros((2, 3, 3, 1)), *self._args(),
+                    self.prior_r, self.nd_prec, self.nd_rz, self.slot, *self._off_args(),
+                )  # fmt: skip
+            else:
+                bad = kern.window_solve(
+                    *win, np.empty((total, d, d, 1)), np.zeros((4, d, 3, 1)), *self._args(),
+                    self.nd_prec, self.slot, self.iv_m,
+                )  # fmt: skip
             if bad >= 0:
                 raise np.linalg.LinAlgError(
                     "smooth_banded: a re-solve window is not positive definite"

@@ -266,8 +266,15 @@ def _dyn3(k, n, qi, ftqf, ftqi):
 
 
 @_inline
-def _block3(dyn, k, p, n, wl, p0i, start_id, nd_prec, slot, iv_m):
-    """Upper diagonal block (6) and the block to node k + 1 (9) of point p at node k."""
+def _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz, slot, lo, w, z, var,
+             act):  # fmt: skip
+    """Upper diagonal block (6), the block to node k + 1 (9) and the right-hand side (9,
+    coordinate-major) of point p at node k.
+
+    The terms of the measurements between nodes are summed here, from the measurements
+    themselves: those of column ``slot[p]`` of the off-node set, rows ``lo[k] ..
+    lo[k + 1] - 1`` in interval k (``act`` the ones in use), w·wᵀ/σ² and w·z/σ².
+    """
     q, f, e = dyn
     wa = wl[k - 1, p] if k > 0 else 0.0
     wb = wl[k, p] if k < n - 1 else 0.0
@@ -280,62 +287,129 @@ def _block3(dyn, k, p, n, wl, p0i, start_id, nd_prec, slot, iv_m):
     b00, b01, b02 = -wb * e[0], -wb * e[1], -wb * e[2]
     b10, b11, b12 = -wb * e[3], -wb * e[4], -wb * e[5]
     b20, b21, b22 = -wb * e[6], -wb * e[7], -wb * e[8]
-    if start_id[k, p] >= 0:
+    # right-hand side r[state][coordinate]
+    r00, r01, r02 = nd_rz[k, 0, p], nd_rz[k, 1, p], nd_rz[k, 2, p]
+    r10 = r11 = r12 = r20 = r21 = r22 = 0.0
+    sid = start_id[k, p]
+    if sid >= 0:
         s00 += p0i[p, 0, 0]
         s01 += p0i[p, 0, 1]
         s02 += p0i[p, 0, 2]
         s11 += p0i[p, 1, 1]
         s12 += p0i[p, 1, 2]
         s22 += p0i[p, 2, 2]
-    sl = slot[p]
-    if sl >= 0:
+        r00 += prior_r[sid, 0, 0]
+        r01 += prior_r[sid, 0, 1]
+        r02 += prior_r[sid, 0, 2]
+        r10 += prior_r[sid, 1, 0]
+        r11 += prior_r[sid, 1, 1]
+        r12 += prior_r[sid, 1, 2]
+        r20 += prior_r[sid, 2, 0]
+        r21 += prior_r[sid, 2, 1]
+        r22 += prior_r[sid, 2, 2]
+    col = slot[p]
+    if col >= 0:
         if k < n - 1:
-            s00 += iv_m[k, 0, 0, sl]
-            s01 += iv_m[k, 0, 1, sl]
-            s02 += iv_m[k, 0, 2, sl]
-            s11 += iv_m[k, 1, 1, sl]
-            s12 += iv_m[k, 1, 2, sl]
-            s22 += iv_m[k, 2, 2, sl]
-            b00 += iv_m[k, 0, 3, sl]
-            b01 += iv_m[k, 0, 4, sl]
-            b02 += iv_m[k, 0, 5, sl]
-            b10 += iv_m[k, 1, 3, sl]
-            b11 += iv_m[k, 1, 4, sl]
-            b12 += iv_m[k, 1, 5, sl]
-            b20 += iv_m[k, 2, 3, sl]
-            b21 += iv_m[k, 2, 4, sl]
-            b22 += iv_m[k, 2, 5, sl]
+            t00 = t01 = t02 = t11 = t12 = t22 = 0.0
+            u00 = u01 = u02 = u10 = u11 = u12 = u20 = u21 = u22 = 0.0
+            v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
+            for m in range(lo[k], lo[k + 1]):
+                if not act[m, col]:
+                    continue
+                prec = 1.0 / var[m, col]
+                w0, w1, w2, w3, w4, w5 = w[m, 0], w[m, 1], w[m, 2], w[m, 3], w[m, 4], w[m, 5]
+                z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
+                a0, a1, a2 = prec * w0, prec * w1, prec * w2
+                t00 += a0 * w0
+                t01 += a0 * w1
+                t02 += a0 * w2
+                t11 += a1 * w1
+                t12 += a1 * w2
+                t22 += a2 * w2
+                u00 += a0 * w3
+                u01 += a0 * w4
+                u02 += a0 * w5
+                u10 += a1 * w3
+                u11 += a1 * w4
+                u12 += a1 * w5
+                u20 += a2 * w3
+                u21 += a2 * w4
+                u22 += a2 * w5
+                v00 += a0 * z0
+                v01 += a0 * z1
+                v02 += a0 * z2
+                v10 += a1 * z0
+                v11 += a1 * z1
+                v12 += a1 * z2
+                v20 += a2 * z0
+                v21 += a2 * z1
+                v22 += a2 * z2
+            s00 += t00
+            s01 += t01
+            s02 += t02
+            s11 += t11
+            s12 += t12
+            s22 += t22
+            b00 += u00
+            b01 += u01
+            b02 += u02
+            b10 += u10
+            b11 += u11
+            b12 += u12
+            b20 += u20
+            b21 += u21
+            b22 += u22
+            r00 += v00
+            r01 += v01
+            r02 += v02
+            r10 += v10
+            r11 += v11
+            r12 += v12
+            r20 += v20
+            r21 += v21
+            r22 += v22
         if k > 0:
-            s00 += iv_m[k - 1, 3, 3, sl]
-            s01 += iv_m[k - 1, 3, 4, sl]
-            s02 += iv_m[k - 1, 3, 5, sl]
-            s11 += iv_m[k - 1, 4, 4, sl]
-            s12 += iv_m[k - 1, 4, 5, sl]
-            s22 += iv_m[k - 1, 5, 5, sl]
-    return (s00, s01, s02, s11, s12, s22, b00, b01, b02, b10, b11, b12, b20, b21, b22)
-
-
-@_inline
-def _rhs3(k, p, n, c, nd_rz, start_id, prior_r, slot, iv_rz):
-    """Right-hand side (3) of coordinate c of point p at node k."""
-    r0 = nd_rz[k, c, p]
-    r1 = r2 = 0.0
-    sid = start_id[k, p]
-    if sid >= 0:
-        r0 += prior_r[sid, 0, c]
-        r1 += prior_r[sid, 1, c]
-        r2 += prior_r[sid, 2, c]
-    sl = slot[p]
-    if sl >= 0:
-        if k < n - 1:
-            r0 += iv_rz[k, 0, c, sl]
-            r1 += iv_rz[k, 1, c, sl]
-            r2 += iv_rz[k, 2, c, sl]
-        if k > 0:
-            r0 += iv_rz[k - 1, 3, c, sl]
-            r1 += iv_rz[k - 1, 4, c, sl]
-            r2 += iv_rz[k - 1, 5, c, sl]
-    return r0, r1, r2
+            t00 = t01 = t02 = t11 = t12 = t22 = 0.0
+            v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
+            for m in range(lo[k - 1], lo[k]):
+                if not act[m, col]:
+                    continue
+                prec = 1.0 / var[m, col]
+                w3, w4, w5 = w[m, 3], w[m, 4], w[m, 5]
+                z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
+                a3, a4, a5 = prec * w3, prec * w4, prec * w5
+                t00 += a3 * w3
+                t01 += a3 * w4
+                t02 += a3 * w5
+                t11 += a4 * w4
+                t12 += a4 * w5
+                t22 += a5 * w5
+                v00 += a3 * z0
+                v01 += a3 * z1
+                v02 += a3 * z2
+                v10 += a4 * z0
+                v11 += a4 * z1
+                v12 += a4 * z2
+                v20 += a5 * z0
+                v21 += a5 * z1
+                v22 += a5 * z2
+            s00 += t00
+            s01 += t01
+            s02 += t02
+            s11 += t11
+            s12 += t12
+            s22 += t22
+            r00 += v00
+            r01 += v01
+            r02 += v02
+            r10 += v10
+            r11 += v11
+            r12 += v12
+            r20 += v20
+            r21 += v21
+            r22 += v22
+    blk = (s00, s01, s02, s11, s12, s22, b00, b01, b02, b10, b11, b12, b20, b21, b22)
+    return blk, (r00, r10, r20, r01, r11, r21, r02, r12, r22)
 
 
 @_inline
@@ -435,9 +509,13 @@ def _back3(x, g, k, p):
 
 @_jit
 def chain_solve3(x, g, bb, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
-                 slot, iv_m, iv_rz, cols):  # fmt: skip
+                 slot, lo, w, z, var, act, cols):  # fmt: skip
     """:func:`chain_solve` for d = 3, unrolled, of the points ``cols`` only (the other
-    columns of ``x`` are left as they are); ``bb`` (2, 3, 3, P) is scratch."""
+    columns of ``x`` are left as they are); ``bb`` (2, 3, 3, P) is scratch.
+
+    The measurements between nodes come as one set (see :func:`_system3`), not as
+    accumulated interval terms.
+    """
     n = x.shape[0]
     for k in range(n):
         cur = bb[k & 1]
@@ -446,11 +524,8 @@ def chain_solve3(x, g, bb, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, 
         dyn = _dyn3(k, n, qi, ftqf, ftqi)
         for j in range(cols.size):
             p = cols[j]
-            blk = _block3(dyn, k, p, n, wl, p0i, start_id, nd_prec, slot, iv_m)
-            ra = _rhs3(k, p, n, 0, nd_rz, start_id, prior_r, slot, iv_rz)
-            rb = _rhs3(k, p, n, 1, nd_rz, start_id, prior_r, slot, iv_rz)
-            rc = _rhs3(k, p, n, 2, nd_rz, start_id, prior_r, slot, iv_rz)
-            rhs = (ra[0], ra[1], ra[2], rb[0], rb[1], rb[2], rc[0], rc[1], rc[2])
+            blk, rhs = _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
+                                slot, lo, w, z, var, act)  # fmt: skip
             if not _eliminate3(blk, rhs, k > 0, k < n - 1, prev, g, x, kp, g, x, k, p):
                 return k
             cur[0, 0, p], cur[0, 1, p], cur[0, 2, p] = blk[6], blk[7], blk[8]
@@ -464,29 +539,31 @@ def chain_solve3(x, g, bb, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, 
 
 @_jit
 def window_solve3(w_point, w_lo, w_hi, offs, r, z_all, g_all, bb, qi, ftqf, ftqi, wl, p0i,
-                  start_id, nd_prec, slot, iv_m):  # fmt: skip
-    """:func:`window_solve` for d = 3, unrolled; ``bb`` (2, 3, 3, 1) is scratch."""
+                  start_id, prior_r, nd_prec, nd_rz, slot, lo, w, z, var, act):  # fmt: skip
+    """:func:`window_solve` for d = 3, unrolled; ``bb`` (2, 3, 3, 1) is scratch; the
+    measurements between nodes as in :func:`chain_solve3` (the system's own right-hand
+    side is not used: the windows solve for ``r``)."""
     n = nd_prec.shape[0]
-    for w in range(w_point.size):
-        p = w_point[w]
-        lo, hi, o = w_lo[w], w_hi[w], offs[w]
-        for k in range(lo, hi + 1):
-            i0 = o + k - lo
-            cur = bb[(k - lo) & 1]
-            prev = bb[1 - ((k - lo) & 1)]
-            blk = _block3(_dyn3(k, n, qi, ftqf, ftqi), k, p, n, wl, p0i, start_id, nd_prec,
-                          slot, iv_m)  # fmt: skip
+    for wi in range(w_point.size):
+        p = w_point[wi]
+        klo, khi, o = w_lo[wi], w_hi[wi], offs[wi]
+        for k in range(klo, khi + 1):
+            i0 = o + k - klo
+            cur = bb[(k - klo) & 1]
+            prev = bb[1 - ((k - klo) & 1)]
+            blk, _ = _system3(_dyn3(k, n, qi, ftqf, ftqi), k, p, n, wl, p0i, start_id,
+                              prior_r, nd_prec, nd_rz, slot, lo, w, z, var, act)  # fmt: skip
             rhs = (r[i0, 0, 0], r[i0, 1, 0], r[i0, 2, 0], r[i0, 0, 1], r[i0, 1, 1],
                    r[i0, 2, 1], r[i0, 0, 2], r[i0, 1, 2], r[i0, 2, 2])  # fmt: skip
             ip = max(i0 - 1, o)
-            if not _eliminate3(blk, rhs, k > lo, k < hi, prev, g_all, z_all, ip, g_all,
+            if not _eliminate3(blk, rhs, k > klo, k < khi, prev, g_all, z_all, ip, g_all,
                                z_all, i0, 0):  # fmt: skip
-                return w
+                return wi
             cur[0, 0, 0], cur[0, 1, 0], cur[0, 2, 0] = blk[6], blk[7], blk[8]
             cur[1, 0, 0], cur[1, 1, 0], cur[1, 2, 0] = blk[9], blk[10], blk[11]
             cur[2, 0, 0], cur[2, 1, 0], cur[2, 2, 0] = blk[12], blk[13], blk[14]
-        for k in range(hi - 1, lo - 1, -1):
-            _back3(z_all, g_all, o + k - lo, 0)
+        for k in range(khi - 1, klo - 1, -1):
+            _back3(z_all, g_all, o + k - klo, 0)
     return -1
 
 

@@ -34,3 +34,42 @@ def test_windowed_gating_equals_a_full_solve_without_the_gated(model):
         **kw,
     )
     np.testing.assert_allclose(gated.x[..., 0], full.x[..., 0], rtol=0, atol=1e-9)
+
+
+def test_one_set_between_nodes_equals_the_same_measurements_split_in_two_sets():
+    # one off-node set goes to the fast kernels as it is (terms summed in the solve); two
+    # go through the accumulated interval terms: the same system, so the same solution
+    rng = np.random.default_rng(3)
+    n, n_pts = 400, 4
+    t = np.arange(n) / 30.0
+    truth = np.stack([np.cos(2 * t + p) for p in range(n_pts)], axis=1)[:, :, None] * [1, -1, 2]
+    z = truth + rng.normal(0, 1e-2, truth.shape)
+    var = np.full((n, n_pts), 1e-4)
+    z[:, 3] = np.nan  # point 3 is never measured: NaN in both
+    t_off = np.sort(rng.uniform(t[0], t[-1], 3 * n))
+    z_off = np.stack([np.cos(2 * t_off + p) for p in (1, 2)], axis=1)[:, :, None] * [1, -1, 2]
+    z_off = z_off + rng.normal(0, 3e-3, z_off.shape)
+    z_off[::97, 0] += 0.2  # outliers for the gate
+    var_off = np.full(z_off.shape[:2], 9e-6)
+    kinect = Measurements(t, z, var, np.arange(n_pts))
+    kw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0)
+    one = smooth_banded(
+        t, [kinect, Measurements(t_off, z_off, var_off, [1, 2])], gate_probability=0.999, **kw
+    )
+    halves = [Measurements(t_off[i::2], z_off[i::2], var_off[i::2], [1, 2]) for i in range(2)]
+    # the gating of the one-set solve, applied up front to the split sets
+    gated = one.gated[1]
+    halves = [
+        Measurements(h.times_s, h.z_m, np.where(gated[i::2], np.inf, h.var_m2), h.points)
+        for i, h in enumerate(halves)
+    ]
+    split = smooth_banded(
+        t, [Measurements(t, z, np.where(one.gated[0], np.inf, var), np.arange(n_pts)), *halves],
+        **kw,
+    )  # fmt: skip
+    assert np.count_nonzero(gated) >= 5
+    assert np.all(np.isnan(one.x[:, 3])) and np.all(np.isnan(split.x[:, 3]))
+    # positions: the windowed gating re-solves hold to 1e-10 m (the states beyond, such as
+    # accelerations, to a relative 1e-9)
+    np.testing.assert_allclose(one.x[:, :3, :, 0], split.x[:, :3, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(one.x[:, :3], split.x[:, :3], rtol=1e-9, atol=1e-9)
