@@ -48,13 +48,13 @@ from ._derived import (
 )
 from ._errors import MissingCalibrationError, ProcessingError
 from ._fusion import (
+    FUSED_POINTS,
+    LEAP_POINT_SIGMA_FACTOR,
     fuse_positions,
     fused_joint_indices,
     kinect_confidence,
     kinect_sigma_m,
     kinect_variance_m2,
-    leap_points_m,
-    leap_variance_m2,
 )
 from ._inputs import finite_points, kinect_input, leap_input
 from ._kalman import Measurements, smooth_banded, state_dim
@@ -226,14 +226,7 @@ def align_session(
         else:
             source = "host"
         l_time = l_fit.host_from_device(l_dev)
-        pts_leap = leap_points_m(
-            lp.palm_position_m[lk], lp.wrist_m[lk], lp.elbow_m[lk], lp.finger_tips_m[lk]
-        )
-        l_conf = lp.confidence[lk]
-        l_var = leap_variance_m2(
-            l_conf, pts_leap, sigma_m=cfg.leap_sigma_m, best_range_m=cfg.leap_best_range_m
-        )
-        l_pts = pts_leap @ l2k[:3, :3].T + l2k[:3, 3]  # one transform: a plain matmul
+        l_pts, l_var, l_conf = _leap_measurements(lp, lk, l2k, cfg)
         if clock_offset_ns is None and cfg.estimate_lag:
             lag_ns = _estimate_leap_lag(k_time, k_pos, k_state, l_time, l_pts, cfg)
             if lag_ns != 0:
@@ -258,6 +251,31 @@ def align_session(
         n_leap_frames=n_leap,
         n_leap_hand_frames=n_hand,
     )
+
+
+def _leap_measurements(
+    lp: Any, keep: BoolArray, l2k: FloatArray, cfg: ProcessingConfig
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The kept Leap frames' points of ``FUSED_POINTS`` in the ``kinect`` frame (m, 5, 3),
+    their variances (m, 5; :func:`leap_variance_m2`) and the confidence (m,), in one
+    compiled pass (:mod:`._leap_kernels`; equal to :func:`leap_points_m`,
+    :func:`leap_variance_m2` and a matmul by ``leap2kinect``)."""
+    from . import _leap_kernels as kern  # numba: imported on first use
+
+    rows = np.flatnonzero(keep)
+    m = rows.size
+    pts, var, conf = np.empty((m, 5, 3)), np.empty((m, 5)), np.empty(m)
+    factor = np.array([LEAP_POINT_SIGMA_FACTOR[name] for _, name in FUSED_POINTS])
+
+    def c64(a: Any) -> FloatArray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    kern.leap_measurements(
+        rows, c64(lp.confidence), c64(lp.elbow_m), c64(lp.wrist_m), c64(lp.palm_position_m),
+        c64(lp.finger_tips_m), c64(l2k), factor, float(cfg.leap_sigma_m),
+        float(cfg.leap_best_range_m), pts, var, conf,
+    )  # fmt: skip
+    return pts, var, conf
 
 
 def _estimate_leap_lag(
