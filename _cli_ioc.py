@@ -13,6 +13,8 @@ import numpy as np
 from ._cli import add_common_args, config_from_args
 from .configs import ArmcapError
 
+#: Upper-level methods (ioc/_bilevel.py); "lm" uses the exact loss Jacobian.
+_METHODS = ("bobyqa", "cobyla", "cobyla+bobyqa", "lm")
 _FREE = "energy,geodesic,hand_acceleration"
 
 
@@ -457,7 +459,7 @@ def register(sub: Any) -> None:
     )
     fit.add_argument("--plot", default=None, help="PNG of model against reference (matplotlib)")
     fit.add_argument("--model", choices=("yumi", "human"), default=None)
-    fit.add_argument("--method", choices=("bobyqa", "cobyla", "cobyla+bobyqa"), default=None)
+    fit.add_argument("--method", choices=_METHODS, default=None)
     fit.add_argument(
         "--normalisation",
         choices=("first_fixed", "sum_fixed"),
@@ -493,7 +495,7 @@ def register(sub: Any) -> None:
     )
     batch.add_argument("--free", default=_FREE, help=f"weights to fit (default {_FREE})")
     batch.add_argument("--weights", default=None, help="starting weights, name=value,...")
-    batch.add_argument("--method", choices=("bobyqa", "cobyla", "cobyla+bobyqa"), default=None)
+    batch.add_argument("--method", choices=_METHODS, default=None)
     batch.add_argument("--retry-failed", action="store_true", help="redo fits stored as failed")
     batch.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     batch.set_defaults(handler=_batch)

@@ -93,7 +93,7 @@ class IocConfig:
     loss_arm_angle_weight: float = 1.0
     loss_duration_weight: float = 1e4
     #: Upper level: NLopt method, evaluation budget, tolerance and first step in log-weights.
-    fit_method: Literal["bobyqa", "cobyla", "cobyla+bobyqa"] = "cobyla+bobyqa"
+    fit_method: Literal["bobyqa", "cobyla", "cobyla+bobyqa", "lm"] = "cobyla+bobyqa"
     fit_max_evals: int = 200
     fit_xtol_log: float = 1e-3
     fit_initial_step_log: float = 0.3

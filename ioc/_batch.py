@@ -431,7 +431,7 @@ def run_batch(
     shared: Literal["subject", "task"] | None = None,
     free: Sequence[str] = _DEFAULT_FREE,
     initial: CostWeights | Mapping[str, float] | None = None,
-    method: Literal["bobyqa", "cobyla", "cobyla+bobyqa"] | None = None,
+    method: Literal["bobyqa", "cobyla", "cobyla+bobyqa", "lm"] | None = None,
     retry_failed: bool = False,
     progress: IO[str] | None = None,
     limit: int | None = None,

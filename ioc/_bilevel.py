@@ -380,6 +380,7 @@ class _Problem:
         self.total = float(sum(base.values()))
         self.evaluations = 0
         self.best: tuple[float, FloatArray] = (np.inf, np.zeros(len(names)))
+        self._residual_fns: list[Any] = []
         self.warm: list[OcpResult] = []
         for ref in references:
             result = ocp.solve(
@@ -476,8 +477,52 @@ class _Problem:
             self.best = (value, self.project(np.array(x)))
         return value
 
+    def residuals_and_jacobian(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Residuals at x and their exact Jacobian with respect to the log weights of the
+        parameters the "lm" method moves: the free weights, with ``sum_fixed`` all but time
+        (the log-ratios to it)."""
+        self.evaluations += 1
+        results = self.solve(x)
+        r_std, _ = self.residuals(results)
+        value = float(r_std @ r_std)
+        if value < self.best[0]:
+            self.best = (value, self.project(np.array(x)))
+        return self.exact_jacobian(results, self.names[:-1] if self.sum_fixed else self.names)
+
+    def exact_jacobian(
+        self, results: list[OcpResult], names: tuple[str, ...]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Residuals (fixed layout) and d r / d log(alpha_i) for ``names``, each weight moved
+        alone, from the NLP sensitivities of the solutions (:mod:`._sensitivity`)."""
+        from ._sensitivity import log_weight_jacobian, residual_function
+
+        if not self._residual_fns:
+            self._residual_fns = [
+                residual_function(
+                    self.ocp,
+                    ref.start,
+                    ref.end,
+                    ref.s,
+                    ref.tcp_positions_m,
+                    ref.arm_angle_rad,
+                    ref.duration_s,
+                    self.config,
+                )
+                for ref in self.references
+            ]
+        rs, js = [], []
+        for ref, result, fn in zip(self.references, results, self._residual_fns, strict=True):
+            try:
+                r, jac = log_weight_jacobian(self.ocp, result, ref.start, ref.end, fn, names)
+            except np.linalg.LinAlgError as exc:
+                raise _InnerFailed(f"{ref.name}: no sensitivity at this solution: {exc}") from exc
+            rs.append(r)
+            js.append(jac)
+        return np.concatenate(rs), np.vstack(js)
+
 
 _BOUND = (np.log(1e-4), np.log(1e3))
+_METHODS = ("bobyqa", "cobyla", "cobyla+bobyqa", "lm")
 
 
 def _run_nlopt(
@@ -530,6 +575,48 @@ def _run_nlopt(
 _SUM_TOL = 1e-8
 
 
+def _run_lm(problem: _Problem, x0: FloatArray, config: IocConfig, max_evals: int) -> str:
+    """Gauss-Newton trust region (SciPy ``least_squares``, "trf", bounds) on the residuals
+    with their exact Jacobian; with ``sum_fixed`` over the log-ratios to time."""
+    from scipy.optimize import least_squares
+
+    ratios = problem.sum_fixed
+    y0 = problem.to_ratios(x0) if ratios else np.asarray(x0, dtype=np.float64)
+    lo, hi = (_BOUND[0] - _BOUND[1], _BOUND[1] - _BOUND[0]) if ratios else _BOUND
+    cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
+
+    def evaluate(y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        key = np.asarray(y, dtype=np.float64).tobytes()
+        if key not in cache:  # least_squares asks for r and J at the same point in turn
+            cache.clear()
+            x = problem.from_ratios(y) if ratios else np.asarray(y)
+            cache[key] = problem.residuals_and_jacobian(x)
+        return cache[key]
+
+    margin = 1e-9 * (hi - lo)
+    solution = least_squares(
+        lambda y: evaluate(y)[0],
+        np.clip(y0, lo + margin, hi - margin),
+        jac=lambda y: evaluate(y)[1],
+        bounds=(lo, hi),
+        method="trf",
+        # least_squares' xtol is relative to |y|: NLopt's absolute step in log-weights
+        xtol=config.fit_xtol_log / max(1.0, float(np.linalg.norm(y0))),
+        ftol=1e-10,
+        gtol=1e-10,
+        max_nfev=max_evals,
+    )
+    messages = {
+        -1: "improper input",
+        0: "max evaluations",
+        1: "success (gtol)",
+        2: "ftol reached",
+        3: "xtol reached",
+        4: "ftol and xtol reached",
+    }
+    return messages.get(int(solution.status), str(solution.message))
+
+
 def _fit_one(
     problem: _Problem, x0: FloatArray, method: str, config: IocConfig
 ) -> tuple[FloatArray, bool, str]:
@@ -539,6 +626,9 @@ def _fit_one(
     sum_fixed = problem.sum_fixed
     try:
         x = x0
+        if method == "lm":
+            message = _run_lm(problem, x, config, config.fit_max_evals)
+            x = problem.best[1]
         if method in ("cobyla", "cobyla+bobyqa"):
             budget = config.fit_max_evals if method == "cobyla" else config.fit_max_evals // 2
             message = _run_nlopt(problem, nlopt.LN_COBYLA, x, config, budget, constrained=sum_fixed)
@@ -580,7 +670,7 @@ def fit_weights(
     *,
     free: Sequence[str] = ("energy", "geodesic", "hand_acceleration"),
     initial: CostWeights | Mapping[str, float] | None = None,
-    method: Literal["bobyqa", "cobyla", "cobyla+bobyqa"] | None = None,
+    method: Literal["bobyqa", "cobyla", "cobyla+bobyqa", "lm"] | None = None,
     normalisation: Literal["first_fixed", "sum_fixed"] | None = None,
     starts: int | None = None,
     config: IocConfig | None = None,
@@ -599,8 +689,9 @@ def fit_weights(
         ``"sum_fixed"``, ``time`` is fitted too).
     initial : CostWeights or mapping, optional
         Starting weights (default ``config.weights``).
-    method : {"bobyqa", "cobyla", "cobyla+bobyqa"}, optional
-        Upper-level method (default ``config.fit_method``).
+    method : {"bobyqa", "cobyla", "cobyla+bobyqa", "lm"}, optional
+        Upper-level method (default ``config.fit_method``); "lm" is a Gauss-Newton trust
+        region with the residuals' exact Jacobian from the lower level's NLP sensitivities.
     normalisation : {"first_fixed", "sum_fixed"}, optional
         Default ``config.fit_normalisation``; see the module docstring.
     starts : int, optional
@@ -627,6 +718,8 @@ def fit_weights(
         )
     if starts < 1:
         raise ValueError(f"starts: expected >= 1, got {starts}")
+    if method not in _METHODS:
+        raise ValueError(f"method: expected one of {_METHODS}, got {method!r}")
     free_t = tuple(free)
     unknown = sorted(set(free_t) - set(COST_TERMS))
     if unknown or not free_t:
@@ -704,7 +797,11 @@ def fit_weights(
     if identifiability:
         try:
             report = _identifiability(
-                problem, problem.weights(x), free_t, config.fit_identifiability_step_log
+                problem,
+                problem.weights(x),
+                free_t,
+                config.fit_identifiability_step_log,
+                exact=method == "lm",
             )
         except _InnerFailed as exc:
             message += f"; identifiability report failed: {exc.message}"
@@ -734,17 +831,27 @@ def _same_ratios(a: Mapping[str, float], b: Mapping[str, float]) -> bool:
 
 
 def _identifiability(
-    problem: _Problem, weights: dict[str, float], free: tuple[str, ...], step: float
+    problem: _Problem,
+    weights: dict[str, float],
+    free: tuple[str, ...],
+    step: float,
+    *,
+    exact: bool = False,
 ) -> Identifiability:
-    cols = []
-    for name in free:
-        plus, minus = dict(weights), dict(weights)
-        plus[name] *= np.exp(step)
-        minus[name] *= np.exp(-step)
-        r_plus, _ = problem.residuals(problem.solve_weights(plus))
-        r_minus, _ = problem.residuals(problem.solve_weights(minus))
-        cols.append((r_plus - r_minus) / (2 * step))
-    jac = np.stack(cols, axis=1)
+    """SVD of d residuals / d log(free weights): central differences of solves (2 per weight
+    and reference), or ``exact`` from the NLP sensitivities (no extra solve)."""
+    if exact:
+        _, jac = problem.exact_jacobian(problem.solve_weights(weights), free)
+    else:
+        cols = []
+        for name in free:
+            plus, minus = dict(weights), dict(weights)
+            plus[name] *= np.exp(step)
+            minus[name] *= np.exp(-step)
+            r_plus, _ = problem.residuals(problem.solve_weights(plus))
+            r_minus, _ = problem.residuals(problem.solve_weights(minus))
+            cols.append((r_plus - r_minus) / (2 * step))
+        jac = np.stack(cols, axis=1)
     _, sv, vt = np.linalg.svd(jac, full_matrices=False)
     threshold = 0.05
     determined = tuple(bool(s >= threshold * sv[0]) for s in sv)

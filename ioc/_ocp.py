@@ -573,6 +573,18 @@ class PointToPointOcp:
         ok = bool(stats["success"]) and err < 1e-6
         return ok, q_sol, str(stats["return_status"])
 
+    def parameters(
+        self, weights: Mapping[str, float], start: TcpTarget, end: TcpTarget
+    ) -> FloatArray:
+        """The NLP's parameter vector: alpha_i / scale_i per term, then the two end poses."""
+        scales = weights_dict(self.config.scales)
+        a_eff = np.array([weights[name] / scales[name] for name in COST_TERMS])
+        r0 = np.eye(3) if start.rotation is None else np.asarray(start.rotation)
+        r1 = np.eye(3) if end.rotation is None else np.asarray(end.rotation)
+        return np.concatenate(
+            [a_eff, start.position_m, r0.ravel(order="F"), end.position_m, r1.ravel(order="F")]
+        )
+
     def solve(
         self,
         start: TcpTarget,
@@ -648,12 +660,7 @@ class PointToPointOcp:
             q, qd, _ = _min_jerk(ends[0], ends[1], t0, st.k)
             u = np.diff(qd, axis=0) / (t0 / (st.k - 1))
             w0 = st.pack(t0, q, qd, u)
-        a_eff = np.array([alpha[name] / scales[name] for name in COST_TERMS])
-        r0 = np.eye(3) if start.rotation is None else np.asarray(start.rotation)
-        r1 = np.eye(3) if end.rotation is None else np.asarray(end.rotation)
-        p = np.concatenate(
-            [a_eff, start.position_m, r0.ravel(order="F"), end.position_m, r1.ravel(order="F")]
-        )
+        p = self.parameters(alpha, start, end)
         solver = st.warm_solver() if duals else st.solver
         try:
             sol = solver(x0=w0, p=p, lbx=st.lbx, ubx=st.ubx, lbg=st.lbg, ubg=st.ubg, **duals)
