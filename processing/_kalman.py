@@ -33,13 +33,14 @@ systems", AIAA Journal 3(8), 1965.
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 from scipy.stats import chi2
 
+from ._errors import ProcessingError
 from ._inputs import finite_points
 
 __all__ = [
@@ -366,7 +367,7 @@ def smooth_banded(
     n_points: int,
     model: MotionModel | str,
     process_noise: float | FloatArray,
-    prior_mean: FloatArray | None = None,
+    prior_mean: FloatArray | Callable[[IntArray, IntArray], FloatArray] | None = None,
     prior_cov: FloatArray | None = None,
     gate_probability: float | None = None,
     gate_iterations: int = 2,
@@ -385,9 +386,11 @@ def smooth_banded(
     model : MotionModel or str
     process_noise : float or ndarray of shape (n_points,)
         Spectral density of the driving noise, per point if an array.
-    prior_mean : ndarray of shape (n_points, 3, d) or (n, n_points, 3, d), optional
+    prior_mean : ndarray of shape (n_points, 3, d) or (n, n_points, 3, d), or callable, optional
         Prior mean of the state at ``grid_s[0]`` and at every other segment start (or
-        per node); default zeros.
+        per node); default zeros. A callable ``prior_mean(nodes, points)`` returns the
+        means (s, 3, d) at the segment starts (nodes, points) (s,) it is asked for (only
+        the starts are ever used: no (n, n_points, 3, d) array is needed).
     prior_cov : ndarray of shape (d, d) or (n_points, d, d), optional
         Default: a weak prior (1 m, 10 m/s, 100 m/s² standard deviations).
     gate_probability : float, optional
@@ -617,7 +620,7 @@ class _System:
         n_points: int,
         model: MotionModel | str,
         process_noise: float | FloatArray,
-        prior_mean: FloatArray | None,
+        prior_mean: FloatArray | Callable[[IntArray, IntArray], FloatArray] | None,
         prior_cov: FloatArray | None,
         links: BoolArray | None,
         placed: list[_Placed],
@@ -646,10 +649,20 @@ class _System:
         if prior_mean is not None:
             from . import _smoother_kernels as kern
 
-            pm = np.asarray(prior_mean, float)
-            pm4 = np.ascontiguousarray(pm if pm.ndim == 4 else pm[None])
-            kern.prior_rhs(p0i, starts_k if pm.ndim == 4 else 0 * starts_k, starts_p, pm4,
-                           prior_r)  # fmt: skip
+            if callable(prior_mean):
+                ms = np.asarray(prior_mean(starts_k, starts_p), float)
+                if ms.shape != (starts_k.size, 3, d):
+                    raise ProcessingError(
+                        f"smooth_banded: prior_mean(nodes, points) returned shape {ms.shape}, "
+                        f"expected {(starts_k.size, 3, d)}"
+                    )
+                mean_k, mean_p = np.arange(starts_k.size), np.zeros_like(starts_p)
+                pm4 = np.ascontiguousarray(ms[:, None])
+            else:
+                pm = np.asarray(prior_mean, float)
+                pm4 = np.ascontiguousarray(pm if pm.ndim == 4 else pm[None])
+                mean_k, mean_p = (starts_k if pm.ndim == 4 else 0 * starts_k), starts_p
+            kern.prior_rhs(p0i, starts_p, mean_k, mean_p, pm4, prior_r)
         slot = np.full(n_points, -1, np.int64)
         off_set = next((p for p in placed if not p.on_node), None)
         if fast:

@@ -621,13 +621,16 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     covered = first.valid.T  # (25, n)
     links = covered[:, :-1] & covered[:, 1:]
     d = state_dim(cfg.kalman_model)
-    # the prior (the nearest measurement) matters only where a segment starts
-    prior = np.zeros((n, KINECT_N_JOINTS, 3, d))
-    seg_start = np.concatenate([np.ones((KINECT_N_JOINTS, 1), bool), ~links], axis=1)
-    sp, sk = np.nonzero(seg_start)
-    prior[sk, sp, :, 0] = np.nan_to_num(
-        first.nearest(k_z, aligned.leap_m if with_leap else None, fused, sk, sp), nan=0.0
-    )
+
+    def prior(nodes: IntArray, joints: IntArray) -> FloatArray:
+        """The prior where a segment starts (the smoother asks only there): the nearest
+        measurement, at rest."""
+        mean = np.zeros((nodes.size, 3, d))
+        mean[:, :, 0] = np.nan_to_num(
+            first.nearest(k_z, aligned.leap_m if with_leap else None, fused, nodes, joints),
+            nan=0.0,
+        )
+        return mean
 
     sets = [
         Measurements((aligned.kinect_time_ns - t0) / 1e9, k_z, k_var, np.arange(KINECT_N_JOINTS))
@@ -650,7 +653,6 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
         edge_tol_s=tol_ns / 1e9,
         links=links,
     )
-    positions = np.array(result.x[..., 0])
 
     # coverage after gating: confidence and flags per joint
     k_gated = result.gated[0]
@@ -668,7 +670,7 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
         flags[_near(grid_ns, gated_t, tol_ns) & valid[:, j], j] |= np.uint8(
             JointFlag.OUTLIER_REPLACED
         )
-    positions[~valid] = np.nan
+    positions = np.where(valid[..., None], result.x[..., 0], np.nan)
     n_gated = int(sum(int(np.count_nonzero(g)) for g in result.gated))
     leap_hand = np.zeros(n, bool)
     if use_leap:

@@ -633,17 +633,17 @@ def residual_d2(x, sel, node, w, on_node, z, var, pts, out):
 
 
 @_jit
-def prior_rhs(p0i, starts_k, starts_p, mean, out):
-    """Prior information times prior mean ``out`` (s, d, 3) at the segment starts: the
-    start of row i is node ``starts_k[i]`` of point ``starts_p[i]``, ``mean`` (n, P, 3, d)."""
+def prior_rhs(p0i, starts_p, mean_k, mean_p, mean, out):
+    """Prior information times prior mean ``out`` (s, d, 3) at the segment starts: row i
+    is a start of point ``starts_p[i]``, its mean ``mean[mean_k[i], mean_p[i]]`` (3, d)."""
     d = out.shape[1]
-    for i in range(starts_k.size):
-        k, p = starts_k[i], starts_p[i]
+    for i in range(starts_p.size):
+        p, k, q = starts_p[i], mean_k[i], mean_p[i]
         for a in range(d):
             for c in range(3):
                 v = 0.0
                 for b in range(d):
-                    v += p0i[p, a, b] * mean[k, p, c, b]
+                    v += p0i[p, a, b] * mean[k, q, c, b]
                 out[i, a, c] = v
 
 

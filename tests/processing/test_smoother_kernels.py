@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from armcap.processing import Measurements, smooth_banded
+from armcap.processing import Measurements, ProcessingError, smooth_banded
 
 
 @pytest.mark.parametrize("model", ["constant_acceleration", "constant_velocity"])
@@ -73,3 +73,31 @@ def test_one_set_between_nodes_equals_the_same_measurements_split_in_two_sets():
     # accelerations, to a relative 1e-9)
     np.testing.assert_allclose(one.x[:, :3, :, 0], split.x[:, :3, :, 0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(one.x[:, :3], split.x[:, :3], rtol=1e-9, atol=1e-9)
+
+
+def test_prior_by_callable_equals_the_per_node_array_and_is_asked_only_at_segment_starts():
+    rng = np.random.default_rng(5)
+    n, n_pts = 300, 3
+    t = np.arange(n) / 30.0
+    z = rng.normal(0, 0.1, (n, n_pts, 3))
+    var = np.full((n, n_pts), 1e-4)
+    var[100:140, 1] = np.inf  # a gap: point 1's chain cut there
+    links = np.ones((n_pts, n - 1), bool)
+    links[1, 99:140] = False
+    per_node = rng.normal(0, 0.5, (n, n_pts, 3, 3))
+    asked = []
+
+    def prior(nodes, points):
+        asked.append((nodes.copy(), points.copy()))
+        return per_node[nodes, points]
+
+    kw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0, links=links)
+    meas = [Measurements(t, z, var, np.arange(n_pts))]
+    by_array = smooth_banded(t, meas, prior_mean=per_node, **kw)
+    by_call = smooth_banded(t, meas, prior_mean=prior, **kw)
+    np.testing.assert_array_equal(by_call.x, by_array.x)
+    ((nodes, points),) = asked
+    starts = {(0, p) for p in range(n_pts)} | {(k, 1) for k in range(100, 141)}
+    assert set(zip(nodes.tolist(), points.tolist(), strict=True)) == starts
+    with pytest.raises(ProcessingError, match=r"prior_mean\(nodes, points\) returned shape"):
+        smooth_banded(t, meas, prior_mean=lambda k, p: np.zeros((k.size, 3)), **kw)
