@@ -20,6 +20,16 @@ optimal motion depends only on the ratios of the weights, so one degree of freed
   evaluations); COBYLA with the constraint is much slower (134 evaluations, energy ratio still
   14 % off, against 31 evaluations and 0.5 % with "first_fixed"), so prefer BOBYQA with it.
 
+Gradient-based (``method="lm"``): SciPy's ``least_squares`` trust region (bounds in the same
+log-weights, or log-ratios with "sum_fixed") on the residuals, with their exact Jacobian from the
+NLP sensitivities of the lower level (:mod:`._sensitivity`; one sparse KKT solve per reference
+and evaluation, no extra solves). Measured (YuMi, 20 intervals, three free weights, one motion,
+``tests/benchmarks/bench_ocp.py``): 18 evaluations and 3.3 s with its identifiability report,
+against BOBYQA's 45 (+ 6 for the report by differences) and 8.0 s, both to the truth's ratios
+within 0.1 %. The loss is piecewise smooth (the energy's |x| makes joints rest exactly, and the
+set of resting samples changes with the weights), which a trust region handles; from far starts
+it can stop in a local minimum like any local method, so multi-start still applies.
+
 Multi-start (``starts`` > 1): the given start plus ``starts - 1`` points of a seeded Latin
 hypercube within +-``fit_starts_radius_log`` of it in the free log-weights; each is fitted with the
 full evaluation budget and the lowest loss is kept, every start's outcome recorded (the message
@@ -34,7 +44,8 @@ duration error in s^2, weighted by the config.
 
 Every fit comes with an identifiability report: the SVD of the Jacobian of the residuals with
 respect to the free log-weights, the other weights held at their fitted values, i.e. of the log
-ratios to time with either normalisation (central differences at the best start's optimum).
+ratios to time with either normalisation (central differences at the best start's optimum, steps
+of ``fit_identifiability_step_log``; exact, from the sensitivities, with "lm").
 Directions whose singular value is small relative to the largest barely change the motion and
 are not determined by it.
 """

@@ -1,8 +1,9 @@
 """Speed targets of the IOC issue, side by side in one run (YuMi, 20 intervals, one core).
 
 Run: ``python tests/benchmarks/bench_ocp.py [--knots 21] [--repeat 5] [--thesis-max-iter 200]
-[--quick]``. CPU time by ``time.process_time`` with one thread (the machine may be shared; wall
-time is printed for reference only). Prints, each with its ratio and whether the target is met:
+[--quick] [--sections 1234]``. CPU time by ``time.process_time`` with one thread (the machine
+may be shared; wall time is printed for reference only). Prints, each with its ratio and whether
+the target is met:
 
 1. one cold lower-level solve: casadi's own Hessian of the mapped intervals (the starting point),
    the structured derivatives in casadi's virtual machine (``casadi_compile = false``, as
@@ -14,7 +15,8 @@ time is printed for reference only). Prints, each with its ratio and whether the
 3. the thesis's method re-implemented with SciPy (``bench_thesis_method.py``) against ours on
    the same problem. Target: >= 50x faster to the same or lower cost.
 4. one bilevel fit of three free weights (energy, geodesic, hand acceleration) to one motion with
-   its identifiability report, for every upper-level method. Target: <= 30 s.
+   its identifiability report, for every upper-level method (NLopt's derivative-free ones and
+   "lm", Gauss-Newton with the exact loss Jacobian from the NLP sensitivities). Target: <= 30 s.
 """
 
 from __future__ import annotations
@@ -220,18 +222,28 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--tanh-max-iter", type=int, default=400)
     parser.add_argument("--thesis-max-iter", type=int, default=200)
-    parser.add_argument("--methods", nargs="+", default=["bobyqa", "cobyla", "cobyla+bobyqa"])
+    parser.add_argument("--methods", nargs="+", default=["bobyqa", "cobyla", "cobyla+bobyqa", "lm"])
+    parser.add_argument(
+        "--sections", default="1234", help="which sections to run (default all: 1234)"
+    )
     parser.add_argument("--quick", action="store_true", help="skip the slack/tanh table")
     args = parser.parse_args()
 
     cfg = IocConfig(model="yumi", n_knots=args.knots)
     fns = arm_model_functions(cfg)
-    ocp, _ = section_solve(args, fns)
-    if not args.quick:
+    if "1" in args.sections:
+        ocp, _ = section_solve(args, fns)
+    else:
+        ocp = prepare_ocp(fns, config=cfg)
+    if not args.quick and "2" in args.sections:
         section_slack_tanh(args, fns, ocp)
-    print("== 3. the thesis's method (SciPy SLSQP, FD gradients, RK45 shooting, 5 pchip nodes) ==")
-    compare(ocp, max_iter=args.thesis_max_iter)
-    section_bilevel(args, fns, ocp)
+    if "3" in args.sections:
+        print(
+            "== 3. the thesis's method (SciPy SLSQP, FD gradients, RK45 shooting, 5 pchip nodes) =="
+        )
+        compare(ocp, max_iter=args.thesis_max_iter)
+    if "4" in args.sections:
+        section_bilevel(args, fns, ocp)
 
 
 if __name__ == "__main__":
