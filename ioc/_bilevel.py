@@ -52,6 +52,7 @@ are not determined by it.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -534,6 +535,8 @@ class _Problem:
 
 _BOUND = (np.log(1e-4), np.log(1e3))
 _METHODS = ("bobyqa", "cobyla", "cobyla+bobyqa", "lm")
+#: Inner IPOPT tolerance of the "lm" method (the config's when tighter).
+_LM_INNER_TOL = 1e-8
 
 
 def _run_nlopt(
@@ -765,6 +768,13 @@ def fit_weights(
             runs,
         )
 
+    if method == "lm" and ocp.config.ipopt_tol > _LM_INNER_TOL:
+        # the sensitivities linearise the KKT conditions at the solution: at IPOPT's default
+        # 1e-6 the weakly determined directions' derivatives were off by up to 80 % (and "lm"
+        # stopped 20 % off along them); at 1e-8 they match differences of solves
+        ocp = PointToPointOcp(
+            ocp.functions, dataclasses.replace(ocp.config, ipopt_tol=_LM_INNER_TOL), ocp.terms
+        )
     try:
         problem = _Problem(ocp, references, base, names, config, sum_fixed)
     except _InnerFailed as exc:

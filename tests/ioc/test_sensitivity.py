@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from armcap.configs import IocConfig
-from armcap.ioc import ReferenceMotion, TcpTarget, arm_model_functions, fit_weights, prepare_ocp
+from armcap.ioc import (
+    ReferenceMotion,
+    TcpTarget,
+    arm_model_functions,
+    fit_weights,
+    prepare_ocp,
+    write_trajectory_csv,
+)
 from armcap.ioc._sensitivity import log_weight_jacobian, residual_function
 
 DOWN = np.diag([1.0, -1.0, -1.0])
@@ -100,3 +109,22 @@ def test_an_unknown_upper_level_method_is_a_clear_error(problem: tuple) -> None:
     ocp, ref = problem
     with pytest.raises(ValueError, match="method: expected one of"):
         fit_weights(ocp, [ref], method="newton")  # type: ignore[arg-type]
+
+
+def test_lm_at_the_default_inner_tolerance_still_recovers_the_weights(tmp_path: Path) -> None:
+    # the case of `armcap ioc generate` + `ioc fit --method lm` with the default config (IPOPT
+    # tol 1e-6): "lm" tightens its inner solves (at 1e-6 it stopped 20 % off here)
+    cfg = IocConfig(model="yumi")
+    assert cfg.ipopt_tol > 1e-8
+    ocp = prepare_ocp(arm_model_functions(cfg), config=cfg)
+    start_pose = TcpTarget(np.array([0.35, -0.2, 0.25]))  # orientation free
+    end_pose = TcpTarget(np.array([0.3, -0.42, 0.33]))
+    truth = ocp.solve(start_pose, end_pose, THESIS)
+    assert truth.converged
+    csv = write_trajectory_csv(truth, ocp.functions, tmp_path / "m.csv")
+    ref = ReferenceMotion.from_csv(csv)  # as `ioc fit m.csv` reads it
+    start = {"time": 1.0, "energy": 0.03, "geodesic": 0.8, "hand_acceleration": 0.7}
+    fit = fit_weights(ocp, [ref], free=FREE, initial=start, method="lm", identifiability=False)
+    assert fit.converged, fit.message
+    for name in FREE:
+        assert fit.weights[name] == pytest.approx(THESIS[name], rel=0.02)
