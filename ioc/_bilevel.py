@@ -24,11 +24,13 @@ Gradient-based (``method="lm"``): SciPy's ``least_squares`` trust region (bounds
 log-weights, or log-ratios with "sum_fixed") on the residuals, with their exact Jacobian from the
 NLP sensitivities of the lower level (:mod:`._sensitivity`; one sparse KKT solve per reference
 and evaluation, no extra solves). Measured (YuMi, 20 intervals, three free weights, one motion,
-``tests/benchmarks/bench_ocp.py``): 18 evaluations and 3.3 s with its identifiability report,
+``tests/benchmarks/bench_ocp.py``): 14 evaluations and 3.9 s with its identifiability report,
 against BOBYQA's 45 (+ 6 for the report by differences) and 8.0 s, both to the truth's ratios
-within 0.1 %. The loss is piecewise smooth (the energy's |x| makes joints rest exactly, and the
-set of resting samples changes with the weights), which a trust region handles; from far starts
-it can stop in a local minimum like any local method, so multi-start still applies.
+within 0.1 %. Its inner solves run at IPOPT tolerance 1e-8 at most: at 1e-6 the derivatives of
+the weakly determined directions were up to 80 % off. The loss is piecewise smooth (the
+energy's |x| makes joints rest exactly, and the set of resting samples changes with the
+weights), which a trust region handles; from far starts it can stop in a local minimum like any
+local method, so multi-start still applies.
 
 Multi-start (``starts`` > 1): the given start plus ``starts - 1`` points of a seeded Latin
 hypercube within +-``fit_starts_radius_log`` of it in the free log-weights; each is fitted with the
