@@ -171,8 +171,8 @@ def residual_function(
     axis = axis / ca.repmat(ca.sqrt(ca.sum1(axis * axis)), 3, 1)
     e = elbow - shoulder
     perp = e - axis * ca.repmat(ca.sum1(e * axis), 3, 1)
-    ref = np.asarray(fns.arm_angle_reference, dtype=np.float64)
-    ref = ca.repmat(ca.DM(ref / np.linalg.norm(ref)), 1, m)
+    ref_axis = np.asarray(fns.arm_angle_reference, dtype=np.float64)
+    ref = ca.repmat(ca.DM(ref_axis / np.linalg.norm(ref_axis)), 1, m)
     psi = ca.atan2(ca.sum1(axis * ca.cross(ref, perp)), ca.sum1(ref * perp))  # (1, m)
     known = np.flatnonzero(np.isfinite(ref_psi))
     parts = [np.sqrt(config.loss_path_weight / m) * 1e3 * ca.vec(p_all - ca.DM(ref_p).T)]
