@@ -345,6 +345,17 @@ class SmoothResult:
     gated: tuple[BoolArray, ...]
     residual_d2: tuple[FloatArray, ...]
 
+    def positions_m(self, valid: BoolArray | None = None) -> FloatArray:
+        """The smoothed positions (n, n_points, 3), C-contiguous (one compiled gather out
+        of the strided ``x``), NaN where ``valid`` (n, n_points) is False."""
+        from . import _smoother_kernels as kern
+
+        n, n_p = self.x.shape[:2]
+        ok = np.ones((n, n_p), bool) if valid is None else np.ascontiguousarray(valid, bool)
+        out = np.empty((n, n_p, 3))
+        kern.positions_where(self.x, ok, out)
+        return out
+
 
 def _place(
     times_s: FloatArray, grid_s: FloatArray, tol_s: float

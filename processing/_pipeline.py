@@ -670,7 +670,7 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
         flags[_near(grid_ns, gated_t, tol_ns) & valid[:, j], j] |= np.uint8(
             JointFlag.OUTLIER_REPLACED
         )
-    positions = np.where(valid[..., None], result.x[..., 0], np.nan)
+    positions = result.positions_m(valid)
     n_gated = int(sum(int(np.count_nonzero(g)) for g in result.gated))
     leap_hand = np.zeros(n, bool)
     if use_leap:

@@ -37,6 +37,7 @@ __all__ = [
     "accumulate",
     "chain_solve",
     "chain_solve3",
+    "positions_where",
     "predict",
     "prior_rhs",
     "residual_d2",
@@ -664,3 +665,17 @@ def residual_d2_near(x, ok, touched, node, w, on_node, z, var, pts, out):
                 r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
                 acc += r * r
             out[m, col] = acc / var[m, col]
+
+
+@_jit
+def positions_where(x, valid, out):
+    """``out[k, p] = x[k, p, :, 0]`` where ``valid[k, p]``, else NaN; ``x`` (n, P, 3, d) any
+    layout (the solution's transposed view), ``out`` (n, P, 3) C order."""
+    for k in range(x.shape[0]):
+        for p in range(x.shape[1]):
+            if valid[k, p]:
+                for c in range(3):
+                    out[k, p, c] = x[k, p, c, 0]
+            else:
+                for c in range(3):
+                    out[k, p, c] = np.nan

@@ -101,3 +101,23 @@ def test_prior_by_callable_equals_the_per_node_array_and_is_asked_only_at_segmen
     assert set(zip(nodes.tolist(), points.tolist(), strict=True)) == starts
     with pytest.raises(ProcessingError, match=r"prior_mean\(nodes, points\) returned shape"):
         smooth_banded(t, meas, prior_mean=lambda k, p: np.zeros((k.size, 3)), **kw)
+
+
+def test_positions_are_the_states_first_component_c_ordered_and_nan_where_not_valid():
+    rng = np.random.default_rng(2)
+    n, n_pts = 200, 4
+    t = np.arange(n) / 30.0
+    z = rng.normal(0, 0.1, (n, n_pts, 3))
+    res = smooth_banded(
+        t,
+        [Measurements(t, z, np.full((n, n_pts), 1e-4), np.arange(n_pts))],
+        n_points=n_pts,
+        model="constant_acceleration",
+        process_noise=50.0,
+    )
+    valid = rng.uniform(size=(n, n_pts)) > 0.3
+    pos = res.positions_m(valid)
+    assert pos.flags.c_contiguous and pos.shape == (n, n_pts, 3)
+    np.testing.assert_array_equal(pos[valid], res.x[..., 0][valid])
+    assert np.all(np.isnan(pos[~valid]))
+    np.testing.assert_array_equal(res.positions_m(), res.x[..., 0])
