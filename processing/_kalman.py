@@ -497,7 +497,8 @@ def smooth_banded(
             )
     del kern
     out: FloatArray = y.transpose(0, 3, 2, 1)  # (n, d, 3, P) -> (n, P, 3, d), a view
-    out[:, ~observed] = np.nan
+    if not fast:  # the compiled constant-acceleration solve wrote them
+        out[:, ~observed] = np.nan
     return SmoothResult(out, tuple(gated), tuple(d2_all))
 
 
@@ -623,6 +624,8 @@ class _System:
     off: _Placed | None
     act: BoolArray
     lo: IntArray
+    st_lo: IntArray  # (n + 1,) the segment starts of node k: rows st_lo[k]: st_lo[k + 1]
+    st_p: IntArray  # (starts,) their points (prior_r's rows are in node order)
 
     @classmethod
     def build(
@@ -713,6 +716,8 @@ class _System:
             off_set,
             act,
             lo,
+            np.searchsorted(starts_k, np.arange(n + 1)).astype(np.int64),
+            starts_p.astype(np.int64),
         )
 
     def add(self, p: _Placed, sel: BoolArray, sign: float) -> None:
@@ -745,11 +750,18 @@ class _System:
         g = np.empty((self.n, self.d, self.d, n_p))
         wl = self.wl if self.n > 1 else np.zeros((1, n_p))
         dyn = (self.qi, self.ftqf, self.ftqi) if self.n > 1 else _empty_dynamics(self.d)
-        scratch = np.zeros((2, 3, 3, n_p)) if self.fast else np.zeros((4, self.d, 3, n_p))
+        scratch = np.zeros((4, self.d, 3, n_p))
         args = (self.p0i, self.start_id, self.prior_r, self.nd_prec, self.nd_rz, self.slot)
         if self.fast:
-            bad = kern.chain_solve3(x, g, scratch, *dyn, wl, *args, *self._off_args(),
-                                    self.cols)  # fmt: skip
+            solved = np.zeros(n_p, bool)
+            solved[self.cols] = True
+            lo, w, z, var, act = self._off_args()
+            bad = kern.chain_solve3(
+                x, g, np.zeros((2, 24, n_p)), np.zeros((3, 3, n_p)), *dyn, wl, self.p0i,
+                self.st_lo, self.st_p, self.prior_r, self.nd_prec, self.nd_rz, self.slot,
+                lo, w, z, var, act, np.flatnonzero(self.slot >= 0), solved,
+                np.flatnonzero(~solved),
+            )  # fmt: skip
         else:
             bad = kern.chain_solve(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz)
         if bad >= 0:

@@ -267,6 +267,80 @@ def _dyn3(k, n, qi, ftqf, ftqi):
 
 
 @_inline
+def _between_top3(k, col, lo, w, z, var, act):
+    """Sums over the measurements of column ``col`` in interval k (rows ``lo[k] ..
+    lo[k + 1] - 1``, ``act`` the ones in use) of their terms on node k: w_a w_b / σ² for
+    a, b < 3 (upper, 6), a < 3 <= b (9), and w_a z_c / σ² for a < 3 (9, ``[a][c]``)."""
+    t00 = t01 = t02 = t11 = t12 = t22 = 0.0
+    u00 = u01 = u02 = u10 = u11 = u12 = u20 = u21 = u22 = 0.0
+    v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
+    for m in range(lo[k], lo[k + 1]):
+        if not act[m, col]:
+            continue
+        prec = 1.0 / var[m, col]
+        w0, w1, w2, w3, w4, w5 = w[m, 0], w[m, 1], w[m, 2], w[m, 3], w[m, 4], w[m, 5]
+        z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
+        a0, a1, a2 = prec * w0, prec * w1, prec * w2
+        t00 += a0 * w0
+        t01 += a0 * w1
+        t02 += a0 * w2
+        t11 += a1 * w1
+        t12 += a1 * w2
+        t22 += a2 * w2
+        u00 += a0 * w3
+        u01 += a0 * w4
+        u02 += a0 * w5
+        u10 += a1 * w3
+        u11 += a1 * w4
+        u12 += a1 * w5
+        u20 += a2 * w3
+        u21 += a2 * w4
+        u22 += a2 * w5
+        v00 += a0 * z0
+        v01 += a0 * z1
+        v02 += a0 * z2
+        v10 += a1 * z0
+        v11 += a1 * z1
+        v12 += a1 * z2
+        v20 += a2 * z0
+        v21 += a2 * z1
+        v22 += a2 * z2
+    return (t00, t01, t02, t11, t12, t22, u00, u01, u02, u10, u11, u12, u20, u21, u22,
+            v00, v01, v02, v10, v11, v12, v20, v21, v22)  # fmt: skip
+
+
+@_inline
+def _between_bottom3(k, col, lo, w, z, var, act):
+    """As :func:`_between_top3` for the terms on node k of interval k - 1: w_a w_b / σ²
+    for a, b >= 3 (upper, 6) and w_a z_c / σ² for a >= 3 (9)."""
+    t00 = t01 = t02 = t11 = t12 = t22 = 0.0
+    v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
+    for m in range(lo[k - 1], lo[k]):
+        if not act[m, col]:
+            continue
+        prec = 1.0 / var[m, col]
+        w3, w4, w5 = w[m, 3], w[m, 4], w[m, 5]
+        z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
+        a3, a4, a5 = prec * w3, prec * w4, prec * w5
+        t00 += a3 * w3
+        t01 += a3 * w4
+        t02 += a3 * w5
+        t11 += a4 * w4
+        t12 += a4 * w5
+        t22 += a5 * w5
+        v00 += a3 * z0
+        v01 += a3 * z1
+        v02 += a3 * z2
+        v10 += a4 * z0
+        v11 += a4 * z1
+        v12 += a4 * z2
+        v20 += a5 * z0
+        v21 += a5 * z1
+        v22 += a5 * z2
+    return (t00, t01, t02, t11, t12, t22, v00, v01, v02, v10, v11, v12, v20, v21, v22)
+
+
+@_inline
 def _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz, slot, lo, w, z, var,
              act):  # fmt: skip
     """Upper diagonal block (6), the block to node k + 1 (9) and the right-hand side (9,
@@ -311,104 +385,48 @@ def _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz, slot, lo,
     col = slot[p]
     if col >= 0:
         if k < n - 1:
-            t00 = t01 = t02 = t11 = t12 = t22 = 0.0
-            u00 = u01 = u02 = u10 = u11 = u12 = u20 = u21 = u22 = 0.0
-            v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
-            for m in range(lo[k], lo[k + 1]):
-                if not act[m, col]:
-                    continue
-                prec = 1.0 / var[m, col]
-                w0, w1, w2, w3, w4, w5 = w[m, 0], w[m, 1], w[m, 2], w[m, 3], w[m, 4], w[m, 5]
-                z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
-                a0, a1, a2 = prec * w0, prec * w1, prec * w2
-                t00 += a0 * w0
-                t01 += a0 * w1
-                t02 += a0 * w2
-                t11 += a1 * w1
-                t12 += a1 * w2
-                t22 += a2 * w2
-                u00 += a0 * w3
-                u01 += a0 * w4
-                u02 += a0 * w5
-                u10 += a1 * w3
-                u11 += a1 * w4
-                u12 += a1 * w5
-                u20 += a2 * w3
-                u21 += a2 * w4
-                u22 += a2 * w5
-                v00 += a0 * z0
-                v01 += a0 * z1
-                v02 += a0 * z2
-                v10 += a1 * z0
-                v11 += a1 * z1
-                v12 += a1 * z2
-                v20 += a2 * z0
-                v21 += a2 * z1
-                v22 += a2 * z2
-            s00 += t00
-            s01 += t01
-            s02 += t02
-            s11 += t11
-            s12 += t12
-            s22 += t22
-            b00 += u00
-            b01 += u01
-            b02 += u02
-            b10 += u10
-            b11 += u11
-            b12 += u12
-            b20 += u20
-            b21 += u21
-            b22 += u22
-            r00 += v00
-            r01 += v01
-            r02 += v02
-            r10 += v10
-            r11 += v11
-            r12 += v12
-            r20 += v20
-            r21 += v21
-            r22 += v22
+            t = _between_top3(k, col, lo, w, z, var, act)
+            s00 += t[0]
+            s01 += t[1]
+            s02 += t[2]
+            s11 += t[3]
+            s12 += t[4]
+            s22 += t[5]
+            b00 += t[6]
+            b01 += t[7]
+            b02 += t[8]
+            b10 += t[9]
+            b11 += t[10]
+            b12 += t[11]
+            b20 += t[12]
+            b21 += t[13]
+            b22 += t[14]
+            r00 += t[15]
+            r01 += t[16]
+            r02 += t[17]
+            r10 += t[18]
+            r11 += t[19]
+            r12 += t[20]
+            r20 += t[21]
+            r21 += t[22]
+            r22 += t[23]
         if k > 0:
-            t00 = t01 = t02 = t11 = t12 = t22 = 0.0
-            v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
-            for m in range(lo[k - 1], lo[k]):
-                if not act[m, col]:
-                    continue
-                prec = 1.0 / var[m, col]
-                w3, w4, w5 = w[m, 3], w[m, 4], w[m, 5]
-                z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
-                a3, a4, a5 = prec * w3, prec * w4, prec * w5
-                t00 += a3 * w3
-                t01 += a3 * w4
-                t02 += a3 * w5
-                t11 += a4 * w4
-                t12 += a4 * w5
-                t22 += a5 * w5
-                v00 += a3 * z0
-                v01 += a3 * z1
-                v02 += a3 * z2
-                v10 += a4 * z0
-                v11 += a4 * z1
-                v12 += a4 * z2
-                v20 += a5 * z0
-                v21 += a5 * z1
-                v22 += a5 * z2
-            s00 += t00
-            s01 += t01
-            s02 += t02
-            s11 += t11
-            s12 += t12
-            s22 += t22
-            r00 += v00
-            r01 += v01
-            r02 += v02
-            r10 += v10
-            r11 += v11
-            r12 += v12
-            r20 += v20
-            r21 += v21
-            r22 += v22
+            t = _between_bottom3(k, col, lo, w, z, var, act)
+            s00 += t[0]
+            s01 += t[1]
+            s02 += t[2]
+            s11 += t[3]
+            s12 += t[4]
+            s22 += t[5]
+            r00 += t[6]
+            r01 += t[7]
+            r02 += t[8]
+            r10 += t[9]
+            r11 += t[10]
+            r12 += t[11]
+            r20 += t[12]
+            r21 += t[13]
+            r22 += t[14]
     blk = (s00, s01, s02, s11, s12, s22, b00, b01, b02, b10, b11, b12, b20, b21, b22)
     return blk, (r00, r10, r20, r01, r11, r21, r02, r12, r22)
 
@@ -509,33 +527,149 @@ def _back3(x, g, k, p):
 
 
 @_jit
-def chain_solve3(x, g, bb, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
-                 slot, lo, w, z, var, act, cols):  # fmt: skip
-    """:func:`chain_solve` for d = 3, unrolled, of the points ``cols`` only (the other
-    columns of ``x`` are left as they are); ``bb`` (2, 3, 3, P) is scratch.
+def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd_prec, nd_rz,
+                 slot, lo, w, z, var, act, between, solved, unsolved):  # fmt: skip
+    """:func:`chain_solve` for d = 3, unrolled, every node's steps as loops over all P points
+    that the compiler vectorises (the points in ``solved`` (P,) bool must have positive
+    pivots; the columns ``unsolved`` of ``x`` are set to NaN).
 
-    The measurements between nodes come as one set (see :func:`_system3`), not as
-    accumulated interval terms.
+    ``sc`` (2, 24, P) and ``zz`` (3, 3, P, zeros) are scratch. Segment starts in node
+    order: those of node k are rows ``st_lo[k] .. st_lo[k + 1] - 1`` of ``prior_r``, of
+    the points ``st_p``. The measurements between nodes come as one set (see
+    :func:`_between_top3`), of the points ``between``. Scratch rows per point: the block
+    S (upper, 0–5; the Cholesky factor after elimination), B to the next node (6–14,
+    row-major) and the right-hand side (15–23, coordinate-major).
     """
     n = x.shape[0]
+    n_p = x.shape[3]
     for k in range(n):
-        cur = bb[k & 1]
-        prev = bb[1 - (k & 1)]
-        kp = max(k - 1, 0)
-        dyn = _dyn3(k, n, qi, ftqf, ftqi)
-        for j in range(cols.size):
-            p = cols[j]
-            blk, rhs = _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
-                                slot, lo, w, z, var, act)  # fmt: skip
-            if not _eliminate3(blk, rhs, k > 0, k < n - 1, prev, g, x, kp, g, x, k, p):
-                return k
-            cur[0, 0, p], cur[0, 1, p], cur[0, 2, p] = blk[6], blk[7], blk[8]
-            cur[1, 0, p], cur[1, 1, p], cur[1, 2, p] = blk[9], blk[10], blk[11]
-            cur[2, 0, p], cur[2, 1, p], cur[2, 2, p] = blk[12], blk[13], blk[14]
+        q, f, e = _dyn3(k, n, qi, ftqf, ftqi)
+        ka = max(k - 1, 0)
+        fa = 1.0 if k > 0 else 0.0
+        kb = min(k, n - 2)
+        fb = 1.0 if k < n - 1 else 0.0
+        cur = sc[k & 1]
+        prv = sc[1 - (k & 1)]
+        # the blocks from the dynamics and the measurements on the node
+        for p in range(n_p):
+            wa = wl[ka, p] * fa
+            wb = wl[kb, p] * fb
+            cur[0, p] = wa * q[0] + wb * f[0] + nd_prec[k, p]
+            cur[1, p] = wa * q[1] + wb * f[1]
+            cur[2, p] = wa * q[2] + wb * f[2]
+            cur[3, p] = wa * q[3] + wb * f[3]
+            cur[4, p] = wa * q[4] + wb * f[4]
+            cur[5, p] = wa * q[5] + wb * f[5]
+            for i in range(9):
+                cur[6 + i, p] = -wb * e[i]
+            for c in range(3):
+                cur[15 + 3 * c, p] = nd_rz[k, c, p]
+                cur[16 + 3 * c, p] = 0.0
+                cur[17 + 3 * c, p] = 0.0
+        # priors at segment starts
+        for i in range(st_lo[k], st_lo[k + 1]):
+            p = st_p[i]
+            cur[0, p] += p0i[p, 0, 0]
+            cur[1, p] += p0i[p, 0, 1]
+            cur[2, p] += p0i[p, 0, 2]
+            cur[3, p] += p0i[p, 1, 1]
+            cur[4, p] += p0i[p, 1, 2]
+            cur[5, p] += p0i[p, 2, 2]
+            for c in range(3):
+                for a in range(3):
+                    cur[15 + 3 * c + a, p] += prior_r[i, a, c]
+        # the measurements between nodes
+        for j in range(between.size):
+            p = between[j]
+            col = slot[p]
+            if k < n - 1:
+                t = _between_top3(k, col, lo, w, z, var, act)
+                for i in range(15):
+                    cur[i, p] += t[i]
+                for a in range(3):
+                    for c in range(3):
+                        cur[15 + 3 * c + a, p] += t[15 + 3 * a + c]
+            if k > 0:
+                t = _between_bottom3(k, col, lo, w, z, var, act)
+                for i in range(6):
+                    cur[i, p] += t[i]
+                for a in range(3):
+                    for c in range(3):
+                        cur[15 + 3 * c + a, p] += t[6 + 3 * a + c]
+        # elimination (see _eliminate3), split into loops the compiler can vectorise:
+        # S^ = S - B_prev^T G_prev, r^ = r - B_prev^T z_prev (zeros before the first node)
+        gp = g[k - 1] if k > 0 else zz
+        xp = x[k - 1] if k > 0 else zz
+        for p in range(n_p):
+            a00, a01, a02 = prv[6, p], prv[7, p], prv[8, p]
+            a10, a11, a12 = prv[9, p], prv[10, p], prv[11, p]
+            a20, a21, a22 = prv[12, p], prv[13, p], prv[14, p]
+            g00, g01, g02 = gp[0, 0, p], gp[0, 1, p], gp[0, 2, p]
+            g10, g11, g12 = gp[1, 0, p], gp[1, 1, p], gp[1, 2, p]
+            g20, g21, g22 = gp[2, 0, p], gp[2, 1, p], gp[2, 2, p]
+            cur[0, p] = cur[0, p] - (a00 * g00 + a10 * g10 + a20 * g20)
+            cur[1, p] = cur[1, p] - (a00 * g01 + a10 * g11 + a20 * g21)
+            cur[2, p] = cur[2, p] - (a00 * g02 + a10 * g12 + a20 * g22)
+            cur[3, p] = cur[3, p] - (a01 * g01 + a11 * g11 + a21 * g21)
+            cur[4, p] = cur[4, p] - (a01 * g02 + a11 * g12 + a21 * g22)
+            cur[5, p] = cur[5, p] - (a02 * g02 + a12 * g12 + a22 * g22)
+            for c in range(3):
+                z0, z1, z2 = xp[0, c, p], xp[1, c, p], xp[2, c, p]
+                cur[15 + 3 * c, p] = cur[15 + 3 * c, p] - (a00 * z0 + a10 * z1 + a20 * z2)
+                cur[16 + 3 * c, p] = cur[16 + 3 * c, p] - (a01 * z0 + a11 * z1 + a21 * z2)
+                cur[17 + 3 * c, p] = cur[17 + 3 * c, p] - (a02 * z0 + a12 * z1 + a22 * z2)
+        # Cholesky S^ = U^T U in place: 1/u00, u01, u02, 1/u11, u12, 1/u22
+        n_bad = 0
+        for p in range(n_p):
+            s00, s01, s02 = cur[0, p], cur[1, p], cur[2, p]
+            s11, s12, s22 = cur[3, p], cur[4, p], cur[5, p]
+            i00 = 1.0 / np.sqrt(s00)
+            u01 = s01 * i00
+            u02 = s02 * i00
+            t1 = s11 - u01 * u01
+            i11 = 1.0 / np.sqrt(t1)
+            u12 = (s12 - u01 * u02) * i11
+            t2 = s22 - u02 * u02 - u12 * u12
+            i22 = 1.0 / np.sqrt(t2)
+            ok = (s00 > 0.0) & (t1 > 0.0) & (t2 > 0.0)
+            n_bad += solved[p] & (not ok)
+            cur[0, p], cur[1, p], cur[2, p] = i00, u01, u02
+            cur[3, p], cur[4, p], cur[5, p] = i11, u12, i22
+        if n_bad:
+            return k
+        # z = S^-1 r^ and G = S^-1 B
+        gk = g[k]
+        xk = x[k]
+        for p in range(n_p):
+            u = (cur[0, p], cur[1, p], cur[2, p], cur[3, p], cur[4, p], cur[5, p])
+            for c in range(3):
+                x0, x1, x2 = _chol_solve3(u, cur[15 + 3 * c, p], cur[16 + 3 * c, p],
+                                          cur[17 + 3 * c, p])  # fmt: skip
+                xk[0, c, p], xk[1, c, p], xk[2, c, p] = x0, x1, x2
+            for m in range(3):
+                x0, x1, x2 = _chol_solve3(u, cur[6 + m, p], cur[9 + m, p], cur[12 + m, p])
+                gk[0, m, p], gk[1, m, p], gk[2, m, p] = x0, x1, x2
+    _nan_columns(x[n - 1], unsolved)
     for k in range(n - 2, -1, -1):
-        for j in range(cols.size):
-            _back3(x, g, k, cols[j])
+        xk = x[k]
+        xn = x[k + 1]
+        gk = g[k]
+        for i in range(3):
+            for c in range(3):
+                for p in range(n_p):
+                    xk[i, c, p] -= (gk[i, 0, p] * xn[0, c, p] + gk[i, 1, p] * xn[1, c, p]
+                                    + gk[i, 2, p] * xn[2, c, p])  # fmt: skip
+        _nan_columns(xk, unsolved)
     return -1
+
+
+@_inline
+def _nan_columns(xk, cols):
+    """``xk[:, :, cols] = NaN`` for one node's states (d, 3, P)."""
+    for j in range(cols.size):
+        for i in range(xk.shape[0]):
+            for c in range(3):
+                xk[i, c, cols[j]] = np.nan
 
 
 @_jit
