@@ -471,19 +471,9 @@ def smooth_banded(
             # only local maxima in time: an outlier drags its neighbours' residuals up,
             # and they are judged again after the next solve (already gated ones aside);
             # a gated measurement that fits the new solution is taken back
-            with np.errstate(invalid="ignore"):
-                over = d2 > threshold
-                new = p.ok & over & ~gated[i]
-                if np.any(new):
-                    d2f = np.where(np.isfinite(d2) & ~gated[i], d2, -np.inf)
-                    local = np.ones(d2f.shape, bool)
-                    local[1:] = d2f[1:] >= d2f[:-1]
-                    local[:-1] &= d2f[:-1] >= d2f[1:]
-                    new &= local
-                back = gated[i] & ~over
-            if not (np.any(new) or np.any(back)):
+            new, back = np.empty_like(p.ok), np.empty_like(p.ok)
+            if kern.gate_step(d2, p.ok, gated[i], threshold, new, back) == 0:
                 continue
-            gated[i] = (gated[i] | new) & ~back
             for sel, sign in ((new, -1.0), (back, 1.0)):
                 if np.any(sel):
                     system.add(p, sel, sign)
@@ -847,7 +837,9 @@ class _System:
                     "smooth_banded: a re-solve window is not positive definite"
                 )
             # edge check: the largest position change within a few nodes of each inner edge
-            pos = np.abs(delta[:, 0]).max(axis=1)  # per node of the windows
+            # per node of the windows (numpy's max over a trailing axis of 3 is slow)
+            pos = np.maximum(np.maximum(np.abs(delta[:, 0, 0]), np.abs(delta[:, 0, 1])),
+                             np.abs(delta[:, 0, 2]))  # fmt: skip
             edge = np.maximum(1, np.minimum(8, n_blk // 4))
             fail = np.zeros(w_lo.size, bool)
             worst = np.zeros(w_lo.size)
@@ -864,10 +856,7 @@ class _System:
                 worst[idx] = np.maximum(worst[idx], at_edge)
                 fail[idx] |= at_edge > _WINDOW_TOL_M
             if not np.any(fail):
-                nodes = np.arange(total) - np.repeat(offs, n_blk) + np.repeat(w_lo % n, n_blk)
-                pts = np.repeat(w_pt, n_blk)
-                y[nodes, :, :, pts] += delta
-                touched[nodes, pts] = True
+                kern.add_windows(y, delta, touched, w_pt, w_lo % n, w_hi % n, offs)
                 return touched
             # widen by the decay seen so far: edge / peak fell over half the window width
             peak = np.maximum.reduceat(pos, offs)

@@ -35,7 +35,9 @@ _inline = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, inline="
 
 __all__ = [
     "accumulate",
+    "add_windows",
     "chain_solve",
+    "gate_step",
     "chain_solve3",
     "positions_where",
     "predict",
@@ -813,3 +815,53 @@ def positions_where(x, valid, out):
             else:
                 for c in range(3):
                     out[k, p, c] = np.nan
+
+
+@_inline
+def _d2_free(d2, gated, m, c):
+    """d2 of a measurement for the local-maximum test: −inf if gated or not finite."""
+    v = d2[m, c]
+    return v if np.isfinite(v) and not gated[m, c] else -np.inf
+
+
+@_jit
+def gate_step(d2, ok, gated, threshold, new, back):
+    """One gating step of one measurement set (m, kp): ``new`` the usable, ungated
+    measurements over ``threshold`` that are local maxima in time of the ungated d2,
+    ``back`` the gated ones no longer over it; then ``gated`` updated. Returns the number
+    of changes."""
+    n_m, n_c = d2.shape
+    count = 0
+    for m in range(n_m):
+        for c in range(n_c):
+            over = d2[m, c] > threshold
+            b = gated[m, c] and not over
+            a = ok[m, c] and over and not gated[m, c]
+            if a:
+                v = _d2_free(d2, gated, m, c)
+                if m > 0 and not v >= _d2_free(d2, gated, m - 1, c):
+                    a = False
+                if m < n_m - 1 and not v >= _d2_free(d2, gated, m + 1, c):
+                    a = False
+            new[m, c] = a
+            back[m, c] = b
+            count += a + b
+    for m in range(n_m):
+        for c in range(n_c):
+            gated[m, c] = (gated[m, c] or new[m, c]) and not back[m, c]
+    return count
+
+
+@_jit
+def add_windows(y, delta, touched, w_point, w_lo, w_hi, offs):
+    """Add the window solutions ``delta`` (rows offs[i] + node - w_lo[i], d, 3) to the
+    states ``y`` (n, d, 3, P) of their points and mark the nodes in ``touched`` (n, P)."""
+    d = y.shape[1]
+    for w in range(w_point.size):
+        p = w_point[w]
+        for k in range(w_lo[w], w_hi[w] + 1):
+            row = offs[w] + k - w_lo[w]
+            touched[k, p] = True
+            for i in range(d):
+                for c in range(3):
+                    y[k, i, c, p] += delta[row, i, c]
