@@ -547,25 +547,25 @@ def _place_set(
 ) -> _Placed:
     t = np.asarray(m.times_s, float)
     d = state_dim(model)
-    k, s, inside = _place(t, grid, edge_tol_s)
-    on = (s == 0.0) | (s == 1.0)
-    if n < 2 or np.all(on):
-        # on the nodes (the last node is reached with s = 1 from the interval before it)
-        node = k + (s == 1.0) if n >= 2 else k
-        w_m = np.zeros((1, 2 * d))
-        on_node = True
-    else:
-        node = k
-        w_m = hermite_weights(s, grid[k + 1] - grid[k], model)  # (m, 2d)
-        on_node = False
     z = np.ascontiguousarray(m.z_m, dtype=float)
     var = np.ascontiguousarray(m.var_m2, dtype=float)
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(var) & finite_points(z)
-    if not np.all(inside):
-        ok &= inside[:, None]
     pts = np.ascontiguousarray(m.points, dtype=np.int64)
-    return _Placed(w_m, z, var, ok, np.ascontiguousarray(node, np.int64), pts, on_node)
+    if n < 2:
+        k, s, inside = _place(t, grid, edge_tol_s)
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(var) & finite_points(z) & inside[:, None]
+        return _Placed(np.zeros((1, 2 * d)), z, var, ok, k.astype(np.int64), pts, True)
+    from . import _smoother_kernels as kern
+
+    k = np.empty(t.size, np.int64)
+    s = np.empty(t.size)
+    ok = np.empty(var.shape, bool)
+    if kern.place(np.ascontiguousarray(t), grid, float(edge_tol_s), z, var, k, s, ok):
+        # on the nodes (the last node is reached with s = 1 from the interval before it)
+        return _Placed(np.zeros((1, 2 * d)), z, var, ok, k + (s == 1.0), pts, True)
+    w_m = np.empty((t.size, 2 * d))  # interpolation weights (hermite_weights)
+    kern.hermite_into(s, k, grid, w_m)
+    return _Placed(w_m, z, var, ok, k, pts, False)
 
 
 def _residual_d2(

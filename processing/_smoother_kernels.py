@@ -38,6 +38,8 @@ __all__ = [
     "add_windows",
     "chain_solve",
     "gate_step",
+    "hermite_into",
+    "place",
     "chain_solve3",
     "positions_where",
     "predict",
@@ -865,3 +867,63 @@ def add_windows(y, delta, touched, w_point, w_lo, w_hi, offs):
             for i in range(d):
                 for c in range(3):
                     y[k, i, c, p] += delta[row, i, c]
+
+
+@_jit
+def place(t, grid, tol, z, var, k_out, s_out, ok_out):
+    """Interval ``k_out`` and fraction ``s_out`` of every time ``t`` (m,) on ``grid`` (n >= 2)
+    as :func:`~armcap.processing._kalman._place`, and ``ok_out`` (m, kp): variance and all
+    three coordinates of ``z`` (m, kp, 3) finite and the time on the grid (within
+    ``tol``). Returns whether every time sits on a node (s 0 or 1)."""
+    n = grid.size
+    lo_t, hi_t = grid[0] - tol, grid[n - 1] + tol
+    all_on = True
+    for m in range(t.size):
+        tm = t[m]
+        # searchsorted(grid, tm, "right") - 1, clipped to 0 .. n - 2
+        a, b = 0, n
+        while a < b:
+            mid = (a + b) >> 1
+            if grid[mid] > tm:
+                b = mid
+            else:
+                a = mid + 1
+        k = min(max(a - 1, 0), n - 2)
+        k_out[m] = k
+        sm = (tm - grid[k]) / (grid[k + 1] - grid[k])
+        sm = min(max(sm, 0.0), 1.0) if sm == sm else sm
+        s_out[m] = sm
+        if not (sm == 0.0 or sm == 1.0):
+            all_on = False
+        inside = tm >= lo_t and tm <= hi_t
+        for c in range(var.shape[1]):
+            ok_out[m, c] = (inside and np.isfinite(var[m, c]) and np.isfinite(z[m, c, 0])
+                            and np.isfinite(z[m, c, 1]) and np.isfinite(z[m, c, 2]))  # fmt: skip
+    return all_on
+
+
+@_jit
+def hermite_into(s, k, grid, out):
+    """:func:`~armcap.processing.hermite_weights` of fractions ``s`` (m,) of the steps
+    ``grid[k + 1] - grid[k]`` into ``out`` (m, 2d), the same arithmetic."""
+    d2 = out.shape[1]
+    for m in range(s.size):
+        x = s[m]
+        h = grid[k[m] + 1] - grid[k[m]]
+        s2 = x * x
+        s3 = x * x * x
+        if d2 == 4:
+            out[m, 0] = 2 * s3 - 3 * s2 + 1
+            out[m, 1] = h * (s3 - 2 * s2 + x)
+            out[m, 2] = -2 * s3 + 3 * s2
+            out[m, 3] = h * (s3 - s2)
+        else:
+            s4 = s3 * x
+            s5 = s3 * s2
+            hh = h * h * 0.5
+            out[m, 0] = 1 - 10 * s3 + 15 * s4 - 6 * s5
+            out[m, 1] = h * (x - 6 * s3 + 8 * s4 - 3 * s5)
+            out[m, 2] = hh * (s2 - 3 * s3 + 3 * s4 - s5)
+            out[m, 3] = 10 * s3 - 15 * s4 + 6 * s5
+            out[m, 4] = h * (-4 * s3 + 7 * s4 - 3 * s5)
+            out[m, 5] = hh * (s3 - 2 * s4 + s5)
