@@ -199,7 +199,13 @@ def fit_clock(
     x = (device - d_ref).astype(np.float64)
     y = (host - h_ref).astype(np.float64)
     # first guess: least squares, then the per-window minima of the residuals
-    slope0, icpt0 = np.polyfit(x, y, 1) if np.ptp(x) > 0 else (1.0, float(np.mean(y - x)))
+    if np.ptp(x) > 0:  # the least-squares line in closed form (np.polyfit's lstsq: slower)
+        mx, my = float(np.mean(x)), float(np.mean(y))
+        xc = x - mx
+        slope0 = float(np.sum(xc * (y - my)) / np.sum(xc * xc))  # not BLAS: no threads
+        icpt0 = my - slope0 * mx
+    else:
+        slope0, icpt0 = 1.0, float(np.mean(y - x))
     resid = y - (icpt0 + slope0 * x)
     k = int(min(n_windows, max(2, device.size // 8)))
     edges = np.linspace(x[0], x[-1], k + 1)

@@ -99,14 +99,23 @@ class FrameFlag(enum.IntFlag):
 
 
 def _frozen(arr: Any) -> Any:
-    a = np.asarray(arr)
+    """A read-only view (the array itself, possibly the caller's, stays writeable)."""
+    a = np.asarray(arr).view()
     a.flags.writeable = False
     return a
+
+
+def _kept(arr: Any, keep: BoolArray, all_kept: bool) -> Any:
+    """``arr[keep]``, without the copy when every row is kept."""
+    return arr if all_kept else arr[keep]
 
 
 @dataclass(frozen=True)
 class AlignedSession:
     """Both streams on the host time base, the Leap points in the ``kinect`` frame.
+
+    Read-only arrays; when no frame was dropped, ``kinect_m`` (and the times' inputs) may
+    be views of the input arrays rather than copies.
 
     Attributes
     ----------
@@ -179,12 +188,13 @@ def align_session(
         raise ProcessingError("kinect stream: no frames", stream="kinect")
     k_report = check_time_stamps(k.device_time_ns, stream="kinect")
     keep = k_report.keep
-    k_dev = k.device_time_ns[keep]
-    k_host = None if k.host_time_ns is None else k.host_time_ns[keep]
+    all_kept = bool(keep.all())
+    k_dev = _kept(k.device_time_ns, keep, all_kept)
+    k_host = None if k.host_time_ns is None else _kept(k.host_time_ns, keep, all_kept)
     k_fit = fit_clock(k_dev, k_host, stream="kinect")
     k_time = k_fit.host_from_device(k_dev)
-    k_pos = k.positions_m[keep]
-    k_state = k.tracking_state[keep]
+    k_pos = _kept(k.positions_m, keep, all_kept)
+    k_state = _kept(k.tracking_state, keep, all_kept)
     k_var = kinect_variance_m2(
         k_state,
         spine_m=cfg.kinect_sigma_spine_m,

@@ -128,6 +128,20 @@ def test_duplicated_and_out_of_order_stamps_are_dropped_and_reported(session_fac
     np.testing.assert_allclose(r.positions_m, ref.positions_m, atol=1e-9, equal_nan=True)
 
 
+def test_inputs_stay_writeable_and_unchanged_and_outputs_do_not_share_their_memory(
+    session_factory, offset_of
+):
+    # every frame kept: the aligned session uses the input arrays without a copy
+    s = session_factory(5.0, 0)
+    kin = _replace(s.kinect, positions_m=np.array(s.kinect.positions_m))
+    before = kin.positions_m.copy()
+    r = _process(s, offset_of(s), kinect=kin)
+    assert kin.positions_m.flags.writeable
+    np.testing.assert_array_equal(kin.positions_m, before)
+    assert not np.shares_memory(r.positions_m, kin.positions_m)
+    assert not r.positions_m.flags.writeable
+
+
 def test_clock_offsets_of_seconds(session_factory, offset_of, metrics_of):
     """Device clocks seconds apart (and a Leap clock starting elsewhere) change nothing."""
     s = session_factory(20.0, 0)
