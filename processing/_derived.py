@@ -225,13 +225,25 @@ def tcp_and_arm_angle(
     arm: Literal["right", "left"] = "right",
     reference: ArmAngleReference = "human",
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """:func:`tcp_poses_in_body` and :func:`arm_angles_rad` with the arm moved into the
-    body frame once: (tcp2body, quat_wxyz, psi_rad)."""
+    """:func:`tcp_poses_in_body` and :func:`arm_angles_rad` in one compiled pass over the
+    frames (:mod:`._derived_kernels`; the same arithmetic): (tcp2body, quat_wxyz,
+    psi_rad)."""
     if reference not in ("human", "yumi"):
         raise ValueError(f"reference: expected 'human' or 'yumi', got {reference!r}")
-    pts = _arm_in_body(joints_m, body2kinect, arm)
-    tcp2body, quat = _tcp_poses(pts)
-    return tcp2body, quat, _arm_angles(pts, reference)
+    from . import _derived_kernels as kern  # numba: imported on first use
+
+    side = _side(arm)
+    names = ("Shoulder", "Elbow", "Wrist", "Hand", "HandTip", "Thumb")
+    idx = np.array([int(KinectJoint[name + side]) for name in names], np.int64)
+    joints = np.ascontiguousarray(joints_m, dtype=np.float64)
+    n = joints.shape[0]
+    tcp2body, quat, psi = np.empty((n, 4, 4)), np.empty((n, 4)), np.empty(n)
+    axis = np.array([0.0, 0.0, 1.0]) if reference == "human" else np.array([0.0, 1.0, 0.0])
+    kern.tcp_and_arm_angle(
+        joints, np.ascontiguousarray(body2kinect, dtype=np.float64), idx, arm == "left", axis,
+        1e-3, tcp2body, quat, psi,
+    )  # fmt: skip
+    return tcp2body, quat, psi
 
 
 def tcp_poses_in_body(

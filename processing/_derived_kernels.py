@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["trunk_fit"]
+__all__ = ["tcp_and_arm_angle", "trunk_fit"]
 
 _jit = njit(cache=True, nogil=True, error_model="numpy")
 
@@ -216,3 +216,127 @@ def trunk_in_body(joints_m, trunk, out):
             out[count, k, 2] = z0 * d0 + z1 * d1 + z2 * d2
         count += 1
     return count
+
+
+@_jit
+def _unit_eps(v0, v1, v2, eps):
+    """v / |v| (NaN if |v| < eps), as capture's ``_normalise``."""
+    nrm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if nrm < eps:
+        return np.nan, np.nan, np.nan
+    return v0 / nrm, v1 / nrm, v2 / nrm
+
+
+@_jit
+def _cross3(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@_jit
+def tcp_and_arm_angle(joints, b2k, idx, mirror, ref, min_sine, tcp_out, quat_out, psi_out):
+    """Per frame: the arm joints ``idx`` (Shoulder, Elbow, Wrist, Hand, HandTip, Thumb) moved
+    into the body frame ((p − t) R; y negated if ``mirror``), the TCP frame of capture's
+    ``tcp_frames`` (all NaN if any entry is not finite) into ``tcp_out`` (n, 4, 4), its
+    quaternion (Shepperd, w >= 0, then sign continuous over the finite rows) into
+    ``quat_out`` (n, 4) and the arm angle of ``arm_angle_rad`` about the unit ``ref`` into
+    ``psi_out`` (n,). The same arithmetic as the numpy functions, term by term."""
+    eps = 1e-9
+    n = joints.shape[0]
+    pts = np.empty((6, 3))
+    have_prev = False
+    p0 = p1 = p2 = p3 = 0.0  # the previous finite quaternion as computed (before flips)
+    sign = 1.0
+    for f in range(n):
+        for j in range(6):
+            jj = idx[j]
+            d0 = joints[f, jj, 0] - b2k[f, 0, 3]
+            d1 = joints[f, jj, 1] - b2k[f, 1, 3]
+            d2 = joints[f, jj, 2] - b2k[f, 2, 3]
+            for c in range(3):
+                pts[j, c] = d0 * b2k[f, 0, c] + d1 * b2k[f, 1, c] + d2 * b2k[f, 2, c]
+            if mirror:
+                pts[j, 1] = -pts[j, 1]
+        # TCP: midpoint of index and thumb tips; z = TCP - hand, y = z x (hand - wrist)
+        t0 = 0.5 * (pts[4, 0] + pts[5, 0])
+        t1 = 0.5 * (pts[4, 1] + pts[5, 1])
+        t2 = 0.5 * (pts[4, 2] + pts[5, 2])
+        z0, z1, z2 = _unit_eps(t0 - pts[3, 0], t1 - pts[3, 1], t2 - pts[3, 2], eps)
+        c0, c1, c2 = _cross3(z0, z1, z2, pts[3, 0] - pts[2, 0], pts[3, 1] - pts[2, 1],
+                            pts[3, 2] - pts[2, 2])  # fmt: skip
+        y0, y1, y2 = _unit_eps(c0, c1, c2, eps)
+        x0, x1, x2 = _cross3(y0, y1, y2, z0, z1, z2)
+        m = tcp_out[f]
+        m[0, 0], m[1, 0], m[2, 0] = x0, x1, x2
+        m[0, 1], m[1, 1], m[2, 1] = y0, y1, y2
+        m[0, 2], m[1, 2], m[2, 2] = z0, z1, z2
+        m[0, 3], m[1, 3], m[2, 3] = t0, t1, t2
+        m[3, 0] = m[3, 1] = m[3, 2] = 0.0
+        m[3, 3] = 1.0
+        finite = True
+        for a in range(3):
+            for b in range(4):
+                if not np.isfinite(m[a, b]):
+                    finite = False
+        if not finite:
+            for a in range(4):
+                for b in range(4):
+                    m[a, b] = np.nan
+            for a in range(4):
+                quat_out[f, a] = np.nan
+        else:
+            q0, q1, q2, q3 = _quaternion(m)
+            if have_prev and q0 * p0 + q1 * p1 + q2 * p2 + q3 * p3 < 0:
+                sign = -sign
+            p0, p1, p2, p3 = q0, q1, q2, q3
+            have_prev = True
+            quat_out[f, 0] = q0 * sign
+            quat_out[f, 1] = q1 * sign
+            quat_out[f, 2] = q2 * sign
+            quat_out[f, 3] = q3 * sign
+        psi_out[f] = _arm_angle(pts, ref, min_sine, eps)
+
+
+@_jit
+def _quaternion(m):
+    """capture's ``quaternions_wxyz_from_matrices`` of the rotation in ``m`` (w >= 0)."""
+    r00, r01, r02 = m[0, 0], m[0, 1], m[0, 2]
+    r10, r11, r12 = m[1, 0], m[1, 1], m[1, 2]
+    r20, r21, r22 = m[2, 0], m[2, 1], m[2, 2]
+    trace = r00 + r11 + r22
+    # the first largest of (trace, r00, r11, r22)
+    branch, best = 0, trace
+    if r00 > best:
+        branch, best = 1, r00
+    if r11 > best:
+        branch, best = 2, r11
+    if r22 > best:
+        branch = 3
+    if branch == 0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif branch == 1:
+        s = 2.0 * np.sqrt(1.0 + r00 - r11 - r22)
+        q = ((r21 - r12) / s, 0.25 * s, (r10 + r01) / s, (r20 + r02) / s)
+    elif branch == 2:
+        s = 2.0 * np.sqrt(1.0 + r11 - r22 - r00)
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r21 + r12) / s)
+    else:
+        s = 2.0 * np.sqrt(1.0 + r22 - r00 - r11)
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    if q[0] < 0:
+        return -q[0], -q[1], -q[2], -q[3]
+    return q
+
+
+@_jit
+def _arm_angle(pts, ref, min_sine, eps):
+    """capture's ``arm_angle_rad`` of shoulder, elbow, wrist (rows 0–2 of ``pts``)."""
+    w0, w1, w2 = _unit_eps(pts[2, 0] - pts[0, 0], pts[2, 1] - pts[0, 1], pts[2, 2] - pts[0, 2], eps)
+    e0, e1, e2 = pts[1, 0] - pts[0, 0], pts[1, 1] - pts[0, 1], pts[1, 2] - pts[0, 2]
+    dot = e0 * w0 + e1 * w1 + e2 * w2
+    q0, q1, q2 = e0 - dot * w0, e1 - dot * w1, e2 - dot * w2
+    r0, r1, r2 = _unit_eps(ref[0], ref[1], ref[2], eps)
+    c0, c1, c2 = _cross3(r0, r1, r2, q0, q1, q2)
+    psi = np.arctan2(w0 * c0 + w1 * c1 + w2 * c2, r0 * q0 + r1 * q1 + r2 * q2)
+    sine = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2) / np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    return psi if sine > min_sine else np.nan

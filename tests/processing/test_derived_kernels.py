@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from armcap.capture import body_frames, transform_points
+import pytest
+from armcap.capture import KinectJoint, body_frames, transform_points
 from armcap.processing import TRUNK_JOINTS, invert_transforms, trunk_body_frames
 from armcap.processing._derived import _trunk_fit_svd, body2kinect_frames, trunk_template_m
 
@@ -57,3 +58,25 @@ def test_trunk_template_equals_numpy():
     got = trunk_template_m(joints)
     own = invert_transforms(body_frames(ref[0], ref[1], ref[2], ref[3]))
     np.testing.assert_allclose(got, transform_points(own, ref), atol=1e-12)
+
+
+@pytest.mark.parametrize(("arm", "reference"), [("right", "human"), ("left", "yumi")])
+def test_compiled_tcp_and_arm_angle_equal_the_numpy_definitions(arm, reference):
+    from armcap.processing import arm_angles_rad, tcp_poses_in_body
+    from armcap.processing._derived import tcp_and_arm_angle
+
+    rng = np.random.default_rng(8)
+    joints, _ = _skeletons(rng, 300)
+    body = trunk_body_frames(joints, np.full(len(TRUNK_JOINTS), 0.01))
+    joints[40:45] = np.nan  # a gap: NaN out, quaternion sign continuous across it
+    side = "Right" if arm == "right" else "Left"
+    joints[60, int(KinectJoint["Thumb" + side])] = joints[60, int(KinectJoint["HandTip" + side])]
+    joints[61, int(KinectJoint["Elbow" + side])] = joints[61, int(KinectJoint["Shoulder" + side])]
+    tcp, quat, psi = tcp_and_arm_angle(joints, body, arm=arm, reference=reference)
+    ref_tcp, ref_quat = tcp_poses_in_body(joints, body, arm=arm)
+    ref_psi = arm_angles_rad(joints, body, arm=arm, reference=reference)
+    for got, want in ((tcp, ref_tcp), (quat, ref_quat), (psi, ref_psi)):
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, equal_nan=True)
+    assert np.all(np.isnan(tcp[40:45])) and np.isnan(psi[61])
+    assert np.isfinite(psi).sum() > 250 and np.isfinite(quat[:, 0]).sum() > 250
