@@ -530,6 +530,20 @@ def _near(grid_ns: IntArray, times_ns: IntArray, tol_ns: float) -> BoolArray:
     return near
 
 
+def _near_pairs(
+    grid_ns: IntArray, times_ns: IntArray, labels: IntArray, tol_ns: float
+) -> tuple[IntArray, IntArray]:
+    """Every grid node within ``tol_ns`` of each time (as :func:`_near`, integer
+    arithmetic), with the time's label: (nodes, labels), one pair per node and time."""
+    tol = int(np.floor(tol_ns))  # |t - g| <= tol_ns for integers
+    lo = np.searchsorted(grid_ns, times_ns - tol, side="left")
+    hi = np.searchsorted(grid_ns, times_ns + tol, side="right")
+    count = hi - lo
+    first = np.repeat(lo - (np.cumsum(count) - count), count)
+    nodes = first + np.arange(int(count.sum()))
+    return nodes.astype(np.int64), np.repeat(labels, count)
+
+
 # -- the pipeline --------------------------------------------------------------------------
 
 
@@ -675,11 +689,10 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     flags = cov.bridged.view(np.uint8) * np.uint8(JointFlag.INTERPOLATED)
     if with_leap:
         flags |= (cov.leap_near & valid).view(np.uint8) * np.uint8(JointFlag.LEAP)
-    for j in np.flatnonzero(np.any(k_gated, axis=0)):
-        gated_t = aligned.kinect_time_ns[k_gated[:, j]]
-        flags[_near(grid_ns, gated_t, tol_ns) & valid[:, j], j] |= np.uint8(
-            JointFlag.OUTLIER_REPLACED
-        )
+    g_rows, g_joints = np.nonzero(k_gated)
+    g_nodes, g_joints = _near_pairs(grid_ns, aligned.kinect_time_ns[g_rows], g_joints, tol_ns)
+    replaced = valid[g_nodes, g_joints]
+    flags[g_nodes[replaced], g_joints[replaced]] |= np.uint8(JointFlag.OUTLIER_REPLACED)
     positions = result.positions_m(valid)
     n_gated = int(sum(int(np.count_nonzero(g)) for g in result.gated))
     leap_hand = np.zeros(n, bool)

@@ -125,3 +125,21 @@ def test_coverage_sweep_without_usable_samples_is_all_missing():
     )  # fmt: skip
     assert not np.any(got.valid) and got.runs == 0
     assert np.all(got.near_src == -1) and np.all(got.confidence == 0.0)
+
+
+def test_near_pairs_equal_near_per_label_with_host_sized_stamps():
+    from armcap.processing._pipeline import _near, _near_pairs
+
+    rng = np.random.default_rng(4)
+    base = 1_765_000_000_000_000_000  # host stamps beyond float64's exact integers
+    grid = base + np.cumsum(rng.integers(30_000_000, 36_000_000, 500))
+    tol = 16_666_666.5
+    times = np.sort(rng.choice(grid, 40, replace=False)) + rng.integers(-20_000_000, 20_000_000, 40)
+    times[:3] = grid[10] + np.array([-16_666_666, 16_666_666, 16_666_667])  # at the edge
+    labels = rng.integers(0, 3, 40)
+    nodes, lab = _near_pairs(grid, times, labels, tol)
+    got = np.zeros((grid.size, 3), bool)
+    got[nodes, lab] = True
+    for j in range(3):
+        np.testing.assert_array_equal(got[:, j], _near(grid, np.sort(times[labels == j]), tol))
+    assert got.sum() >= 30
