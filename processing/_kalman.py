@@ -480,11 +480,16 @@ def smooth_banded(
                     changes.append((p, sel, sign))
         if not changes:
             break
-        touched = system.resolve_windows(y, changes)
+        touched, windows = system.resolve_windows(y, changes)
         for i, p in enumerate(placed):
-            kern.residual_d2_near(
-                y, p.ok, touched, p.node, p.w, p.on_node, p.z, p.var, p.points, d2_all[i]
-            )
+            if p.sorted:  # only the rows of the windows' nodes
+                kern.residual_d2_windows(
+                    y, p.ok, p.node, p.w, p.on_node, p.z, p.var, p.points, *windows, d2_all[i]
+                )
+            else:
+                kern.residual_d2_near(
+                    y, p.ok, touched, p.node, p.w, p.on_node, p.z, p.var, p.points, d2_all[i]
+                )
     del kern
     out: FloatArray = y.transpose(0, 3, 2, 1)  # (n, d, 3, P) -> (n, P, 3, d), a view
     if not fast:  # the compiled constant-acceleration solve wrote them
@@ -498,10 +503,7 @@ def _fast_sets(placed: list[_Placed]) -> bool:
     off = [p for p in placed if not p.on_node]
     if len(off) > 1:
         return False
-    return not off or (
-        np.unique(off[0].points).size == off[0].points.size
-        and bool(np.all(off[0].node[1:] >= off[0].node[:-1]))
-    )
+    return not off or (np.unique(off[0].points).size == off[0].points.size and off[0].sorted)
 
 
 def _inverse_process_matrices(
@@ -540,6 +542,7 @@ class _Placed:
     node: IntArray  # (m,) node k (the node itself when on_node)
     points: IntArray  # (kp,) the smoother's point of each column
     on_node: bool  # every measurement sits on a node
+    sorted: bool = False  # nodes in non-decreasing order
 
 
 def _place_set(
@@ -562,10 +565,15 @@ def _place_set(
     ok = np.empty(var.shape, bool)
     if kern.place(np.ascontiguousarray(t), grid, float(edge_tol_s), z, var, k, s, ok):
         # on the nodes (the last node is reached with s = 1 from the interval before it)
-        return _Placed(np.zeros((1, 2 * d)), z, var, ok, k + (s == 1.0), pts, True)
+        node = k + (s == 1.0)
+        return _Placed(np.zeros((1, 2 * d)), z, var, ok, node, pts, True, _ascending(node))
     w_m = np.empty((t.size, 2 * d))  # interpolation weights (hermite_weights)
     kern.hermite_into(s, k, grid, w_m)
-    return _Placed(w_m, z, var, ok, k, pts, False)
+    return _Placed(w_m, z, var, ok, k, pts, False, _ascending(k))
+
+
+def _ascending(a: IntArray) -> bool:
+    return bool(a.size < 2 or np.all(a[1:] >= a[:-1]))
 
 
 def _residual_d2(
@@ -762,9 +770,10 @@ class _System:
 
     def resolve_windows(
         self, y: FloatArray, changes: list[tuple[_Placed, BoolArray, float]], width: int = 64
-    ) -> BoolArray:
+    ) -> tuple[BoolArray, tuple[IntArray, IntArray, IntArray]]:
         """Update ``y`` (in place) after the measurement changes (already applied to the
-        system); returns the (n, P) nodes updated.
+        system); returns the (n, P) nodes updated and the same as windows (point, first
+        node, last node), disjoint per point.
 
         ``y`` solved the system before the change; the residual of the changed system is
         sign·w·(z − wᵀy)/σ² at the changed measurements' nodes. The correction is solved
@@ -857,7 +866,7 @@ class _System:
                 fail[idx] |= at_edge > _WINDOW_TOL_M
             if not np.any(fail):
                 kern.add_windows(y, delta, touched, w_pt, w_lo % n, w_hi % n, offs)
-                return touched
+                return touched, (w_pt, w_lo % n, w_hi % n)
             # widen by the decay seen so far: edge / peak fell over half the window width
             peak = np.maximum.reduceat(pos, offs)
             with np.errstate(divide="ignore", invalid="ignore"):

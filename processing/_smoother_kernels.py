@@ -46,6 +46,7 @@ __all__ = [
     "prior_rhs",
     "residual_d2",
     "residual_d2_near",
+    "residual_d2_windows",
     "window_solve",
     "window_solve3",
 ]
@@ -878,16 +879,30 @@ def place(t, grid, tol, z, var, k_out, s_out, ok_out):
     n = grid.size
     lo_t, hi_t = grid[0] - tol, grid[n - 1] + tol
     all_on = True
+    walk = 0  # searchsorted(grid, t_prev, "right")
+    t_prev = -np.inf
     for m in range(t.size):
         tm = t[m]
-        # searchsorted(grid, tm, "right") - 1, clipped to 0 .. n - 2
-        a, b = 0, n
-        while a < b:
-            mid = (a + b) >> 1
-            if grid[mid] > tm:
-                b = mid
-            else:
-                a = mid + 1
+        # a = searchsorted(grid, tm, "right"): walked forward from the previous time when
+        # the times increase, else by bisection (NaN: n, as numpy sorts it last);
+        # k = a - 1 clipped to 0 .. n - 2
+        if tm >= t_prev:
+            while walk < n and grid[walk] <= tm:
+                walk += 1
+            a = walk
+            t_prev = tm
+        elif tm != tm:
+            a = n
+        else:
+            a, b = 0, n
+            while a < b:
+                mid = (a + b) >> 1
+                if grid[mid] > tm:
+                    b = mid
+                else:
+                    a = mid + 1
+            walk = a
+            t_prev = tm
         k = min(max(a - 1, 0), n - 2)
         k_out[m] = k
         sm = (tm - grid[k]) / (grid[k + 1] - grid[k])
@@ -927,3 +942,46 @@ def hermite_into(s, k, grid, out):
             out[m, 3] = 10 * s3 - 15 * s4 + 6 * s5
             out[m, 4] = h * (-4 * s3 + 7 * s4 - 3 * s5)
             out[m, 5] = hh * (s3 - 2 * s4 + s5)
+
+
+@_jit
+def residual_d2_windows(x, ok, node, w, on_node, z, var, pts, w_point, w_lo, w_hi, out):
+    """:func:`residual_d2_near` for ``touched`` given as windows (point, first and last
+    node; disjoint per point), visiting only their rows: ``node`` (m,) non-decreasing."""
+    n_m = node.size
+    n_c = ok.shape[1]
+    for wi in range(w_point.size):
+        p = w_point[wi]
+        c_lo, c_hi = 0, n_c  # the columns of p: the one column when only one has it
+        n_of_p = 0
+        for col in range(n_c):
+            if pts[col] == p:
+                n_of_p += 1
+                c_lo = col
+        if n_of_p == 0:
+            continue
+        if n_of_p == 1:
+            c_hi = c_lo + 1
+        else:
+            c_lo = 0
+        lo = w_lo[wi] if on_node else w_lo[wi] - 1  # between nodes: k + 1 in the window
+        hi = w_hi[wi]
+        a, b = 0, n_m  # first row with node >= lo
+        while a < b:
+            mid = (a + b) >> 1
+            if node[mid] < lo:
+                a = mid + 1
+            else:
+                b = mid
+        m = a
+        while m < n_m and node[m] <= hi:
+            k = node[m]
+            for col in range(c_lo, c_hi):
+                if pts[col] != p or not ok[m, col]:
+                    continue
+                acc = 0.0
+                for c in range(3):
+                    r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
+                    acc += r * r
+                out[m, col] = acc / var[m, col]
+            m += 1

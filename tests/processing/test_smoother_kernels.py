@@ -121,3 +121,52 @@ def test_positions_are_the_states_first_component_c_ordered_and_nan_where_not_va
     np.testing.assert_array_equal(pos[valid], res.x[..., 0][valid])
     assert np.all(np.isnan(pos[~valid]))
     np.testing.assert_array_equal(res.positions_m(), res.x[..., 0])
+
+
+@pytest.mark.parametrize("order", ["sorted", "with_nan", "shuffled"])
+def test_compiled_placement_equals_searchsorted_and_clip(order):
+    import armcap.processing._smoother_kernels as kern
+    from armcap.processing._kalman import _place
+
+    rng = np.random.default_rng(1)
+    grid = np.cumsum(rng.uniform(0.02, 0.04, 500))
+    t = np.sort(rng.uniform(grid[0] - 0.1, grid[-1] + 0.1, 2000))
+    t[[3, 4, 5]] = grid[[3, 0, -1]] if order == "shuffled" else grid[3]
+    if order == "with_nan":
+        t[::37] = np.nan
+    if order == "shuffled":
+        rng.shuffle(t)
+    k, s, inside = _place(t, grid, 0.01)
+    k2, s2, ok = np.empty(t.size, np.int64), np.empty(t.size), np.empty((t.size, 1), bool)
+    kern.place(t, grid, 0.01, np.zeros((t.size, 1, 3)), np.ones((t.size, 1)), k2, s2, ok)
+    np.testing.assert_array_equal(k2, k)
+    np.testing.assert_array_equal(s2, s)
+    np.testing.assert_array_equal(ok[:, 0], inside)
+    assert 0 < np.count_nonzero(inside) < t.size
+
+
+def test_compiled_gate_step_equals_the_numpy_rule():
+    import armcap.processing._smoother_kernels as kern
+
+    rng = np.random.default_rng(6)
+    d2 = rng.chisquare(3, (3000, 4)) * rng.choice([1.0, 8.0], (3000, 4), p=[0.97, 0.03])
+    d2[rng.uniform(size=d2.shape) < 0.05] = np.nan
+    ok = np.isfinite(d2) & (rng.uniform(size=d2.shape) < 0.95)
+    gated = ok & (rng.uniform(size=d2.shape) < 0.02)
+    threshold = 16.27
+    with np.errstate(invalid="ignore"):  # the rule as numpy (smooth_banded before)
+        over = d2 > threshold
+        new = ok & over & ~gated
+        d2f = np.where(np.isfinite(d2) & ~gated, d2, -np.inf)
+        local = np.ones(d2f.shape, bool)
+        local[1:] = d2f[1:] >= d2f[:-1]
+        local[:-1] &= d2f[:-1] >= d2f[1:]
+        new &= local
+        back = gated & ~over
+    g = gated.copy()
+    got_new, got_back = np.empty_like(ok), np.empty_like(ok)
+    count = kern.gate_step(d2, ok, g, threshold, got_new, got_back)
+    np.testing.assert_array_equal(got_new, new)
+    np.testing.assert_array_equal(got_back, back)
+    np.testing.assert_array_equal(g, (gated | new) & ~back)
+    assert count == new.sum() + back.sum() and new.sum() > 10 and back.sum() > 5
