@@ -831,27 +831,29 @@ def _d2_free(d2, gated, m, c):
 def gate_step(d2, ok, gated, threshold, new, back):
     """One gating step of one measurement set (m, kp): ``new`` the usable, ungated
     measurements over ``threshold`` that are local maxima in time of the ungated d2,
-    ``back`` the gated ones no longer over it; then ``gated`` updated. Returns the number
-    of changes."""
+    ``back`` the gated ones no longer over it; then ``gated`` updated (one pass: a row's
+    gated flags are updated once the next row, which looks at them, is done). Returns the
+    number of changes."""
     n_m, n_c = d2.shape
     count = 0
-    for m in range(n_m):
-        for c in range(n_c):
-            over = d2[m, c] > threshold
-            b = gated[m, c] and not over
-            a = ok[m, c] and over and not gated[m, c]
-            if a:
-                v = _d2_free(d2, gated, m, c)
-                if m > 0 and not v >= _d2_free(d2, gated, m - 1, c):
-                    a = False
-                if m < n_m - 1 and not v >= _d2_free(d2, gated, m + 1, c):
-                    a = False
-            new[m, c] = a
-            back[m, c] = b
-            count += a + b
-    for m in range(n_m):
-        for c in range(n_c):
-            gated[m, c] = (gated[m, c] or new[m, c]) and not back[m, c]
+    for m in range(n_m + 1):
+        if m < n_m:
+            for c in range(n_c):
+                over = d2[m, c] > threshold
+                b = gated[m, c] and not over
+                a = ok[m, c] and over and not gated[m, c]
+                if a:
+                    v = _d2_free(d2, gated, m, c)
+                    if m > 0 and not v >= _d2_free(d2, gated, m - 1, c):
+                        a = False
+                    if m < n_m - 1 and not v >= _d2_free(d2, gated, m + 1, c):
+                        a = False
+                new[m, c] = a
+                back[m, c] = b
+                count += a + b
+        if m > 0:
+            for c in range(n_c):
+                gated[m - 1, c] = (gated[m - 1, c] or new[m - 1, c]) and not back[m - 1, c]
     return count
 
 
