@@ -20,6 +20,17 @@ Layouts (all C order): states ``x[node, state, coord, point]``; on-node sums
 ``iv_m[node, 2d, 2d, slot]``, ``iv_rz[node, 2d, coord, slot]`` for the points with a slot
 (``slot[point] >= 0``); dynamics per interval ``qi``, ``ftqf``, ``ftqi`` of shape
 (n - 1, d, d) for unit process noise, ``wl[interval, point]`` = link / q_point.
+
+The constant-acceleration path (:func:`chain_solve3`, :func:`window_solve3`; the default
+model) differs: the one measurement set between nodes is not accumulated into interval
+terms but summed inside the solve from the measurements themselves (rows of interval k
+``lo[k] .. lo[k + 1] - 1``, ``act`` the ones in use; ``slot[point]`` is its column), which
+saves writing and reading (n, 6, 6, slots) + (n, 6, 3, slots) arrays (about 40 MB per 10
+minutes); each node's assembly, elimination and solves are loops over all points that
+LLVM vectorises; never-measured points are not solved (NaN). Measured on the 10-minute
+session (25 points, 17 799 nodes, one CPU): :func:`chain_solve3` about 35 ms plus about
+7 ms of first-touch page faults of its 2 × 32 MB of states and gains; the gating
+re-solves, windows and re-scoring about 25 ms.
 """
 
 from __future__ import annotations

@@ -188,7 +188,7 @@ def online_lag(duration_s: float) -> None:
     )
 
 
-def offline_split(s: Any, l2k: Any, off: int, repeats: int = 3) -> dict[str, float]:
+def offline_split(s: Any, l2k: Any, off: int, repeats: int = 5) -> dict[str, float]:
     """CPU seconds per stage of process_session (the run with the least total): time
     alignment, coverage (2 passes), smoother (fusion, gating), derived quantities, rest."""
     import armcap.processing._pipeline as pipeline
@@ -237,7 +237,7 @@ def speed(minutes: float, pose2sim: bool) -> None:
     l2k, off = s.truth.leap2kinect, clock_offset_ns(s)
     process_session(s.kinect, s.leap, leap2kinect=l2k, clock_offset_ns=off)  # warm
     walls, cpus = [], []
-    for _ in range(3):
+    for _ in range(5):
         w, c = time.perf_counter(), time.process_time()
         result = process_session(s.kinect, s.leap, leap2kinect=l2k, clock_offset_ns=off)
         walls.append(time.perf_counter() - w)
@@ -248,7 +248,7 @@ def speed(minutes: float, pose2sim: bool) -> None:
         f"{'MET' if real_s / min(cpus) >= 5000 else 'NOT MET'}"
     )
     split = offline_split(s, l2k, off)
-    print("  CPU split (best of 3, s): " + ", ".join(f"{k} {v:.3f}" for k, v in split.items()))
+    print("  CPU split (best of 5, s): " + ", ".join(f"{k} {v:.3f}" for k, v in split.items()))
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "raw.mcap"
         record_session([s.kinect_source(), s.leap_source()], raw, config=CaptureConfig(fsync=False))
