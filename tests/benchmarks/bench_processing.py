@@ -117,9 +117,12 @@ def accuracy(seeds: list[int], duration_s: float) -> bool:
                     f"{e['ori_deg']:8.2f} {e['psi_deg']:8.2f}"
                 )
     print("-" * len(header))
-    mean = {
-        m: {k: float(np.nanmean([e[k] for e in totals[m]])) for k in totals[m][0]} for m in METHODS
-    }
+
+    def nanmean(values: list[float]) -> float:  # NaN, without a warning, when all are NaN
+        finite = [v for v in values if np.isfinite(v)]
+        return float(np.mean(finite)) if finite else float("nan")
+
+    mean = {m: {k: nanmean([e[k] for e in totals[m]]) for k in totals[m][0]} for m in METHODS}
     for m in METHODS:
         e = mean[m]
         print(
