@@ -460,11 +460,24 @@ def smooth_banded(
     )  # fmt: skip
     for p in placed:
         system.add(p, p.ok, 1.0)
-    y = system.solve()
+    # the compiled constant-acceleration solve also scores the measurements, with the
+    # states at hand, when there is at most one set on the nodes (node-sorted) and one
+    # between them
+    d2_all = [np.full(p.ok.shape, np.nan) for p in placed]
+    on_sets = [i for i, p in enumerate(placed) if p.on_node]
+    scored = fast and len(on_sets) <= 1 and all(placed[i].sorted for i in on_sets)
+    if scored:
+        on = placed[on_sets[0]] if on_sets else None
+        off_i = [i for i, p in enumerate(placed) if not p.on_node]
+        y = system.solve(on, d2_all[on_sets[0]] if on_sets else None,
+                         d2_all[off_i[0]] if off_i else None)  # fmt: skip
+    else:
+        y = system.solve()
+        for p, d2 in zip(placed, d2_all, strict=True):
+            kern.residual_d2(y, p.ok, p.node, p.w, p.on_node, p.z, p.var, p.points, d2)
     threshold = None if gate_probability is None else gate_threshold(gate_probability)
     gating = threshold is not None and gate_iterations > 0 and any(np.any(p.ok) for p in placed)
     gated = [np.zeros(p.ok.shape, bool) for p in placed]
-    d2_all = [_residual_d2(y, p, p.ok) for p in placed]
     for _ in range(gate_iterations if gating else 0):
         assert threshold is not None
         changes: list[tuple[_Placed, BoolArray, float]] = []
@@ -575,20 +588,6 @@ def _place_set(
 
 def _ascending(a: IntArray) -> bool:
     return bool(a.size < 2 or np.all(a[1:] >= a[:-1]))
-
-
-def _residual_d2(
-    y: FloatArray, p: _Placed, sel: BoolArray, out: FloatArray | None = None
-) -> FloatArray:
-    """Squared residual over variance, summed over coordinates (m, kp); NaN if unused.
-
-    Only the ``sel`` entries are (re)computed; the others are NaN or kept from ``out``.
-    """
-    from . import _smoother_kernels as kern
-
-    d2 = np.full(p.ok.shape, np.nan) if out is None else out
-    kern.residual_d2(y, sel, p.node, p.w, p.on_node, p.z, p.var, p.points, d2)
-    return d2
 
 
 #: A windowed re-solve is accepted when the change of the positions at its edges is
@@ -740,8 +739,18 @@ class _System:
             return (self.lo, np.zeros((1, 6)), np.zeros((1, 1, 3)), np.ones((1, 1)), self.act)
         return (self.lo, self.off.w, self.off.z, self.off.var, self.act)
 
-    def solve(self) -> FloatArray:
-        """States (n, d, 3, P) of the whole system."""
+    def solve(
+        self,
+        on: _Placed | None = None,
+        on_d2: FloatArray | None = None,
+        off_d2: FloatArray | None = None,
+    ) -> FloatArray:
+        """States (n, d, 3, P) of the whole system.
+
+        On the fast path, also the residuals (as ``residual_d2``) of the usable
+        measurements of the node-sorted set ``on`` into ``on_d2`` and of the set between
+        nodes into ``off_d2``, when given.
+        """
         from . import _smoother_kernels as kern
 
         n_p = self.wl.shape[1] if self.n > 1 else self.p0i.shape[0]
@@ -755,11 +764,26 @@ class _System:
             solved = np.zeros(n_p, bool)
             solved[self.cols] = True
             lo, w, z, var, act = self._off_args()
+            none_i, none_f = np.zeros(0, np.int64), np.zeros((0, 1))
+            if on is None or on_d2 is None:
+                on_args: tuple[npt.NDArray[np.generic], ...] = (
+                    none_i,
+                    np.zeros((0, 1, 3)),
+                    none_f,
+                    np.zeros((0, 1), bool),
+                    none_i,
+                    none_f,
+                )
+            else:
+                on_lo = np.searchsorted(on.node, np.arange(self.n + 1)).astype(np.int64)
+                on_args = (on_lo, on.z, on.var, on.ok, on.points, on_d2)
+            off_pts = self.off.points if self.off is not None else none_i
             bad = kern.chain_solve3(
                 x, g, np.zeros((2, 24, n_p)), np.zeros((3, 3, n_p)), *dyn, wl, self.p0i,
                 self.st_lo, self.st_p, self.prior_r, self.nd_prec, self.nd_rz, self.slot,
                 lo, w, z, var, act, np.flatnonzero(self.slot >= 0), solved,
-                np.flatnonzero(~solved),
+                np.flatnonzero(~solved), off_pts, none_f if off_d2 is None else off_d2,
+                *on_args,
             )  # fmt: skip
         else:
             bad = kern.chain_solve(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz)

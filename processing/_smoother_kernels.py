@@ -544,7 +544,8 @@ def _back3(x, g, k, p):
 
 @_jit
 def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd_prec, nd_rz,
-                 slot, lo, w, z, var, act, between, solved, unsolved):  # fmt: skip
+                 slot, lo, w, z, var, act, between, solved, unsolved, off_pts, off_d2,
+                 on_lo, on_z, on_var, on_ok, on_pts, on_d2):  # fmt: skip
     """:func:`chain_solve` for d = 3, unrolled, every node's steps as loops over all P points
     that the compiler vectorises (the points in ``solved`` (P,) bool must have positive
     pivots; the columns ``unsolved`` of ``x`` are set to NaN).
@@ -555,6 +556,12 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
     :func:`_between_top3`), of the points ``between``. Scratch rows per point: the block
     S (upper, 0–5; the Cholesky factor after elimination), B to the next node (6–14,
     row-major) and the right-hand side (15–23, coordinate-major).
+
+    The back substitution also scores the measurements (:func:`residual_d2`, the same
+    arithmetic) while the states are at hand: those between nodes in use (``act``; their
+    points ``off_pts``) into ``off_d2``, and the usable ones (``on_ok``) of one set on
+    the nodes (rows ``on_lo[k] .. on_lo[k + 1] - 1`` at node k; ``on_z``, ``on_var``,
+    ``on_pts``) into ``on_d2``; empty arrays score nothing.
     """
     n = x.shape[0]
     n_p = x.shape[3]
@@ -666,6 +673,7 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
                 x0, x1, x2 = _chol_solve3(u, cur[6 + m, p], cur[9 + m, p], cur[12 + m, p])
                 gk[0, m, p], gk[1, m, p], gk[2, m, p] = x0, x1, x2
     _nan_columns(x[n - 1], unsolved)
+    _score_on(x, n - 1, on_lo, on_z, on_var, on_ok, on_pts, on_d2)
     for k in range(n - 2, -1, -1):
         xk = x[k]
         xn = x[k + 1]
@@ -676,7 +684,36 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
                     xk[i, c, p] -= (gk[i, 0, p] * xn[0, c, p] + gk[i, 1, p] * xn[1, c, p]
                                     + gk[i, 2, p] * xn[2, c, p])  # fmt: skip
         _nan_columns(xk, unsolved)
+        _score_on(x, k, on_lo, on_z, on_var, on_ok, on_pts, on_d2)
+        if off_d2.shape[0]:
+            for m in range(lo[k], lo[k + 1]):
+                for col in range(off_pts.size):
+                    if not act[m, col]:
+                        continue
+                    p = off_pts[col]
+                    acc = 0.0
+                    for c in range(3):
+                        r = z[m, col, c] - _predict_one(x, m, p, k, w, False, c)
+                        acc += r * r
+                    off_d2[m, col] = acc / var[m, col]
     return -1
+
+
+@_inline
+def _score_on(x, k, on_lo, on_z, on_var, on_ok, on_pts, on_d2):
+    """:func:`residual_d2` of the on-node rows at node k (none if ``on_lo`` is empty)."""
+    if on_lo.size == 0:
+        return
+    for m in range(on_lo[k], on_lo[k + 1]):
+        for col in range(on_pts.size):
+            if not on_ok[m, col]:
+                continue
+            p = on_pts[col]
+            acc = 0.0
+            for c in range(3):
+                r = on_z[m, col, c] - x[k, 0, c, p]  # as _predict_one on a node
+                acc += r * r
+            on_d2[m, col] = acc / on_var[m, col]
 
 
 @_inline

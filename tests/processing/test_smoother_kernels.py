@@ -170,3 +170,31 @@ def test_compiled_gate_step_equals_the_numpy_rule():
     np.testing.assert_array_equal(got_back, back)
     np.testing.assert_array_equal(g, (gated | new) & ~back)
     assert count == new.sum() + back.sum() and new.sum() > 10 and back.sum() > 5
+
+
+def test_residuals_scored_in_the_solve_equal_the_residuals_of_the_states():
+    from armcap.processing import hermite_weights
+
+    rng = np.random.default_rng(9)
+    n, n_pts = 300, 3
+    t = np.arange(n) / 30.0
+    z = rng.normal(0, 0.1, (n, n_pts, 3))
+    var = np.full((n, n_pts), 1e-4)
+    var[::17, 1] = np.inf  # unusable: NaN residual
+    t_off = np.sort(rng.uniform(t[0], t[-1], 700))
+    z_off = rng.normal(0, 0.1, (700, 1, 3))
+    var_off = np.full((700, 1), 4e-6)
+    sets = [Measurements(t, z, var, np.arange(n_pts)), Measurements(t_off, z_off, var_off, [2])]
+    res = smooth_banded(t, sets, n_points=n_pts, model="constant_acceleration", process_noise=50.0)
+    on_d2, off_d2 = res.residual_d2
+    want_on = np.sum((z - res.x[..., 0]) ** 2, axis=-1) / var
+    np.testing.assert_allclose(on_d2[np.isfinite(var)], want_on[np.isfinite(var)], rtol=1e-12)
+    assert np.all(np.isnan(on_d2[~np.isfinite(var)]))
+    k = np.clip(np.searchsorted(t, t_off, side="right") - 1, 0, n - 2)
+    w = hermite_weights(
+        (t_off - t[k]) / (t[k + 1] - t[k]), t[k + 1] - t[k], "constant_acceleration"
+    )
+    xs = res.x[:, 2]  # (n, 3, d)
+    pred = np.einsum("ma,mca->mc", w[:, :3], xs[k]) + np.einsum("ma,mca->mc", w[:, 3:], xs[k + 1])
+    want_off = np.sum((z_off[:, 0] - pred) ** 2, axis=-1) / var_off[:, 0]
+    np.testing.assert_allclose(off_d2[:, 0], want_off, rtol=1e-9)
