@@ -438,7 +438,7 @@ def smooth_banded(
     """
     from . import _smoother_kernels as kern  # numba: imported on first use
 
-    grid = np.asarray(grid_s, float)
+    grid = np.ascontiguousarray(grid_s, dtype=float)
     n = grid.size
     d = state_dim(model)
     placed = [_place_set(m, grid, model, edge_tol_s, n) for m in measurements]
@@ -564,8 +564,9 @@ def _place_set(
 ) -> _Placed:
     t = np.asarray(m.times_s, float)
     d = state_dim(model)
-    z = np.ascontiguousarray(m.z_m, dtype=float)
-    var = np.ascontiguousarray(m.var_m2, dtype=float)
+    # read-only views always: one compiled signature of each kernel, whoever the caller
+    z = _readonly(np.ascontiguousarray(m.z_m, dtype=float))
+    var = _readonly(np.ascontiguousarray(m.var_m2, dtype=float))
     pts = np.ascontiguousarray(m.points, dtype=np.int64)
     if n < 2:
         k, s, inside = _place(t, grid, edge_tol_s)
@@ -584,6 +585,12 @@ def _place_set(
     w_m = np.empty((t.size, 2 * d))  # interpolation weights (hermite_weights)
     kern.hermite_into(s, k, grid, w_m)
     return _Placed(w_m, z, var, ok, k, pts, False, _ascending(k))
+
+
+def _readonly(a: FloatArray) -> FloatArray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 def _ascending(a: IntArray) -> bool:
@@ -645,7 +652,7 @@ class _System:
             prior_cov = np.diag([1.0, 100.0, 1e4][:d])
         pc = np.broadcast_to(np.asarray(prior_cov, float), (n_points, d, d))
         p0i = np.ascontiguousarray(np.linalg.inv(pc[:1]) if _all_same(pc) else np.linalg.inv(pc))
-        p0i = np.ascontiguousarray(np.broadcast_to(p0i, (n_points, d, d)))
+        p0i = np.array(np.broadcast_to(p0i, (n_points, d, d)), order="C")  # one signature
         link = np.ones((n_points, max(n - 1, 0)), bool) if links is None else np.asarray(links)
         q_point = np.broadcast_to(np.asarray(process_noise, float), (n_points,))
         qi, ftqf, ftqi = _inverse_process_matrices(np.diff(grid), model)
@@ -736,7 +743,8 @@ class _System:
     def _off_args(self) -> tuple[npt.NDArray[np.generic], ...]:
         """The set between nodes as the fast kernels take it (dummies if there is none)."""
         if self.off is None:
-            return (self.lo, np.zeros((1, 6)), np.zeros((1, 1, 3)), np.ones((1, 1)), self.act)
+            z, var = _readonly(np.zeros((1, 1, 3))), _readonly(np.ones((1, 1)))
+            return (self.lo, np.zeros((1, 6)), z, var, self.act)
         return (self.lo, self.off.w, self.off.z, self.off.var, self.act)
 
     def solve(
@@ -768,8 +776,8 @@ class _System:
             if on is None or on_d2 is None:
                 on_args: tuple[npt.NDArray[np.generic], ...] = (
                     none_i,
-                    np.zeros((0, 1, 3)),
-                    none_f,
+                    _readonly(np.zeros((0, 1, 3))),
+                    _readonly(none_f),
                     np.zeros((0, 1), bool),
                     none_i,
                     none_f,
@@ -812,7 +820,7 @@ class _System:
         # residual contributions: (point, node, state, values (3,)) of every change
         r_pt, r_node, r_state, r_val = [], [], [], []
         for p, sel, sign in changes:
-            mi, ci = np.nonzero(sel)
+            mi, ci = (np.ascontiguousarray(a) for a in np.nonzero(sel))
             pred = np.empty((mi.size, 3))
             kern.predict(y, mi, ci, p.node, p.w, p.on_node, p.points, pred)
             res = (p.z[mi, ci] - pred) * (sign / p.var[mi, ci])[:, None]

@@ -282,7 +282,7 @@ def _leap_measurements(
 
     kern.leap_measurements(
         rows, c64(lp.confidence), c64(lp.elbow_m), c64(lp.wrist_m), c64(lp.palm_position_m),
-        c64(lp.finger_tips_m), c64(l2k), factor, float(cfg.leap_sigma_m),
+        c64(lp.finger_tips_m), _ro(l2k, np.float64), factor, float(cfg.leap_sigma_m),
         float(cfg.leap_best_range_m), pts, var, conf,
     )  # fmt: skip
     return pts, var, conf
@@ -491,16 +491,17 @@ def _coverage_sweep(
 
     n = grid_ns.size
     shape = (n, KINECT_N_JOINTS)
-    grid = np.ascontiguousarray(grid_ns, np.int64)
-    k_t = np.ascontiguousarray(k_time_ns, np.int64)
-    k_use = np.ascontiguousarray(k_use, bool)
+    # read-only views of every input: one compiled signature whoever the caller
+    grid = _ro(grid_ns, np.int64)
+    k_t = _ro(k_time_ns, np.int64)
+    k_use = _ro(k_use, bool)
     if l_time_ns is None or l_use is None:
-        l_t = np.zeros(0, np.int64)
-        l_use = np.zeros((0, l_joints.size), bool)
+        l_t = _ro(np.zeros(0, np.int64), np.int64)
+        l_use = _ro(np.zeros((0, l_joints.size), bool), bool)
         l_conf = np.zeros(0)
     else:
-        l_t = np.ascontiguousarray(l_time_ns, np.int64)
-        l_use = np.ascontiguousarray(l_use, bool)
+        l_t = _ro(l_time_ns, np.int64)
+        l_use = _ro(l_use, bool)
     k_next = np.empty(shape, np.int64)
     l_next = np.empty((n, l_joints.size), np.int64)
     kern.next_usable(k_t, k_use, grid, k_next)
@@ -511,12 +512,19 @@ def _coverage_sweep(
     near_src = np.empty(shape, np.int8)
     near_idx = np.empty(shape, np.int64)
     runs = kern.coverage_sweep(
-        grid, k_t, k_use, np.ascontiguousarray(k_conf, np.float64), l_t, l_use,
-        np.ascontiguousarray(l_conf, np.float64), np.ascontiguousarray(l_joints, np.int64),
+        grid, k_t, k_use, _ro(k_conf, np.float64), l_t, l_use, _ro(l_conf, np.float64),
+        _ro(l_joints, np.int64),
         float(tol_ns), float(max_gap_ns), k_next, l_next, measured, bridged, confidence,
         leap_near, near_src, near_idx,
     )  # fmt: skip
     return _Sweep(measured, bridged, confidence, leap_near, near_src, near_idx, int(runs))
+
+
+def _ro(a: Any, dtype: Any) -> Any:
+    """A C-contiguous read-only view (a copy only if the type or layout differs)."""
+    v = np.ascontiguousarray(a, dtype=dtype).view()
+    v.flags.writeable = False
+    return v
 
 
 def _near(grid_ns: IntArray, times_ns: IntArray, tol_ns: float) -> BoolArray:
