@@ -763,7 +763,7 @@ class _System:
 
         n_p = self.wl.shape[1] if self.n > 1 else self.p0i.shape[0]
         x = np.empty((self.n, self.d, 3, n_p))
-        g = np.empty((self.n, self.d, self.d, n_p))
+        g_buf, g = _take_gains((self.n, self.d, self.d, n_p))
         wl = self.wl if self.n > 1 else np.zeros((1, n_p))
         dyn = (self.qi, self.ftqf, self.ftqi) if self.n > 1 else _empty_dynamics(self.d)
         scratch = np.zeros((4, self.d, 3, n_p))
@@ -795,6 +795,7 @@ class _System:
             )  # fmt: skip
         else:
             bad = kern.chain_solve(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz)
+        _GAINS["buf"] = g_buf
         if bad >= 0:
             raise np.linalg.LinAlgError(
                 f"smooth_banded: the information matrix is not positive definite at node {bad}"
@@ -906,6 +907,25 @@ class _System:
                 need = np.log(peak / _WINDOW_TOL_M) / np.log(peak / worst)
             grow = np.clip(np.nan_to_num(1.25 * need, nan=2.0, posinf=8.0), 2.0, 8.0)
             widths[order] = np.ceil(widths[order] * np.where(fail[win_of], grow[win_of], 1.0))
+
+
+#: The solves' gains (scratch, every element written before it is read) kept between
+#: calls: a fresh (n, d, d, P) array is 32 MB on the 10-minute session, and the first
+#: touch of its pages cost ~3.5 ms of CPU per solve. One buffer, the largest so far; a
+#: solve takes it out while it runs (``dict.pop`` is atomic), so concurrent solves in
+#: other threads allocate their own.
+_GAINS: dict[str, FloatArray] = {}
+
+
+def _take_gains(shape: tuple[int, int, int, int]) -> tuple[FloatArray, FloatArray]:
+    """The kept buffer (1-D; a new one when it is missing or too small) and a C-contiguous
+    float64 view of it of ``shape`` (uninitialised); put the buffer back into ``_GAINS``
+    after the solve."""
+    size = shape[0] * shape[1] * shape[2] * shape[3]
+    buf = _GAINS.pop("buf", None)
+    if buf is None or buf.size < size:
+        buf = np.empty(max(size, 1))
+    return buf, buf[:size].reshape(shape)
 
 
 def _all_same(a: FloatArray) -> bool:

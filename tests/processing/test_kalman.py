@@ -219,3 +219,31 @@ def test_a_point_never_measured_is_nan_and_leaves_the_others_alone(model: str) -
     ).x[..., 0]
     np.testing.assert_allclose(both[:, [0, 2]], alone, atol=1e-9)
     assert np.sqrt(np.mean((both[:, 0] - truth) ** 2)) < 0.01  # smoothed below the noise
+
+
+@pytest.mark.parametrize("model", ["constant_acceleration", "constant_velocity"])
+def test_kept_gain_buffer_holds_nothing_between_solves(model: str) -> None:
+    """The solves reuse one gain buffer: a buffer full of NaN, or left over from a larger
+    or smaller problem, gives bitwise the same states as a fresh one."""
+    import armcap.processing._kalman as kalman
+
+    rng = np.random.default_rng(11)
+    small = _data(rng, n=120, n_pts=2)
+    large = _data(rng, n=400, n_pts=3)
+    kw = dict(model=model, process_noise=50.0, gate_probability=0.999)
+
+    def solve(data, n_pts):
+        t, z, var = data
+        return smooth_banded(t, [Measurements(t, z, var, np.arange(n_pts))], n_points=n_pts, **kw)
+
+    kalman._GAINS.clear()
+    fresh = solve(small, 2).x
+    assert np.isfinite(fresh).all()
+    kalman._GAINS["buf"] = np.full(10**5, np.nan)  # larger than needed, all NaN
+    np.testing.assert_array_equal(solve(small, 2).x, fresh)
+    big = solve(large, 3).x
+    assert kalman._GAINS["buf"].size >= 10**5
+    np.testing.assert_array_equal(solve(small, 2).x, fresh)
+    kalman._GAINS["buf"] = np.full(7, np.nan)  # too small: replaced
+    np.testing.assert_array_equal(solve(large, 3).x, big)
+    assert kalman._GAINS["buf"].size == 400 * 3 * state_dim(model) ** 2
