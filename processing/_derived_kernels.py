@@ -98,6 +98,8 @@ def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
     a = np.empty((3, 3))
     r = np.empty((3, 3))
     w = np.empty(n_t)
+    cp = np.empty(3)  # the centroids, allocated once (not per frame)
+    ct = np.empty(3)
     n_slow = 0
     for f in range(n):
         slow[f] = False
@@ -120,8 +122,9 @@ def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
                 for j in range(4):
                     out[f, i, j] = np.nan
             continue
-        cp = np.zeros(3)
-        ct = np.zeros(3)
+        for i in range(3):
+            cp[i] = 0.0
+            ct[i] = 0.0
         for k in range(n_t):
             if w[k] != 0.0:
                 for i in range(3):
