@@ -910,10 +910,11 @@ class _System:
 
 
 #: The solves' gains (scratch, every element written before it is read) kept between
-#: calls: a fresh (n, d, d, P) array is 32 MB on the 10-minute session, and the first
-#: touch of its pages cost ~3.5 ms of CPU per solve. One buffer, the largest so far; a
-#: solve takes it out while it runs (``dict.pop`` is atomic), so concurrent solves in
-#: other threads allocate their own.
+#: calls: a fresh (n, d, d, P) array is 32 MB on the 10-minute session, and whether its
+#: pages were faulted in afresh depended on glibc's adaptive mmap threshold (0 to ~3500
+#: minor faults per process_session, up to ~3 ms of CPU; with the kept buffer, 0 every
+#: time). One buffer, the largest so far; a solve takes it out while it runs
+#: (``dict.pop`` is atomic), so concurrent solves in other threads allocate their own.
 _GAINS: dict[str, FloatArray] = {}
 
 
