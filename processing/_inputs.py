@@ -76,9 +76,28 @@ class LeapInput:
         return int(np.count_nonzero(self.confidence > 0))
 
 
+#: Arrays of at least this many points are checked by the compiled pass (smaller ones,
+#: as in the online processor's frames, never import numba for it).
+_COMPILED_MIN_POINTS = 4096
+
+
 def finite_points(points: FloatArray) -> npt.NDArray[np.bool_]:
     """Points (..., 3) with all three coordinates finite (...,): np.all(np.isfinite(p),
-    axis=-1) without numpy's slow reduction over a trailing axis of 3."""
+    axis=-1) without numpy's slow reduction over a trailing axis of 3 (large C-contiguous
+    float64 arrays in one compiled pass, :mod:`._input_kernels`)."""
+    if (
+        isinstance(points, np.ndarray)
+        and points.dtype == np.float64
+        and points.ndim >= 2
+        and points.shape[-1] == 3
+        and points.flags.c_contiguous
+        and points.size >= 3 * _COMPILED_MIN_POINTS
+    ):
+        from . import _input_kernels as kern  # numba: imported on first use
+
+        flat = np.empty(points.size // 3, bool)
+        kern.finite_points_into(points.reshape(-1, 3), flat)
+        return flat.reshape(points.shape[:-1])
     fin = np.isfinite(points)
     out: npt.NDArray[np.bool_] = fin[..., 0] & fin[..., 1] & fin[..., 2]
     return out

@@ -251,3 +251,22 @@ def test_left_arm_is_the_mirror_of_the_right(session_factory):
         np.testing.assert_allclose(left.arm_angle_rad, right.arm_angle_rad, atol=1e-6)
         np.testing.assert_allclose(left.tcp2body, right.tcp2body, atol=1e-6)
     assert isinstance(s.kinect, KinectStream) and isinstance(s.leap, LeapStream)
+
+
+@pytest.mark.parametrize("shape", [(5000, 3), (400, 25, 3), (50, 5, 3)])
+def test_finite_points_compiled_and_numpy_paths_agree_with_the_definition(shape) -> None:
+    """finite_points: large C-contiguous arrays by the compiled pass, the others by numpy;
+    both equal np.all(np.isfinite(p), axis=-1) with NaN / ±inf in any one coordinate."""
+    from armcap.processing._inputs import finite_points
+
+    rng = np.random.default_rng(4)
+    p = rng.normal(size=shape)
+    for bad in (np.nan, np.inf, -np.inf):
+        p[rng.random(shape) < 0.03] = bad
+    expected = np.all(np.isfinite(p), axis=-1)
+    assert 0 < np.count_nonzero(expected) < expected.size
+    np.testing.assert_array_equal(finite_points(p), expected)
+    # a strided view takes the numpy path, with the same answer
+    twice = np.repeat(p, 2, axis=0)[::2]
+    assert not twice.flags.c_contiguous or twice.size < 3 * 4096
+    np.testing.assert_array_equal(finite_points(twice), expected)
