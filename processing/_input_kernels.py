@@ -3,7 +3,8 @@
 :func:`~armcap.processing.finite_points` of a 10-minute session's Kinect joints (18 000 ×
 25 × 3) took ~2 ms of CPU in numpy (``isfinite`` into a (…, 3) temporary, then three
 strided ``&``); one pass here, with no temporary, takes a fraction of that. It is called
-three to four times per session.
+three to four times per session. Its callers pass read-only views (one signature to
+compile cold, ~0.25 s of CPU).
 """
 
 from __future__ import annotations

@@ -96,7 +96,9 @@ def finite_points(points: FloatArray) -> npt.NDArray[np.bool_]:
         from . import _input_kernels as kern  # numba: imported on first use
 
         flat = np.empty(points.size // 3, bool)
-        kern.finite_points_into(points.reshape(-1, 3), flat)
+        view = points.reshape(-1, 3)
+        view.flags.writeable = False  # read-only whoever the caller: one compiled signature
+        kern.finite_points_into(view, flat)
         return flat.reshape(points.shape[:-1])
     fin = np.isfinite(points)
     out: npt.NDArray[np.bool_] = fin[..., 0] & fin[..., 1] & fin[..., 2]

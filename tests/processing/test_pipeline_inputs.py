@@ -266,6 +266,7 @@ def test_finite_points_compiled_and_numpy_paths_agree_with_the_definition(shape)
     expected = np.all(np.isfinite(p), axis=-1)
     assert 0 < np.count_nonzero(expected) < expected.size
     np.testing.assert_array_equal(finite_points(p), expected)
+    assert p.flags.writeable  # the compiled pass reads a read-only view, not the caller's
     # a strided view takes the numpy path, with the same answer
     twice = np.repeat(p, 2, axis=0)[::2]
     assert not twice.flags.c_contiguous or twice.size < 3 * 4096
