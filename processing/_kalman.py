@@ -844,6 +844,7 @@ class _System:
         key = point * n + node
         widths = np.full(key.size, width, np.int64)
         touched = np.zeros((n, self.wl.shape[1] if n > 1 else 1), bool)
+        prev: tuple[IntArray, IntArray, IntArray, FloatArray] | None = None
         while True:
             lo = point * n + np.maximum(node - widths, 0)
             hi = point * n + np.minimum(node + widths, n - 1)
@@ -864,7 +865,12 @@ class _System:
             at = offs[win_of] + key[order] - w_lo[win_of]
             np.add.at(r, (at, state[order]), vals[order])
             delta = np.empty((total, d, 3))
-            win = (w_pt, w_lo % n, w_hi % n, offs, r, delta[..., None])
+            # a window the last round solved as it is now (same nodes, so the same changes
+            # and right-hand side) keeps its solution: only the widened or merged ones are
+            # solved again (each window's solve is independent of the others)
+            todo = _unsolved_windows(w_lo, w_hi, offs, delta, prev)
+            win = (w_pt[todo], (w_lo % n)[todo], (w_hi % n)[todo], offs[todo], r,
+                   delta[..., None])  # fmt: skip
             if self.fast:
                 bad = kern.window_solve3(
                     *win, np.empty((total, d, d, 1)), np.zeros((2, 3, 3, 1)), *self._args(),
@@ -901,6 +907,7 @@ class _System:
             if not np.any(fail):
                 kern.add_windows(y, delta, touched, w_pt, w_lo % n, w_hi % n, offs)
                 return touched, (w_pt, w_lo % n, w_hi % n)
+            prev = (w_lo, w_hi, offs, delta)
             # widen by the decay seen so far: edge / peak fell over half the window width
             peak = np.maximum.reduceat(pos, offs)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -927,6 +934,27 @@ def _take_gains(shape: tuple[int, int, int, int]) -> tuple[FloatArray, FloatArra
     if buf is None or buf.size < size:
         buf = np.empty(max(size, 1))
     return buf, buf[:size].reshape(shape)
+
+
+def _unsolved_windows(
+    w_lo: IntArray,
+    w_hi: IntArray,
+    offs: IntArray,
+    delta: FloatArray,
+    prev: tuple[IntArray, IntArray, IntArray, FloatArray] | None,
+) -> IntArray:
+    """The windows (indices) of a re-solve round left to solve: those of the last round
+    ``prev`` (its ``w_lo``, ``w_hi``, ``offs``, ``delta``) with the same first and last
+    node have their rows of ``delta`` copied from it instead."""
+    if prev is None or prev[0].size == 0:
+        return np.arange(w_lo.size)
+    p_lo, p_hi, p_offs, p_delta = prev
+    j = np.minimum(np.searchsorted(p_lo, w_lo), p_lo.size - 1)  # both sorted by w_lo
+    same = (p_lo[j] == w_lo) & (p_hi[j] == w_hi)
+    for i in np.flatnonzero(same):
+        rows = int(w_hi[i] - w_lo[i]) + 1
+        delta[offs[i] : offs[i] + rows] = p_delta[p_offs[j[i]] : p_offs[j[i]] + rows]
+    return np.flatnonzero(~same)
 
 
 def _all_same(a: FloatArray) -> bool:

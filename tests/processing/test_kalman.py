@@ -247,3 +247,37 @@ def test_kept_gain_buffer_holds_nothing_between_solves(model: str) -> None:
     kalman._GAINS["buf"] = np.full(7, np.nan)  # too small: replaced
     np.testing.assert_array_equal(solve(large, 3).x, big)
     assert kalman._GAINS["buf"].size == 400 * 3 * state_dim(model) ** 2
+
+
+def test_window_rounds_keep_the_windows_they_solved_already(monkeypatch) -> None:
+    """A widening round solves only the widened (or merged) windows; the others keep
+    their solution: the result is bitwise that of solving every window every round."""
+    import armcap.processing._kalman as kalman
+
+    rng = np.random.default_rng(8)
+    t, z, var = _data(rng, n=3000, n_pts=3, missing=0.05)
+    # point 1 mostly unmeasured: its corrections decay slowly, so its windows widen
+    # while most of the others pass at once (with little process noise, widened windows
+    # would merge with their neighbours instead)
+    var[rng.random(t.size) < 0.8, 1] = np.inf
+    z[~np.isfinite(var)] = np.nan
+    z[rng.random(z.shape[:2]) < 0.01] += 0.3  # outliers
+    sets = [Measurements(t, z, var, np.arange(3))]
+    kw = dict(n_points=3, model="constant_acceleration", process_noise=5000.0)
+    kept = []
+    real = kalman._unsolved_windows
+
+    def spy(w_lo, w_hi, offs, delta, prev):
+        todo = real(w_lo, w_hi, offs, delta, prev)
+        kept.append(w_lo.size - todo.size)
+        return todo
+
+    monkeypatch.setattr(kalman, "_unsolved_windows", spy)
+    fast = smooth_banded(t, sets, gate_probability=0.999, **kw)
+    assert len(kept) > 2 and sum(kept) > 0  # rounds widened, and windows were kept
+    monkeypatch.setattr(kalman, "_unsolved_windows", lambda w_lo, *_: np.arange(w_lo.size))
+    every = smooth_banded(t, sets, gate_probability=0.999, **kw)
+    np.testing.assert_array_equal(fast.x, every.x)
+    for a, b in zip(fast.gated, every.gated, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert np.count_nonzero(fast.gated[0]) > 20
