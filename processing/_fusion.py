@@ -125,17 +125,45 @@ def kinect_variance_m2(
     """
     state = np.asarray(tracking_state)
     sigma = kinect_sigma_m(spine_m=spine_m, hand_m=hand_m)
-    factor = np.where(state == TrackingState.Inferred, inferred_factor, 1.0)
-    var = (sigma[None, :] * factor) ** 2
-    return np.where(state == TrackingState.NotTracked, np.inf, var)
+    if (
+        state.dtype == np.uint8
+        and state.ndim == 2
+        and state.shape[1] == sigma.size
+        and (
+            state.shape[0] >= 256  # not for the online processor's single frames
+        )
+    ):
+        # the same expression on every possible state (256, 25), then one gather from
+        # it (a third of the CPU of the per-element where / multiply / square / where)
+        table = _variance_table(np.arange(256)[:, None], sigma, inferred_factor).ravel()
+        idx = state.astype(np.intp)
+        idx *= sigma.size
+        idx += np.arange(sigma.size)
+        return table[idx]
+    return _variance_table(state, sigma, inferred_factor)
+
+
+def _variance_table(state: npt.NDArray[np.integer], sigma: FloatArray, factor: float) -> FloatArray:
+    f = np.where(state == TrackingState.Inferred, factor, 1.0)
+    var = (sigma[None, :] * f) ** 2
+    out: FloatArray = np.where(state == TrackingState.NotTracked, np.inf, var)
+    return out
 
 
 def kinect_confidence(tracking_state: npt.NDArray[np.uint8]) -> FloatArray:
     """Confidence of Kinect joints: Tracked 1, Inferred 0.5, NotTracked 0."""
     state = np.asarray(tracking_state)
+    if state.dtype == np.uint8:  # a gather from every possible state (np.select: 4x CPU)
+        return _CONFIDENCE_OF_STATE[state]
     return np.select(
         [state == TrackingState.Tracked, state == TrackingState.Inferred], [1.0, 0.5], 0.0
     )
+
+
+_CONFIDENCE_OF_STATE = np.zeros(256)
+_CONFIDENCE_OF_STATE[TrackingState.Tracked] = 1.0
+_CONFIDENCE_OF_STATE[TrackingState.Inferred] = 0.5
+_CONFIDENCE_OF_STATE.flags.writeable = False
 
 
 def leap_points_m(

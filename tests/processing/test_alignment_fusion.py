@@ -144,3 +144,25 @@ def test_sensor_variances():
     assert lv[2, 2] > lv[0, 2]  # far from the device
     assert lv[0, 0] > lv[0, 2]  # the elbow is a guess
     assert np.all(np.isinf(leap_variance_m2(np.zeros(1), pts[:1])))
+
+
+def test_kinect_variance_and_confidence_lookups_equal_the_definitions() -> None:
+    """uint8 states go through a table of every possible state; the result is bitwise the
+    per-element definition (any other dtype still takes it)."""
+    from armcap.processing import kinect_confidence, kinect_variance_m2
+    from armcap.processing._fusion import kinect_sigma_m
+
+    rng = np.random.default_rng(2)
+    states = rng.integers(0, 256, size=(300, 25)).astype(np.uint8)  # >= 256 frames: table
+    states[:100] = rng.integers(0, 3, size=(100, 25))
+    kw = dict(spine_m=0.004, hand_m=0.03, inferred_factor=2.5)
+    sigma = kinect_sigma_m(spine_m=0.004, hand_m=0.03)
+    factor = np.where(states == 1, 2.5, 1.0)
+    expected = np.where(states == 0, np.inf, (sigma[None, :] * factor) ** 2)
+    np.testing.assert_array_equal(kinect_variance_m2(states, **kw), expected)
+    np.testing.assert_array_equal(kinect_variance_m2(states.astype(np.int64), **kw), expected)
+    np.testing.assert_array_equal(kinect_variance_m2(states[:1], **kw), expected[:1])
+    conf = np.select([states == 2, states == 1], [1.0, 0.5], 0.0)
+    np.testing.assert_array_equal(kinect_confidence(states), conf)
+    np.testing.assert_array_equal(kinect_confidence(states.astype(np.int16)), conf)
+    assert set(np.unique(conf)) == {0.0, 0.5, 1.0}
