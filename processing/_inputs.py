@@ -158,7 +158,7 @@ def leap_input(obj: Any) -> LeapInput:
     for name in ("palm_position_m", "wrist_m", "elbow_m"):
         arr = np.asarray(_get(obj, name), dtype=np.float64)
         _check(name, arr, (n, 3), "leap")
-        fields[name] = np.where(present[:, None], arr, np.nan)
+        fields[name] = _nan_where_absent(arr, present)
     tips = np.asarray(_get(obj, "finger_tips_m"), dtype=np.float64)
     _check("finger_tips_m", tips, (n, 5, 3), "leap")
     _check("confidence", conf, (n,), "leap")
@@ -170,5 +170,14 @@ def leap_input(obj: Any) -> LeapInput:
         fields["palm_position_m"],
         fields["wrist_m"],
         fields["elbow_m"],
-        np.where(present[:, None, None], tips, np.nan),
+        _nan_where_absent(tips, present),
     )
+
+
+def _nan_where_absent(arr: FloatArray, present: npt.NDArray[np.bool_]) -> FloatArray:
+    """``arr`` (n, ...) NaN in the frames not ``present`` (n,): the array itself, not a
+    copy, when those frames are NaN already (as recorded streams have them)."""
+    if np.all(np.isnan(arr[~present])):
+        return arr
+    out: FloatArray = np.where(present.reshape((-1,) + (1,) * (arr.ndim - 1)), arr, np.nan)
+    return out

@@ -135,11 +135,19 @@ def test_inputs_stay_writeable_and_unchanged_and_outputs_do_not_share_their_memo
     s = session_factory(5.0, 0)
     kin = _replace(s.kinect, positions_m=np.array(s.kinect.positions_m))
     before = kin.positions_m.copy()
-    r = _process(s, offset_of(s), kinect=kin)
+    # the Leap points too (NaN already where the hand is absent: used without a copy)
+    names = ("palm_position_m", "wrist_m", "elbow_m", "finger_tips_m")
+    leap = _replace(s.leap, **{k: np.array(getattr(s.leap, k)) for k in names})
+    leap_before = {k: getattr(leap, k).copy() for k in names}
+    r = _process(s, offset_of(s), kinect=kin, leap=leap)
     assert kin.positions_m.flags.writeable
     np.testing.assert_array_equal(kin.positions_m, before)
     assert not np.shares_memory(r.positions_m, kin.positions_m)
     assert not r.positions_m.flags.writeable
+    for k in names:
+        assert getattr(leap, k).flags.writeable
+        np.testing.assert_array_equal(getattr(leap, k), leap_before[k])
+        assert not np.shares_memory(r.positions_m, getattr(leap, k))
 
 
 def test_clock_offsets_of_seconds(session_factory, offset_of, metrics_of):
