@@ -41,7 +41,7 @@ def _fall_back(function: ca.Function, reason: str) -> ca.Function:
     if reason not in _warned:
         _warned.add(reason)
         _log.warning(
-            "%s: casadi functions run in its virtual machine (about 4x slower IOC solves; "
+            "%s: casadi functions run in its virtual machine (IOC solves about 2.7x slower; "
             "set casadi_compile = false in [ioc] to silence this)",
             reason,
         )
@@ -97,4 +97,7 @@ def compiled(
                     function, f"compiling with {compiler} failed ({result.stderr.strip()[:200]})"
                 )
             os.replace(partial, library)  # atomic: parallel builders never load half a file
-    return ca.external(name, str(library))
+    try:
+        return ca.external(name, str(library))
+    except RuntimeError as exc:  # e.g. a cache shared with a machine of another architecture
+        return _fall_back(function, f"cannot load {library} ({str(exc).strip()[:200]})")

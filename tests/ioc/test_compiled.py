@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import shutil
 from pathlib import Path
 
@@ -80,3 +81,24 @@ def test_dense_cost_of_an_ocp_solution_matches_its_quadrature() -> None:
     q, qd, _ = ocp_trajectory(r)(np.array([0.0, r.duration_s]))
     np.testing.assert_allclose(q, r.q_rad[[0, -1]], atol=1e-12)
     np.testing.assert_allclose(qd, 0.0, atol=1e-6)  # end: integrated to the defect tolerance
+
+
+def test_an_unloadable_cached_library_falls_back_to_the_virtual_machine(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from armcap.ioc import _compiled
+
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("tiny_broken_fn", [x], [ca.exp(x)])
+    gen = ca.CodeGenerator("tiny_broken_fn.c", {"with_header": False})
+    gen.add(f)
+    gen.generate(f"{tmp_path}/")
+    digest = hashlib.sha256((tmp_path / "tiny_broken_fn.c").read_bytes()).hexdigest()[:20]
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / f"tiny_broken_fn_{digest}_O0.so").write_bytes(b"not a shared library")
+    monkeypatch.setattr(_compiled, "_warned", set())
+    with caplog.at_level("WARNING", logger=_compiled.__name__):
+        got = _compiled.compiled(f, cache)
+    assert got is f
+    assert any("cannot load" in r.getMessage() for r in caplog.records)
