@@ -22,7 +22,9 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["compiled", "default_cache_dir"]
+from ..configs import IocConfig
+
+__all__ = ["compiled", "compiled_if_configured", "default_cache_dir"]
 
 _log = logging.getLogger(__name__)
 _warned: set[str] = set()
@@ -101,3 +103,10 @@ def compiled(
         return ca.external(name, str(library))
     except RuntimeError as exc:  # e.g. a cache shared with a machine of another architecture
         return _fall_back(function, f"cannot load {library} ({str(exc).strip()[:200]})")
+
+
+def compiled_if_configured(function: ca.Function, config: IocConfig) -> ca.Function:
+    """``function`` compiled as ``config.casadi_compile*`` says, else itself."""
+    if not config.casadi_compile:
+        return function
+    return compiled(function, config.casadi_cache_dir or None, level=config.casadi_compile_level)

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..configs import IocConfig
 from ._casadi_model import ArmFunctions
-from ._compiled import compiled
+from ._compiled import compiled_if_configured
 from ._features import COST_TERMS, gauss_legendre
 
 __all__ = ["constraint_jacobian", "lagrangian_hessian", "objective_gradient"]
@@ -154,7 +154,6 @@ def lagrangian_hessian(
     extra_f: Any,
     extra_g: Any,
     g_extra: slice,
-    sample_function: ca.Function | None = None,
 ) -> ca.Function:
     """The ``hess_lag`` function for casadi's IPOPT interface: (x, p, lam_f, lam_g) -> triu H.
 
@@ -172,8 +171,6 @@ def lagrangian_hessian(
     extra_f, extra_g : casadi.MX
         Objective and constraint parts not covered by the intervals (jerk, end poses), which
         casadi differentiates itself; ``g_extra`` their rows in g.
-    sample_function : casadi.Function, optional
-        Replacement for the SX per-sample derivative function (e.g. compiled C).
     """
     n, k = fns.n_joints, config.n_knots
     rows = 3 * n + 1
@@ -181,11 +178,7 @@ def lagrangian_hessian(
     nodes, gl_w = gauss_legendre(config.quadrature_points)
     m = len(nodes)
     n_s = s_mat.shape[0]
-    sample = sample_function or _sample_function(fns, config, terms, formulation)
-    if sample_function is None and config.casadi_compile:
-        sample = compiled(
-            sample, config.casadi_cache_dir or None, level=config.casadi_compile_level
-        )
+    sample = compiled_if_configured(_sample_function(fns, config, terms, formulation), config)
     chain = _interval_chain(n, config, terms, formulation, n_s)
     sigma = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", n_g)
@@ -267,11 +260,7 @@ def constraint_jacobian(
     rows = 3 * n + 1
     nodes, _ = gauss_legendre(config.quadrature_points)
     m = len(nodes)
-    power_jac = _power_jacobian_function(fns)
-    if config.casadi_compile:
-        power_jac = compiled(
-            power_jac, config.casadi_cache_dir or None, level=config.casadi_compile_level
-        )
+    power_jac = compiled_if_configured(_power_jacobian_function(fns), config)
     v = ca.SX.sym("v", rows)
     jy = ca.SX.sym("Jy", n, rows * m)
     lin = ca.vertcat(
@@ -352,11 +341,9 @@ def objective_gradient(
     nodes, gl_w = gauss_legendre(config.quadrature_points)
     m = len(nodes)
     n_s = s_mat.shape[0]
-    sample = _sample_gradient_function(fns, config, terms, formulation)
-    if config.casadi_compile:
-        sample = compiled(
-            sample, config.casadi_cache_dir or None, level=config.casadi_compile_level
-        )
+    sample = compiled_if_configured(
+        _sample_gradient_function(fns, config, terms, formulation), config
+    )
     v = ca.SX.sym("v", rows)
     s = ca.SX.sym("s", n_s)
     a_sx = ca.SX.sym("alpha", len(COST_TERMS))
