@@ -787,7 +787,7 @@ class _System:
                 on_args = (on_lo, on.z, on.var, on.ok, on.points, on_d2)
             off_pts = self.off.points if self.off is not None else none_i
             bad = kern.chain_solve3(
-                x, g, np.zeros((2, 24, n_p)), np.zeros((3, 3, n_p)), *dyn, wl, self.p0i,
+                x, g, np.zeros((4, 24, n_p)), np.zeros((3, 3, n_p)), *dyn, wl, self.p0i,
                 self.st_lo, self.st_p, self.prior_r, self.nd_prec, self.nd_rz, self.slot,
                 lo, w, z, var, act, np.flatnonzero(self.slot >= 0), solved,
                 np.flatnonzero(~solved), off_pts, none_f if off_d2 is None else off_d2,

@@ -357,6 +357,68 @@ def _between_bottom3(k, col, lo, w, z, var, act):
 
 
 @_inline
+def _between_both3(k, col, lo, w, z, var, act):
+    """:func:`_between_top3` (24 values) and then the terms of the same rows on node
+    k + 1 as :func:`_between_bottom3` at node k + 1 (15 values): one pass over the rows of
+    interval k, each sum accumulated as in those two."""
+    t00 = t01 = t02 = t11 = t12 = t22 = 0.0
+    u00 = u01 = u02 = u10 = u11 = u12 = u20 = u21 = u22 = 0.0
+    v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
+    b00 = b01 = b02 = b11 = b12 = b22 = 0.0
+    c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+    for m in range(lo[k], lo[k + 1]):
+        if not act[m, col]:
+            continue
+        prec = 1.0 / var[m, col]
+        w0, w1, w2, w3, w4, w5 = w[m, 0], w[m, 1], w[m, 2], w[m, 3], w[m, 4], w[m, 5]
+        z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
+        a0, a1, a2 = prec * w0, prec * w1, prec * w2
+        a3, a4, a5 = prec * w3, prec * w4, prec * w5
+        t00 += a0 * w0
+        t01 += a0 * w1
+        t02 += a0 * w2
+        t11 += a1 * w1
+        t12 += a1 * w2
+        t22 += a2 * w2
+        u00 += a0 * w3
+        u01 += a0 * w4
+        u02 += a0 * w5
+        u10 += a1 * w3
+        u11 += a1 * w4
+        u12 += a1 * w5
+        u20 += a2 * w3
+        u21 += a2 * w4
+        u22 += a2 * w5
+        v00 += a0 * z0
+        v01 += a0 * z1
+        v02 += a0 * z2
+        v10 += a1 * z0
+        v11 += a1 * z1
+        v12 += a1 * z2
+        v20 += a2 * z0
+        v21 += a2 * z1
+        v22 += a2 * z2
+        b00 += a3 * w3
+        b01 += a3 * w4
+        b02 += a3 * w5
+        b11 += a4 * w4
+        b12 += a4 * w5
+        b22 += a5 * w5
+        c00 += a3 * z0
+        c01 += a3 * z1
+        c02 += a3 * z2
+        c10 += a4 * z0
+        c11 += a4 * z1
+        c12 += a4 * z2
+        c20 += a5 * z0
+        c21 += a5 * z1
+        c22 += a5 * z2
+    return (t00, t01, t02, t11, t12, t22, u00, u01, u02, u10, u11, u12, u20, u21, u22,
+            v00, v01, v02, v10, v11, v12, v20, v21, v22,
+            b00, b01, b02, b11, b12, b22, c00, c01, c02, c10, c11, c12, c20, c21, c22)  # fmt: skip
+
+
+@_inline
 def _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz, slot, lo, w, z, var,
              act):  # fmt: skip
     """Upper diagonal block (6), the block to node k + 1 (9) and the right-hand side (9,
@@ -550,12 +612,14 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
     that the compiler vectorises (the points in ``solved`` (P,) bool must have positive
     pivots; the columns ``unsolved`` of ``x`` are set to NaN).
 
-    ``sc`` (2, 24, P) and ``zz`` (3, 3, P, zeros) are scratch. Segment starts in node
+    ``sc`` (4, 24, P) and ``zz`` (3, 3, P, zeros) are scratch. Segment starts in node
     order: those of node k are rows ``st_lo[k] .. st_lo[k + 1] - 1`` of ``prior_r``, of
     the points ``st_p``. The measurements between nodes come as one set (see
     :func:`_between_top3`), of the points ``between``. Scratch rows per point: the block
     S (upper, 0–5; the Cholesky factor after elimination), B to the next node (6–14,
-    row-major) and the right-hand side (15–23, coordinate-major).
+    row-major) and the right-hand side (15–23, coordinate-major) in ``sc[k & 1]``; the
+    terms of interval k's measurements on node k + 1 (rows 0–14, as
+    :func:`_between_bottom3`) in ``sc[2 + (k & 1)]``.
 
     The back substitution also scores the measurements (:func:`residual_d2`, the same
     arithmetic) while the states are at hand: those between nodes in use (``act``; their
@@ -573,6 +637,8 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
         fb = 1.0 if k < n - 1 else 0.0
         cur = sc[k & 1]
         prv = sc[1 - (k & 1)]
+        bot = sc[2 + (k & 1)]  # interval k's terms on node k + 1
+        bot_prv = sc[3 - (k & 1)]  # interval k - 1's on node k
         # the blocks from the dynamics and the measurements on the node
         for p in range(n_p):
             wa = wl[ka, p] * fa
@@ -601,24 +667,27 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
             for c in range(3):
                 for a in range(3):
                     cur[15 + 3 * c + a, p] += prior_r[i, a, c]
-        # the measurements between nodes
+        # the measurements between nodes: interval k's rows are read once, for their terms
+        # on node k (added now) and on node k + 1 (kept in ``bot`` for the next node);
+        # the same sums, added in the same order as _between_top3 then _between_bottom3
         for j in range(between.size):
             p = between[j]
             col = slot[p]
             if k < n - 1:
-                t = _between_top3(k, col, lo, w, z, var, act)
+                t = _between_both3(k, col, lo, w, z, var, act)
                 for i in range(15):
                     cur[i, p] += t[i]
                 for a in range(3):
                     for c in range(3):
                         cur[15 + 3 * c + a, p] += t[15 + 3 * a + c]
+                for i in range(15):
+                    bot[i, p] = t[24 + i]
             if k > 0:
-                t = _between_bottom3(k, col, lo, w, z, var, act)
                 for i in range(6):
-                    cur[i, p] += t[i]
+                    cur[i, p] += bot_prv[i, p]
                 for a in range(3):
                     for c in range(3):
-                        cur[15 + 3 * c + a, p] += t[6 + 3 * a + c]
+                        cur[15 + 3 * c + a, p] += bot_prv[6 + 3 * a + c, p]
         # elimination (see _eliminate3), split into loops the compiler can vectorise:
         # S^ = S - B_prev^T G_prev, r^ = r - B_prev^T z_prev (zeros before the first node)
         gp = g[k - 1] if k > 0 else zz
@@ -685,18 +754,48 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
                                     + gk[i, 2, p] * xn[2, c, p])  # fmt: skip
         _nan_columns(xk, unsolved)
         _score_on(x, k, on_lo, on_z, on_var, on_ok, on_pts, on_d2)
-        if off_d2.shape[0]:
-            for m in range(lo[k], lo[k + 1]):
-                for col in range(off_pts.size):
-                    if not act[m, col]:
-                        continue
-                    p = off_pts[col]
-                    acc = 0.0
-                    for c in range(3):
-                        r = z[m, col, c] - _predict_one(x, m, p, k, w, False, c)
-                        acc += r * r
-                    off_d2[m, col] = acc / var[m, col]
+        if off_d2.shape[0] and lo[k + 1] > lo[k]:
+            _score_between3(xk, xn, lo[k], lo[k + 1], w, z, var, act, off_pts, off_d2)
     return -1
+
+
+@_inline
+def _score_between3(xk, xn, m_lo, m_hi, w, z, var, act, off_pts, off_d2):
+    """:func:`residual_d2` of the rows ``m_lo .. m_hi - 1`` in use of the set between
+    nodes k (states ``xk``) and k + 1 (``xn``): per column, its point's 18 states are
+    loaded once for all the interval's rows; the same arithmetic as :func:`_predict_one`."""
+    for col in range(off_pts.size):
+        p = off_pts[col]
+        x00, x01, x02 = xk[0, 0, p], xk[0, 1, p], xk[0, 2, p]
+        x10, x11, x12 = xk[1, 0, p], xk[1, 1, p], xk[1, 2, p]
+        x20, x21, x22 = xk[2, 0, p], xk[2, 1, p], xk[2, 2, p]
+        y00, y01, y02 = xn[0, 0, p], xn[0, 1, p], xn[0, 2, p]
+        y10, y11, y12 = xn[1, 0, p], xn[1, 1, p], xn[1, 2, p]
+        y20, y21, y22 = xn[2, 0, p], xn[2, 1, p], xn[2, 2, p]
+        for m in range(m_lo, m_hi):
+            if not act[m, col]:
+                continue
+            w0, w1, w2, w3, w4, w5 = w[m, 0], w[m, 1], w[m, 2], w[m, 3], w[m, 4], w[m, 5]
+            v = 0.0
+            v += w0 * x00 + w3 * y00
+            v += w1 * x10 + w4 * y10
+            v += w2 * x20 + w5 * y20
+            r = z[m, col, 0] - v
+            acc = 0.0
+            acc += r * r
+            v = 0.0
+            v += w0 * x01 + w3 * y01
+            v += w1 * x11 + w4 * y11
+            v += w2 * x21 + w5 * y21
+            r = z[m, col, 1] - v
+            acc += r * r
+            v = 0.0
+            v += w0 * x02 + w3 * y02
+            v += w1 * x12 + w4 * y12
+            v += w2 * x22 + w5 * y22
+            r = z[m, col, 2] - v
+            acc += r * r
+            off_d2[m, col] = acc / var[m, col]
 
 
 @_inline
