@@ -289,13 +289,14 @@ import sys, time, numpy as np
 from Pose2Sim.filtering import kalman_filter
 data = np.load(sys.argv[1])
 rate, sigma_m = float(sys.argv[2]), float(sys.argv[3])
+steps = np.load(sys.argv[4])  # (settings, joints): acceleration step per frame
 outs, cpus = [], []
-for accel_step in (float(a) for a in sys.argv[4].split(",")):
+for row in steps:
     out = np.empty_like(data)
     t = time.process_time()
     for j in range(data.shape[1]):
         out[:, j] = kalman_filter(
-            data[:, j], rate, sigma_m, accel_step, nb_dimensions=3, nb_derivatives=3, smooth=True
+            data[:, j], rate, sigma_m, float(row[j]), nb_dimensions=3, nb_derivatives=3, smooth=True
         )
     cpus.append(time.process_time() - t)
     outs.append(out)
@@ -311,8 +312,12 @@ _SIGMA_M = 0.02
 _JERK_PSD = 50.0
 #: Process noise densities (m^2/s^5) over which each smoother is tuned on a short session.
 _JERK_GRID = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
+#: The same for the trunk joints when ours is tuned as the pipeline sets it up (one process
+#: noise for the trunk, one for the arms: ``joint_process_noise``).
+_TRUNK_GRID = (1e-4, 1e-3, 1e-2, 0.1, 1.0)
 #: Sessions (seeds, 120 s each) on which the accuracy of the two is compared: one session's
-#: difference (about +-0.03 mm either way) is within the spread between noise realisations.
+#: difference (a few hundredths of a millimetre either way at the same settings) is within
+#: the spread between noise realisations.
 _ACCURACY_SEEDS = (0, 1, 2, 3, 4)
 
 
@@ -354,13 +359,32 @@ def _pose2sim_input(s: Any) -> Any:
     return pos
 
 
-def _run_pose2sim(py: Path, pos: Any, jerk_psd: Any) -> tuple[list[float], Any] | None:
-    """Pose2Sim at each process noise (as q, m^2/s^5): CPU seconds, (k, n, 25, 3)."""
-    steps = ",".join(repr(float(np.sqrt(q / 30.0))) for q in jerk_psd)
+def _per_joint(q: Any) -> Any:
+    """Process noise (25,) per joint from one value, or from a (trunk, arms) pair placed as
+    the pipeline does (``TORSO_JOINTS``)."""
+    from armcap.processing._pipeline import TORSO_JOINTS
+
+    if np.ndim(q) == 0:
+        return np.full(25, float(q))
+    out = np.full(25, float(q[1]))
+    out[list(TORSO_JOINTS)] = float(q[0])
+    return out
+
+
+def _label(q: Any) -> str:
+    return f"q {float(q):g}" if np.ndim(q) == 0 else f"q trunk {q[0]:g} / arms {q[1]:g}"
+
+
+def _run_pose2sim(py: Path, pos: Any, settings: Any) -> tuple[list[float], Any] | None:
+    """Pose2Sim at each process noise setting (one q, or a (trunk, arms) pair, m^2/s^5;
+    Pose2Sim is called joint by joint, so a joint gets its own): CPU s, (k, n, 25, 3)."""
+    steps = np.stack([np.sqrt(_per_joint(q) / 30.0) for q in settings])
     with tempfile.TemporaryDirectory() as tmp:
         src, dst = Path(tmp) / "in.npy", Path(tmp) / "out.npy"
         np.save(src, pos)
-        args = [str(py), "-c", _POSE2SIM_SCRIPT, str(src), "30", str(_SIGMA_M), steps, str(dst)]
+        np.save(Path(tmp) / "steps.npy", steps)
+        args = [str(py), "-c", _POSE2SIM_SCRIPT, str(src), "30", str(_SIGMA_M)]
+        args += [str(Path(tmp) / "steps.npy"), str(dst)]
         proc = subprocess.run(args, capture_output=True, text=True)
         if proc.returncode != 0:
             print(f"Pose2Sim comparison skipped: {proc.stderr.strip().splitlines()[-1:]}")
@@ -369,7 +393,7 @@ def _run_pose2sim(py: Path, pos: Any, jerk_psd: Any) -> tuple[list[float], Any] 
         return cpus, np.load(dst)
 
 
-def _run_ours(s: Any, pos: Any, jerk_psd: float, repeats: int = 3) -> tuple[float, Any]:
+def _run_ours(s: Any, pos: Any, q: Any, repeats: int = 3) -> tuple[float, Any]:
     from armcap.processing import Measurements, smooth_banded
 
     t_s = (s.kinect.device_time_ns - s.kinect.device_time_ns[0]) / 1e9
@@ -382,7 +406,7 @@ def _run_ours(s: Any, pos: Any, jerk_psd: float, repeats: int = 3) -> tuple[floa
             [Measurements(t_s, pos, var, np.arange(25))],
             n_points=25,
             model="constant_acceleration",
-            process_noise=jerk_psd,
+            process_noise=_per_joint(q),
         ).x[..., 0]
         cpus.append(time.process_time() - c)
     return min(cpus), ours
@@ -392,14 +416,21 @@ def compare_pose2sim(s: Any, _result: Any) -> None:
     """Pose2Sim's ``kalman_filter`` (filterpy KalmanFilter + rts_smoother per joint)
     against :func:`~armcap.processing.smooth_banded` on the same array.
 
-    Same settings: measurement sigma 2 cm for both (Pose2Sim's ``measurement_noise`` is
-    that standard deviation, R = sigma^2); the same constant-acceleration model. Pose2Sim's
-    ``process_noise`` is the standard deviation of the acceleration's change per frame
-    (filterpy ``Q_discrete_white_noise(3, dt, var=process_noise**2)``), ours the spectral
-    density q of a continuous white jerk (``Q_continuous_white_noise``): both give the
-    acceleration the same variance growth per frame when process_noise = sqrt(q * dt).
-    Pose2Sim assumes a constant frame rate (30 Hz); ours uses the time stamps (the
-    synthetic Kinect drops 1 % of its frames and jitters 1.5 ms).
+    Same measurement model for both: sigma 2 cm for every joint (Pose2Sim's
+    ``measurement_noise`` is that standard deviation, R = sigma^2) and a constant-
+    acceleration motion model. Pose2Sim's ``process_noise`` is the standard deviation of
+    the acceleration's change per frame (filterpy ``Q_discrete_white_noise(3, dt,
+    var=process_noise**2)``), ours the spectral density q of a continuous white jerk
+    (``Q_continuous_white_noise``): both give the acceleration the same variance growth per
+    frame when process_noise = sqrt(q * dt). Pose2Sim assumes a constant frame rate
+    (30 Hz); ours uses the time stamps (the synthetic Kinect drops 1 % of its frames and
+    jitters 1.5 ms).
+
+    Each is tuned against the truth of one short session the way it is set up: Pose2Sim
+    with its one process noise, ours with the pipeline's two (trunk and arms,
+    ``joint_process_noise``). The accuracy over longer sessions is then printed for each at
+    its tuned setting and for both at identical settings (Pose2Sim's one q; ours' pair),
+    which isolates the one modelling difference, the discretisation of the process noise.
     """
     py = _pose2sim_python()
     if py is None:
@@ -422,51 +453,71 @@ def compare_pose2sim(s: Any, _result: Any) -> None:
     print(f"Pose2Sim check and tuning (30 s session, raw RMSE {rmse(short_pos, short):.2f} mm):")
     for q, a, b in zip(_JERK_GRID, theirs_grid, ours_grid, strict=True):
         print(
-            f"  q {q:6.1f} m^2/s^5 ({np.sqrt(q / 30.0):5.2f} m/s^2 per frame): Pose2Sim "
+            f"  q {q:6.2f} m^2/s^5 ({np.sqrt(q / 30.0):5.2f} m/s^2 per frame): Pose2Sim "
             f"{a:6.2f} mm, ours {b:6.2f} mm"
         )
     q_theirs = _JERK_GRID[int(np.argmin(theirs_grid))]
-    q_ours = _JERK_GRID[int(np.argmin(ours_grid))]
+    pairs = [(qt, qa) for qt in _TRUNK_GRID for qa in _JERK_GRID]
+    pair_mm = [rmse(_run_ours(short, short_pos, q, repeats=1)[1], short) for q in pairs]
+    q_ours = pairs[int(np.argmin(pair_mm))]
+    print(
+        f"  tuned: Pose2Sim {_label(q_theirs)} ({min(theirs_grid):.3f} mm); ours "
+        f"{_label(q_ours)} ({min(pair_mm):.3f} mm, {len(pairs)} pairs tried)"
+    )
     pos = _pose2sim_input(s)
-    qs = sorted({_JERK_PSD, q_theirs})
-    got = _run_pose2sim(py, pos, qs)
+    settings: list[Any] = [_JERK_PSD, q_theirs]
+    got = _run_pose2sim(py, pos, settings)
     if got is None:
         return
     shape = f"({pos.shape[0]} x 25 x 3, raw RMSE {rmse(pos, s):.2f} mm)"
     ratios = []
-    for label, qt, qo in (
-        ("same settings", _JERK_PSD, _JERK_PSD),
-        ("each at its best", q_theirs, q_ours),
-    ):
-        theirs_s, theirs = got[0][qs.index(qt)], got[1][qs.index(qt)]
+    for label, i, qo in (("same settings", 0, _JERK_PSD), ("each as tuned", 1, q_ours)):
+        theirs_s, theirs = got[0][i], got[1][i]
         ours_s, ours = _run_ours(s, pos, qo)
         ratios.append(theirs_s / ours_s)
         print(
-            f"Pose2Sim kalman_filter vs ours, {label} (q {qt:g} / {qo:g}) on {shape}: Pose2Sim "
-            f"{theirs_s:.2f} s CPU, RMSE {rmse(theirs, s):.2f} mm; ours {ours_s:.3f} s CPU, "
-            f"RMSE {rmse(ours, s):.2f} mm; ratio {theirs_s / ours_s:.0f}x"
+            f"Pose2Sim kalman_filter vs ours, {label} ({_label(settings[i])} / {_label(qo)}) "
+            f"on {shape}: Pose2Sim {theirs_s:.2f} s CPU, RMSE {rmse(theirs, s):.2f} mm; ours "
+            f"{ours_s:.3f} s CPU, RMSE {rmse(ours, s):.2f} mm; ratio {theirs_s / ours_s:.0f}x"
         )
-    # accuracy over several sessions, both at Pose2Sim's best setting
-    theirs_mm, ours_mm = [], []
+    # accuracy over several sessions: each as tuned, and both at identical settings
+    columns = ("Pose2Sim tuned", "ours tuned", "Pose2Sim at ours'", "ours at Pose2Sim's")
+    mm: dict[str, list[float]] = {c: [] for c in columns}
+    print(f"  accuracy (120 s sessions, RMSE mm): {', '.join(columns)}")
     for seed in _ACCURACY_SEEDS:
         sess = generate_session(SyntheticConfig(duration_s=120.0, seed=seed))
         p = _pose2sim_input(sess)
-        run = _run_pose2sim(py, p, [q_theirs])
+        run = _run_pose2sim(py, p, [q_theirs, q_ours])
         if run is None:
             return
-        theirs_mm.append(rmse(run[1][0], sess))
-        ours_mm.append(rmse(_run_ours(sess, p, q_theirs, repeats=1)[1], sess))
-        print(
-            f"  seed {seed} (120 s, q {q_theirs:g}): Pose2Sim {theirs_mm[-1]:.3f} mm, ours "
-            f"{ours_mm[-1]:.3f} mm ({ours_mm[-1] - theirs_mm[-1]:+.3f})"
+        row = (
+            rmse(run[1][0], sess),
+            rmse(_run_ours(sess, p, q_ours, repeats=1)[1], sess),
+            rmse(run[1][1], sess),
+            rmse(_run_ours(sess, p, q_theirs, repeats=1)[1], sess),
         )
-    mean_theirs, mean_ours = float(np.mean(theirs_mm)), float(np.mean(ours_mm))
-    met = min(ratios) >= 30.0 and mean_ours <= mean_theirs
+        for c, v in zip(columns, row, strict=True):
+            mm[c].append(v)
+        print(
+            f"  seed {seed}: " + ", ".join(f"{v:.3f}" for v in row) + f" (ours tuned "
+            f"{row[1] - row[0]:+.3f}; identical settings ours {row[3] - row[0]:+.3f} and "
+            f"{row[1] - row[2]:+.3f})"
+        )
+    mean = {c: float(np.mean(v)) for c, v in mm.items()}
+    met = min(ratios) >= 30.0 and mean["ours tuned"] <= mean["Pose2Sim tuned"]
     print(
         f"Pose2Sim vs ours: {min(ratios):.0f}x faster (10-minute array, the slower of the two "
-        f"settings); RMSE over {len(_ACCURACY_SEEDS)} sessions Pose2Sim {mean_theirs:.3f} mm, "
-        f"ours {mean_ours:.3f} mm; target >= 30x at equal or lower RMSE: "
-        f"{'MET' if met else 'NOT MET'}"
+        f"settings); RMSE over {len(_ACCURACY_SEEDS)} sessions, each as tuned: Pose2Sim "
+        f"{mean['Pose2Sim tuned']:.3f} mm, ours {mean['ours tuned']:.3f} mm; target >= 30x "
+        f"at equal or lower RMSE: {'MET' if met else 'NOT MET'}"
+    )
+    # ours minus Pose2Sim at identical settings (positive: Pose2Sim more accurate)
+    same_one = mean["ours at Pose2Sim's"] - mean["Pose2Sim tuned"]
+    same_pair = mean["ours tuned"] - mean["Pose2Sim at ours'"]
+    print(
+        f"  at identical settings ours is {same_one:+.3f} mm ({_label(q_theirs)}) and "
+        f"{same_pair:+.3f} mm ({_label(q_ours)}) off Pose2Sim (positive: Pose2Sim more "
+        "accurate; the one modelling difference is the discretisation of the process noise)"
     )
 
 
