@@ -298,25 +298,41 @@ def _kinect_fallback(reader: Any, arm: str) -> tuple[Any, Any, str]:
     return times[idx], positions[idx], what
 
 
-def _tcp_sigma_from_flags(reader: Any, times_ns: Any, arm: str, processing: Any) -> Any:
-    """Per-TCP-frame noise (m) from the ``/fused/joints`` flags at the same log times.
+def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -> Any:
+    """TCP noise, and the arm points in the body frame with their noise, at the TCP times.
 
-    A TCP frame without a fused-joints message at its time gets the Kinect hand noise.
+    From ``/fused/joints`` (flags, positions) and ``/derived/body_frame`` at the same log
+    times: ``(tcp_sigma_m, points_m, points_sigma_m)``; points are None without the body
+    frame topic, NaN on frames without both messages.
     """
     import numpy as np
 
     from .capture import KINECT_N_JOINTS
-    from .datasets import TOPIC_FUSED_JOINTS
-    from .processing import tcp_sigma_m
+    from .datasets import TOPIC_BODY_FRAME, TOPIC_FUSED_JOINTS
+    from .processing import arm_points_in_body, tcp_sigma_m
 
-    flags = np.zeros((times_ns.size, KINECT_N_JOINTS), dtype=np.uint8)
+    n = times_ns.size
+    flags = np.zeros((n, KINECT_N_JOINTS), dtype=np.uint8)
+    joints = np.full((n, KINECT_N_JOINTS, 3), np.nan)
     row = {int(t): i for i, t in enumerate(times_ns)}
     for m in reader.messages(TOPIC_FUSED_JOINTS):
         i = row.get(int(m.log_time_ns))
         if i is not None:
             f = np.frombuffer(m.message.flags, dtype=np.uint8)[:KINECT_N_JOINTS]
             flags[i, : f.size] = f
-    return tcp_sigma_m(flags, arm=arm, config=processing)
+            p = np.asarray(m.message.positions_m, dtype=np.float64)
+            if p.size == 3 * KINECT_N_JOINTS:
+                joints[i] = p.reshape(KINECT_N_JOINTS, 3)
+    sigma = tcp_sigma_m(flags, arm=arm, config=processing)
+    if TOPIC_BODY_FRAME not in reader.info.topics:
+        return sigma, None, None
+    body = np.full((n, 4, 4), np.nan)
+    for m in reader.messages(TOPIC_BODY_FRAME):
+        i = row.get(int(m.log_time_ns))
+        if i is not None and m.message.valid and len(m.message.body2frame) == 16:
+            body[i] = np.asarray(m.message.body2frame, dtype=np.float64).reshape(4, 4)
+    points, points_sigma = arm_points_in_body(joints, body, flags, arm=arm, config=processing)
+    return sigma, points, points_sigma
 
 
 def run_segment(args: argparse.Namespace) -> int:
@@ -339,6 +355,7 @@ def run_segment(args: argparse.Namespace) -> int:
     full_config = config_from_args(args)
     config = full_config.datasets
     sigma_m = None
+    joint_fit: dict[str, Any] = {}
     with DatasetReader(args.file) as reader:
         if TOPIC_TCP in reader.info.topics:
             rows = [
@@ -350,8 +367,13 @@ def run_segment(args: argparse.Namespace) -> int:
             source = f"{TOPIC_TCP} (TCP in the body frame)"
             if TOPIC_FUSED_JOINTS in reader.info.topics:
                 arm = reader.session.get("arm", "right")
-                sigma_m = _tcp_sigma_from_flags(reader, times, arm, full_config.processing)
+                sigma_m, points, points_sigma = _fused_at_tcp_times(
+                    reader, times, arm, full_config.processing
+                )
                 source += ", weighted by the Leap flags of /fused/joints"
+                if points is not None:
+                    joint_fit = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
+                    source += ", boundaries fitted with its elbow, wrist and hand"
         elif TOPIC_KINECT_FRAMES in reader.info.topics:
             arm = reader.session.get("arm", "right")
             times, positions, source = _kinect_fallback(reader, arm)
@@ -367,7 +389,7 @@ def run_segment(args: argparse.Namespace) -> int:
                 path=str(args.file),
             )
         start = reader.info.start_ns or 0
-    found = segment_motions(times, positions, config=config, sigma_m=sigma_m)
+    found = segment_motions(times, positions, config=config, sigma_m=sigma_m, **joint_fit)
     records = [SegmentRecord(m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s) for m in found]
     out = write_segments(args.file, records, args.out)
     if args.json:

@@ -67,9 +67,17 @@ from ._pipeline import (
     process_session,
     smooth_session,
 )
-from ._segmentation import MotionSegment, segment_motions, tcp_sigma_m, tcp_speed_m_s
+from ._segmentation import (
+    ARM_POINT_JOINTS,
+    MotionSegment,
+    arm_points_in_body,
+    segment_motions,
+    tcp_sigma_m,
+    tcp_speed_m_s,
+)
 
 __all__: list[str] = [
+    "ARM_POINT_JOINTS",
     "FUSED_POINTS",
     "METADATA_PROCESSING",
     "TORSO_JOINTS",
@@ -96,6 +104,7 @@ __all__: list[str] = [
     "TimeStampReport",
     "align_session",
     "arm_angles_rad",
+    "arm_points_in_body",
     "baseline_session",
     "body2kinect_frames",
     "check_time_stamps",

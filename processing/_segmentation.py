@@ -45,6 +45,19 @@ Three steps, all over whole-session arrays:
    median; the pauses' noise is measured on frames at or below it). Kinect-only frames in
    a pause then no longer drag the boundary of a reach whose frames the Leap saw.
 
+   **Several arm points jointly** (``extra_positions_m``). A rest-to-rest motion of the
+   arm starts and ends at the same instant for every point of it, and a joint-space
+   reach whose hand moves 2 cm can move the elbow or wrist far more at its ends. The
+   refinement then fits one ``(t0, t1)`` to the TCP and the extra points (the fused
+   elbow, wrist and hand in the body frame, :func:`arm_points_in_body`; not HandTip and
+   Thumb, of which the TCP is made), each with its own path ``g`` and bend prior, its own
+   noise measured in the pauses (its weight the TCP's pause variance over its own, its
+   Huber threshold from its own), and its own per-frame ``sigma``. The errors of the
+   points are treated as independent; whitening them with their covariance in the
+   pauses (combinations with independent errors, still of the model's form) was tried
+   and was worse (seeds 0-15: 12 beyond 50 ms with elbow and wrist, 50 with all five
+   hand and arm points), the pauses' error correlation not being that of the motions.
+
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
 fall to near zero; its timing is close to minimum jerk (the refinement's model; a real
@@ -52,16 +65,31 @@ reach that is not, e.g. with a long deceleration tail, gets boundaries where the
 fits best, which can be a few tens of milliseconds inside the last millimetre of
 motion). Nothing here knows the synthetic world's reach durations or distances.
 
-Measured (``tests/benchmarks/bench_segmentation.py``, 16 synthetic 30 s sessions, 209
-reaches, 418 boundaries): on the true TCP every reach is found and nothing else, worst
-boundary 4.4 ms; on the processed TCP (``process_session``, ~3 mm error with centimetre
-excursions where only the Kinect saw the hand) every reach and nothing else, with
-``sigma_m`` from the Leap flags median 10.0 ms, p90 34 ms, 16 of 418 boundaries beyond
-50 ms, worst 214 ms; without it (uniform weights) median 10.7 ms, p90 40 ms, 28 beyond
-50 ms, worst 402 ms (a 6 cm error of the Kinect-only hand in a pause). The 16 left are
-all where the Leap saw the hand: short reaches whose first ~150 ms move less than the
-1-2 mm drifting error of the processed TCP. Without the split four pairs of reaches were
-merged (errors of 2 s).
+Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions; seeds
+0-15: 209 reaches, 418 boundaries; seeds 16-31, held out while choosing the method: 210
+reaches, 420 boundaries). On the true TCP every reach is found and nothing else, worst
+boundary 4.4 ms. On the processed TCP (``process_session``, ~3 mm error with centimetre
+excursions where only the Kinect saw the hand), every reach and nothing else in all
+of these (median / p90 / worst, count beyond 50 ms):
+
+==================================  ======================  ===========================
+TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
+==================================  ======================  ===========================
+uniform weights                     10.7 / 40 / 402 ms, 28  10.6 / 30 / 1678 ms, 17 [*]
+``sigma_m`` from the Leap flags     10.0 / 34 / 214 ms, 16  10.5 / 28 / 199 ms, 11
++ elbow, wrist, hand (the CLI's)    9.9 / 30 / 69 ms, 8     10.0 / 26 / 91 ms, 7
+==================================  ======================  ===========================
+
+[*] and one extra segment.
+
+Other point sets (tried on seeds 0-15 alongside the one used, which follows the rule
+above rather than these numbers): + elbow, wrist 4 and 6 beyond 50 ms (worst 78, 87
+ms); + all five (elbow, wrist, hand, hand tip, thumb) 11 and 9 (worst 81, 115 ms). The
+joint fit costs ~0.45 s CPU per 30 s session against ~0.2 s for the TCP alone. The
+boundaries left beyond 50 ms (51-91 ms) are, all but one (seed 21, a Kinect-only reach),
+where the Leap saw the hand: reaches whose first or last ~150 ms move the TCP and every
+other point less than their 1-2 mm slowly drifting errors (the elbow's are 3-9 mm). Without the
+split four pairs of reaches were merged (errors of 2 s).
 
 References
 ----------
@@ -83,7 +111,14 @@ from ..configs import DatasetConfig, ProcessingConfig
 from ._errors import ProcessingError
 from ._pipeline import JointFlag
 
-__all__ = ["MotionSegment", "segment_motions", "tcp_sigma_m", "tcp_speed_m_s"]
+__all__ = [
+    "ARM_POINT_JOINTS",
+    "MotionSegment",
+    "arm_points_in_body",
+    "segment_motions",
+    "tcp_sigma_m",
+    "tcp_speed_m_s",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -251,6 +286,73 @@ def tcp_sigma_m(
     return np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
 
 
+#: The joints of the moving arm that :func:`arm_points_in_body` gives for the joint fit:
+#: those the TCP is not made of (HandTip and Thumb are, so their errors are largely the
+#: TCP's own). ``{side}`` is "Right" or "Left".
+ARM_POINT_JOINTS = ("Elbow{side}", "Wrist{side}", "Hand{side}")
+
+
+def arm_points_in_body(
+    positions_m: FloatArray,
+    body2kinect: FloatArray,
+    joint_flags: npt.NDArray[np.uint8],
+    *,
+    arm: str,
+    config: ProcessingConfig,
+) -> tuple[FloatArray, FloatArray]:
+    """The arm's elbow, wrist and hand in the body frame, for ``segment_motions``' joint fit.
+
+    Parameters
+    ----------
+    positions_m : ndarray of shape (n, 25, 3)
+        Fused joints in the ``kinect`` frame (``/fused/joints``), NaN where unknown.
+    body2kinect : ndarray of shape (n, 4, 4)
+        Body frame per frame (NaN where invalid).
+    joint_flags : ndarray of shape (n, 25), uint8
+        :class:`~armcap.processing.JointFlag` bits.
+    arm : {"right", "left"}
+    config : ProcessingConfig
+        ``leap_sigma_m`` where the Leap contributed to a joint, else
+        ``kinect_sigma_hand_m`` (only the ratio within a joint matters).
+
+    Returns
+    -------
+    points_m : ndarray of shape (n, 3, 3)
+        :data:`ARM_POINT_JOINTS` in the body frame (metres), NaN where unknown.
+    sigma_m : ndarray of shape (n, 3)
+        Their per-frame noise, for ``extra_sigma_m``.
+
+    Raises
+    ------
+    ProcessingError
+        Arrays of the wrong shapes or ``arm`` not "right"/"left".
+    """
+    joints = np.asarray(positions_m, dtype=np.float64)
+    frames = np.asarray(body2kinect, dtype=np.float64)
+    flags = np.asarray(joint_flags)
+    n = joints.shape[0] if joints.ndim == 3 else -1
+    if joints.shape != (n, KINECT_N_JOINTS, 3):
+        raise ProcessingError(
+            f"positions_m: expected shape (n, {KINECT_N_JOINTS}, 3), got {joints.shape}"
+        )
+    if frames.shape != (n, 4, 4):
+        raise ProcessingError(f"body2kinect: expected shape ({n}, 4, 4), got {frames.shape}")
+    if flags.shape != (n, KINECT_N_JOINTS):
+        raise ProcessingError(
+            f"joint_flags: expected shape ({n}, {KINECT_N_JOINTS}), got {flags.shape}"
+        )
+    if arm not in ("right", "left"):
+        raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
+    side = "Right" if arm == "right" else "Left"
+    idx = [int(KinectJoint[name.format(side=side)]) for name in ARM_POINT_JOINTS]
+    rot = frames[:, :3, :3]
+    # kinect -> body: R^T (p - o)
+    points = np.einsum("nji,nkj->nki", rot, joints[:, idx] - frames[:, None, :3, 3])
+    leap = (flags[:, idx] & np.uint8(JointFlag.LEAP)) != 0
+    sigma = np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
+    return points, sigma
+
+
 def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
     """(first, last) index pairs of the True runs of ``mask``."""
     padded = np.concatenate(([False], mask, [False]))
@@ -350,34 +452,45 @@ def _fit(
     p_m: FloatArray,
     t0: FloatArray,
     t1: FloatArray,
-    bend_weight: float,
+    bend_weight: FloatArray,
     weights: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Penalised weighted least-squares fit of the rest-to-rest model per (t0, t1) pair.
 
-    Model: ``p(t) = g(m(s))``, ``g(m) = Σ_k c_k m^k`` (k = 0.._PATH_DEGREE) with
-    ``s = (t - t0) / (t1 - t0)`` clipped to [0, 1] and ``m`` the minimum-jerk profile; the
-    3-vectors ``c_k`` are solved for. ``g`` is the hand path parametrised by the motion's
-    progress (a joint-space minimum-jerk reach is exactly of this form, with a curved
-    ``g``). Cost: weighted residual sum of squares plus ``bend_weight · ∫|g''|² dm``.
+    Model, for each of the ``k`` points: ``p(t) = g(m(s))``, ``g(m) = Σ_j c_j m^j``
+    (j = 0.._PATH_DEGREE) with ``s = (t - t0) / (t1 - t0)`` clipped to [0, 1] and ``m``
+    the minimum-jerk profile; the 3-vectors ``c_j`` are solved for, per point. ``g`` is
+    the point's path parametrised by the motion's progress (a joint-space minimum-jerk
+    reach moves every point of the arm exactly so, on its own curved ``g``, with the same
+    ``t0`` and ``t1``). Cost: weighted residual sum of squares plus, per point,
+    ``bend_weight · ∫|g''|² dm``, summed over the points.
+
+    Parameters
+    ----------
+    t_s : ndarray of shape (n,)
+    p_m : ndarray of shape (n, k, 3)
+        Positions; entries of weight 0 must be finite (any value).
+    t0, t1 : ndarray of shape (c,)
+    bend_weight : ndarray of shape (k,)
+    weights : ndarray of shape (n, k)
 
     Returns
     -------
     cost : ndarray of shape (c,)
-    resid : ndarray of shape (c, n, 3)
+    resid : ndarray of shape (c, n, k, 3)
     """
     s = (t_s[None, :] - t0[:, None]) / (t1 - t0)[:, None]
     m = _min_jerk(s)
-    design = np.stack([m**k for k in range(_PATH_DEGREE + 1)], axis=-1)  # (c, n, d + 1)
+    design = np.stack([m**j for j in range(_PATH_DEGREE + 1)], axis=-1)  # (c, n, d + 1)
     bend = _bend_matrix(_PATH_DEGREE)
-    xtx = np.einsum("cni,n,cnj->cij", design, weights, design)
-    xtx += 1e-12 * np.eye(_PATH_DEGREE + 1) + bend_weight * bend
-    xty = np.einsum("cni,n,nk->cik", design, weights, p_m)
+    xtx = np.einsum("cni,nk,cnj->ckij", design, weights, design)
+    xtx += 1e-12 * np.eye(_PATH_DEGREE + 1) + bend_weight[:, None, None] * bend
+    xty = np.einsum("cni,nk,nkx->ckix", design, weights, p_m)
     coef = np.linalg.solve(xtx, xty)
-    resid = p_m[None] - np.einsum("cni,cik->cnk", design, coef)
-    cost = np.einsum("cnk,n,cnk->c", resid, weights, resid)
-    if bend_weight > 0:
-        cost += bend_weight * np.einsum("cik,ij,cjk->c", coef, bend, coef)
+    resid = p_m[None] - np.einsum("cni,ckix->cnkx", design, coef)
+    cost = np.einsum("cnkx,nk,cnkx->c", resid, weights, resid)
+    if np.any(bend_weight > 0):
+        cost += np.einsum("k,ckix,ij,ckjx->c", bend_weight, coef, bend, coef)
     return np.asarray(cost), resid
 
 
@@ -389,7 +502,7 @@ def _search(
     *,
     window_s: float,
     dt_s: float,
-    bend_weight: float,
+    bend_weight: FloatArray,
     weights: FloatArray,
 ) -> tuple[float, float]:
     """Alternating 1-D grid searches for start and end, then a joint local refinement."""
@@ -426,20 +539,23 @@ def _refine(
     *,
     window_s: float,
     dt_s: float,
-    bend_weight: float,
-    huber_m: float,
-    scale: FloatArray | None = None,
+    bend_weight: FloatArray,
+    huber_m: FloatArray,
+    weight: FloatArray,
+    scale: FloatArray,
 ) -> tuple[float, float]:
     """Start and end of the best-fitting rest-to-rest model near ``(start_s, end_s)``.
 
-    Robust: iteratively reweighted least squares with Huber weights
-    ``min(1, huber_m / |r|)`` on each frame's residual ``r`` (metres), so that a
-    centimetre of tracking error in a pause does not drag a boundary. ``scale`` (n,)
-    is each frame's noise relative to the reference noise (1: typical): the frame
-    weighs ``1 / scale²`` and its Huber threshold is ``scale · huber_m``.
+    ``p_m`` (n, k, 3) holds ``k`` points of the arm (NaN-free; entries of weight 0 are
+    ignored), fitted jointly: one ``(t0, t1)``, a path per point. Robust: iteratively
+    reweighted least squares with Huber weights ``min(1, huber_m / |r|)`` on each frame's
+    residual ``r`` (metres) of each point, so that a centimetre of tracking error in a
+    pause does not drag a boundary. ``weight`` (n, k) is each entry's weight before the
+    Huber factor (0 for a missing one), ``scale`` (n, k) its noise relative to its
+    point's reference noise (1: typical; its Huber threshold is ``scale · huber_m``),
+    ``huber_m`` and ``bend_weight`` (k,) per point.
     """
-    base = np.ones(t_s.size) if scale is None else 1.0 / scale**2
-    weights = base.copy()
+    weights = weight.copy()
     b0, b1 = start_s, end_s
     for _ in range(_HUBER_ITERATIONS):
         b0, b1 = _search(
@@ -452,12 +568,10 @@ def _refine(
             bend_weight=bend_weight,
             weights=weights,
         )
-        if huber_m <= 0:
-            break
         resid = _fit(t_s, p_m, np.array([b0]), np.array([b1]), bend_weight, weights)[1][0]
-        norm = np.linalg.norm(resid, axis=1)
-        limit = huber_m if scale is None else huber_m * scale
-        weights = base * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+        norm = np.linalg.norm(resid, axis=-1)
+        limit = huber_m[None, :] * scale
+        weights = weight * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
         window_s = min(window_s, 4 * dt_s)  # later passes stay near the first answer
     return b0, b1
 
@@ -468,6 +582,8 @@ def segment_motions(
     *,
     config: DatasetConfig,
     sigma_m: FloatArray | None = None,
+    extra_positions_m: FloatArray | None = None,
+    extra_sigma_m: FloatArray | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
 
@@ -485,6 +601,16 @@ def segment_motions(
         refinement weighs a frame by ``(σ_ref / σ)²`` and scales its Huber threshold by
         ``σ / σ_ref`` (``σ_ref`` the median over valid frames, whose pauses set the
         reference noise). None (default): every frame alike.
+    extra_positions_m : ndarray of shape (n, k, 3), optional
+        Other points of the moving arm in the same frame as the TCP (e.g. elbow, wrist,
+        hand, hand tip, thumb of ``/fused/joints`` in the body frame), NaN where missing.
+        A rest-to-rest motion of the arm starts and ends at the same instant for every
+        point of it, so the refinement fits one ``(start, end)`` to the TCP and these
+        points together, each with its own path and weighed by its own noise measured in
+        the pauses. Detection still uses the TCP speed alone. None (default): the TCP.
+    extra_sigma_m : ndarray of shape (n, k), optional
+        Each extra point's per-frame noise, as ``sigma_m`` (only ratios within a point
+        matter). None: every frame of a point alike.
 
     Returns
     -------
@@ -495,7 +621,8 @@ def segment_motions(
     ------
     ProcessingError
         Times not strictly increasing, positions of the wrong shape, or ``sigma_m`` not
-        of shape (n,) with positive values (NaN allowed only on NaN positions).
+        of shape (n,) with positive values (NaN allowed only on NaN positions); the same
+        for ``extra_positions_m`` (n, k, 3) and ``extra_sigma_m`` (n, k).
 
     Examples
     --------
@@ -512,6 +639,9 @@ def segment_motions(
     times, positions = _check_inputs(times_ns, tcp_position_m)
     valid = np.all(np.isfinite(positions), axis=1)
     scale = _noise_scale(sigma_m, valid)
+    points, points_valid, points_scale = _points(
+        positions, valid, scale, extra_positions_m, extra_sigma_m
+    )
     grid, speed = tcp_speed_m_s(
         times,
         positions,
@@ -548,14 +678,36 @@ def segment_motions(
             if grid_s[a] - first_s >= config.segment_min_pause_s
             and last_s - grid_s[b] >= config.segment_min_pause_s
         ]
-    typical = valid if scale is None else valid & (scale <= 1.0)
-    noise_m2 = _rest_noise_m2(t_all_s, positions, typical, grid_s, merged, config)
+    noise_m2 = np.array(
+        [
+            _rest_noise_m2(
+                t_all_s,
+                points[:, j],
+                points_valid[:, j] & (points_scale[:, j] <= 1.0),
+                grid_s,
+                merged,
+                config,
+            )
+            for j in range(points.shape[1])
+        ]
+    )
+    # A point without a measured pause noise (no pause with 6 frames) is left out of the
+    # joint fit, unless it is the TCP (whose fit then has no prior, as before).
+    use = np.flatnonzero((noise_m2 > 0) | (np.arange(noise_m2.size) == 0))
+    points, points_valid, points_scale = points[:, use], points_valid[:, use], points_scale[:, use]
+    noise_m2 = noise_m2[use]
+    ref_m2 = noise_m2[0]
+    # Weights in units of the TCP's pause noise: each point by its own (a noise-free TCP,
+    # whose pauses show no noise, leaves the other points without weight).
+    ratio = np.where(noise_m2 > 0, ref_m2 / np.where(noise_m2 > 0, noise_m2, 1.0), 1.0)
+    weight = np.where(points_valid, ratio[None, :] / points_scale**2, 0.0)
+    filled = np.where(points_valid[..., None], points, 0.0)
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
-    huber_m = max(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
+    huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
+    paths = _point_speeds(times, points, config)
     kept: list[tuple[float, float, float]] = []  # (start_s, end_s, peak)
     for i, (a, b) in enumerate(merged):
         peak = float(np.nanmax(speed[a : b + 1]))
-        path_m = max(float(np.nansum(speed[a : b + 1])) * grid_dt_s, 1e-3)
         # Fit window: the rest around the motion, up to the neighbouring motions.
         lo = grid_s[a] - window_s - 0.2
         hi = grid_s[b] + window_s + 0.2
@@ -566,17 +718,20 @@ def segment_motions(
         sel = valid & (t_all_s >= lo) & (t_all_s <= hi)
         start_s, end_s = float(grid_s[a]), float(grid_s[b])
         if np.count_nonzero(sel) >= 8:
-            bend_weight = noise_m2 * correlated / (config.segment_bend_prior * path_m) ** 2
+            sel = points_valid.any(axis=1) & (t_all_s >= lo) & (t_all_s <= hi)
+            path_m = np.maximum(np.nansum(paths[a : b + 1], axis=0) * grid_dt_s, 1e-3)
+            bend_weight = ref_m2 * correlated / (config.segment_bend_prior * path_m) ** 2
             start_s, end_s = _refine(
                 t_all_s[sel],
-                positions[sel],
+                filled[sel],
                 start_s,
                 end_s,
                 window_s=window_s,
                 dt_s=dt_s,
                 bend_weight=bend_weight,
                 huber_m=huber_m,
-                scale=None if scale is None else scale[sel],
+                weight=weight[sel],
+                scale=points_scale[sel],
             )
         prev_end = kept[-1][1] if kept else 0.0
         start_s = max(start_s, prev_end, lo, 0.0)
@@ -600,18 +755,73 @@ def segment_motions(
     return tuple(out)
 
 
-def _noise_scale(sigma_m: FloatArray | None, valid: npt.NDArray[np.bool_]) -> FloatArray | None:
+def _points(
+    positions: FloatArray,
+    valid: npt.NDArray[np.bool_],
+    scale: FloatArray | None,
+    extra_positions_m: FloatArray | None,
+    extra_sigma_m: FloatArray | None,
+) -> tuple[FloatArray, npt.NDArray[np.bool_], FloatArray]:
+    """The TCP and the extra points as (n, k, 3) positions, (n, k) validity and noise scale.
+
+    Column 0 is the TCP; each column's scale is its ``sigma`` over the median of its
+    valid frames (1 everywhere without one).
+    """
+    n = positions.shape[0]
+    tcp_scale = np.ones(n) if scale is None else scale
+    if extra_positions_m is None:
+        if extra_sigma_m is not None:
+            raise ProcessingError("extra_sigma_m: given without extra_positions_m")
+        return positions[:, None, :], valid[:, None], tcp_scale[:, None]
+    extra = np.asarray(extra_positions_m, dtype=np.float64)
+    if extra.ndim != 3 or extra.shape[0] != n or extra.shape[2] != 3:
+        raise ProcessingError(f"extra_positions_m: expected shape ({n}, k, 3), got {extra.shape}")
+    extra_valid = np.all(np.isfinite(extra), axis=2)
+    scales = [tcp_scale]
+    if extra_sigma_m is None:
+        scales += [np.ones(n)] * extra.shape[1]
+    else:
+        sigma = np.asarray(extra_sigma_m, dtype=np.float64)
+        if sigma.shape != extra.shape[:2]:
+            raise ProcessingError(
+                f"extra_sigma_m: expected shape {extra.shape[:2]}, got {sigma.shape}"
+            )
+        for j in range(extra.shape[1]):
+            col = _noise_scale(sigma[:, j], extra_valid[:, j], f"extra_sigma_m[:, {j}]")
+            scales.append(np.ones(n) if col is None else col)
+    points = np.concatenate([positions[:, None, :], extra], axis=1)
+    points_valid = np.concatenate([valid[:, None], extra_valid], axis=1)
+    return points, points_valid, np.stack(scales, axis=1)
+
+
+def _point_speeds(times: IntArray, points: FloatArray, config: DatasetConfig) -> FloatArray:
+    """Smoothed speed (m, k) of each point on the grid of :func:`tcp_speed_m_s`."""
+    speeds = [
+        tcp_speed_m_s(
+            times,
+            points[:, j],
+            smoothing_s=config.segment_smoothing_s,
+            max_gap_s=config.segment_max_gap_s,
+        )[1]
+        for j in range(points.shape[1])
+    ]
+    return np.stack(speeds, axis=1)
+
+
+def _noise_scale(
+    sigma_m: FloatArray | None, valid: npt.NDArray[np.bool_], name: str = "sigma_m"
+) -> FloatArray | None:
     """``sigma_m`` relative to its median over the valid frames; None without it."""
     if sigma_m is None:
         return None
     sigma = np.asarray(sigma_m, dtype=np.float64)
     if sigma.shape != valid.shape:
-        raise ProcessingError(f"sigma_m: expected shape {valid.shape}, got {sigma.shape}")
+        raise ProcessingError(f"{name}: expected shape {valid.shape}, got {sigma.shape}")
     bad = valid & ~(sigma > 0)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise ProcessingError(
-            f"sigma_m: frame {i} has a position but sigma {float(sigma[i])} (expected > 0)"
+            f"{name}: frame {i} has a position but sigma {float(sigma[i])} (expected > 0)"
         )
     if not valid.any():
         return None

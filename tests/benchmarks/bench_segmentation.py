@@ -7,8 +7,10 @@ errors (ms), then per TCP the median, p90 and worst boundary error,
 the count of boundaries beyond 50 ms, and whether the issue's target ("every true segment
 is found, with start and end within 50 ms, and nothing else") is MET. The TCPs: the
 processed one segmented with per-frame noise from the ``/fused/joints`` Leap flags
-(``tcp_sigma_m``, as ``armcap dataset segment`` does), the same without it
-(``processed-uniform``), and the true one.
+(``tcp_sigma_m``) and fitted jointly with the fused elbow, wrist and hand in the body
+frame (``arm_points_in_body``), as ``armcap dataset segment`` does (``processed``); the
+TCP alone with its Leap-flag noise (``processed-tcp``); the same without it
+(``processed-uniform``); and the true one.
 """
 
 from __future__ import annotations
@@ -19,7 +21,12 @@ import time
 import numpy as np
 from armcap.capture import generate_session
 from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
-from armcap.processing import process_session, segment_motions, tcp_sigma_m
+from armcap.processing import (
+    arm_points_in_body,
+    process_session,
+    segment_motions,
+    tcp_sigma_m,
+)
 
 
 def processed(seed: int, duration_s: float = 30.0):
@@ -35,7 +42,14 @@ def processed(seed: int, duration_s: float = 30.0):
     truth_ns = np.interp(truth.segments_s, truth.kinect_t_s, times.astype(float))
     true_tcp = truth.motion.evaluate(truth.kinect_t_s)["tcp2body"][:, :3, 3]
     sigma_m = tcp_sigma_m(result.joint_flags, arm=result.arm, config=ProcessingConfig())
-    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m
+    extra = arm_points_in_body(
+        result.positions_m,
+        result.body2kinect,
+        result.joint_flags,
+        arm=result.arm,
+        config=ProcessingConfig(),
+    )
+    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra
 
 
 def errors_ms(found, truth_ns):
@@ -55,19 +69,22 @@ def errors_ms(found, truth_ns):
 def main() -> None:
     seeds = [int(a) for a in sys.argv[1:]] or list(range(16))
     config = DatasetConfig()
-    pooled: dict[str, list[np.ndarray]] = {"processed": [], "processed-uniform": [], "true": []}
+    names = ("processed", "processed-tcp", "processed-uniform", "true")
+    pooled: dict[str, list[np.ndarray]] = {name: [] for name in names}
     counts = {name: [0, 0] for name in pooled}  # missed, extra
     for seed in seeds:
-        times, tcp, truth_ns, true_tcp, sigma_m = processed(seed)
+        times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma) = processed(seed)
         rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1)))
+        joint = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
         runs = (
-            ("processed", tcp, sigma_m),
-            ("processed-uniform", tcp, None),
-            ("true", true_tcp, None),
+            ("processed", tcp, sigma_m, joint),
+            ("processed-tcp", tcp, sigma_m, {}),
+            ("processed-uniform", tcp, None, {}),
+            ("true", true_tcp, None, {}),
         )
-        for name, positions, sigma in runs:
+        for name, positions, sigma, kwargs in runs:
             t0 = time.process_time()
-            found = segment_motions(times, positions, config=config, sigma_m=sigma)
+            found = segment_motions(times, positions, config=config, sigma_m=sigma, **kwargs)
             elapsed = time.process_time() - t0
             err, extra = errors_ms(found, truth_ns)
             missed = int(np.isnan(err[:, 0]).sum())

@@ -8,6 +8,7 @@ from armcap.capture import KinectJoint, generate_session
 from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
 from armcap.processing import (
     JointFlag,
+    arm_points_in_body,
     process_session,
     segment_motions,
     tcp_sigma_m,
@@ -333,8 +334,9 @@ def test_processed_tcp_with_leap_flags_meets_50_ms_where_uniform_did_not() -> No
 
 
 def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsys) -> None:
-    # `armcap dataset segment` on a processed file reads /fused/joints' Leap flags and
-    # segments exactly as segment_motions does with tcp_sigma_m.
+    # `armcap dataset segment` on a processed file reads /fused/joints' Leap flags and the
+    # elbow, wrist and hand (into the body frame of /derived/body_frame) and segments
+    # exactly as segment_motions does with tcp_sigma_m and arm_points_in_body.
     import json
 
     from armcap._cli import main
@@ -350,10 +352,125 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsy
     assert main(["dataset", "segment", str(out), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert "weighted by the Leap flags of /fused/joints" in data["source"]
+    assert "fitted with its elbow, wrist and hand" in data["source"]
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
-    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=ProcessingConfig())
-    expected = segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma)
+    cfg = ProcessingConfig()
+    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
+    points, points_sigma = arm_points_in_body(
+        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
+    )
+    expected = segment_motions(
+        result.time_ns,
+        tcp,
+        config=CONFIG,
+        sigma_m=sigma,
+        extra_positions_m=points,
+        extra_sigma_m=points_sigma,
+    )
+    tcp_only = segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma)
     uniform = segment_motions(result.time_ns, tcp, config=CONFIG)
     got = [(s["start_ns"], s["end_ns"]) for s in data["segments"]]
     assert got == [(s.start_ns, s.end_ns) for s in expected]
+    assert got != [(s.start_ns, s.end_ns) for s in tcp_only]
     assert got != [(s.start_ns, s.end_ns) for s in uniform]
+
+
+# -- joint fit of several arm points (extra_positions_m) --------------------------------
+
+
+def test_arm_points_are_the_fused_elbow_wrist_and_hand_in_the_body_frame() -> None:
+    rng = np.random.default_rng(2)
+    n = 5
+    joints = rng.normal(0, 0.3, (n, 25, 3))
+    angle = rng.uniform(-np.pi, np.pi, n)
+    body2kinect = np.tile(np.eye(4), (n, 1, 1))
+    body2kinect[:, 0, 0], body2kinect[:, 0, 1] = np.cos(angle), -np.sin(angle)
+    body2kinect[:, 1, 0], body2kinect[:, 1, 1] = np.sin(angle), np.cos(angle)
+    body2kinect[:, :3, 3] = rng.normal(0, 1, (n, 3))
+    flags = np.zeros((n, 25), dtype=np.uint8)
+    flags[1, int(KinectJoint.WristLeft)] = JointFlag.LEAP
+    cfg = ProcessingConfig()
+    points, sigma = arm_points_in_body(joints, body2kinect, flags, arm="left", config=cfg)
+    idx = [int(KinectJoint[j]) for j in ("ElbowLeft", "WristLeft", "HandLeft")]
+    homogeneous = np.concatenate([joints[:, idx], np.ones((n, 3, 1))], axis=2)
+    expected = np.einsum("nij,nkj->nki", np.linalg.inv(body2kinect), homogeneous)[..., :3]
+    np.testing.assert_allclose(points, expected, atol=1e-12)
+    assert sigma.shape == (n, 3)
+    assert sigma[1, 1] == cfg.leap_sigma_m
+    assert np.count_nonzero(sigma == cfg.kinect_sigma_hand_m) == 3 * n - 1
+    with pytest.raises(ProcessingError, match=r"body2kinect: expected shape \(5, 4, 4\)"):
+        arm_points_in_body(joints, body2kinect[:4], flags, arm="left", config=cfg)
+    with pytest.raises(ProcessingError, match="arm: expected 'right' or 'left', got 'up'"):
+        arm_points_in_body(joints, body2kinect, flags, arm="up", config=cfg)
+
+
+def test_joint_fit_on_true_arm_points_stays_exact() -> None:
+    # The true TCP with the true elbow, wrist and hand: one (start, end) fits all exactly.
+    session = generate_session(SyntheticConfig(duration_s=16.0, seed=0))
+    truth = session.truth
+    ev = truth.motion.evaluate(truth.kinect_t_s)
+    world2body = np.linalg.inv(ev["body2world"])
+    idx = [int(KinectJoint[j]) for j in ("ElbowRight", "WristRight", "HandRight")]
+    points = np.einsum("nij,nkj->nki", world2body[:, :3, :3], ev["joints_m"][:, idx])
+    points += world2body[:, None, :3, 3]
+    times = truth.host_ns_from_true_s(truth.kinect_t_s)
+    found = segment_motions(
+        times, ev["tcp2body"][:, :3, 3], config=CONFIG, extra_positions_m=points
+    )
+    assert _match(found, truth.host_ns_from_true_s(truth.segments_s)).max() < 5.0
+
+
+def test_joint_fit_meets_50_ms_where_the_tcp_alone_did_not() -> None:
+    # Seed 1: the last reach is short (2 cm, 0.9 s); its last ~150 ms move the TCP 3 mm
+    # against ~1.5 mm of slowly drifting TCP error: the TCP alone put its end 57 ms late.
+    # The elbow and wrist, which move more there, fix it (every boundary of the session
+    # within 41 ms).
+    result, truth_ns = _processed(1)
+    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
+    cfg = ProcessingConfig()
+    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
+    points, points_sigma = arm_points_in_body(
+        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
+    )
+    tcp_only = _match(segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma), truth_ns)
+    joint = segment_motions(
+        result.time_ns,
+        tcp,
+        config=CONFIG,
+        sigma_m=sigma,
+        extra_positions_m=points,
+        extra_sigma_m=points_sigma,
+    )
+    errors = _match(joint, truth_ns)
+    assert tcp_only.max() > 50.0
+    assert errors.max() < 50.0
+    assert np.median(errors) < 20.0
+
+
+def test_no_extra_points_is_the_tcp_fit_exactly() -> None:
+    # extra_positions_m of shape (n, 0, 3) is the default; a point never valid is ignored.
+    t, p = _min_jerk_track([(1.0, 2.2), (3.0, 4.5)])
+    p = p + np.random.default_rng(4).normal(0, 0.002, p.shape)
+    expected = segment_motions(t, p, config=CONFIG)
+    assert segment_motions(t, p, config=CONFIG, extra_positions_m=np.zeros((t.size, 0, 3))) == (
+        expected
+    )
+    nowhere = np.full((t.size, 1, 3), np.nan)
+    assert segment_motions(t, p, config=CONFIG, extra_positions_m=nowhere) == expected
+
+
+def test_bad_extra_points_are_a_clear_error() -> None:
+    t, p = _min_jerk_track([(1.0, 2.2)])
+    with pytest.raises(
+        ProcessingError, match=rf"extra_positions_m: expected shape \({t.size}, k, 3\)"
+    ):
+        segment_motions(t, p, config=CONFIG, extra_positions_m=np.zeros((t.size, 3)))
+    with pytest.raises(ProcessingError, match="extra_sigma_m: given without extra_positions_m"):
+        segment_motions(t, p, config=CONFIG, extra_sigma_m=np.ones((t.size, 1)))
+    extra = p[:, None, :] * 0.5
+    with pytest.raises(ProcessingError, match=rf"extra_sigma_m: expected shape \({t.size}, 1\)"):
+        segment_motions(t, p, config=CONFIG, extra_positions_m=extra, extra_sigma_m=np.ones(3))
+    sigma = np.ones((t.size, 1))
+    sigma[4, 0] = -1.0
+    with pytest.raises(ProcessingError, match=r"extra_sigma_m\[:, 0\]: frame 4 has a position"):
+        segment_motions(t, p, config=CONFIG, extra_positions_m=extra, extra_sigma_m=sigma)
