@@ -19,11 +19,19 @@ import numpy.typing as npt
 
 from ..capture import KINECT_N_JOINTS, KinectFrame, LeapFrame, transform_points
 from ..configs import ProcessingConfig
-from ._derived import arm_angles_rad, body2kinect_frames, tcp_poses_in_body
+from ._derived import (
+    TRUNK_JOINTS,
+    arm_angles_rad,
+    body2kinect_frames,
+    tcp_poses_in_body,
+    trunk_body_frames,
+    trunk_template_m,
+)
 from ._errors import MissingCalibrationError
 from ._fusion import (
     fused_joint_indices,
     kinect_confidence,
+    kinect_sigma_m,
     kinect_variance_m2,
     leap_points_m,
     leap_variance_m2,
@@ -34,6 +42,13 @@ from ._pipeline import FrameFlag, JointFlag, joint_process_noise
 __all__ = ["OnlineClock", "OnlineFrame", "OnlineProcessor"]
 
 FloatArray = npt.NDArray[np.float64]
+
+#: The trunk template of the online body frame (``body_frame = "trunk_fit"``) is the
+#: median of the filtered trunk over this span of Kinect frames, taken once the causal
+#: filter has settled (``_TEMPLATE_AFTER_S`` after the first frame); before it is ready
+#: the body frame is the definition's (``"joints"``), which a rigid trunk makes equal.
+_TEMPLATE_AFTER_S = 1.0
+_TEMPLATE_SPAN_S = 2.0
 
 
 class OnlineClock:
@@ -161,6 +176,13 @@ class OnlineProcessor:
         self._saw_leap = False
         self._period_ns = 1e9 / 30.0
         self.n_kinect = self.n_leap = self.n_dropped = 0
+        sigma = kinect_sigma_m(spine_m=cfg.kinect_sigma_spine_m, hand_m=cfg.kinect_sigma_hand_m)
+        self._trunk_sigma_m = sigma[list(TRUNK_JOINTS)]
+        self._trunk = list(TRUNK_JOINTS)
+        self._trunk_frames: list[FloatArray] = []
+        self._template_from_s = _TEMPLATE_AFTER_S
+        #: The trunk in the body frame once it is known (``trunk_template_m``), else None.
+        self.trunk_template_m: FloatArray | None = None
 
     def _seconds(self, t_ns: int) -> float:
         if self._t0_ns is None:
@@ -269,6 +291,24 @@ class OnlineProcessor:
         self._last_meas_ns[ok] = t_ns
         return self._output(t_ns, gated)
 
+    def _body_frame(self, t_ns: int, joints: FloatArray) -> FloatArray:
+        """body2kinect (1, 4, 4) of the filtered joints (1, 25, 3), per ``body_frame``."""
+        if self.config.body_frame == "joints":
+            return body2kinect_frames(joints)
+        if self.trunk_template_m is None:
+            age_s = self._seconds(t_ns)
+            if age_s >= self._template_from_s and np.all(np.isfinite(joints[0, self._trunk])):
+                self._trunk_frames.append(joints[0].copy())
+            if age_s >= self._template_from_s + _TEMPLATE_SPAN_S:
+                if self._trunk_frames:
+                    self.trunk_template_m = trunk_template_m(np.array(self._trunk_frames))
+                # too few whole trunks (None): collect over the next span
+                self._trunk_frames = []
+                self._template_from_s = age_s
+            if self.trunk_template_m is None:
+                return body2kinect_frames(joints)
+        return trunk_body_frames(joints, self._trunk_sigma_m, template_m=self.trunk_template_m)
+
     def _output(self, t_ns: int, gated: npt.NDArray[np.bool_]) -> OnlineFrame:
         cfg = self.config
         pos = self.filter.positions()
@@ -282,7 +322,7 @@ class OnlineProcessor:
             flags[self._fused] |= np.uint8(JointFlag.LEAP)
         conf = np.where(alive, np.where(recent, self._conf, 0.5 * self._conf), 0.0)
         joints = pos[None]
-        b2k = body2kinect_frames(joints)
+        b2k = self._body_frame(t_ns, joints)
         tcp2body, quat = tcp_poses_in_body(joints, b2k, arm=cfg.arm)
         q = quat[0]
         if self._quat is not None and np.all(np.isfinite(q)) and np.dot(q, self._quat) < 0:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from armcap.capture import KinectFrame
+from armcap.configs import ProcessingConfig
 from armcap.processing import (
     FrameFlag,
     MissingCalibrationError,
@@ -88,6 +89,46 @@ def test_online_body_absent_gives_nan_after_the_gap(session_factory):
     assert last.frame_flags & FrameFlag.BODY_INVALID
     back = proc.process(frames[120])
     assert np.isfinite(back.positions_m[0]).all()
+
+
+def _tcp_rmse_mm(out, session, skip=90):
+    truth = session.truth.kinect_truth()["tcp2body"][:, :3, 3]
+    tcp = np.array([o.tcp2body[:3, 3] for o in out])
+    return 1e3 * np.sqrt(np.nanmean(np.sum((tcp - truth) ** 2, axis=1)[skip:]))
+
+
+def test_online_trunk_fit_body_frame_beats_the_definition(session_factory, offset_of):
+    s = session_factory(20.0, 0)
+    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    fit, out_fit = _run(s, **kw)  # the default, as offline
+    plain, out_plain = _run(s, config=ProcessingConfig(body_frame="joints"), **kw)
+    assert plain.trunk_template_m is None
+    template = fit.trunk_template_m
+    assert template is not None and template.shape == (6, 3)
+    # the template's own body frame is the identity: SpineBase at the origin, the spine
+    # on +z, the shoulders symmetric about the body's x-z plane
+    assert np.allclose(template[0], 0.0, atol=1e-12)
+    assert np.allclose(template[1, :2], 0.0, atol=1e-12) and template[1, 2] > 0.1
+    assert template[2, 1] > 0.1 and template[3, 1] < -0.1
+    # the same frames until the template is taken (3 s), then a steadier body frame
+    b_fit = np.array([o.body2kinect for o in out_fit])
+    b_plain = np.array([o.body2kinect for o in out_plain])
+    assert np.array_equal(b_fit[:60], b_plain[:60])
+    assert not np.allclose(b_fit[120:], b_plain[120:])
+    assert _tcp_rmse_mm(out_fit, s) < _tcp_rmse_mm(out_plain, s) - 0.3
+
+
+def test_online_trunk_template_waits_for_a_whole_trunk(session_factory):
+    s = session_factory(20.0, 0)
+    proc = OnlineProcessor()
+    frames = list(s.kinect_source().frames())
+    for f in frames[:150]:  # 5 s without a body: no template yet
+        proc.process(KinectFrame(f.device_time_ns, f.host_time_ns, f.frame_index, ()))
+    assert proc.trunk_template_m is None
+    for f in frames[150:300]:
+        out = proc.process(f)
+    assert proc.trunk_template_m is not None
+    assert np.isfinite(out.body2kinect).all()
 
 
 def test_online_clock_follows_the_lower_envelope():
