@@ -459,7 +459,7 @@ def smooth_banded(
         fast,
     )  # fmt: skip
     for p in placed:
-        system.add(p, p.ok, 1.0)
+        system.add(p, p.ok, None, 1.0)
     # the compiled constant-acceleration solve also scores the measurements, with the
     # states at hand, when there is at most one set on the nodes (node-sorted) and one
     # between them
@@ -478,20 +478,42 @@ def smooth_banded(
     threshold = None if gate_probability is None else gate_threshold(gate_probability)
     gating = threshold is not None and gate_iterations > 0 and any(np.any(p.ok) for p in placed)
     gated = [np.zeros(p.ok.shape, bool) for p in placed]
+    no_windows = (np.zeros(0, np.int64),) * 3
+    windows: tuple[IntArray, IntArray, IntArray] | None = None
     for _ in range(gate_iterations if gating else 0):
         assert threshold is not None
-        changes: list[tuple[_Placed, BoolArray, float]] = []
+        changes: list[tuple[_Placed, IntArray, IntArray, float]] = []
         for i, (p, d2) in enumerate(zip(placed, d2_all, strict=True)):
             # only local maxima in time: an outlier drags its neighbours' residuals up,
             # and they are judged again after the next solve (already gated ones aside);
-            # a gated measurement that fits the new solution is taken back
-            new, back = np.empty_like(p.ok), np.empty_like(p.ok)
-            if kern.gate_step(d2, p.ok, gated[i], threshold, new, back) == 0:
+            # a gated measurement that fits the new solution is taken back. After the
+            # first step only the rows the last re-solve rescored (and their neighbours)
+            # can change: the others are not judged again
+            whole = windows is None or not p.sorted
+            idx = np.empty(p.ok.size if whole else _window_rows(p, windows), np.int64)
+            is_new = np.empty(idx.size, bool)
+            cnt = -1
+            while cnt < 0:  # -1: the windows' bound was too small (never expected)
+                cnt = kern.gate_changes(
+                    d2, p.ok, gated[i], threshold, p.node, p.on_node, p.points,
+                    *(no_windows if whole else windows), whole, idx, is_new,
+                )  # fmt: skip
+                if cnt < 0:
+                    whole = True
+                    idx = np.empty(p.ok.size, np.int64)
+                    is_new = np.empty(idx.size, bool)
+            if cnt == 0:
                 continue
-            for sel, sign in ((new, -1.0), (back, 1.0)):
-                if np.any(sel):
-                    system.add(p, sel, sign)
-                    changes.append((p, sel, sign))
+            idx, first = np.unique(idx[:cnt], return_index=True)  # row-major, once each
+            is_new = is_new[:cnt][first]
+            n_c = p.ok.shape[1]
+            gated[i].flat[idx[is_new]] = True
+            gated[i].flat[idx[~is_new]] = False
+            for sel, sign in ((idx[is_new], -1.0), (idx[~is_new], 1.0)):
+                if sel.size:
+                    mi, ci = sel // n_c, sel % n_c
+                    system.add(p, mi, ci, sign)
+                    changes.append((p, mi, ci, sign))
         if not changes:
             break
         touched, windows = system.resolve_windows(y, changes)
@@ -725,17 +747,24 @@ class _System:
             starts_p.astype(np.int64),
         )
 
-    def add(self, p: _Placed, sel: BoolArray, sign: float) -> None:
-        """Add (sign 1) or remove (−1) the ``sel`` measurements of one set."""
+    def add(self, p: _Placed, mi: IntArray | BoolArray, ci: IntArray | None, sign: float) -> None:
+        """Add (sign 1) or remove (−1) measurements of one set: the mask ``mi`` (m, kp)
+        (``ci`` None), or the rows ``mi`` and columns ``ci`` in row-major order."""
         from . import _smoother_kernels as kern
 
         if self.fast and p is self.off:
-            self.act[sel] = sign > 0  # the kernels sum these measurements themselves
+            # the kernels sum these measurements themselves
+            if ci is None:
+                self.act[mi] = sign > 0
+            else:
+                self.act[mi, ci] = sign > 0
             return
-        kern.accumulate(
-            sel, p.node, p.w, p.on_node, p.z, p.var, p.points, sign,
-            self.nd_prec, self.nd_rz, self.slot, self.iv_m, self.iv_rz,
-        )  # fmt: skip
+        args = (p.node, p.w, p.on_node, p.z, p.var, p.points, sign, self.nd_prec, self.nd_rz,
+                self.slot, self.iv_m, self.iv_rz)  # fmt: skip
+        if ci is None:
+            kern.accumulate(mi, *args)
+        else:
+            kern.accumulate_at(mi, ci, *args)
 
     def _args(self) -> tuple[FloatArray, ...]:
         return (self.qi, self.ftqf, self.ftqi, self.wl, self.p0i, self.start_id)
@@ -803,7 +832,10 @@ class _System:
         return x
 
     def resolve_windows(
-        self, y: FloatArray, changes: list[tuple[_Placed, BoolArray, float]], width: int = 64
+        self,
+        y: FloatArray,
+        changes: list[tuple[_Placed, IntArray, IntArray, float]],
+        width: int = 64,
     ) -> tuple[BoolArray, tuple[IntArray, IntArray, IntArray]]:
         """Update ``y`` (in place) after the measurement changes (already applied to the
         system); returns the (n, P) nodes updated and the same as windows (point, first
@@ -820,8 +852,7 @@ class _System:
         n, d = self.n, self.d
         # residual contributions: (point, node, state, values (3,)) of every change
         r_pt, r_node, r_state, r_val = [], [], [], []
-        for p, sel, sign in changes:
-            mi, ci = (np.ascontiguousarray(a) for a in np.nonzero(sel))
+        for p, mi, ci, sign in changes:  # rows and columns of each change, row-major
             pred = np.empty((mi.size, 3))
             kern.predict(y, mi, ci, p.node, p.w, p.on_node, p.points, pred)
             res = (p.z[mi, ci] - pred) * (sign / p.var[mi, ci])[:, None]
@@ -955,6 +986,15 @@ def _unsolved_windows(
         rows = int(w_hi[i] - w_lo[i]) + 1
         delta[offs[i] : offs[i] + rows] = p_delta[p_offs[j[i]] : p_offs[j[i]] + rows]
     return np.flatnonzero(~same)
+
+
+def _window_rows(p: _Placed, windows: tuple[IntArray, IntArray, IntArray]) -> int:
+    """An upper bound of the measurements :func:`gate_changes` judges in ``windows``."""
+    w_pt, w_lo, w_hi = windows
+    lo = np.searchsorted(p.node, w_lo - (0 if p.on_node else 1))
+    hi = np.searchsorted(p.node, w_hi, side="right")
+    per_row = np.count_nonzero(p.points[:, None] == w_pt[None, :], axis=0)
+    return int(np.sum((hi - lo + 2) * per_row))
 
 
 def _all_same(a: FloatArray) -> bool:

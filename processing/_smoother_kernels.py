@@ -46,8 +46,10 @@ _inline = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, inline="
 
 __all__ = [
     "accumulate",
+    "accumulate_at",
     "add_windows",
     "chain_solve",
+    "gate_changes",
     "gate_step",
     "hermite_into",
     "place",
@@ -1002,6 +1004,102 @@ def gate_step(d2, ok, gated, threshold, new, back):
             for c in range(n_c):
                 gated[m - 1, c] = (gated[m - 1, c] or new[m - 1, c]) and not back[m - 1, c]
     return count
+
+
+@_inline
+def _gate_one(d2, ok, gated, threshold, m, c, n_m):
+    """:func:`gate_step`'s rule for one measurement: 1 new (gate it), -1 back (take it
+    back), 0 no change; the gated flags as they were before the step."""
+    over = d2[m, c] > threshold
+    if gated[m, c]:
+        return -1 if not over else 0
+    if not (ok[m, c] and over):
+        return 0
+    v = _d2_free(d2, gated, m, c)
+    if m > 0 and not v >= _d2_free(d2, gated, m - 1, c):
+        return 0
+    if m < n_m - 1 and not v >= _d2_free(d2, gated, m + 1, c):
+        return 0
+    return 1
+
+
+@_jit
+def gate_changes(d2, ok, gated, threshold, node, on_node, pts, w_point, w_lo, w_hi, whole,
+                 out_idx, out_new):  # fmt: skip
+    """:func:`gate_step` as a list of its changes: flat indices ``m * kp + c`` into
+    ``out_idx`` and whether each is new (else back) into ``out_new`` (``gated`` is not
+    changed; every measurement is judged with the flags as they were, as gate_step does).
+    Returns the number of changes.
+
+    With ``whole`` every measurement is judged, in row-major order. Else only those of
+    the windows (point, first and last node, as :func:`residual_d2_windows` rescored
+    them; ``node`` non-decreasing) and the rows next to them: after a step and a windowed
+    re-solve, nothing else has changed (its d2, its neighbours' d2 and gated flags), so
+    nothing else can change; point by point, rows ascending (a row may come twice).
+    Returns -1 if ``out_idx`` is too small (then nothing is certain: judge the whole).
+    """
+    n_m, n_c = d2.shape
+    count = 0
+    if whole:
+        for m in range(n_m):
+            for c in range(n_c):
+                r = _gate_one(d2, ok, gated, threshold, m, c, n_m)
+                if r != 0:
+                    out_idx[count] = m * n_c + c
+                    out_new[count] = r > 0
+                    count += 1
+        return count
+    for wi in range(w_point.size):
+        p = w_point[wi]
+        lo = w_lo[wi] if on_node else w_lo[wi] - 1
+        hi = w_hi[wi]
+        a, b = 0, n_m  # first row with node >= lo
+        while a < b:
+            mid = (a + b) >> 1
+            if node[mid] < lo:
+                a = mid + 1
+            else:
+                b = mid
+        m = max(a - 1, 0)
+        while m < n_m and (m == 0 or node[m - 1] <= hi):
+            for c in range(n_c):
+                if pts[c] != p:
+                    continue
+                r = _gate_one(d2, ok, gated, threshold, m, c, n_m)
+                if r != 0:
+                    if count == out_idx.size:
+                        return -1
+                    out_idx[count] = m * n_c + c
+                    out_new[count] = r > 0
+                    count += 1
+            m += 1
+    return count
+
+
+@_jit
+def accumulate_at(mi, ci, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, iv_m,
+                  iv_rz):  # fmt: skip
+    """:func:`accumulate` of the measurements (``mi``, ``ci``) in this order (row-major:
+    the same sums as the mask)."""
+    d2 = w.shape[1]
+    for e in range(mi.size):
+        m = mi[e]
+        col = ci[e]
+        k = node[m]
+        p = pts[col]
+        prec = sign / var[m, col]
+        if on_node:
+            nd_prec[k, p] += prec
+            for c in range(3):
+                nd_rz[k, c, p] += prec * z[m, col, c]
+        else:
+            s = slot[p]
+            for a in range(d2):
+                wa = prec * w[m, a]
+                for bb in range(d2):
+                    iv_m[k, a, bb, s] += wa * w[m, bb]
+                for c in range(3):
+                    iv_rz[k, a, c, s] += wa * z[m, col, c]
 
 
 @_jit

@@ -170,6 +170,67 @@ def test_compiled_gate_step_equals_the_numpy_rule():
     np.testing.assert_array_equal(got_back, back)
     np.testing.assert_array_equal(g, (gated | new) & ~back)
     assert count == new.sum() + back.sum() and new.sum() > 10 and back.sum() > 5
+    # the same changes as a list (row-major), the flags left as they were
+    g = gated.copy()
+    idx, is_new = np.empty(ok.size, np.int64), np.empty(ok.size, bool)
+    none = np.zeros(0, np.int64)
+    nodes = np.arange(ok.shape[0])
+    cnt = kern.gate_changes(d2, ok, g, threshold, nodes, True, np.arange(4), none, none, none,
+                            True, idx, is_new)  # fmt: skip
+    np.testing.assert_array_equal(g, gated)
+    np.testing.assert_array_equal(idx[:cnt][is_new[:cnt]], np.flatnonzero(new))
+    np.testing.assert_array_equal(idx[:cnt][~is_new[:cnt]], np.flatnonzero(back))
+    # judged in windows only: the changes in them, and -1 when the output is too small
+    w_pt, w_lo, w_hi = np.array([1, 2]), np.array([100, 0]), np.array([900, 2999])
+    cnt = kern.gate_changes(d2, ok, g, threshold, nodes, True, np.arange(4), w_pt, w_lo, w_hi,
+                            False, idx, is_new)  # fmt: skip
+    in_win = np.zeros(ok.shape, bool)
+    in_win[99:902, 1] = in_win[:, 2] = True
+    got = np.unique(idx[:cnt])
+    np.testing.assert_array_equal(got, np.flatnonzero((new | back) & in_win))
+    small = np.empty(3, np.int64)
+    assert kern.gate_changes(d2, ok, g, threshold, nodes, True, np.arange(4), w_pt, w_lo, w_hi,
+                             False, small, is_new) == -1  # fmt: skip
+
+
+@pytest.mark.parametrize("iterations", [2, 5])
+def test_gating_judges_only_near_the_last_windows_bitwise_as_judging_all(monkeypatch, iterations):
+    """After the first gating step only the measurements the windowed re-solve rescored
+    (and their neighbours) are judged again: bitwise the result of judging all of them."""
+    import armcap.processing._smoother_kernels as kern
+
+    rng = np.random.default_rng(12)
+    n, n_pts = 1500, 4
+    t = np.arange(n) / 30.0
+    truth = np.stack([np.sin(t + p) for p in range(n_pts)], axis=1)[:, :, None] * [1, 0.5, -1]
+    var = np.full((n, n_pts), 1e-4)
+    z = truth + rng.normal(0, 1e-2, truth.shape)
+    z[rng.random((n, n_pts)) < 0.01] += 0.2  # outliers, some next to each other
+    z[rng.random((n, n_pts)) < 0.02] += 0.04  # borderline ones
+    t_off = np.sort(rng.uniform(t[0], t[-1], 3 * n))
+    z_off = np.sin(t_off + 1)[:, None, None] * [1, 0.5, -1] + rng.normal(0, 3e-3, (3 * n, 1, 3))
+    z_off[rng.random(3 * n) < 0.01] += 0.1
+    sets = [Measurements(t, z, var, np.arange(n_pts)), Measurements(t_off, z_off,
+            np.full((3 * n, 1), 9e-6), [1])]  # fmt: skip
+    kw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0,
+              gate_probability=0.999, gate_iterations=iterations)  # fmt: skip
+    calls = []
+    real = kern.gate_changes
+
+    def spy(*args):
+        calls.append(args[10])  # whole
+        return real(*args)
+
+    monkeypatch.setattr(kern, "gate_changes", spy)
+    windowed = smooth_banded(t, sets, **kw)
+    assert False in calls  # judged in windows at least once
+    monkeypatch.setattr(kern, "gate_changes", lambda *a: real(*a[:10], True, *a[11:]))
+    every = smooth_banded(t, sets, **kw)
+    np.testing.assert_array_equal(windowed.x, every.x)
+    for a, b in zip(windowed.gated + windowed.residual_d2, every.gated + every.residual_d2,
+                    strict=True):  # fmt: skip
+        np.testing.assert_array_equal(a, b)
+    assert np.count_nonzero(windowed.gated[0]) > 20 and np.count_nonzero(windowed.gated[1]) > 5
 
 
 def test_residuals_scored_in_the_solve_equal_the_residuals_of_the_states():
