@@ -17,12 +17,14 @@ from numba import njit
 __all__ = ["tcp_and_arm_angle", "trunk_fit"]
 
 _jit = njit(cache=True, nogil=True, error_model="numpy")
+#: Per-frame helpers inlined into their loop (no call, no reference counting per frame).
+_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
 #: Frames whose lower bound on σ₁/σ₀ is below this go to the SVD (its flat test is 1e-6).
 _CLEAR_RATIO = 1e-4
 
 
-@_jit
+@_inline
 def _polar3(a, x):
     """Orthogonal polar factor of the 3×3 ``a`` (det > 0) into ``x``; False if no
     convergence."""
@@ -106,8 +108,9 @@ def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
         total = 0.0
         known = 0
         for k in range(n_t):
-            p = joints_m[f, trunk[k]]
-            if np.isfinite(p[0]) and np.isfinite(p[1]) and np.isfinite(p[2]):
+            j = trunk[k]  # (indexed, not a view per joint and frame)
+            if (np.isfinite(joints_m[f, j, 0]) and np.isfinite(joints_m[f, j, 1])
+                    and np.isfinite(joints_m[f, j, 2])):  # fmt: skip
                 w[k] = w_joint[k]
                 total += w[k]
                 known += 1
