@@ -179,7 +179,7 @@ def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
     return n_slow
 
 
-@_jit
+@_inline
 def _unit(v0, v1, v2):
     """v / |v|, NaN below 1e-9 (as the capture geometry's ``_normalise``)."""
     nrm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
@@ -224,7 +224,7 @@ def trunk_in_body(joints_m, trunk, out):
     return count
 
 
-@_jit
+@_inline
 def _unit_eps(v0, v1, v2, eps):
     """v / |v| (NaN if |v| < eps), as capture's ``_normalise``."""
     nrm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
@@ -233,7 +233,7 @@ def _unit_eps(v0, v1, v2, eps):
     return v0 / nrm, v1 / nrm, v2 / nrm
 
 
-@_jit
+@_inline
 def _cross3(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
@@ -302,7 +302,7 @@ def tcp_and_arm_angle(joints, b2k, idx, mirror, ref, min_sine, tcp_out, quat_out
         psi_out[f] = _arm_angle(pts, ref, min_sine, eps)
 
 
-@_jit
+@_inline
 def _quaternion(m):
     """capture's ``quaternions_wxyz_from_matrices`` of the rotation in ``m`` (w >= 0)."""
     r00, r01, r02 = m[0, 0], m[0, 1], m[0, 2]
@@ -334,7 +334,7 @@ def _quaternion(m):
     return q
 
 
-@_jit
+@_inline
 def _arm_angle(pts, ref, min_sine, eps):
     """capture's ``arm_angle_rad`` of shoulder, elbow, wrist (rows 0–2 of ``pts``)."""
     w0, w1, w2 = _unit_eps(pts[2, 0] - pts[0, 0], pts[2, 1] - pts[0, 1], pts[2, 2] - pts[0, 2], eps)
