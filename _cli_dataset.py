@@ -17,6 +17,8 @@ COMMANDS = (
     "split",
     "merge",
     "export",
+    "index",
+    "ls",
     "catalog",
 )
 
@@ -139,19 +141,63 @@ def register(sub: Any) -> None:
     export.add_argument("--format", required=True, choices=("csv", "parquet", "npz", "trc", "txt"))
     export.add_argument("--out-dir", metavar="D", help="default: beside FILE")
 
+    index = _add(
+        group,
+        "index",
+        "build or update the catalog (ROOT/catalog.sqlite) of every session and segment",
+        "Read and validate the .mcap files under ROOT that are new or changed since the last "
+        "index (--rebuild: all of them) into ROOT/catalog.sqlite: subject, task, date, "
+        "duration, segments, calibration, quality flags; IOC results are kept.",
+        run_index,
+    )
+    index.add_argument("root", metavar="ROOT")
+    index.add_argument("--rebuild", action="store_true", help="re-read every file")
+    index.add_argument("--json", action="store_true", help="print the counts as JSON")
+    index.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+    ls = _add(
+        group,
+        "ls",
+        "list the catalogued sessions (or segments) of a dataset root, filtered",
+        "Query ROOT/catalog.sqlite (read-only; build it with 'armcap dataset index ROOT'). "
+        "Files changed since the last index are named on stderr.",
+        run_ls,
+    )
+    ls.add_argument("root", metavar="ROOT")
+    _add_filters(ls)
+    ls.add_argument("--segments", action="store_true", help="list the segments instead")
+    ls.add_argument("--json", action="store_true", help="print the rows as JSON")
+
     catalog = _add(
         group,
         "catalog",
-        "index every session and segment under a dataset root (catalog.sqlite) and list them",
+        "index and list in one step (armcap dataset index, then ls)",
         "Update ROOT/catalog.sqlite from the .mcap files under ROOT (only changed files are "
         "re-read; --rebuild re-reads all; IOC results are kept) and print the sessions.",
         run_catalog,
     )
     catalog.add_argument("root", metavar="ROOT")
     catalog.add_argument("--rebuild", action="store_true", help="re-read every file")
-    catalog.add_argument("--subject", help="only this subject")
-    catalog.add_argument("--task", help="only this task")
+    _add_filters(catalog)
     catalog.add_argument("--json", action="store_true", help="print the sessions as JSON")
+    catalog.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _add_filters(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--subject", help="only this subject")
+    p.add_argument("--task", help="only this task")
+    p.add_argument("--date", metavar="PREFIX", help="recorded on (UTC, ISO prefix: 2026-12)")
+    p.add_argument("--min-duration", type=float, metavar="S", help="at least S seconds long")
+    p.add_argument("--max-duration", type=float, metavar="S", help="at most S seconds long")
+    p.add_argument(
+        "--quality",
+        choices=("ok", "issues"),
+        help="only sessions that validate cleanly (ok) or with findings (issues)",
+    )
+    kind = p.add_mutually_exclusive_group()
+    kind.add_argument("--processed", action="store_true", help="only processed datasets")
+    kind.add_argument("--raw", action="store_true", help="only raw sessions")
+    p.add_argument("--segmented", action="store_true", help="only sessions with segments")
 
 
 def _time(ns: int | None) -> str:
@@ -492,47 +538,177 @@ def run_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_catalog(args: argparse.Namespace) -> int:
-    """Update and list the catalog of a dataset root."""
-    from .datasets import Catalog
+def _sessions(catalog: Any, args: argparse.Namespace) -> list[Any]:
+    rows: list[Any] = catalog.sessions(
+        subject=args.subject,
+        task=args.task,
+        date=args.date,
+        min_duration_s=args.min_duration,
+        max_duration_s=args.max_duration,
+        quality=args.quality,
+        processed=True if args.processed else False if args.raw else None,
+        segmented=True if args.segmented else None,
+    )
+    return rows
 
-    with Catalog(args.root) as catalog:
-        counts = catalog.update(rebuild=args.rebuild)
-        rows = catalog.sessions(subject=args.subject, task=args.task)
-        ioc = catalog.ioc_counts()
-        if args.json:
-            print(
-                json.dumps(
-                    {
-                        "catalog": str(catalog.path),
-                        "update": counts,
-                        "sessions": [
-                            {**r.to_json_dict(), "ioc_results": ioc.get(r.path, 0)} for r in rows
-                        ],
-                    },
-                    indent=2,
-                )
-            )
-            return 0
-        print(
-            f"{catalog.path}: {counts['added']} added, {counts['updated']} updated, "
-            f"{counts['removed']} removed, {counts['unchanged']} unchanged"
-        )
-        header = ("session", "subject", "task", "duration", "segments", "calib", "ioc", "status")
-        table = [
+
+def _print_table(header: tuple[str, ...], table: list[tuple[str, ...]]) -> None:
+    widths = [max(len(x) for x in col) for col in zip(header, *table, strict=False)]
+    for line in (header, *table):
+        print("  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip())
+
+
+def _print_sessions(rows: list[Any], ioc: dict[str, int]) -> None:
+    header = ("session", "subject", "task", "date", "duration", "segments", "calib", "quality",
+              "ioc", "status")  # fmt: skip
+    _print_table(
+        header,
+        [
             (
                 r.path,
                 r.subject or "-",
                 r.task or "-",
+                r.date[:10] or "-",
                 f"{r.duration_s:.1f} s",
                 str(r.segments),
                 "yes" if r.has_calibration else "no",
+                r.quality,
                 str(ioc.get(r.path, 0)),
                 r.status,
             )
             for r in rows
-        ]
-        widths = [max(len(x) for x in col) for col in zip(header, *table, strict=False)]
-        for line in (header, *table):
-            print("  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip())
+        ],
+    )
+
+
+def _update(catalog: Any, args: argparse.Namespace) -> dict[str, int]:
+    import sys
+
+    tty = sys.stderr.isatty()
+    progress = sys.stderr if tty and not (args.no_progress or args.json) else None
+    counts: dict[str, int] = catalog.update(rebuild=args.rebuild, progress=progress)
+    return counts
+
+
+def _counts_line(path: Any, counts: dict[str, int]) -> str:
+    return (
+        f"{path}: {counts['added']} added, {counts['updated']} updated, "
+        f"{counts['removed']} removed, {counts['unchanged']} unchanged"
+    )
+
+
+def run_index(args: argparse.Namespace) -> int:
+    """Build or update the catalog of a dataset root."""
+    from .datasets import Catalog
+
+    with Catalog(args.root) as catalog:
+        counts = _update(catalog, args)
+        rows = catalog.sessions()
+        n_segments = len(catalog.segments())
+    flagged = [r for r in rows if r.quality != "ok"]
+    if args.json:
+        summary = {
+            "catalog": str(catalog.path),
+            "update": counts,
+            "sessions": len(rows),
+            "segments": n_segments,
+            "with_findings": [
+                {"path": r.path, "quality": r.quality, "errors": r.errors, "warnings": r.warnings}
+                for r in flagged
+            ],
+        }
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(_counts_line(catalog.path, counts))
+    print(f"  {len(rows)} sessions, {n_segments} segments, {len(flagged)} with findings")
+    for r in flagged:
+        print(f"  {r.path}: {r.quality} ({r.errors} errors, {r.warnings} warnings)")
+    return 0
+
+
+def run_ls(args: argparse.Namespace) -> int:
+    """List the catalogued sessions or segments (read-only)."""
+    import sys
+
+    from .datasets import Catalog
+
+    with Catalog(args.root, readonly=True) as catalog:
+        stale = catalog.stale()
+        rows = _sessions(catalog, args)
+        ioc = catalog.ioc_counts()
+        paths = {r.path for r in rows}
+        segments = [g for g in catalog.segments() if g.session in paths] if args.segments else []
+        fits: dict[tuple[str, int], list[str]] = {}
+        for res in catalog.ioc_results() if args.segments else []:
+            fits.setdefault((res.session, res.seg_index), []).append(f"{res.model}:{res.status}")
+    n_stale = sum(len(v) for v in stale.values())
+    if n_stale:
+        what = ", ".join(f"{len(v)} {k}" for k, v in stale.items() if v)
+        print(
+            f"note: {n_stale} files changed since the last index ({what}); run "
+            f"'armcap dataset index {args.root}' to include them",
+            file=sys.stderr,
+        )
+    if args.json:
+        if args.segments:
+            out: Any = [
+                {**_segment_dict(g), "ioc": fits.get((g.session, g.seg_index), [])}
+                for g in segments
+            ]
+        else:
+            out = [{**r.to_json_dict(), "ioc_results": ioc.get(r.path, 0)} for r in rows]
+        print(json.dumps({"catalog": str(catalog.path), "stale": stale, "rows": out}, indent=2))
+        return 0
+    if not args.segments:
+        _print_sessions(rows, ioc)
+        return 0
+    start = {r.path: r.start_ns for r in rows}
+    _print_table(
+        ("session", "segment", "start", "duration", "peak speed", "label", "ioc"),
+        [
+            (
+                g.session,
+                str(g.seg_index),
+                f"{(g.start_ns - (start[g.session] or 0)) / 1e9:.3f} s",
+                f"{g.duration_s:.3f} s",
+                "-" if g.peak_speed_m_s is None else f"{g.peak_speed_m_s:.2f} m/s",
+                g.label or "-",
+                ",".join(fits.get((g.session, g.seg_index), [])) or "-",
+            )
+            for g in segments
+        ],
+    )
+    return 0
+
+
+def _segment_dict(g: Any) -> dict[str, Any]:
+    return {
+        "session": g.session,
+        "index": g.seg_index,
+        "start_ns": g.start_ns,
+        "end_ns": g.end_ns,
+        "duration_s": g.duration_s,
+        "peak_speed_m_s": g.peak_speed_m_s,
+        "label": g.label,
+    }
+
+
+def run_catalog(args: argparse.Namespace) -> int:
+    """Update and list the catalog of a dataset root (``index``, then ``ls``)."""
+    from .datasets import Catalog
+
+    with Catalog(args.root) as catalog:
+        counts = _update(catalog, args)
+        rows = _sessions(catalog, args)
+        ioc = catalog.ioc_counts()
+    if args.json:
+        sessions = [{**r.to_json_dict(), "ioc_results": ioc.get(r.path, 0)} for r in rows]
+        print(
+            json.dumps(
+                {"catalog": str(catalog.path), "update": counts, "sessions": sessions}, indent=2
+            )
+        )
+        return 0
+    print(_counts_line(catalog.path, counts))
+    _print_sessions(rows, ioc)
     return 0

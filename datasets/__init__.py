@@ -20,6 +20,7 @@ from ._export import EXPORT_FORMATS, export_dataset, topic_tables, write_trc
 from ._foxglove import frame_transforms_message, point_cloud_message, pose_in_frame_message
 from ._info import DatasetInfo, TopicInfo, dataset_info
 from ._processed import DerivedTopic, derived_topics, write_processed_file
+from ._progress import Progress
 from ._reader import (
     DatasetMessage,
     DatasetReader,
@@ -170,6 +171,7 @@ _LAZY_VIEW = {
 }
 __all__ += [
     "IOC_FIT_FORMAT",
+    "Progress",
     "IocFitTrajectories",
     "SessionView",
     "ViewError",

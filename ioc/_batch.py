@@ -40,7 +40,7 @@ from typing import IO, Any, Literal
 import numpy as np
 
 from ..configs import ArmcapError, CostWeights, IocConfig
-from ..datasets import Catalog, IocFitTrajectories, write_ioc_fit
+from ..datasets import Catalog, IocFitTrajectories, Progress, write_ioc_fit
 from ._bilevel import ReferenceMotion
 from ._features import weights_dict
 from ._reference import SegmentReferenceError, reference_from_segment
@@ -314,42 +314,6 @@ def _write_results(root: Path, task: _Task, payload: Mapping[str, Any], model: s
     return json_rel
 
 
-class _Progress:
-    """A one-line stderr progress bar: ``[#####-----] 3/6 fits, 1 failed, 12 s, eta 12 s``."""
-
-    def __init__(self, total: int, done: int, stream: IO[str] | None) -> None:
-        self.total, self.done, self.failed = total, done, 0
-        self.stream = stream
-        self.start = time.perf_counter()
-        self.start_done = done
-        self._draw()
-
-    def update(self, outcome: FitOutcome) -> None:
-        self.done += 1
-        self.failed += outcome.status in ("failed", "error")
-        self._draw()
-
-    def _draw(self) -> None:
-        if self.stream is None:
-            return
-        width = 30
-        frac = self.done / self.total if self.total else 1.0
-        bar = "#" * int(round(width * frac))
-        elapsed = time.perf_counter() - self.start
-        new = self.done - self.start_done
-        eta = f", eta {elapsed / new * (self.total - self.done):.0f} s" if new else ""
-        self.stream.write(
-            f"\r[{bar:-<{width}}] {self.done}/{self.total} fits, {self.failed} failed, "
-            f"{elapsed:.0f} s{eta}  "
-        )
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.stream is not None:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
 def _tasks(
     cat: Catalog,
     root: Path,
@@ -498,7 +462,7 @@ def run_batch(
         total = len(todo) + skipped
         if limit is not None:
             todo = todo[:limit]
-        bar = _Progress(total, skipped, progress)
+        bar = Progress(total, "fits", progress, done=skipped)
         outcomes: list[FitOutcome] = []
 
         def finish(task: _Task, payload: Mapping[str, Any]) -> None:
@@ -523,7 +487,7 @@ def run_batch(
                 float(payload.get("seconds", 0.0)),
             )
             outcomes.append(outcome)
-            bar.update(outcome)
+            bar.advance(failed=status in ("failed", "error"), note=task.key)
 
         ready = _ready_tasks(root, config, todo, shared, finish, start)
         interrupted = False

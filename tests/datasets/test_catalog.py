@@ -120,3 +120,96 @@ def test_cli_catalog_lists_and_filters(tmp_path, capsys) -> None:
     ]
     assert main(["dataset", "catalog", str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_quality_date_and_filters(tmp_path) -> None:
+    _session(tmp_path / "a.mcap", "s01", "reach", 2)
+    _session(tmp_path / "b.mcap", "s02", "wave", 0)
+    dated = tmp_path / "c.mcap"
+    t0 = 1_781_222_400 * 10**9  # 2026-06-12T00:00:00Z
+    with DatasetWriter(dated, metadata=session_metadata(subject="s03"), fsync=False) as w:
+        for i in range(50):
+            w.write(
+                TOPIC_TCP, Tcp(time_ns=t0 + i * DT, position_m=[0, 0, 0]), log_time_ns=t0 + i * DT
+            )
+    with Catalog(tmp_path) as cat:
+        cat.update()
+        rows = {r.path: r for r in cat.sessions()}
+        # log times of 1e12 ns (1970) are a relative clock, not a date
+        assert rows["a.mcap"].date == "" and rows["c.mcap"].date == "2026-06-12T00:00:00Z"
+        assert all(r.processed for r in rows.values())  # all have /derived/tcp
+        # no /fused/joints, no calibration: validate finds something in every file
+        assert all(r.quality != "ok" and r.warnings + r.errors > 0 for r in rows.values())
+        assert "calibration" in rows["a.mcap"].quality.split(",")
+        assert [r.path for r in cat.sessions(date="2026-06")] == ["c.mcap"]
+        assert cat.sessions(date="2025") == []
+        assert [r.path for r in cat.sessions(segmented=True)] == ["a.mcap"]
+        assert [r.path for r in cat.sessions(max_duration_s=1.0)] == ["c.mcap"]  # 0.49 s
+        assert [r.path for r in cat.sessions(min_duration_s=1.0)] == ["a.mcap", "b.mcap"]
+        assert cat.sessions(quality="ok") == [] and len(cat.sessions(quality="issues")) == 3
+        assert cat.sessions(processed=False) == []
+        with pytest.raises(ValueError, match="quality"):
+            cat.sessions(quality="bad")  # type: ignore[arg-type]
+
+
+def test_readonly_stale_and_an_older_catalog(tmp_path) -> None:
+    import sqlite3
+
+    with pytest.raises(DatasetError, match="no catalog yet: run 'armcap dataset index"):
+        Catalog(tmp_path, readonly=True)
+    assert not (tmp_path / CATALOG_NAME).exists()  # a read-only open creates nothing
+    a = _session(tmp_path / "a.mcap", "s01", "reach", 1)
+    with Catalog(tmp_path) as cat:
+        cat.update()
+        cat.add_ioc_result("a.mcap", 0, "yumi", status="converged", cost=1.0)
+    _session(tmp_path / "b.mcap", "s02", "reach", 0)
+    os.utime(a, ns=(1, 1))
+    with Catalog(tmp_path, readonly=True) as cat:
+        assert cat.stale() == {"added": ["b.mcap"], "changed": ["a.mcap"], "removed": []}
+        with pytest.raises(DatasetError, match="read-only"):
+            cat.update()
+    # a catalog of an older armcap: sessions without the quality columns
+    db = sqlite3.connect(tmp_path / CATALOG_NAME)
+    db.execute("ALTER TABLE sessions DROP COLUMN quality")
+    db.commit()
+    db.close()
+    with pytest.raises(DatasetError, match="older armcap.*armcap dataset index"):
+        Catalog(tmp_path, readonly=True)
+    with Catalog(tmp_path) as cat:  # opened for update: the derived tables are rebuilt
+        assert cat.sessions() == []
+        assert cat.update()["added"] == 2
+        assert [r.quality != "" for r in cat.sessions()] == [True, True]
+        assert cat.get_ioc_result("a.mcap", 0, "yumi") is not None  # IOC results kept
+
+
+def test_cli_index_then_ls(tmp_path, capsys) -> None:
+    _session(tmp_path / "s01" / "a.mcap", "s01", "reach", 2)
+    _session(tmp_path / "s02" / "b.mcap", "s02", "wave", 0)
+    assert main(["dataset", "ls", str(tmp_path)]) == 2
+    assert "armcap dataset index" in capsys.readouterr().err
+    assert main(["dataset", "index", str(tmp_path), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["update"]["added"] == 2 and data["sessions"] == 2 and data["segments"] == 2
+    assert {f["path"] for f in data["with_findings"]} == {"s01/a.mcap", "s02/b.mcap"}
+    with Catalog(tmp_path) as cat:
+        cat.add_ioc_result("s01/a.mcap", 1, "yumi", status="converged", cost=0.5)
+    assert main(["dataset", "ls", str(tmp_path), "--task", "reach"]) == 0
+    out = capsys.readouterr()
+    assert "s01/a.mcap" in out.out and "s02/b.mcap" not in out.out and out.err == ""
+    assert main(["dataset", "ls", str(tmp_path), "--segments", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert [(r["session"], r["index"], r["ioc"]) for r in rows] == [
+        ("s01/a.mcap", 0, []),
+        ("s01/a.mcap", 1, ["yumi:converged"]),
+    ]
+    assert rows[1]["start_ns"] - rows[0]["start_ns"] == 40 * DT
+    assert main(["dataset", "ls", str(tmp_path), "--segments"]) == 0
+    assert "0.400 s" in capsys.readouterr().out  # segment 1 starts 0.4 s into the session
+    _session(tmp_path / "s03" / "c.mcap", "s03", "wave", 0)
+    assert main(["dataset", "ls", str(tmp_path), "--subject", "s03"]) == 0
+    out = capsys.readouterr()
+    assert "s03" not in out.out and "1 files changed since the last index (1 added)" in out.err
+    assert main(["dataset", "index", str(tmp_path)]) == 0
+    assert "1 added" in capsys.readouterr().out
+    assert main(["dataset", "ls", str(tmp_path), "--raw"]) == 0
+    assert "s0" not in capsys.readouterr().out.splitlines()[-1]  # only the header
