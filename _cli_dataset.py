@@ -293,9 +293,19 @@ def run_recover(args: argparse.Namespace) -> int:
 
 def run_validate(args: argparse.Namespace) -> int:
     """Validate every file; exit 1 if any is invalid."""
-    from .datasets import validate_dataset
+    import sys
 
-    reports = [validate_dataset(f) for f in args.files]
+    from .datasets import Progress, validate_dataset
+
+    many = len(args.files) > 1 and sys.stderr.isatty() and not args.json
+    bar = Progress(len(args.files), "files", sys.stderr if many else None)
+    reports = []
+    try:
+        for f in args.files:
+            reports.append(validate_dataset(f))
+            bar.advance(failed=not reports[-1].ok(strict=args.strict), note=str(f))
+    finally:
+        bar.close()
     failed = [r for r in reports if not r.ok(strict=args.strict)]
     if args.json:
         print(json.dumps([r.to_json_dict() for r in reports], indent=2))
