@@ -406,7 +406,7 @@ def run_segment(args: argparse.Namespace) -> int:
         SegmentRecord,
         write_segments,
     )
-    from .processing import segment_motions
+    from .processing import segment_motions, tcp_axis_points_m
 
     full_config = config_from_args(args)
     config = full_config.datasets
@@ -415,11 +415,18 @@ def run_segment(args: argparse.Namespace) -> int:
     with DatasetReader(args.file) as reader:
         if TOPIC_TCP in reader.info.topics:
             rows = [
-                (m.log_time_ns, list(m.message.position_m) if m.message.valid else [np.nan] * 3)
+                (
+                    m.log_time_ns,
+                    list(m.message.position_m) if m.message.valid else [np.nan] * 3,
+                    list(m.message.quat_wxyz)
+                    if m.message.valid and len(m.message.quat_wxyz) == 4
+                    else [np.nan] * 4,
+                )
                 for m in reader.messages(TOPIC_TCP)
             ]
             times = np.array([r[0] for r in rows], dtype=np.int64)
             positions = np.array([r[1] for r in rows], dtype=np.float64).reshape(-1, 3)
+            quat_wxyz = np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 4)
             source = f"{TOPIC_TCP} (TCP in the body frame)"
             if TOPIC_FUSED_JOINTS in reader.info.topics:
                 arm = reader.session.get("arm", "right")
@@ -428,8 +435,18 @@ def run_segment(args: argparse.Namespace) -> int:
                 )
                 source += ", weighted by the Leap flags of /fused/joints"
                 if points is not None:
-                    joint_fit = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
-                    source += ", boundaries fitted with its elbow, wrist and hand"
+                    joint_fit = {
+                        "extra_positions_m": np.concatenate(
+                            [points, tcp_axis_points_m(quat_wxyz)], axis=1
+                        ),
+                        "extra_sigma_m": np.concatenate(
+                            [points_sigma, np.repeat(sigma_m[:, None], 3, axis=1)], axis=1
+                        ),
+                    }
+                    source += (
+                        ", boundaries fitted with its elbow, wrist and hand and the TCP's"
+                        " orientation"
+                    )
         elif TOPIC_KINECT_FRAMES in reader.info.topics:
             arm = reader.session.get("arm", "right")
             times, positions, source = _kinect_fallback(reader, arm)

@@ -72,6 +72,7 @@ from ._segmentation import (
     MotionSegment,
     arm_points_in_body,
     segment_motions,
+    tcp_axis_points_m,
     tcp_sigma_m,
     tcp_speed_m_s,
 )
@@ -137,6 +138,7 @@ __all__: list[str] = [
     "smooth_banded",
     "smooth_session",
     "state_dim",
+    "tcp_axis_points_m",
     "tcp_poses_in_body",
     "tcp_sigma_m",
     "tcp_speed_m_s",

@@ -49,14 +49,12 @@ Three steps, all over whole-session arrays:
    arm starts and ends at the same instant for every point of it, and a joint-space
    reach whose hand moves 2 cm can move the elbow or wrist far more at its ends. The
    refinement then fits one ``(t0, t1)`` to the TCP and the extra points (the fused
-   elbow, wrist and hand in the body frame, :func:`arm_points_in_body`; not HandTip and
-   Thumb, of which the TCP is made), each with its own path ``g`` and bend prior, its own
-   noise measured in the pauses (its weight the TCP's pause variance over its own, its
-   Huber threshold from its own), and its own per-frame ``sigma``. The errors of the
-   points are treated as independent; whitening them with their covariance in the
-   pauses (combinations with independent errors, still of the model's form) was tried
-   and was worse (seeds 0-15: 12 beyond 50 ms with elbow and wrist, 50 with all five
-   hand and arm points), the pauses' error correlation not being that of the motions.
+   elbow, wrist and hand in the body frame, :func:`arm_points_in_body`, not HandTip and
+   Thumb, of which the TCP is made; and the TCP's orientation as the tips of its three
+   axes, :func:`tcp_axis_points_m`, which turn with the same timing), each with its own
+   path ``g`` and bend prior, its own noise measured in the pauses (its weight the
+   TCP's pause variance over its own, its Huber threshold from its own) and its own
+   per-frame ``sigma``. The points' errors are treated as independent.
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
@@ -77,19 +75,37 @@ TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
 ==================================  ======================  ===========================
 uniform weights                     10.7 / 40 / 402 ms, 28  10.6 / 30 / 1678 ms, 17 [*]
 ``sigma_m`` from the Leap flags     10.0 / 34 / 214 ms, 16  10.5 / 28 / 199 ms, 11
-+ elbow, wrist, hand (the CLI's)    9.9 / 30 / 69 ms, 8     10.0 / 26 / 91 ms, 7
++ elbow, wrist, hand                9.9 / 30 / 69 ms, 8     10.0 / 26 / 91 ms, 7
++ and the TCP's axes (the CLI's)    8.1 / 27 / 71 ms, 3     9.5 / 24 / 78 ms, 4
 ==================================  ======================  ===========================
 
 [*] and one extra segment.
 
-Other point sets (tried on seeds 0-15 alongside the one used, which follows the rule
-above rather than these numbers): + elbow, wrist 4 and 6 beyond 50 ms (worst 78, 87
-ms); + all five (elbow, wrist, hand, hand tip, thumb) 11 and 9 (worst 81, 115 ms). The
-joint fit costs ~0.45 s CPU per 30 s session against ~0.2 s for the TCP alone. The
-boundaries left beyond 50 ms (51-91 ms) are, all but one (seed 21, a Kinect-only reach),
-where the Leap saw the hand: reaches whose first or last ~150 ms move the TCP and every
-other point less than their 1-2 mm slowly drifting errors (the elbow's are 3-9 mm). Without the
-split four pairs of reaches were merged (errors of 2 s).
+Other point sets (tried on seeds 0-15 alongside elbow, wrist, hand, which follows the
+rule above rather than these numbers): + elbow, wrist 4 and 6 beyond 50 ms (worst 78,
+87 ms); + all five (elbow, wrist, hand, hand tip, thumb) 11 and 9 (worst 81, 115 ms);
+the TCP with its axes alone 10 and 11 (worst 126, 114 ms). The axes' length does not
+matter (0.1 and 1 m: the same boundaries). Counts differ by ±2 with details that should
+not matter (e.g. the grid's phase), so small differences are noise. The joint fit costs
+~1.1 s CPU per 30 s session against ~0.2 s for the TCP alone. The boundaries left beyond
+50 ms (54-78 ms) are of two kinds: three ends of reaches that only the Kinect saw
+(seeds 7, 9, 21: TCP errors of 1-6 cm), and four boundaries where the Leap saw the
+hand (seeds 14, 20, 20, 21) of reaches whose first or last ~150 ms move every point
+less than their 1-2 mm slowly drifting errors.
+
+Tried and dropped (worse on seeds 0-15): whitening the points by their error covariance
+in the pauses (combinations with independent errors, still of the model's form: 12
+beyond 50 ms with elbow and wrist, 50 with all five points; the pauses' error
+correlation is not the motions'); an AR(1) model of the errors' time correlation
+(generalised least squares, the lag-1 correlation measured in the pauses: 14-18); a
+linear or quadratic drift per point (12-14); the raw Leap TCP, palm and wrist samples
+(on their own time stamps, 110 Hz) as further points (8-10, against 6 for the same
+fit without them; 6 s CPU per session). Where the error comes from, for the smoother:
+2.0-2.7 mm of the processed TCP's 2.2-2.9 mm RMS error (seeds 0, 2, 3, 8, 13) is the
+body frame's (slow: 0.3 mm left after removing its 1 s moving mean); with the true
+body frame the joint fit of the elbow, wrist and hand gives median 6.2 ms and 5
+beyond 50 ms (8 with the estimated one). Without the split four pairs of reaches were
+merged (errors of 2 s).
 
 References
 ----------
@@ -106,7 +122,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
-from ..capture import KINECT_N_JOINTS, KinectJoint
+from ..capture import KINECT_N_JOINTS, KinectJoint, matrices_from_quaternions_wxyz
 from ..configs import DatasetConfig, ProcessingConfig
 from ._errors import ProcessingError
 from ._pipeline import JointFlag
@@ -116,6 +132,7 @@ __all__ = [
     "MotionSegment",
     "arm_points_in_body",
     "segment_motions",
+    "tcp_axis_points_m",
     "tcp_sigma_m",
     "tcp_speed_m_s",
 ]
@@ -351,6 +368,46 @@ def arm_points_in_body(
     leap = (flags[:, idx] & np.uint8(JointFlag.LEAP)) != 0
     sigma = np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
     return points, sigma
+
+
+def tcp_axis_points_m(tcp_quat_wxyz: FloatArray, *, lever_m: float = 0.1) -> FloatArray:
+    """The TCP's orientation as three points, for ``segment_motions``' joint fit.
+
+    The TCP frame's x, y and z axes in the body frame, each ``lever_m`` long: the
+    positions a rotation of the TCP moves, without its translation. Like every point of
+    the arm, a rest-to-rest reach turns them on paths of the model's form with the same
+    start and end. Their scale does not matter to the fit (each point is weighed by its
+    own pause noise, which scales with ``lever_m`` as its motion does) beyond the Huber
+    floor of 1 mm, which the default keeps below their noise.
+
+    Parameters
+    ----------
+    tcp_quat_wxyz : ndarray of shape (n, 4)
+        TCP orientation in the body frame (``/derived/tcp``), NaN where invalid.
+    lever_m : float
+        Length given to each axis (m).
+
+    Returns
+    -------
+    points_m : ndarray of shape (n, 3, 3)
+        ``points_m[:, a]`` is axis ``a`` times ``lever_m``; NaN where the quaternion is.
+
+    Raises
+    ------
+    ProcessingError
+        ``tcp_quat_wxyz`` not of shape (n, 4), or ``lever_m`` not positive.
+    """
+    quat = np.asarray(tcp_quat_wxyz, dtype=np.float64)
+    if quat.ndim != 2 or quat.shape[1] != 4:
+        raise ProcessingError(f"tcp_quat_wxyz: expected shape (n, 4), got {quat.shape}")
+    if not lever_m > 0:
+        raise ProcessingError(f"lever_m: expected > 0, got {lever_m}")
+    ok = np.all(np.isfinite(quat), axis=1) & (np.linalg.norm(quat, axis=1) > 0)
+    out = np.full((quat.shape[0], 3, 3), np.nan)
+    if ok.any():
+        rotations = matrices_from_quaternions_wxyz(quat[ok])
+        out[ok] = lever_m * np.swapaxes(rotations, 1, 2)  # rows: the axes (columns of R)
+    return out
 
 
 def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:

@@ -8,8 +8,9 @@ the count of boundaries beyond 50 ms, and whether the issue's target ("every tru
 is found, with start and end within 50 ms, and nothing else") is MET. The TCPs: the
 processed one segmented with per-frame noise from the ``/fused/joints`` Leap flags
 (``tcp_sigma_m``) and fitted jointly with the fused elbow, wrist and hand in the body
-frame (``arm_points_in_body``), as ``armcap dataset segment`` does (``processed``); the
-TCP alone with its Leap-flag noise (``processed-tcp``); the same without it
+frame (``arm_points_in_body``) and the TCP's orientation (``tcp_axis_points_m``), as
+``armcap dataset segment`` does (``processed``); the same without the orientation
+(``processed-arm``); the TCP alone with its Leap-flag noise (``processed-tcp``); the same without it
 (``processed-uniform``); and the true one.
 """
 
@@ -25,6 +26,7 @@ from armcap.processing import (
     arm_points_in_body,
     process_session,
     segment_motions,
+    tcp_axis_points_m,
     tcp_sigma_m,
 )
 
@@ -49,7 +51,8 @@ def processed(seed: int, duration_s: float = 30.0):
         arm=result.arm,
         config=ProcessingConfig(),
     )
-    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra
+    axes = tcp_axis_points_m(result.tcp_quat_wxyz)
+    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra, axes
 
 
 def errors_ms(found, truth_ns):
@@ -69,15 +72,20 @@ def errors_ms(found, truth_ns):
 def main() -> None:
     seeds = [int(a) for a in sys.argv[1:]] or list(range(16))
     config = DatasetConfig()
-    names = ("processed", "processed-tcp", "processed-uniform", "true")
+    names = ("processed", "processed-arm", "processed-tcp", "processed-uniform", "true")
     pooled: dict[str, list[np.ndarray]] = {name: [] for name in names}
     counts = {name: [0, 0] for name in pooled}  # missed, extra
     for seed in seeds:
-        times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma) = processed(seed)
+        times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes = processed(seed)
         rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1)))
-        joint = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
+        arm = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
+        joint = {
+            "extra_positions_m": np.concatenate([points, axes], axis=1),
+            "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
+        }
         runs = (
             ("processed", tcp, sigma_m, joint),
+            ("processed-arm", tcp, sigma_m, arm),
             ("processed-tcp", tcp, sigma_m, {}),
             ("processed-uniform", tcp, None, {}),
             ("true", true_tcp, None, {}),

@@ -11,6 +11,7 @@ from armcap.processing import (
     arm_points_in_body,
     process_session,
     segment_motions,
+    tcp_axis_points_m,
     tcp_sigma_m,
     tcp_speed_m_s,
 )
@@ -333,6 +334,19 @@ def test_processed_tcp_with_leap_flags_meets_50_ms_where_uniform_did_not() -> No
     assert uniform.max() > 200.0
 
 
+def _joint_fit_inputs(result):
+    """TCP sigma, extra points and their sigma as ``armcap dataset segment`` builds them."""
+    cfg = ProcessingConfig()
+    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
+    points, points_sigma = arm_points_in_body(
+        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
+    )
+    axes = tcp_axis_points_m(np.where(result.valid_tcp[:, None], result.tcp_quat_wxyz, np.nan))
+    extra = np.concatenate([points, axes], axis=1)
+    extra_sigma = np.concatenate([points_sigma, np.repeat(sigma[:, None], 3, axis=1)], axis=1)
+    return sigma, extra, extra_sigma
+
+
 def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsys) -> None:
     # `armcap dataset segment` on a processed file reads /fused/joints' Leap flags and the
     # elbow, wrist and hand (into the body frame of /derived/body_frame) and segments
@@ -352,13 +366,9 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsy
     assert main(["dataset", "segment", str(out), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert "weighted by the Leap flags of /fused/joints" in data["source"]
-    assert "fitted with its elbow, wrist and hand" in data["source"]
+    assert "fitted with its elbow, wrist and hand and the TCP's orientation" in data["source"]
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
-    cfg = ProcessingConfig()
-    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
-    points, points_sigma = arm_points_in_body(
-        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
-    )
+    sigma, points, points_sigma = _joint_fit_inputs(result)
     expected = segment_motions(
         result.time_ns,
         tcp,
@@ -421,28 +431,34 @@ def test_joint_fit_on_true_arm_points_stays_exact() -> None:
 
 
 def test_joint_fit_meets_50_ms_where_the_tcp_alone_did_not() -> None:
-    # Seed 1: the last reach is short (2 cm, 0.9 s); its last ~150 ms move the TCP 3 mm
-    # against ~1.5 mm of slowly drifting TCP error: the TCP alone put its end 57 ms late.
-    # The elbow and wrist, which move more there, fix it (every boundary of the session
-    # within 41 ms).
-    result, truth_ns = _processed(1)
+    # Seed 8: reaches whose first ~150 ms move the TCP less than 1 mm against ~2 mm of
+    # slowly drifting TCP error; the TCP alone put a start 214 ms late (reach 6: 6 cm in
+    # 0.96 s, the elbow and wrist moving 2 mm in those 150 ms). With the elbow, wrist,
+    # hand and the TCP's orientation, as `armcap dataset segment` fits them, every
+    # boundary of the session is within 50 ms (measured: 29 ms).
+    result, truth_ns = _processed(8)
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
-    cfg = ProcessingConfig()
-    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
-    points, points_sigma = arm_points_in_body(
-        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
-    )
+    sigma, extra, extra_sigma = _joint_fit_inputs(result)
     tcp_only = _match(segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma), truth_ns)
+    arm_only = segment_motions(
+        result.time_ns,
+        tcp,
+        config=CONFIG,
+        sigma_m=sigma,
+        extra_positions_m=extra[:, :3],
+        extra_sigma_m=extra_sigma[:, :3],
+    )
     joint = segment_motions(
         result.time_ns,
         tcp,
         config=CONFIG,
         sigma_m=sigma,
-        extra_positions_m=points,
-        extra_sigma_m=points_sigma,
+        extra_positions_m=extra,
+        extra_sigma_m=extra_sigma,
     )
     errors = _match(joint, truth_ns)
-    assert tcp_only.max() > 50.0
+    assert tcp_only.max() > 200.0
+    assert _match(arm_only, truth_ns).max() < tcp_only.max() / 2  # the arm points alone
     assert errors.max() < 50.0
     assert np.median(errors) < 20.0
 
@@ -474,3 +490,22 @@ def test_bad_extra_points_are_a_clear_error() -> None:
     sigma[4, 0] = -1.0
     with pytest.raises(ProcessingError, match=r"extra_sigma_m\[:, 0\]: frame 4 has a position"):
         segment_motions(t, p, config=CONFIG, extra_positions_m=extra, extra_sigma_m=sigma)
+
+
+def test_tcp_axis_points_are_the_rotation_columns_times_the_lever() -> None:
+    from armcap.capture import quaternions_wxyz_from_matrices
+
+    angle = np.linspace(0.1, 2.0, 4)
+    rot = np.tile(np.eye(3), (4, 1, 1))
+    rot[:, 0, 0], rot[:, 0, 2] = np.cos(angle), np.sin(angle)
+    rot[:, 2, 0], rot[:, 2, 2] = -np.sin(angle), np.cos(angle)
+    quat = quaternions_wxyz_from_matrices(rot)
+    quat[2] = np.nan
+    axes = tcp_axis_points_m(quat, lever_m=0.2)
+    for a in range(3):
+        np.testing.assert_allclose(axes[[0, 1, 3], a], 0.2 * rot[[0, 1, 3], :, a], atol=1e-12)
+    assert np.isnan(axes[2]).all()
+    with pytest.raises(ProcessingError, match=r"tcp_quat_wxyz: expected shape \(n, 4\)"):
+        tcp_axis_points_m(quat[:, :3])
+    with pytest.raises(ProcessingError, match="lever_m: expected > 0, got 0.0"):
+        tcp_axis_points_m(quat, lever_m=0.0)
