@@ -66,10 +66,15 @@ def coverage_sweep(grid_ns, k_t, k_use, k_conf, l_t, l_use, l_conf, l_joint, tol
     near_src, near_idx : (n, J) int8, int64 outputs
         Source (0 Kinect, 1 Leap, -1 none) and row of the nearest usable sample (the
         next one on a tie).
+
+    ``confidence`` and ``leap_near``, or ``near_src`` and ``near_idx``, of shape (0, J)
+    are not wanted: not written (their bytes were a fifth of the sweep's writes).
     """
     n = grid_ns.size
     mk, n_j = k_use.shape
     ml, n_l = l_use.shape
+    with_conf = confidence.shape[0] > 0  # (0, J) outputs are not wanted: not written
+    with_near = near_src.shape[0] > 0
     col_of = np.full(n_j, -1, np.int64)
     for i in range(n_l):
         col_of[l_joint[i]] = i
@@ -135,27 +140,29 @@ def coverage_sweep(grid_ns, k_t, k_use, k_conf, l_t, l_use, l_conf, l_joint, tol
                         s_p = 1
                         i_p = b
                 near_l = min(tn - gf, gf - tp) <= tol_ns
-            leap_near[g, j] = near_l
             d_n = t_n - gf
             d_p = gf - t_p
             meas = min(d_n, d_p) <= tol_ns
             br = (not meas) and np.isfinite(d_n) and np.isfinite(d_p) and (t_n - t_p) <= max_gap_ns
             measured[g, j] = meas
             bridged[g, j] = br
-            if meas:
-                v_n = c_n if d_n <= tol_ns else 0.0
-                v_p = c_p if d_p <= tol_ns else 0.0
-                confidence[g, j] = max(v_n, v_p)
-            elif br:
-                confidence[g, j] = 0.5 * min(c_n, c_p)
-            else:
-                confidence[g, j] = 0.0
+            if with_conf:
+                leap_near[g, j] = near_l
+                if meas:
+                    v_n = c_n if d_n <= tol_ns else 0.0
+                    v_p = c_p if d_p <= tol_ns else 0.0
+                    confidence[g, j] = max(v_n, v_p)
+                elif br:
+                    confidence[g, j] = 0.5 * min(c_n, c_p)
+                else:
+                    confidence[g, j] = 0.0
             if br and (g == 0 or not bridged[g - 1, j]):
                 runs += 1
-            if d_n <= d_p:
-                near_src[g, j] = s_n
-                near_idx[g, j] = i_n
-            else:
-                near_src[g, j] = s_p
-                near_idx[g, j] = i_p
+            if with_near:
+                if d_n <= d_p:
+                    near_src[g, j] = s_n
+                    near_idx[g, j] = i_n
+                else:
+                    near_src[g, j] = s_p
+                    near_idx[g, j] = i_p
     return runs

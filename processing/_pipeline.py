@@ -483,10 +483,14 @@ def _coverage_sweep(
     *,
     tol_ns: float,
     max_gap_ns: float,
+    confidence: bool = True,
+    nearest: bool = True,
 ) -> _Sweep:
     """Measured / bridged masks, confidence, Leap nearness and nearest sample of every
     grid node and joint, from the Kinect's usable samples ``k_use`` (m, 25) and, when
-    given, the Leap's ``l_use`` (m_l, 5) of the joints ``l_joints``."""
+    given, the Leap's ``l_use`` (m_l, 5) of the joints ``l_joints``. Without
+    ``confidence`` the sweep's ``confidence`` and ``leap_near``, without ``nearest`` its
+    ``near_src`` and ``near_idx``, are empty (0, 25) arrays (not computed)."""
     from . import _coverage_kernels as kern  # numba: imported on first use
 
     n = grid_ns.size
@@ -507,17 +511,18 @@ def _coverage_sweep(
     kern.next_usable(k_t, k_use, grid, k_next)
     if l_t.size:
         kern.next_usable(l_t, l_use, grid, l_next)
-    measured, bridged, leap_near = (np.empty(shape, bool) for _ in range(3))
-    confidence = np.empty(shape)
-    near_src = np.empty(shape, np.int8)
-    near_idx = np.empty(shape, np.int64)
+    measured, bridged = np.empty(shape, bool), np.empty(shape, bool)
+    c_shape = shape if confidence else (0, KINECT_N_JOINTS)
+    n_shape = shape if nearest else (0, KINECT_N_JOINTS)
+    leap_near, conf = np.empty(c_shape, bool), np.empty(c_shape)
+    near_src, near_idx = np.empty(n_shape, np.int8), np.empty(n_shape, np.int64)
     runs = kern.coverage_sweep(
         grid, k_t, k_use, _ro(k_conf, np.float64), l_t, l_use, _ro(l_conf, np.float64),
         _ro(l_joints, np.int64),
-        float(tol_ns), float(max_gap_ns), k_next, l_next, measured, bridged, confidence,
+        float(tol_ns), float(max_gap_ns), k_next, l_next, measured, bridged, conf,
         leap_near, near_src, near_idx,
     )  # fmt: skip
-    return _Sweep(measured, bridged, confidence, leap_near, near_src, near_idx, int(runs))
+    return _Sweep(measured, bridged, conf, leap_near, near_src, near_idx, int(runs))
 
 
 def _ro(a: Any, dtype: Any) -> Any:
@@ -634,7 +639,9 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     l_ok = np.isfinite(aligned.leap_var_m2) & finite_points(aligned.leap_m)
     l_conf = np.ascontiguousarray(aligned.leap_conf, dtype=np.float64)
 
-    def coverage(k_use: BoolArray, l_use: BoolArray | None) -> _Sweep:
+    def coverage(k_use: BoolArray, l_use: BoolArray | None, first: bool) -> _Sweep:
+        # the first sweep gives the segments and the priors' nearest samples, the second
+        # (after gating) the flags and confidences: each computes only those
         return _coverage_sweep(
             grid_ns,
             aligned.kinect_time_ns,
@@ -646,10 +653,12 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
             fused,
             tol_ns=tol_ns,
             max_gap_ns=max_gap_ns,
+            confidence=not first,
+            nearest=first,
         )
 
     # segments: the dynamics link only nodes inside a covered stretch of each joint
-    first = coverage(k_ok, l_ok)
+    first = coverage(k_ok, l_ok, True)
     covered = first.valid.T  # (25, n)
     links = covered[:, :-1] & covered[:, 1:]
     d = state_dim(cfg.kalman_model)
@@ -689,7 +698,7 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     # coverage after gating: confidence and flags per joint
     k_gated = result.gated[0]
     l_use = (l_ok & ~result.gated[1]) if with_leap else None
-    cov = coverage(k_ok & ~k_gated, l_use)
+    cov = coverage(k_ok & ~k_gated, l_use, False)
     valid = cov.valid
     confidence = cov.confidence
     gaps = cov.runs
