@@ -87,7 +87,7 @@ rule above rather than these numbers): + elbow, wrist 4 and 6 beyond 50 ms (wors
 the TCP with its axes alone 10 and 11 (worst 126, 114 ms). The axes' length does not
 matter (0.1 and 1 m: the same boundaries). Counts differ by ±2 with details that should
 not matter (e.g. the grid's phase), so small differences are noise. The joint fit costs
-~1.1 s CPU per 30 s session against ~0.2 s for the TCP alone. The boundaries left beyond
+~0.43 s CPU per 30 s session against ~0.12 s for the TCP alone. The boundaries left beyond
 50 ms (54-78 ms) are of two kinds: three ends of reaches that only the Kinect saw
 (seeds 7, 9, 21: TCP errors of 1-6 cm), and four boundaries where the Leap saw the
 hand (seeds 14, 20, 20, 21) of reaches whose first or last ~150 ms move every point
@@ -540,15 +540,17 @@ def _fit(
     m = _min_jerk(s)
     design = np.stack([m**j for j in range(_PATH_DEGREE + 1)], axis=-1)  # (c, n, d + 1)
     bend = _bend_matrix(_PATH_DEGREE)
-    xtx = np.einsum("cni,nk,cnj->ckij", design, weights, design)
+    # Per point k: X^T W_k X and X^T W_k p_k as batched matmuls (c, k, d + 1, ...).
+    weighted = np.swapaxes(design, 1, 2)[:, None] * weights.T[None, :, None, :]  # c k i n
+    xtx = weighted @ design[:, None]
     xtx += 1e-12 * np.eye(_PATH_DEGREE + 1) + bend_weight[:, None, None] * bend
-    xty = np.einsum("cni,nk,nkx->ckix", design, weights, p_m)
+    xty = weighted @ np.swapaxes(p_m, 0, 1)[None]  # (c, k, d + 1, 3)
     coef = np.linalg.solve(xtx, xty)
-    resid = p_m[None] - np.einsum("cni,ckix->cnkx", design, coef)
-    cost = np.einsum("cnkx,nk,cnkx->c", resid, weights, resid)
+    resid = np.swapaxes(p_m, 0, 1)[None] - design[:, None] @ coef  # (c, k, n, 3)
+    cost = np.sum(np.sum(resid**2, axis=-1) * weights.T[None], axis=(1, 2))
     if np.any(bend_weight > 0):
-        cost += np.einsum("k,ckix,ij,ckjx->c", bend_weight, coef, bend, coef)
-    return np.asarray(cost), resid
+        cost += np.sum(coef * (bend @ coef), axis=(2, 3)) @ bend_weight
+    return np.asarray(cost), np.swapaxes(resid, 1, 2)
 
 
 def _search(
