@@ -28,9 +28,19 @@ terms but summed inside the solve from the measurements themselves (rows of inte
 saves writing and reading (n, 6, 6, slots) + (n, 6, 3, slots) arrays (about 40 MB per 10
 minutes); each node's assembly, elimination and solves are loops over all points that
 LLVM vectorises; never-measured points are not solved (NaN). Measured on the 10-minute
-session (25 points, 17 799 nodes, one CPU): :func:`chain_solve3` about 35 ms plus about
-7 ms of first-touch page faults of its 2 × 32 MB of states and gains; the gating
-re-solves, windows and re-scoring about 25 ms.
+session (25 points, 17 799 nodes, one CPU of a shared machine, best of 15): one
+:func:`chain_solve3` about 45 ms, of which the Leap terms between nodes (each interval's
+rows read once, for both of its nodes) about 6 ms, the scoring in the back substitution
+about 5 ms, the gains' 2 × 32 MB of memory traffic about 4 ms (measured by keeping them in
+a two-node ring); gating (two steps as index lists of the changes, :func:`gate_changes`,
+the second judging only the rows near the first's windows; the windowed re-solves,
+their bookkeeping and the re-scoring) about 20 ms.
+
+Tried and dropped (no measurable change, outputs bitwise the same): every loop over the
+points made an innermost loop so that LLVM vectorises them all (33 vector loops instead
+of 10: the same 45 ms); adding the windows' corrections and re-scoring their rows in one
+pass while the states are in cache; the between-node terms carried from node to node in
+:func:`window_solve3`.
 """
 
 from __future__ import annotations
