@@ -542,29 +542,39 @@ def _fast_sets(placed: list[_Placed]) -> bool:
     return not off or (np.unique(off[0].points).size == off[0].points.size and off[0].sorted)
 
 
+#: Unit-process-noise Q⁻¹, FᵀQ⁻¹F and FᵀQ⁻¹ of continuous white noise over a step h:
+#: entry (i, j) is ``c[i][j] / h**(2d - 1 - i - j)`` (exact; by time reversal FᵀQ⁻¹F is
+#: Q⁻¹ with the signs of its odd off-diagonals flipped).
+_INVERSE_PROCESS_COEFFICIENTS = {
+    2: np.array(
+        [
+            [[12.0, -6.0], [-6.0, 4.0]],
+            [[12.0, 6.0], [6.0, 4.0]],
+            [[12.0, -6.0], [6.0, -2.0]],
+        ]
+    ),
+    3: np.array(
+        [
+            [[720.0, -360.0, 60.0], [-360.0, 192.0, -36.0], [60.0, -36.0, 9.0]],
+            [[720.0, 360.0, 60.0], [360.0, 192.0, 36.0], [60.0, 36.0, 9.0]],
+            [[720.0, -360.0, 60.0], [360.0, -168.0, 24.0], [60.0, -24.0, 3.0]],
+        ]
+    ),
+}
+
+
 def _inverse_process_matrices(
     dt: FloatArray, model: MotionModel | str
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Q⁻¹, FᵀQ⁻¹F and FᵀQ⁻¹ (n, d, d) of unit process noise over steps ``dt`` (closed form)."""
-    h = np.asarray(dt, float)
+    """Q⁻¹, FᵀQ⁻¹F and FᵀQ⁻¹ (n, d, d) of unit process noise over steps ``dt`` (closed form:
+    no products of the large, cancelling entries of Q⁻¹ and F)."""
+    from . import _smoother_kernels as kern  # numba: imported on first use
+
+    h = np.ascontiguousarray(dt, dtype=float)
     d = state_dim(model)
-    qi = np.empty(h.shape + (d, d))
-    if d == 2:
-        coef = {(0, 0): (12.0, 3), (0, 1): (-6.0, 2), (1, 1): (4.0, 1)}
-    else:
-        coef = {
-            (0, 0): (720.0, 5),
-            (0, 1): (-360.0, 4),
-            (0, 2): (60.0, 3),
-            (1, 1): (192.0, 3),
-            (1, 2): (-36.0, 2),
-            (2, 2): (9.0, 1),
-        }
-    for (i, j), (c, power) in coef.items():
-        qi[..., i, j] = qi[..., j, i] = c / h**power
-    f = transition_matrices(h, model)
-    ftqi = np.swapaxes(f, -1, -2) @ qi
-    return qi, ftqi @ f, ftqi
+    qi, ftqf, ftqi = (np.empty(h.shape + (d, d)) for _ in range(3))
+    kern.inverse_process_into(h, _INVERSE_PROCESS_COEFFICIENTS[d], qi, ftqf, ftqi)
+    return qi, ftqf, ftqi
 
 
 @dataclass(frozen=True, slots=True)

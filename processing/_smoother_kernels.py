@@ -62,6 +62,7 @@ __all__ = [
     "gate_changes",
     "gate_step",
     "hermite_into",
+    "inverse_process_into",
     "place",
     "chain_solve3",
     "positions_where",
@@ -1172,6 +1173,23 @@ def place(t, grid, tol, z, var, k_out, s_out, ok_out):
             ok_out[m, c] = (inside and np.isfinite(var[m, c]) and np.isfinite(z[m, c, 0])
                             and np.isfinite(z[m, c, 1]) and np.isfinite(z[m, c, 2]))  # fmt: skip
     return all_on
+
+
+@_jit
+def inverse_process_into(h, coef, qi, ftqf, ftqi):
+    """Q⁻¹, FᵀQ⁻¹F, FᵀQ⁻¹ of unit process noise over each step ``h[k]``: entry (i, j) of
+    table t is ``coef[t, i, j] / h**(2d - 1 - i - j)`` (closed form)."""
+    d = qi.shape[1]
+    for k in range(h.shape[0]):
+        inv = 1.0 / h[k]
+        for i in range(d):
+            for j in range(d):
+                scale = inv
+                for _ in range(2 * d - 2 - i - j):
+                    scale *= inv
+                qi[k, i, j] = coef[0, i, j] * scale
+                ftqf[k, i, j] = coef[1, i, j] * scale
+                ftqi[k, i, j] = coef[2, i, j] * scale
 
 
 @_jit
