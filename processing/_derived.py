@@ -119,11 +119,27 @@ def trunk_template_m(joints_m: FloatArray) -> FloatArray | None:
     count = kern.trunk_in_body(j, np.asarray(TRUNK_JOINTS, np.int64), in_body)
     if count < _MIN_TEMPLATE_FRAMES:
         return None
-    template = np.median(in_body[:count], axis=0)
+    template = _median_rows(in_body[:count])
     own = body_frames(template[0], template[1], template[2], template[3])
     if not np.all(np.isfinite(own)):
         return None
     return np.asarray(transform_points(invert_transforms(own), template), float)
+
+
+def _median_rows(x: FloatArray) -> FloatArray:
+    """``np.median(x, axis=0)`` of a finite (n, ...) array, n >= 1, the same numbers: one
+    partition of contiguous columns (np.median's strided partition and NaN checks took 4-7
+    ms on a 10-minute trunk, this 1.3 ms)."""
+    n = x.shape[0]
+    cols = x.reshape(n, -1).T.copy()
+    k = n // 2
+    if n % 2:
+        cols.partition(k, axis=1)
+        mid = cols[:, k]
+    else:
+        cols.partition((k - 1, k), axis=1)
+        mid = (cols[:, k - 1] + cols[:, k]) / 2.0
+    return np.asarray(mid.reshape(x.shape[1:]), float)
 
 
 def trunk_body_frames(

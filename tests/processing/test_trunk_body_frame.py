@@ -81,3 +81,12 @@ def test_pipeline_tcp_is_better_with_the_trunk_fit(session_factory, metrics_of, 
     assert m_fit["tcp_leap_mm"] < 0.95 * m_joints["tcp_leap_mm"], (m_fit, m_joints)
     assert m_fit["psi_deg"] <= m_joints["psi_deg"] + 0.05
     np.testing.assert_array_equal(fit.valid_tcp, joints.valid_tcp)
+
+
+def test_median_rows_equals_numpy_median_bitwise() -> None:
+    from armcap.processing._derived import _median_rows
+
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 5, 6, 1001):
+        x = rng.normal(size=(n, 6, 3))
+        assert np.array_equal(_median_rows(x), np.median(x, axis=0)), n
