@@ -226,17 +226,17 @@ def fit_clock(
     offset = float(np.median(ey - slope * ex))
     latency = y - (offset + slope * x)
     # the envelope median sits a little above the true minimum: move it onto the lowest
-    # few percent so that "latency" is >= 0 for nearly every frame
-    floor = float(np.percentile(latency, 1.0))
+    # few percent so that "latency" is >= 0 for nearly every frame (one selection for the
+    # three quantiles: three took 2.5 ms of the Leap's 3.7 ms on a 10-minute session)
+    floor, median, p95 = (float(v) for v in np.percentile(latency, [1.0, 50.0, 95.0]))
     offset += floor
-    latency -= floor
     return ClockFit(
         d_ref,
         h_ref,
         offset,
         slope,
-        float(np.median(latency)),
-        float(np.percentile(latency, 95.0)),
+        median - floor,
+        p95 - floor,
         int(device.size),
         "lower_envelope",
     )
