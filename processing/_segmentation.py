@@ -54,7 +54,11 @@ Three steps, all over whole-session arrays:
    axes, :func:`tcp_axis_points_m`, which turn with the same timing), each with its own
    path ``g`` and bend prior, its own noise measured in the pauses (its weight the
    TCP's pause variance over its own, its Huber threshold from its own) and its own
-   per-frame ``sigma``. The points' errors are treated as independent.
+   per-frame ``sigma`` (for the elbow, wrist and hand the smoother's own measurement
+   noise of that joint, Kinect alone or fused with the Leap: the elbow, which the Leap
+   only estimates, stays ~5 mm off where only the Kinect saw the arm while hand and wrist
+   go centimetres off, and keeps its weight there). The points' errors are treated as
+   independent.
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
@@ -75,9 +79,14 @@ TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
 ==================================  ======================  ===========================
 uniform weights                     10.7 / 40 / 402 ms, 28  10.6 / 30 / 1678 ms, 17 [*]
 ``sigma_m`` from the Leap flags     10.0 / 34 / 214 ms, 16  10.5 / 28 / 199 ms, 11
-+ elbow, wrist, hand                9.9 / 30 / 69 ms, 8     10.0 / 26 / 91 ms, 7
-+ and the TCP's axes (the CLI's)    8.1 / 27 / 71 ms, 3     9.5 / 24 / 78 ms, 4
++ elbow, wrist, hand [**]           9.9 / 30 / 69 ms, 8     10.0 / 26 / 91 ms, 7
++ and the TCP's axes [**]           8.1 / 27 / 71 ms, 3     9.5 / 24 / 78 ms, 4
++ elbow, wrist, hand                9.7 / 31 / 69 ms, 8     10.0 / 26 / 89 ms, 7
++ and the TCP's axes (the CLI's)    8.0 / 27 / 59 ms, 3     9.5 / 24 / 78 ms, 3
 ==================================  ======================  ===========================
+
+[**] with the hand's Kinect noise (``kinect_sigma_hand_m``) for every joint the Leap
+did not see, instead of each joint's own (the two rows below).
 
 [*] and one extra segment.
 
@@ -88,10 +97,37 @@ the TCP with its axes alone 10 and 11 (worst 126, 114 ms). The axes' length does
 matter (0.1 and 1 m: the same boundaries). Counts differ by ±2 with details that should
 not matter (e.g. the grid's phase), so small differences are noise. The joint fit costs
 ~0.43 s CPU per 30 s session against ~0.12 s for the TCP alone. The boundaries left beyond
-50 ms (54-78 ms) are of two kinds: three ends of reaches that only the Kinect saw
-(seeds 7, 9, 21: TCP errors of 1-6 cm), and four boundaries where the Leap saw the
-hand (seeds 14, 20, 20, 21) of reaches whose first or last ~150 ms move every point
-less than their 1-2 mm slowly drifting errors.
+50 ms (54-78 ms) are of two kinds: two ends of reaches that only the Kinect saw
+(seeds 7 and 9, 59 and 57 ms, 71 and 70 with the hand's noise for every joint: TCP,
+wrist and hand 1-5 cm off, the elbow 3-7 mm but moving only 16 mm in the last 150 ms),
+and four boundaries where the Leap saw the hand (seeds 14, 20, 20, 21) of reaches whose
+first or last ~150 ms move every point less than their 1-2 mm slowly drifting errors.
+
+Features that do not depend on the body frame do not help, because every one of them
+needs a Kinect-only joint as its reference. The body frame's error is mostly its
+rotation (0.28-0.39 deg RMS, 2.2-3.2 mm at the TCP; its origin's 0.9 mm), from the
+Kinect trunk joints' slow 1.2-2 mm errors; the fused shoulder is as bad (2.2 mm, 2.0
+after a 1 s moving mean) and the elbow worse (4.6, 2.0), while the Leap-seen wrist,
+hand and TCP are 0.9-1.4 mm (0.3-0.5) in the ``kinect`` frame, which the trunk's sway
+moves by centimetres. Measured signal to noise near the boundaries (seeds 0-15, 387
+Leap-seen boundaries: true motion in the first or last 150 ms over the error's RMS
+about its mean in the second before, median): TCP 1.9, hand 1.7, wrist 1.3, elbow
+0.26 in the body frame; TCP 3.9 in the ``kinect`` frame (but its pauses sway);
+wrist, hand, hand tip in the frame of the upper arm and forearm 0.25-0.32;
+shoulder-wrist, shoulder-TCP distances 0.67, 0.98. Beyond 50 ms on seeds 0-15 / 16-31
+(the CLI's set: 3 / 3): the TCP with, instead of that set, elbow, wrist and hand
+relative to the shoulder in the ``kinect`` frame 14 / 10, in the ``kinect`` frame 8 / 9,
+the three shoulder distances 22 / 21, the points in the upper arm and forearm's frame
+16 / 15, the elbow and wrist angles 20 / 14; on top of the CLI's set (before the fused
+noise: 3 / 4) the distances 4 / 7, hand and hand tip from the elbow 3 / 4, the angles
+4 / 5, the arm-frame points 3 / 3 (median 8.0 / 9.2 ms, not kept: no better than the
+noise of ±2, and 0.15 s more CPU). The TCP, its axes, elbow, wrist and hand in the
+``kinect`` frame with a quadratic rigid drift shared by all points (the sway) 52 / 46.
+A small rigid motion of the estimated body frame shared by every point, linear in time
+over the fit window (Schur complement of the per-point fits): 9 / 13 (rotation and
+translation), 4 / 6 (translation), 3 / 4 but median 9.2 / 9.8 ms (rotation); 1 s CPU.
+Without the elbow (wrist, hand and axes) 6 / 4; the hand and axes 6 / 5. The TCP's own
+noise from the fused HandTip and Thumb instead of ``tcp_sigma_m``: 3 / 3, the same.
 
 Tried and dropped (worse on seeds 0-15): whitening the points by their error covariance
 in the pauses (combinations with independent errors, still of the model's form: 12
@@ -125,6 +161,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..capture import KINECT_N_JOINTS, KinectJoint, matrices_from_quaternions_wxyz
 from ..configs import DatasetConfig, ProcessingConfig
 from ._errors import ProcessingError
+from ._fusion import FUSED_POINTS, LEAP_POINT_SIGMA_FACTOR, kinect_sigma_m
 from ._pipeline import JointFlag
 
 __all__ = [
@@ -329,8 +366,14 @@ def arm_points_in_body(
         :class:`~armcap.processing.JointFlag` bits.
     arm : {"right", "left"}
     config : ProcessingConfig
-        ``leap_sigma_m`` where the Leap contributed to a joint, else
-        ``kinect_sigma_hand_m`` (only the ratio within a joint matters).
+        The smoother's measurement noises, of which each joint's is made: the Kinect's
+        (``kinect_sigma_spine_m`` to ``kinect_sigma_hand_m`` along the arm,
+        :func:`~armcap.processing.kinect_sigma_m`) alone, or fused with the Leap's
+        (``leap_sigma_m`` times the point's
+        :data:`~armcap.processing.LEAP_POINT_SIGMA_FACTOR`) where the Leap contributed,
+        ``(1/σ_K² + 1/σ_L²)^(-1/2)`` (only the ratio within a joint matters: the elbow,
+        which the Leap only estimates, is about as noisy with it as without it, the hand
+        12 times less).
 
     Returns
     -------
@@ -366,7 +409,12 @@ def arm_points_in_body(
     # kinect -> body: R^T (p - o)
     points = np.einsum("nji,nkj->nki", rot, joints[:, idx] - frames[:, None, :3, 3])
     leap = (flags[:, idx] & np.uint8(JointFlag.LEAP)) != 0
-    sigma = np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
+    kinect = kinect_sigma_m(spine_m=config.kinect_sigma_spine_m, hand_m=config.kinect_sigma_hand_m)
+    kinect = kinect[idx]
+    leap_points = [dict(FUSED_POINTS)[name.format(side="")] for name in ARM_POINT_JOINTS]
+    leap_sigma = config.leap_sigma_m * np.array([LEAP_POINT_SIGMA_FACTOR[p] for p in leap_points])
+    fused = 1.0 / np.sqrt(1.0 / kinect**2 + 1.0 / leap_sigma**2)
+    sigma = np.where(leap, fused[None, :], kinect[None, :]).astype(np.float64)
     return points, sigma
 
 

@@ -406,8 +406,12 @@ def test_arm_points_are_the_fused_elbow_wrist_and_hand_in_the_body_frame() -> No
     expected = np.einsum("nij,nkj->nki", np.linalg.inv(body2kinect), homogeneous)[..., :3]
     np.testing.assert_allclose(points, expected, atol=1e-12)
     assert sigma.shape == (n, 3)
-    assert sigma[1, 1] == cfg.leap_sigma_m
-    assert np.count_nonzero(sigma == cfg.kinect_sigma_hand_m) == 3 * n - 1
+    # The smoother's noises: the Kinect's along the arm (elbow 0.4, wrist 0.6, hand 0.8
+    # of the way from the spine's 5 mm to the hand tip's 25 mm), fused with the Leap
+    # wrist's (1.5 times the palm's 2 mm) where the Leap contributed.
+    kinect = np.array([0.013, 0.017, 0.021])
+    np.testing.assert_allclose(np.delete(sigma, 1, axis=0), np.tile(kinect, (n - 1, 1)))
+    np.testing.assert_allclose(sigma[1], [0.013, (0.017**-2 + 0.003**-2) ** -0.5, 0.021])
     with pytest.raises(ProcessingError, match=r"body2kinect: expected shape \(5, 4, 4\)"):
         arm_points_in_body(joints, body2kinect[:4], flags, arm="left", config=cfg)
     with pytest.raises(ProcessingError, match="arm: expected 'right' or 'left', got 'up'"):
@@ -461,6 +465,38 @@ def test_joint_fit_meets_50_ms_where_the_tcp_alone_did_not() -> None:
     assert _match(arm_only, truth_ns).max() < tcp_only.max() / 2  # the arm points alone
     assert errors.max() < 50.0
     assert np.median(errors) < 20.0
+
+
+def test_arm_point_noise_from_the_fusion_fixes_a_kinect_only_reach_end() -> None:
+    # Seed 21, reach 0: its last ~300 ms only the Kinect saw the hand (hand and wrist
+    # 1-2 cm off, the elbow still within 5 mm). With the hand's noise for every
+    # Kinect-only joint the elbow weighed 156 times less there than where the Leap
+    # contributed and the end was 55 ms early; with each joint's own fused noise (the
+    # elbow's barely changes with the Leap) it is 35 ms early. The rest unchanged.
+    result, truth_ns = _processed(21)
+    times = result.time_ns
+    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
+    sigma, extra, extra_sigma = _joint_fit_inputs(result)
+    cfg = ProcessingConfig()
+    side = "Right" if result.arm == "right" else "Left"
+    arm = [int(KinectJoint[j + side]) for j in ("Elbow", "Wrist", "Hand")]
+    leap = (result.joint_flags[:, arm] & np.uint8(JointFlag.LEAP)) != 0
+    hand_rule = extra_sigma.copy()
+    hand_rule[:, :3] = np.where(leap, cfg.leap_sigma_m, cfg.kinect_sigma_hand_m)
+    errors = {}
+    for name, points_sigma in (("hand", hand_rule), ("fused", extra_sigma)):
+        found = segment_motions(
+            times,
+            tcp,
+            config=CONFIG,
+            sigma_m=sigma,
+            extra_positions_m=extra,
+            extra_sigma_m=points_sigma,
+        )
+        errors[name] = _match(found, truth_ns)
+    assert errors["hand"][1] > 50.0  # reach 0's end
+    assert errors["fused"][1] < 45.0
+    np.testing.assert_allclose(errors["fused"][4:], errors["hand"][4:], atol=3.0)
 
 
 def test_no_extra_points_is_the_tcp_fit_exactly() -> None:
