@@ -128,6 +128,10 @@ over the fit window (Schur complement of the per-point fits): 9 / 13 (rotation a
 translation), 4 / 6 (translation), 3 / 4 but median 9.2 / 9.8 ms (rotation); 1 s CPU.
 Without the elbow (wrist, hand and axes) 6 / 4; the hand and axes 6 / 5. The TCP's own
 noise from the fused HandTip and Thumb instead of ``tcp_sigma_m``: 3 / 3, the same.
+At the four Leap-seen boundaries left the TCP's own error (``kinect`` frame) stays
+within 1-2 mm, while the body frame's part of it swings by 2-12 mm within 0.5 s (its
+rotation error changes at a median 0.3-0.5 deg/s, in the pauses as in the reaches,
+seeds 0, 14, 20, 21): what would fix them is a steadier body frame, not the fit.
 
 Tried and dropped (worse on seeds 0-15): whitening the points by their error covariance
 in the pauses (combinations with independent errors, still of the model's form: 12
