@@ -120,8 +120,9 @@ relative to the shoulder in the ``kinect`` frame 14 / 10, in the ``kinect`` fram
 the three shoulder distances 22 / 21, the points in the upper arm and forearm's frame
 16 / 15, the elbow and wrist angles 20 / 14; on top of the CLI's set (before the fused
 noise: 3 / 4) the distances 4 / 7, hand and hand tip from the elbow 3 / 4, the angles
-4 / 5, the arm-frame points 3 / 3 (median 8.0 / 9.2 ms, not kept: no better than the
-noise of ±2, and 0.15 s more CPU). The TCP, its axes, elbow, wrist and hand in the
+4 / 5, the arm-frame points 3 / 3 (median 8.0 / 9.2 ms; with the fused noise 3 / 2,
+worst 62 / 74 ms; not kept: within the noise of ±2, no better on seeds 0-15, and 0.15 s
+more CPU). The TCP, its axes, elbow, wrist and hand in the
 ``kinect`` frame with a quadratic rigid drift shared by all points (the sway) 52 / 46.
 A small rigid motion of the estimated body frame shared by every point, linear in time
 over the fit window (Schur complement of the per-point fits): 9 / 13 (rotation and
