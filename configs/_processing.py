@@ -30,6 +30,15 @@ class ProcessingConfig:
     #: far slower than the arm's; the body frame comes from these joints, so smoothing
     #: them well steadies every quantity expressed in it.
     process_noise_torso: float = 0.001
+    #: A consistency test of that choice: the chi-square gate rejects about
+    #: 1 - ``outlier_chi2_probability`` of the measurements when the model fits (0.1 %;
+    #: the synthetic world gates 0.01 % of the trunk's). Where it rejects more than this
+    #: fraction of the trunk's Kinect samples, the trunk moves faster than its process
+    #: noise allows (a subject who leans or steps: the real recordings gated 3-6 % at
+    #: 0.001 and the smoothed trunk lagged 1.5-2.5 cm), so the process noise of the
+    #: trunk is raised tenfold and the session smoothed again, up to ``process_noise``.
+    #: 1.0 turns the test off.
+    trunk_max_gated_fraction: float = 0.005
     #: Chi-square quantile (3 dof) above which a measurement is an outlier.
     outlier_chi2_probability: float = 0.999
     arm_angle_reference: Literal["human", "yumi"] = "human"
@@ -78,6 +87,11 @@ class ProcessingConfig:
         if self.kinect_inferred_factor < 1.0:
             raise ValueError(
                 f"kinect_inferred_factor: expected >= 1, got {self.kinect_inferred_factor}"
+            )
+        if not 0.0 < self.trunk_max_gated_fraction <= 1.0:
+            raise ValueError(
+                "trunk_max_gated_fraction: expected a fraction in (0, 1], got "
+                f"{self.trunk_max_gated_fraction}"
             )
         if not 0.0 <= self.max_lag_s <= 2.0:
             raise ValueError(f"max_lag_s: expected 0-2 s, got {self.max_lag_s}")

@@ -352,6 +352,9 @@ class ProcessingSummary:
     valid_arm_angle_fraction: float
     valid_body_fraction: float
     leap_hand_fraction: float
+    #: The trunk's process noise the smoother ended with (raised from the config's where
+    #: the trunk moved faster: ``trunk_max_gated_fraction``); NaN for the baselines.
+    process_noise_torso: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON values."""
@@ -682,18 +685,28 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
                 (aligned.leap_time_ns - t0) / 1e9, aligned.leap_m, aligned.leap_var_m2, fused
             )
         )
-    result = smooth_banded(
-        (grid_ns - t0) / 1e9,
-        sets,
-        n_points=KINECT_N_JOINTS,
-        model=cfg.kalman_model,
-        process_noise=joint_process_noise(cfg),
-        prior_mean=prior,
-        gate_probability=cfg.outlier_chi2_probability,
-        gate_iterations=2,
-        edge_tol_s=tol_ns / 1e9,
-        links=links,
-    )
+    q = joint_process_noise(cfg)
+    torso = list(TORSO_JOINTS)
+    trunk_usable = k_ok[:, torso]
+    n_trunk = int(np.count_nonzero(trunk_usable))
+    while True:
+        result = smooth_banded(
+            (grid_ns - t0) / 1e9,
+            sets,
+            n_points=KINECT_N_JOINTS,
+            model=cfg.kalman_model,
+            process_noise=q,
+            prior_mean=prior,
+            gate_probability=cfg.outlier_chi2_probability,
+            gate_iterations=2,
+            edge_tol_s=tol_ns / 1e9,
+            links=links,
+        )
+        # the consistency test of the trunk's process noise (trunk_max_gated_fraction)
+        gated_trunk = np.count_nonzero(result.gated[0][:, torso] & trunk_usable)
+        if gated_trunk <= cfg.trunk_max_gated_fraction * n_trunk or q[torso[0]] >= q.max():
+            break
+        q[torso] = np.minimum(10.0 * q[torso], q.max())
 
     # coverage after gating: confidence and flags per joint
     k_gated = result.gated[0]
@@ -728,6 +741,7 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
         n_gated=n_gated,
         method="smoothed",
         body_frame=cfg.body_frame,
+        process_noise_torso=float(q[torso[0]]),
     )
 
 
@@ -792,11 +806,13 @@ def derive_session(
     n_gated: int,
     method: str,
     body_frame: Literal["trunk_fit", "joints"] = "joints",
+    process_noise_torso: float = float("nan"),
 ) -> ProcessedSession:
     """Body frame, TCP and arm angle of joints on a grid, with flags and the summary.
 
     ``body_frame`` as in :class:`~armcap.configs.ProcessingConfig` (the smoother passes
-    the config's; the unsmoothed baselines keep the definition's ``"joints"``).
+    the config's; the unsmoothed baselines keep the definition's ``"joints"``);
+    ``process_noise_torso`` the trunk's process noise the smoother used (NaN: none).
     """
     arm: Literal["right", "left"] = cfg.arm
     if body_frame == "trunk_fit":
@@ -854,6 +870,7 @@ def derive_session(
         valid_arm_angle_fraction=_frac(psi_ok),
         valid_body_fraction=_frac(body_ok),
         leap_hand_fraction=_frac(leap_hand),
+        process_noise_torso=process_noise_torso,
     )
     return ProcessedSession(
         time_ns=_frozen(np.asarray(grid_ns, np.int64)),

@@ -85,3 +85,39 @@ def test_fixed_rate_output_grid(session_factory, offset_of):
     assert np.all(np.abs(np.diff(r.time_ns) - 20_000_000) <= 1)
     assert len(r) == pytest.approx(len(s.kinect) * 50 / 30, rel=0.03)
     assert r.summary.valid_tcp_fraction > 0.97
+
+
+def test_trunk_process_noise_raised_where_the_trunk_moves_faster(session_factory, offset_of):
+    """A subject who sways 6 deg at 0.6 Hz (four times the default world's): at the
+    default trunk process noise the smoother cannot follow and gates the trunk, the body
+    frame lags and the TCP is centimetres off; the consistency test raises it."""
+    s = session_factory(20.0, 0, sway_deg=6.0, sway_hz=0.6)
+    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    fixed = process_session(
+        s.kinect, s.leap, **kw, config=ProcessingConfig(trunk_max_gated_fraction=1.0)
+    )
+    adapted = process_session(s.kinect, s.leap, **kw)
+    assert fixed.summary.process_noise_torso == 0.001
+    assert adapted.summary.process_noise_torso > 0.001
+    assert adapted.summary.outliers_gated < 0.1 * fixed.summary.outliers_gated
+
+    def tcp_mm(r):
+        true = s.truth.kinect_truth()["tcp2body"][:, :3, 3]
+        err = np.linalg.norm(r.tcp2body[:, :3, 3] - true, axis=1)[r.leap_sees_hand]
+        return 1e3 * np.sqrt(np.nanmean(err**2))
+
+    assert tcp_mm(fixed) > 10.0
+    assert tcp_mm(adapted) < 5.0
+
+
+def test_trunk_process_noise_kept_where_the_model_fits(session_factory, offset_of):
+    s = session_factory(20.0, 0)
+    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    adapted = process_session(s.kinect, s.leap, **kw)
+    fixed = process_session(
+        s.kinect, s.leap, **kw, config=ProcessingConfig(trunk_max_gated_fraction=1.0)
+    )
+    assert adapted.summary.process_noise_torso == 0.001
+    assert np.array_equal(adapted.positions_m, fixed.positions_m, equal_nan=True)
+    with pytest.raises(ValueError, match="trunk_max_gated_fraction"):
+        ProcessingConfig(trunk_max_gated_fraction=0.0)
