@@ -36,8 +36,10 @@ class ProcessingConfig:
     #: fraction of the trunk's Kinect samples, the trunk moves faster than its process
     #: noise allows (a subject who leans or steps: the real recordings gated 3-6 % at
     #: 0.001 and the smoothed trunk lagged 1.5-2.5 cm), so the process noise of the
-    #: trunk is raised tenfold and the session smoothed again, up to ``process_noise``.
-    #: 1.0 turns the test off.
+    #: trunk is raised tenfold and the session smoothed again, up to ``process_noise``;
+    #: a raise is kept only if it removes a fifth of the gated samples or more (a trunk
+    #: noisier than the Kinect model, not faster, is gated about as often at any process
+    #: noise). 1.0 turns the test off.
     trunk_max_gated_fraction: float = 0.005
     #: Chi-square quantile (3 dof) above which a measurement is an outlier.
     outlier_chi2_probability: float = 0.999

@@ -37,7 +37,7 @@ from ._fusion import (
     leap_variance_m2,
 )
 from ._kalman import CausalKalman
-from ._pipeline import TORSO_JOINTS, FrameFlag, JointFlag, joint_process_noise
+from ._pipeline import FrameFlag, JointFlag, joint_process_noise
 
 __all__ = ["OnlineClock", "OnlineFrame", "OnlineProcessor"]
 
@@ -49,11 +49,6 @@ FloatArray = npt.NDArray[np.float64]
 #: the body frame is the definition's (``"joints"``), which a rigid trunk makes equal.
 _TEMPLATE_AFTER_S = 1.0
 _TEMPLATE_SPAN_S = 2.0
-#: Kinect frames (3 s) over which the trunk's gated fraction is counted for the
-#: consistency test of its process noise (``trunk_max_gated_fraction``), as offline; on a
-#: synthetic trunk swaying 6 deg at 0.6 Hz it took the online TCP error from 18.1 to
-#: 13.2 mm (300-frame windows: 15.4 mm, the raises coming later).
-_TRUNK_TEST_FRAMES = 90
 
 
 class OnlineClock:
@@ -184,8 +179,6 @@ class OnlineProcessor:
         sigma = kinect_sigma_m(spine_m=cfg.kinect_sigma_spine_m, hand_m=cfg.kinect_sigma_hand_m)
         self._trunk_sigma_m = sigma[list(TRUNK_JOINTS)]
         self._trunk = list(TRUNK_JOINTS)
-        self._torso = list(TORSO_JOINTS)
-        self._trunk_test = [0, 0, 0]  # Kinect frames, usable trunk samples, gated ones
         self._trunk_frames: list[FloatArray] = []
         self._template_from_s = _TEMPLATE_AFTER_S
         #: The trunk in the body frame once it is known (``trunk_template_m``), else None.
@@ -290,36 +283,13 @@ class OnlineProcessor:
             conf = kinect_confidence(state)[0]
         self.filter.predict(self._seconds(t_ns))
         gated = self.filter.update(z, v)
-        usable = np.isfinite(v) & np.all(np.isfinite(z), axis=-1)
-        self._test_trunk(usable, gated)
-        ok = usable & ~gated
+        ok = np.isfinite(v) & np.all(np.isfinite(z), axis=-1) & ~gated
         self._conf[ok] = np.maximum(
             conf[ok],
             np.where(self._last_meas_ns[ok] >= t_ns - self._period_ns / 2, self._conf[ok], 0.0),
         )
         self._last_meas_ns[ok] = t_ns
         return self._output(t_ns, gated)
-
-    def _test_trunk(self, usable: npt.NDArray[np.bool_], gated: npt.NDArray[np.bool_]) -> None:
-        """The offline consistency test of the trunk's process noise, over windows of
-        Kinect frames: more gated trunk samples than ``trunk_max_gated_fraction`` raise it
-        tenfold (up to the arms')."""
-        test = self._trunk_test
-        test[0] += 1
-        test[1] += int(np.count_nonzero(usable[self._torso]))
-        test[2] += int(np.count_nonzero(gated[self._torso] & usable[self._torso]))
-        if test[0] < _TRUNK_TEST_FRAMES:
-            return
-        q = np.array(self.filter.process_noise)
-        if test[2] > self.config.trunk_max_gated_fraction * test[1] and q[self._torso[0]] < q.max():
-            q[self._torso] = np.minimum(10.0 * q[self._torso], q.max())
-            self.filter.process_noise = q
-        self._trunk_test = [0, 0, 0]
-
-    @property
-    def process_noise_torso(self) -> float:
-        """The trunk's process noise in use (raised from the config's by the test)."""
-        return float(self.filter.process_noise[self._torso[0]])
 
     def _body_frame(self, t_ns: int, joints: FloatArray) -> FloatArray:
         """body2kinect (1, 4, 4) of the filtered joints (1, 25, 3), per ``body_frame``."""

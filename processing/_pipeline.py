@@ -57,7 +57,7 @@ from ._fusion import (
     kinect_variance_m2,
 )
 from ._inputs import finite_points, kinect_input, leap_input
-from ._kalman import Measurements, smooth_banded, state_dim
+from ._kalman import Measurements, SmoothResult, smooth_banded, state_dim
 
 __all__ = [
     "TORSO_JOINTS",
@@ -604,6 +604,13 @@ def process_session(
     return smooth_session(aligned, cfg)
 
 
+#: A raise of the trunk's process noise is kept when the trunk's gated samples fall to
+#: this fraction or less: motion the smoother could not follow stops being gated (real
+#: recordings: 2.9 -> 0.95 %, 6.0 -> 4.4 -> 1.6 %; a synthetic trunk swaying 6 deg at
+#: 0.6 Hz: 2401 -> 2 samples), noise larger than the Kinect model does not (the synthetic
+#: "noisy Kinect" world, 1.2x the model's sigma: 1.42 -> 1.33 %).
+_KEEP_RAISE_GATED_RATIO = 0.8
+
 #: Joints that follow the trunk (process noise ``process_noise_torso``): everything but
 #: the two arms' elbow, wrist, hand, hand tip and thumb.
 TORSO_JOINTS: tuple[int, ...] = tuple(
@@ -685,28 +692,38 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
                 (aligned.leap_time_ns - t0) / 1e9, aligned.leap_m, aligned.leap_var_m2, fused
             )
         )
-    q = joint_process_noise(cfg)
-    torso = list(TORSO_JOINTS)
-    trunk_usable = k_ok[:, torso]
-    n_trunk = int(np.count_nonzero(trunk_usable))
-    while True:
-        result = smooth_banded(
+
+    def smooth(process_noise: FloatArray) -> tuple[SmoothResult, int]:
+        """The smoother's result and how many of the trunk's Kinect samples it gated."""
+        res = smooth_banded(
             (grid_ns - t0) / 1e9,
             sets,
             n_points=KINECT_N_JOINTS,
             model=cfg.kalman_model,
-            process_noise=q,
+            process_noise=process_noise,
             prior_mean=prior,
             gate_probability=cfg.outlier_chi2_probability,
             gate_iterations=2,
             edge_tol_s=tol_ns / 1e9,
             links=links,
         )
-        # the consistency test of the trunk's process noise (trunk_max_gated_fraction)
-        gated_trunk = np.count_nonzero(result.gated[0][:, torso] & trunk_usable)
-        if gated_trunk <= cfg.trunk_max_gated_fraction * n_trunk or q[torso[0]] >= q.max():
+        return res, int(np.count_nonzero(res.gated[0][:, torso] & trunk_usable))
+
+    # the consistency test of the trunk's process noise (trunk_max_gated_fraction): a raise
+    # is kept only if it removes a fifth of the gated samples or more; a trunk noisier than
+    # the Kinect model (not faster) is gated about as often at any process noise
+    q = joint_process_noise(cfg)
+    torso = list(TORSO_JOINTS)
+    trunk_usable = k_ok[:, torso]
+    result, gated_trunk = smooth(q)
+    limit = cfg.trunk_max_gated_fraction * np.count_nonzero(trunk_usable)
+    while gated_trunk > limit and q[torso[0]] < q.max():
+        raised = q.copy()
+        raised[torso] = np.minimum(10.0 * q[torso], q.max())
+        again, gated_again = smooth(raised)
+        if gated_again > _KEEP_RAISE_GATED_RATIO * gated_trunk:
             break
-        q[torso] = np.minimum(10.0 * q[torso], q.max())
+        q, result, gated_trunk = raised, again, gated_again
 
     # coverage after gating: confidence and flags per joint
     k_gated = result.gated[0]

@@ -131,19 +131,6 @@ def test_online_trunk_template_waits_for_a_whole_trunk(session_factory):
     assert np.isfinite(out.body2kinect).all()
 
 
-def test_online_trunk_process_noise_raised_where_the_trunk_moves_faster(session_factory, offset_of):
-    s = session_factory(20.0, 0, sway_deg=6.0, sway_hz=0.6)
-    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
-    fixed, out_fixed = _run(s, config=ProcessingConfig(trunk_max_gated_fraction=1.0), **kw)
-    adapted, out_adapted = _run(s, **kw)
-    assert fixed.process_noise_torso == 0.001 < adapted.process_noise_torso
-    assert adapted.filter.n_gated < 0.5 * fixed.filter.n_gated
-    assert _tcp_rmse_mm(out_adapted, s) < _tcp_rmse_mm(out_fixed, s) - 2.0
-    calm = session_factory(20.0, 0)
-    plain, _ = _run(calm, leap2kinect=calm.truth.leap2kinect, clock_offset_ns=offset_of(calm))
-    assert plain.process_noise_torso == 0.001  # the default world's trunk fits
-
-
 def test_online_clock_follows_the_lower_envelope():
     clock = OnlineClock(window_s=5.0)
     rng = np.random.default_rng(0)
