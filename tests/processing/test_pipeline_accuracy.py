@@ -121,3 +121,17 @@ def test_trunk_process_noise_kept_where_the_model_fits(session_factory, offset_o
     assert np.array_equal(adapted.positions_m, fixed.positions_m, equal_nan=True)
     with pytest.raises(ValueError, match="trunk_max_gated_fraction"):
         ProcessingConfig(trunk_max_gated_fraction=0.0)
+
+
+def test_trunk_process_noise_kept_where_the_trunk_is_noisier_not_faster(session_factory, offset_of):
+    """Kinect trunk noise 1.2x the model's: 1.4 % of the trunk gated at any process noise;
+    a raise does not remove a fifth of them, so none is kept (raising would let the body
+    frame follow the noise: TCP 9 mm instead of 4)."""
+    s = session_factory(20.0, 0, kinect=KinectSimConfig(noise_hand_m=0.035, noise_spine_m=0.006))
+    r = process_session(
+        s.kinect, s.leap, leap2kinect=s.truth.leap2kinect, clock_offset_ns=offset_of(s)
+    )
+    assert r.summary.process_noise_torso == 0.001
+    true = s.truth.kinect_truth()["tcp2body"][:, :3, 3]
+    err = np.linalg.norm(r.tcp2body[:, :3, 3] - true, axis=1)[r.leap_sees_hand]
+    assert 1e3 * np.sqrt(np.nanmean(err**2)) < 5.0
