@@ -679,7 +679,7 @@ def run_ls(args: argparse.Namespace) -> int:
     if args.json:
         if args.segments:
             out: Any = [
-                {**_segment_dict(g), "ioc": fits.get((g.session, g.seg_index), [])}
+                {**g.to_json_dict(), "ioc": fits.get((g.session, g.seg_index), [])}
                 for g in segments
             ]
         else:
@@ -706,18 +706,6 @@ def run_ls(args: argparse.Namespace) -> int:
         ],
     )
     return 0
-
-
-def _segment_dict(g: Any) -> dict[str, Any]:
-    return {
-        "session": g.session,
-        "index": g.seg_index,
-        "start_ns": g.start_ns,
-        "end_ns": g.end_ns,
-        "duration_s": g.duration_s,
-        "peak_speed_m_s": g.peak_speed_m_s,
-        "label": g.label,
-    }
 
 
 def run_catalog(args: argparse.Namespace) -> int:

@@ -141,6 +141,9 @@ class SegmentRow:
     peak_speed_m_s: float | None
     label: str
 
+    def to_json_dict(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self.__slots__}
+
 
 @dataclass(frozen=True, slots=True)
 class IocResultRow:

@@ -198,7 +198,7 @@ def test_cli_index_then_ls(tmp_path, capsys) -> None:
     assert "s01/a.mcap" in out.out and "s02/b.mcap" not in out.out and out.err == ""
     assert main(["dataset", "ls", str(tmp_path), "--segments", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["rows"]
-    assert [(r["session"], r["index"], r["ioc"]) for r in rows] == [
+    assert [(r["session"], r["seg_index"], r["ioc"]) for r in rows] == [
         ("s01/a.mcap", 0, []),
         ("s01/a.mcap", 1, ["yumi:converged"]),
     ]
