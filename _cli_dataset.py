@@ -140,6 +140,7 @@ def register(sub: Any) -> None:
     export.add_argument("file", metavar="FILE")
     export.add_argument("--format", required=True, choices=("csv", "parquet", "npz", "trc", "txt"))
     export.add_argument("--out-dir", metavar="D", help="default: beside FILE")
+    export.add_argument("--json", action="store_true", help="print the written files as JSON")
 
     index = _add(
         group,
@@ -558,9 +559,12 @@ def run_export(args: argparse.Namespace) -> int:
     from .datasets import export_dataset
 
     config = config_from_args(args).datasets
-    for path in export_dataset(
-        args.file, args.format, args.out_dir, trc_units=config.export_trc_units
-    ):
+    paths = export_dataset(args.file, args.format, args.out_dir, trc_units=config.export_trc_units)
+    if args.json:
+        written = [str(path) for path in paths]
+        print(json.dumps({"file": args.file, "format": args.format, "written": written}, indent=2))
+        return 0
+    for path in paths:
         print(f"wrote {path}")
     return 0
 

@@ -146,6 +146,18 @@ def test_thesis_txt_layout(tmp_path) -> None:
     assert np.isnan(rows[5, 8]) and rows[6, 8] == pytest.approx(0.6)
 
 
+def test_cli_export_json_lists_the_files(tmp_path, capsys) -> None:
+    import json
+
+    src, _, _ = _file(tmp_path / "s.mcap")
+    out = tmp_path / "csv"
+    assert main(["dataset", "export", str(src), "--format", "csv", "--out-dir", str(out),
+                 "--json"]) == 0  # fmt: skip
+    data = json.loads(capsys.readouterr().out)
+    assert data["format"] == "csv" and data["written"]
+    assert sorted(data["written"]) == sorted(str(p) for p in out.iterdir())
+
+
 def test_txt_without_tcp_and_unknown_format(tmp_path) -> None:
     path = tmp_path / "k.mcap"
     with DatasetWriter(path, fsync=False) as w:
