@@ -33,6 +33,7 @@ systems", AIAA Journal 3(8), 1965.
 from __future__ import annotations
 
 import enum
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -115,8 +116,10 @@ def process_covariances(
     return q * process_noise
 
 
+@functools.lru_cache(maxsize=64)
 def gate_threshold(probability: float, dof: int = 3) -> float:
-    """Chi-square threshold: a squared Mahalanobis distance above it is an outlier.
+    """Chi-square threshold: a squared Mahalanobis distance above it is an outlier (cached:
+    scipy's ``chi2.ppf`` takes 1.5 ms a call, once per smoothing of a session).
 
     Examples
     --------
