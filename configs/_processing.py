@@ -33,13 +33,12 @@ class ProcessingConfig:
     #: A consistency test of that choice: the chi-square gate rejects about
     #: 1 - ``outlier_chi2_probability`` of the measurements when the model fits (0.1 %;
     #: the synthetic world gates 0.01 % of the trunk's). Where it rejects more than this
-    #: fraction of the trunk's Kinect samples, the trunk moves faster than its process
-    #: noise allows (a subject who leans or steps: the real recordings gated 3-6 % at
-    #: 0.001 and the smoothed trunk lagged 1.5-2.5 cm), so the process noise of the
-    #: trunk is raised tenfold and the session smoothed again, up to ``process_noise``;
-    #: a raise is kept only if it removes a fifth of the gated samples or more (a trunk
-    #: noisier than the Kinect model, not faster, is gated about as often at any process
-    #: noise). 1.0 turns the test off.
+    #: fraction of the trunk's Kinect samples (the real recordings: 3-6 % at 0.001, the
+    #: smoothed trunk lagging 1.5-2 cm), the trunk's process noise is the most likely one
+    #: from ``process_noise_torso`` up to ``process_noise`` (half-decades; maximum
+    #: likelihood of the trunk's samples, ``armcap.processing._process_noise``) and the
+    #: session is smoothed again with it. Noise larger than the Kinect model does not raise
+    #: it. 1.0 turns the test off.
     trunk_max_gated_fraction: float = 0.005
     #: Chi-square quantile (3 dof) above which a measurement is an outlier.
     outlier_chi2_probability: float = 0.999

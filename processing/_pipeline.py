@@ -57,7 +57,8 @@ from ._fusion import (
     kinect_variance_m2,
 )
 from ._inputs import finite_points, kinect_input, leap_input
-from ._kalman import Measurements, SmoothResult, smooth_banded, state_dim
+from ._kalman import Measurements, SmoothResult, gate_threshold, smooth_banded, state_dim
+from ._process_noise import process_noise_candidates, trunk_process_noise
 
 __all__ = [
     "TORSO_JOINTS",
@@ -604,13 +605,6 @@ def process_session(
     return smooth_session(aligned, cfg)
 
 
-#: A raise of the trunk's process noise is kept when the trunk's gated samples fall to
-#: this fraction or less: motion the smoother could not follow stops being gated (real
-#: recordings: 2.9 -> 0.95 %, 6.0 -> 4.4 -> 1.6 %; a synthetic trunk swaying 6 deg at
-#: 0.6 Hz: 2401 -> 2 samples), noise larger than the Kinect model does not (the synthetic
-#: "noisy Kinect" world, 1.2x the model's sigma: 1.42 -> 1.33 %).
-_KEEP_RAISE_GATED_RATIO = 0.8
-
 #: Joints that follow the trunk (process noise ``process_noise_torso``): everything but
 #: the two arms' elbow, wrist, hand, hand tip and thumb.
 TORSO_JOINTS: tuple[int, ...] = tuple(
@@ -709,21 +703,27 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
         )
         return res, int(np.count_nonzero(res.gated[0][:, torso] & trunk_usable))
 
-    # the consistency test of the trunk's process noise (trunk_max_gated_fraction): a raise
-    # is kept only if it removes a fifth of the gated samples or more; a trunk noisier than
-    # the Kinect model (not faster) is gated about as often at any process noise
+    # the consistency test of the trunk's process noise (trunk_max_gated_fraction): where
+    # the gate rejects more of the trunk's samples than a fitting model would, the most
+    # likely process noise from the configured one up to the arms' (_process_noise)
     q = joint_process_noise(cfg)
     torso = list(TORSO_JOINTS)
     trunk_usable = k_ok[:, torso]
     result, gated_trunk = smooth(q)
     limit = cfg.trunk_max_gated_fraction * np.count_nonzero(trunk_usable)
-    while gated_trunk > limit and q[torso[0]] < q.max():
-        raised = q.copy()
-        raised[torso] = np.minimum(10.0 * q[torso], q.max())
-        again, gated_again = smooth(raised)
-        if gated_again > _KEEP_RAISE_GATED_RATIO * gated_trunk:
-            break
-        q, result, gated_trunk = raised, again, gated_again
+    if gated_trunk > limit and q[torso[0]] < q.max():
+        trunk = list(TRUNK_JOINTS)
+        best, _ = trunk_process_noise(
+            (aligned.kinect_time_ns - t0) / 1e9,
+            k_z[:, trunk],
+            k_var[:, trunk],
+            process_noise_candidates(float(q[torso[0]]), float(q.max())),
+            gate=gate_threshold(cfg.outlier_chi2_probability),
+            max_gap_s=cfg.max_gap_s,
+        )
+        if best > q[torso[0]]:
+            q[torso] = best
+            result, _ = smooth(q)
 
     # coverage after gating: confidence and flags per joint
     k_gated = result.gated[0]

@@ -129,8 +129,8 @@ def test_process_real_kinect_recording(data_dir, tmp_path, capsys):
     with DatasetReader(out) as reader:
         assert reader.info.topics[TOPIC_TCP].messages == 154
     # the subject's trunk moves more than the default trunk process noise allows (at
-    # 0.001, 68 samples are gated, 3 % of the trunk's): raised until at most 0.5 % are
-    assert summary["process_noise_torso"] > 0.001
+    # 0.001, 68 samples are gated, 3 % of the trunk's): the most likely one is 0.3
+    assert summary["process_noise_torso"] > 0.01
     assert summary["outliers_gated"] < 20
     # both real sensors (unrelated recordings) without a calibration: a clear error
     both = tmp_path / "both.mcap"

@@ -124,9 +124,9 @@ def test_trunk_process_noise_kept_where_the_model_fits(session_factory, offset_o
 
 
 def test_trunk_process_noise_kept_where_the_trunk_is_noisier_not_faster(session_factory, offset_of):
-    """Kinect trunk noise 1.2x the model's: 1.4 % of the trunk gated at any process noise;
-    a raise does not remove a fifth of them, so none is kept (raising would let the body
-    frame follow the noise: TCP 9 mm instead of 4)."""
+    """Kinect trunk noise 1.2x the model's: 1.4 % of the trunk gated, so the test fires,
+    but the most likely process noise is not above the configured one (raising it to the
+    arms' would let the body frame follow the noise: TCP 9 mm instead of 4)."""
     s = session_factory(20.0, 0, kinect=KinectSimConfig(noise_hand_m=0.035, noise_spine_m=0.006))
     r = process_session(
         s.kinect, s.leap, leap2kinect=s.truth.leap2kinect, clock_offset_ns=offset_of(s)
