@@ -76,8 +76,9 @@ def test_tcp_with_3mm_noise_finds_every_segment_and_nothing_else() -> None:
     assert errors.max() < 150.0
 
 
-def _processed_tcp(seed: int, duration_s: float = 30.0):
-    """TCP of a synthetic session processed as ``armcap demo`` does, truth on its time base."""
+def _processed(seed: int, duration_s: float = 30.0):
+    """A synthetic session processed as ``armcap demo`` does (true calibration and clock
+    offset): the session, the result, and the true reach boundaries on its time base."""
     session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
     truth = session.truth
     first = int(session.leap.device_time_ns[0])
@@ -86,10 +87,21 @@ def _processed_tcp(seed: int, duration_s: float = 30.0):
     result = process_session(
         session.kinect, session.leap, leap2kinect=truth.leap2kinect, clock_offset_ns=offset_ns
     )
-    times = result.time_ns  # one row per Kinect frame
-    truth_ns = np.interp(truth.segments_s, truth.kinect_t_s, times.astype(float))
+    truth_ns = np.interp(truth.segments_s, truth.kinect_t_s, result.time_ns.astype(float))
+    return session, result, truth_ns
+
+
+def _processed_tcp(seed: int, duration_s: float = 30.0):
+    """Times, processed TCP, true boundaries (int ns) and true TCP of :func:`_processed`."""
+    session, result, truth_ns = _processed(seed, duration_s)
+    truth = session.truth
     true_tcp = truth.motion.evaluate(truth.kinect_t_s)["tcp2body"][:, :3, 3]
-    return times, result.tcp2body[:, :3, 3], np.round(truth_ns).astype(np.int64), true_tcp
+    return (
+        result.time_ns,
+        result.tcp2body[:, :3, 3],
+        np.round(truth_ns).astype(np.int64),
+        true_tcp,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -246,19 +258,6 @@ def test_bad_inputs_name_the_problem() -> None:
 # -- per-frame noise (sigma_m) ----------------------------------------------------------
 
 
-def _processed(seed: int, duration_s: float = 30.0):
-    session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
-    truth = session.truth
-    first = int(session.leap.device_time_ns[0])
-    t0_s = float(truth.true_s_from_leap_device_ns(np.array([first]))[0])
-    offset_ns = int(round(t0_s * 1e9)) + truth.kinect_clock_offset_ns - first
-    result = process_session(
-        session.kinect, session.leap, leap2kinect=truth.leap2kinect, clock_offset_ns=offset_ns
-    )
-    truth_ns = np.interp(truth.segments_s, truth.kinect_t_s, result.time_ns.astype(float))
-    return result, truth_ns
-
-
 def test_tcp_sigma_follows_the_leap_flags_of_the_tcp_joints() -> None:
     flags = np.zeros((4, 25), dtype=np.uint8)
     tip, thumb = int(KinectJoint.HandTipRight), int(KinectJoint.ThumbRight)
@@ -324,7 +323,7 @@ def test_biased_kinect_only_frames_in_a_pause_weigh_less() -> None:
 def test_processed_tcp_with_leap_flags_meets_50_ms_where_uniform_did_not() -> None:
     # Seed 7: the Leap lost the hand around reaches 5 and 6; the Kinect-only hand in the
     # pause between them put a boundary 0.4 s off without the per-frame noise.
-    result, truth_ns = _processed(7)
+    _, result, truth_ns = _processed(7)
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=ProcessingConfig())
     assert 0 < np.mean(sigma > ProcessingConfig().leap_sigma_m) < 0.2  # some Kinect-only
@@ -440,7 +439,7 @@ def test_joint_fit_meets_50_ms_where_the_tcp_alone_did_not() -> None:
     # 0.96 s, the elbow and wrist moving 2 mm in those 150 ms). With the elbow, wrist,
     # hand and the TCP's orientation, as `armcap dataset segment` fits them, every
     # boundary of the session is within 50 ms (measured: 29 ms).
-    result, truth_ns = _processed(8)
+    _, result, truth_ns = _processed(8)
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, extra, extra_sigma = _joint_fit_inputs(result)
     tcp_only = _match(segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma), truth_ns)
@@ -473,7 +472,7 @@ def test_arm_point_noise_from_the_fusion_fixes_a_kinect_only_reach_end() -> None
     # Kinect-only joint the elbow weighed 156 times less there than where the Leap
     # contributed and the end was 55 ms early; with each joint's own fused noise (the
     # elbow's barely changes with the Leap) it is 35 ms early. The rest unchanged.
-    result, truth_ns = _processed(21)
+    _, result, truth_ns = _processed(21)
     times = result.time_ns
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, extra, extra_sigma = _joint_fit_inputs(result)
