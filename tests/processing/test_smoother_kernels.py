@@ -7,14 +7,20 @@ import pytest
 from armcap.processing import Measurements, ProcessingError, smooth_banded
 
 
+def _sines(n: int, n_pts: int, rng: np.random.Generator):
+    """Times (30 Hz), sinusoidal truth (n, n_pts, 3), its measurements (1 cm noise) and
+    their variance (n, n_pts)."""
+    t = np.arange(n) / 30.0
+    truth = np.stack([np.sin(t + p) for p in range(n_pts)], axis=1)[:, :, None] * [1, 0.5, -1]
+    z = truth + rng.normal(0, 1e-2, truth.shape)
+    return t, truth, z, np.full((n, n_pts), 1e-4)
+
+
 @pytest.mark.parametrize("model", ["constant_acceleration", "constant_velocity"])
 def test_windowed_gating_equals_a_full_solve_without_the_gated(model):
     rng = np.random.default_rng(7)
     n, n_pts = 600, 3
-    t = np.arange(n) / 30.0
-    truth = np.stack([np.sin(t + p) for p in range(n_pts)], axis=1)[:, :, None] * [1, 0.5, -1]
-    var = np.full((n, n_pts), 1e-4)
-    z = truth + rng.normal(0, 1e-2, truth.shape)
+    t, truth, z, var = _sines(n, n_pts, rng)
     z[[50, 300, 301, 480], [0, 1, 1, 2]] += 0.3  # outliers
     t_off = t[:-1] + 0.013  # a second, off-node sensor on point 1
     z_off = truth[:-1, 1:2] + rng.normal(0, 3e-3, (n - 1, 1, 3))
@@ -201,10 +207,7 @@ def test_gating_judges_only_near_the_last_windows_bitwise_as_judging_all(monkeyp
 
     rng = np.random.default_rng(12)
     n, n_pts = 1500, 4
-    t = np.arange(n) / 30.0
-    truth = np.stack([np.sin(t + p) for p in range(n_pts)], axis=1)[:, :, None] * [1, 0.5, -1]
-    var = np.full((n, n_pts), 1e-4)
-    z = truth + rng.normal(0, 1e-2, truth.shape)
+    t, truth, z, var = _sines(n, n_pts, rng)
     z[rng.random((n, n_pts)) < 0.01] += 0.2  # outliers, some next to each other
     z[rng.random((n, n_pts)) < 0.02] += 0.04  # borderline ones
     t_off = np.sort(rng.uniform(t[0], t[-1], 3 * n))
