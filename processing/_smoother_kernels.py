@@ -60,7 +60,6 @@ __all__ = [
     "add_windows",
     "chain_solve",
     "gate_changes",
-    "gate_step",
     "hermite_into",
     "inverse_process_into",
     "place",
@@ -987,40 +986,11 @@ def _d2_free(d2, gated, m, c):
     return v if np.isfinite(v) and not gated[m, c] else -np.inf
 
 
-@_jit
-def gate_step(d2, ok, gated, threshold, new, back):
-    """One gating step of one measurement set (m, kp): ``new`` the usable, ungated
-    measurements over ``threshold`` that are local maxima in time of the ungated d2,
-    ``back`` the gated ones no longer over it; then ``gated`` updated (one pass: a row's
-    gated flags are updated once the next row, which looks at them, is done). Returns the
-    number of changes."""
-    n_m, n_c = d2.shape
-    count = 0
-    for m in range(n_m + 1):
-        if m < n_m:
-            for c in range(n_c):
-                over = d2[m, c] > threshold
-                b = gated[m, c] and not over
-                a = ok[m, c] and over and not gated[m, c]
-                if a:
-                    v = _d2_free(d2, gated, m, c)
-                    if m > 0 and not v >= _d2_free(d2, gated, m - 1, c):
-                        a = False
-                    if m < n_m - 1 and not v >= _d2_free(d2, gated, m + 1, c):
-                        a = False
-                new[m, c] = a
-                back[m, c] = b
-                count += a + b
-        if m > 0:
-            for c in range(n_c):
-                gated[m - 1, c] = (gated[m - 1, c] or new[m - 1, c]) and not back[m - 1, c]
-    return count
-
-
 @_inline
 def _gate_one(d2, ok, gated, threshold, m, c, n_m):
-    """:func:`gate_step`'s rule for one measurement: 1 new (gate it), -1 back (take it
-    back), 0 no change; the gated flags as they were before the step."""
+    """The gating rule for one measurement: 1 new (gate it: usable, ungated, over the
+    threshold and a local maximum in time of the ungated d2), -1 back (gated, no longer
+    over it), 0 no change; the gated flags as they were before the step."""
     over = d2[m, c] > threshold
     if gated[m, c]:
         return -1 if not over else 0
@@ -1037,9 +1007,9 @@ def _gate_one(d2, ok, gated, threshold, m, c, n_m):
 @_jit
 def gate_changes(d2, ok, gated, threshold, node, on_node, pts, w_point, w_lo, w_hi, whole,
                  out_idx, out_new):  # fmt: skip
-    """:func:`gate_step` as a list of its changes: flat indices ``m * kp + c`` into
-    ``out_idx`` and whether each is new (else back) into ``out_new`` (``gated`` is not
-    changed; every measurement is judged with the flags as they were, as gate_step does).
+    """One gating step as a list of its changes (:func:`_gate_one`): flat indices
+    ``m * kp + c`` into ``out_idx`` and whether each is new (else back) into ``out_new``
+    (``gated`` is not changed; every measurement is judged with the flags as they were).
     Returns the number of changes.
 
     With ``whole`` every measurement is judged, in row-major order. Else only those of

@@ -151,7 +151,7 @@ def test_compiled_placement_equals_searchsorted_and_clip(order):
     assert 0 < np.count_nonzero(inside) < t.size
 
 
-def test_compiled_gate_step_equals_the_numpy_rule():
+def test_compiled_gate_changes_equal_the_numpy_rule():
     import armcap.processing._smoother_kernels as kern
 
     rng = np.random.default_rng(6)
@@ -169,14 +169,7 @@ def test_compiled_gate_step_equals_the_numpy_rule():
         local[:-1] &= d2f[:-1] >= d2f[1:]
         new &= local
         back = gated & ~over
-    g = gated.copy()
-    got_new, got_back = np.empty_like(ok), np.empty_like(ok)
-    count = kern.gate_step(d2, ok, g, threshold, got_new, got_back)
-    np.testing.assert_array_equal(got_new, new)
-    np.testing.assert_array_equal(got_back, back)
-    np.testing.assert_array_equal(g, (gated | new) & ~back)
-    assert count == new.sum() + back.sum() and new.sum() > 10 and back.sum() > 5
-    # the same changes as a list (row-major), the flags left as they were
+    # the changes as a list (row-major), the flags left as they were
     g = gated.copy()
     idx, is_new = np.empty(ok.size, np.int64), np.empty(ok.size, bool)
     none = np.zeros(0, np.int64)
@@ -186,6 +179,12 @@ def test_compiled_gate_step_equals_the_numpy_rule():
     np.testing.assert_array_equal(g, gated)
     np.testing.assert_array_equal(idx[:cnt][is_new[:cnt]], np.flatnonzero(new))
     np.testing.assert_array_equal(idx[:cnt][~is_new[:cnt]], np.flatnonzero(back))
+    assert cnt == new.sum() + back.sum() and new.sum() > 10 and back.sum() > 5
+    # applied, the flags become (gated | new) & ~back
+    g.flat[idx[:cnt][is_new[:cnt]]] = True
+    g.flat[idx[:cnt][~is_new[:cnt]]] = False
+    np.testing.assert_array_equal(g, (gated | new) & ~back)
+    g = gated.copy()
     # judged in windows only: the changes in them, and -1 when the output is too small
     w_pt, w_lo, w_hi = np.array([1, 2]), np.array([100, 0]), np.array([900, 2999])
     cnt = kern.gate_changes(d2, ok, g, threshold, nodes, True, np.arange(4), w_pt, w_lo, w_hi,
