@@ -665,6 +665,7 @@ def run_ls(args: argparse.Namespace) -> int:
 
     with Catalog(args.root, readonly=True) as catalog:
         stale = catalog.stale()
+        del stale["unchanged"]
         rows = _sessions(catalog, args)
         ioc = catalog.ioc_counts()
         paths = {r.path for r in rows}

@@ -347,11 +347,11 @@ class Catalog:
         Returns
         -------
         dict
-            ``{"added": [...], "changed": [...], "removed": [...]}`` of paths relative to
-            the root (empty lists: the catalog is up to date).
+            ``{"added": [...], "changed": [...], "removed": [...], "unchanged": [...]}`` of
+            paths relative to the root (all but ``unchanged`` empty: up to date).
         """
         known = self._known()
-        out: dict[str, list[str]] = {"added": [], "changed": [], "removed": []}
+        out: dict[str, list[str]] = {"added": [], "changed": [], "removed": [], "unchanged": []}
         seen = set()
         for path in self._files():
             rel = path.relative_to(self.root).as_posix()
@@ -361,6 +361,8 @@ class Catalog:
                 out["added"].append(rel)
             elif known[rel] != (stat.st_size, stat.st_mtime_ns):
                 out["changed"].append(rel)
+            else:
+                out["unchanged"].append(rel)
         out["removed"] = sorted(set(known) - seen)
         return out
 
@@ -389,22 +391,16 @@ class Catalog:
             if rebuild:
                 self._db.execute("DELETE FROM segments")
                 self._db.execute("DELETE FROM sessions")
-            known = self._known()
-            seen: set[str] = set()
-            todo: list[tuple[Path, str]] = []
-            for path in self._files():
-                rel = path.relative_to(self.root).as_posix()
-                seen.add(rel)
-                stat = path.stat()
-                if known.get(rel) == (stat.st_size, stat.st_mtime_ns):
-                    counts["unchanged"] += 1
-                else:
-                    todo.append((path, rel))
+            files = self.stale()
+            counts["unchanged"] = len(files["unchanged"])
+            todo = [(rel, "added") for rel in files["added"]]
+            todo += [(rel, "updated") for rel in files["changed"]]
+            todo.sort()
             bar = Progress(len(todo), "files", progress if todo else None)
             try:
-                for path, rel in todo:
-                    row, segments = _session_row(self.root, path)
-                    counts["updated" if rel in known else "added"] += 1
+                for rel, kind in todo:
+                    row, segments = _session_row(self.root, self.root / rel)
+                    counts[kind] += 1
                     self._db.execute("DELETE FROM segments WHERE session = ?", (rel,))
                     self._db.execute("DELETE FROM sessions WHERE path = ?", (rel,))
                     values = [getattr(row, c) for c in _SESSION_COLUMNS]
@@ -418,7 +414,7 @@ class Catalog:
                     bar.advance(failed=row.status != "ok", note=rel)
             finally:
                 bar.close()
-            for rel in set(known) - seen:
+            for rel in files["removed"]:
                 self._db.execute("DELETE FROM segments WHERE session = ?", (rel,))
                 self._db.execute("DELETE FROM sessions WHERE path = ?", (rel,))
                 counts["removed"] += 1

@@ -165,7 +165,9 @@ def test_readonly_stale_and_an_older_catalog(tmp_path) -> None:
     _session(tmp_path / "b.mcap", "s02", "reach", 0)
     os.utime(a, ns=(1, 1))
     with Catalog(tmp_path, readonly=True) as cat:
-        assert cat.stale() == {"added": ["b.mcap"], "changed": ["a.mcap"], "removed": []}
+        assert cat.stale() == {
+            "added": ["b.mcap"], "changed": ["a.mcap"], "removed": [], "unchanged": []
+        }  # fmt: skip
         with pytest.raises(DatasetError, match="read-only"):
             cat.update()
     # a catalog of an older armcap: sessions without the quality columns
