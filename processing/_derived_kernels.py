@@ -16,9 +16,9 @@ from numba import njit
 
 __all__ = ["tcp_and_arm_angle", "trunk_fit"]
 
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+_jit = njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 #: Per-frame helpers inlined into their loop (no call, no reference counting per frame).
-_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
+_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always", fastmath={"contract"})
 
 #: Frames whose lower bound on σ₁/σ₀ is below this go to the SVD (its flat test is 1e-6).
 _CLEAR_RATIO = 1e-4

@@ -16,7 +16,7 @@ from numba import njit
 
 __all__ = ["leap_measurements"]
 
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+_jit = njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 
 
 @_jit

@@ -51,8 +51,8 @@ from numba import njit
 #: No reference counting: the kernels allocate nothing (scratch comes from the caller), and
 #: numba's inlining would otherwise incref/decref every array argument of a helper at
 #: every inner iteration (atomic operations: 3x slower).
-_jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
-_inline = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, inline="always")
+_jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, fastmath={"contract"})
+_inline = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, inline="always", fastmath={"contract"})
 
 __all__ = [
     "accumulate",
