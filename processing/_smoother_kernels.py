@@ -26,21 +26,41 @@ model) differs: the one measurement set between nodes is not accumulated into in
 terms but summed inside the solve from the measurements themselves (rows of interval k
 ``lo[k] .. lo[k + 1] - 1``, ``act`` the ones in use; ``slot[point]`` is its column), which
 saves writing and reading (n, 6, 6, slots) + (n, 6, 3, slots) arrays (about 40 MB per 10
-minutes); each node's assembly, elimination and solves are loops over all points that
-LLVM vectorises; never-measured points are not solved (NaN). Measured on the 10-minute
-session (25 points, 17 799 nodes, one CPU of a shared machine, best of 15): one
-:func:`chain_solve3` about 45 ms, of which the Leap terms between nodes (each interval's
-rows read once, for both of its nodes) about 6 ms, the scoring in the back substitution
-about 5 ms, the gains' 2 × 32 MB of memory traffic about 4 ms (measured by keeping them in
-a two-node ring); gating (two steps as index lists of the changes, :func:`gate_changes`,
-the second judging only the rows near the first's windows; the windowed re-solves,
-their bookkeeping and the re-scoring) about 20 ms.
+minutes); each node's assembly, elimination and solves are loops over all points, whose
+independent chains keep the processor busy; never-measured points are not solved (NaN).
+Measured on the 10-minute session (25 points, 17 799 nodes, one CPU of a shared machine,
+best of 15, the kernel's captured arguments): one :func:`chain_solve3` about 40 ms (45 ms
+before multiply-adds were fused, ``fastmath={"contract"}``), of which the Leap terms
+between nodes (each interval's rows read once, for both of its nodes) about 6 ms, the
+scoring in the back substitution about 5 ms (the off-node set 3–4, the on-node set 1–2),
+the rest ~30 ms, i.e. ~65 ns per point and node (56 ns when the whole problem fits in
+the cache: compute, not memory, dominates the kernel as a whole); gating (two steps as
+index lists of the changes, :func:`gate_changes`, the second judging only the rows near
+the first's windows; the windowed re-solves, their bookkeeping and the re-scoring)
+about 20 ms, of which :meth:`_System.resolve_windows` ~11 ms.
+
+Where the time goes, and what would cut it: LLVM vectorises almost none of the loops over
+the points (its remarks: "cannot identify array bounds", "too many memory checks
+needed"): numba's negative-index wrap-around makes the indices non-affine, and rows of
+one array at a run-time stride may overlap as far as LLVM knows; raising LLVM's
+run-time check thresholds (``-runtime-memory-check-threshold``) vectorised three more
+loops and changed nothing. A test loop of the six 3×3 Cholesky solves written on flat
+arrays with unsigned indices and a compile-time row stride did vectorise (width 4): 5.0
+against 10.6 ns per point and node in the cache, but 22 against 27 ns at the full size,
+where its stores of x and G (2 × 32 MB) bound it. A kernel for a fixed point count (25,
+the Kinect's) on flat arrays is the way to more speed here; with a run-time stride the
+same loop is not vectorised.
 
 Tried and dropped (no measurable change, outputs bitwise the same): every loop over the
 points made an innermost loop so that LLVM vectorises them all (33 vector loops instead
 of 10: the same 45 ms); adding the windows' corrections and re-scoring their rows in one
 pass while the states are in cache; the between-node terms carried from node to node in
-:func:`window_solve3`.
+:func:`window_solve3`. Also dropped, with numbers: the on-node scoring as a loop over the
+points (40.9 vs 42.3 ms, noise); the re-solve windows started at each point's predicted
+decay width (the trunk's 340–440 nodes, from its process and measurement noise) instead
+of 64 nodes: 47 000 → 36 500 window nodes solved, 11.0 → 11.8 ms (the widened windows
+reuse the narrower ones' solutions already); the padded point counts 32 and 40 cost
+51.7 and 62.4 ms, in proportion (no remainder-loop penalty at 25).
 """
 
 from __future__ import annotations
@@ -51,8 +71,11 @@ from numba import njit
 #: No reference counting: the kernels allocate nothing (scratch comes from the caller), and
 #: numba's inlining would otherwise incref/decref every array argument of a helper at
 #: every inner iteration (atomic operations: 3x slower).
-_jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, fastmath={"contract"})
-_inline = njit(cache=True, nogil=True, error_model="numpy", _nrt=False, inline="always", fastmath={"contract"})
+#: ``fastmath={"contract"}``: multiply-adds fused, nothing else (no reassociation, IEEE
+#: NaN and inf kept).
+_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
+_jit = njit(**_OPTIONS, _nrt=False)
+_inline = njit(**_OPTIONS, _nrt=False, inline="always")
 
 __all__ = [
     "accumulate",
