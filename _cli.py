@@ -9,14 +9,27 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 from . import __version__
 from .configs import ArmcapConfig, ArmcapError, StageNotAvailableError, load_config
 
-__all__ = ["add_common_args", "config_from_args", "main", "not_built"]
+__all__ = [
+    "UsageError",
+    "add_common_args",
+    "config_from_args",
+    "for_each_file",
+    "main",
+    "not_built",
+]
 
 Handler = Callable[[argparse.Namespace], int]
+T = TypeVar("T")
+
+
+class UsageError(ArmcapError, ValueError):
+    """Arguments that argparse accepts but that do not go together (exit 2, like argparse's
+    own usage errors)."""
 
 
 def add_common_args(parser: argparse.ArgumentParser) -> None:
@@ -41,6 +54,42 @@ def not_built(what: str, issue: str) -> Handler:
         raise StageNotAvailableError(f"'{what}' is not built yet ({issue})")
 
     return handler
+
+
+def for_each_file(
+    command: str, files: Sequence[str], one: Callable[[str], T], *, progress: bool = True
+) -> tuple[list[tuple[str, T]], list[tuple[str, str]]]:
+    """``one(file)`` for every file, in order: a file that fails with an :class:`ArmcapError`
+    or an ``OSError`` is reported on stderr as ``armcap COMMAND: error: FILE: …`` and the
+    others still run (anything else is a bug, and propagates).
+
+    With more than one file, a progress bar on stderr when it is a terminal and
+    ``progress``. Returns the (file, result) pairs of those that worked and the (file,
+    message) pairs of those that failed.
+    """
+    from .datasets import Progress
+
+    many = len(files) > 1 and progress and sys.stderr.isatty()
+    bar = Progress(len(files), "files", sys.stderr if many else None)
+    done: list[tuple[str, T]] = []
+    failed: list[tuple[str, str]] = []
+    try:
+        for f in files:
+            try:
+                done.append((f, one(f)))
+                ok = True
+            except (ArmcapError, OSError) as exc:
+                text = str(exc) or type(exc).__name__
+                message = text if str(f) in text else f"{f}: {text}"
+                failed.append((f, message))
+                ok = False
+                if many:
+                    sys.stderr.write("\n")  # the message on a line of its own, below the bar
+                print(f"armcap {command}: error: {message}", file=sys.stderr)
+            bar.advance(failed=not ok, note=str(f))
+    finally:
+        bar.close()
+    return done, failed
 
 
 def _stage_modules() -> list[Any]:

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from ._cli import add_common_args, config_from_args
+from ._cli import UsageError, add_common_args, config_from_args, for_each_file
 
 COMMANDS = (
     "info",
@@ -79,12 +79,15 @@ def register(sub: Any) -> None:
         "find the rest-to-rest motions from the TCP speed and write /segments",
         "Segment from /derived/tcp; a raw session without it falls back to the midpoint of "
         "the Kinect HandTipRight and ThumbRight joints (HandTipLeft/ThumbLeft for a left-arm "
-        "session), smoothed more. Thresholds: [datasets] segment_* in the config. The file "
-        "is rewritten in place (temporary file + rename) unless --out is given.",
+        "session), smoothed more. Thresholds: [datasets] segment_* in the config. Each file "
+        "is rewritten in place (temporary file + rename) unless --out is given (one file); "
+        "of several files, one that fails is reported and the others are still segmented.",
         run_segment,
     )
-    segment.add_argument("file", metavar="FILE")
-    segment.add_argument("--out", metavar="F", help="write a new file instead of in place")
+    segment.add_argument("files", metavar="FILE", nargs="+")
+    segment.add_argument(
+        "--out", metavar="F", help="write a new file instead of in place (one FILE only)"
+    )
     segment.add_argument("--json", action="store_true", help="print the segments as JSON")
 
     trim = _add(
@@ -134,10 +137,11 @@ def register(sub: Any) -> None:
         "export as csv, parquet, npz (per topic), trc (OpenSim/Mokka) or txt (thesis layout)",
         "csv/npz/parquet: one table per topic (<stem>.<topic>.<ext>); trc: the fused (else "
         "Kinect) joints as markers, units from [datasets] export_trc_units; txt: time, TCP "
-        "position, TCP quaternion, arm angle per frame.",
+        "position, TCP quaternion, arm angle per frame. Of several files, one that fails is "
+        "reported and the others are still exported.",
         run_export,
     )
-    export.add_argument("file", metavar="FILE")
+    export.add_argument("files", metavar="FILE", nargs="+")
     export.add_argument("--format", required=True, choices=("csv", "parquet", "npz", "trc", "txt"))
     export.add_argument("--out-dir", metavar="D", help="default: beside FILE")
     export.add_argument("--json", action="store_true", help="print the written files as JSON")
@@ -393,7 +397,29 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
 
 
 def run_segment(args: argparse.Namespace) -> int:
-    """Segment a file and write its /segments records."""
+    """Segment every file and write its /segments records (exit 2 if any failed)."""
+    files = list(args.files)
+    if args.out is not None and len(files) > 1:
+        raise UsageError(f"--out names one file, but {len(files)} files were given")
+    if len(files) == 1:  # errors end the command (exit 2), as for every command
+        rows = [_segment_one(files[0], args.out, args)]
+        failed: list[tuple[str, str]] = []
+    else:
+        done, failed = for_each_file(
+            "dataset segment", files, lambda f: _segment_one(f, None, args), progress=not args.json
+        )
+        rows = [row for _, row in done]
+    if args.json:
+        out = rows + [{"file": f, "error": message} for f, message in failed]
+        print(json.dumps(out[0] if len(files) == 1 else out, indent=2))
+    elif len(files) > 1:
+        print(f"{len(rows)} of {len(files)} files segmented")
+    return 2 if failed else 0
+
+
+def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> dict[str, Any]:
+    """Segment one file, print its segments (unless ``--json``) and return them as the
+    JSON row of the command."""
     import dataclasses
 
     import numpy as np
@@ -413,7 +439,7 @@ def run_segment(args: argparse.Namespace) -> int:
     config = full_config.datasets
     sigma_m = None
     joint_fit: dict[str, Any] = {}
-    with DatasetReader(args.file) as reader:
+    with DatasetReader(path) as reader:
         if TOPIC_TCP in reader.info.topics:
             rows = [
                 (
@@ -459,36 +485,31 @@ def run_segment(args: argparse.Namespace) -> int:
             )
         else:
             raise DatasetError(
-                f"{args.file}: neither '{TOPIC_TCP}' nor '{TOPIC_KINECT_FRAMES}' to segment",
-                path=str(args.file),
+                f"{path}: neither '{TOPIC_TCP}' nor '{TOPIC_KINECT_FRAMES}' to segment",
+                path=str(path),
             )
         start = reader.info.start_ns or 0
     found = segment_motions(times, positions, config=config, sigma_m=sigma_m, **joint_fit)
     records = [SegmentRecord(m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s) for m in found]
-    out = write_segments(args.file, records, args.out)
+    out = write_segments(path, records, out_path)
+    row = {
+        "file": out.path,
+        "source": source,
+        "segments": [
+            {
+                "index": m.index,
+                "start_ns": m.start_ns,
+                "end_ns": m.end_ns,
+                "duration_s": m.duration_s,
+                "peak_speed_m_s": m.peak_speed_m_s,
+                "distance_m": m.distance_m,
+            }
+            for m in found
+        ],
+    }
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "file": out.path,
-                    "source": source,
-                    "segments": [
-                        {
-                            "index": m.index,
-                            "start_ns": m.start_ns,
-                            "end_ns": m.end_ns,
-                            "duration_s": m.duration_s,
-                            "peak_speed_m_s": m.peak_speed_m_s,
-                            "distance_m": m.distance_m,
-                        }
-                        for m in found
-                    ],
-                },
-                indent=2,
-            )
-        )
-        return 0
-    print(f"{args.file}: segmented from {source}")
+        return row
+    print(f"{path}: segmented from {source}")
     for m in found:
         print(
             f"  {m.index:3d}  {(m.start_ns - start) / 1e9:9.3f} s .. "
@@ -496,7 +517,7 @@ def run_segment(args: argparse.Namespace) -> int:
             f"{m.peak_speed_m_s:.3f} m/s, {100 * m.distance_m:.1f} cm)"
         )
     print(f"wrote {len(found)} segments to {out.path}")
-    return 0
+    return row
 
 
 def _summary(info: Any) -> dict[str, Any]:
@@ -555,18 +576,31 @@ def run_merge(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    """Export a file."""
+    """Export every file (exit 2 if any failed)."""
     from .datasets import export_dataset
 
     config = config_from_args(args).datasets
-    paths = export_dataset(args.file, args.format, args.out_dir, trc_units=config.export_trc_units)
+    files = list(args.files)
+
+    def one(path: str) -> dict[str, Any]:
+        paths = export_dataset(path, args.format, args.out_dir, trc_units=config.export_trc_units)
+        if not args.json:
+            for written in paths:
+                print(f"wrote {written}")
+        return {"file": path, "format": args.format, "written": [str(p) for p in paths]}
+
+    if len(files) == 1:  # errors end the command (exit 2), as for every command
+        rows = [one(files[0])]
+        failed: list[tuple[str, str]] = []
+    else:
+        done, failed = for_each_file("dataset export", files, one, progress=not args.json)
+        rows = [row for _, row in done]
     if args.json:
-        written = [str(path) for path in paths]
-        print(json.dumps({"file": args.file, "format": args.format, "written": written}, indent=2))
-        return 0
-    for path in paths:
-        print(f"wrote {path}")
-    return 0
+        out = rows + [{"file": f, "error": message} for f, message in failed]
+        print(json.dumps(out[0] if len(files) == 1 else out, indent=2))
+    elif len(files) > 1:
+        print(f"{len(rows)} of {len(files)} files exported")
+    return 2 if failed else 0
 
 
 def _sessions(catalog: Any, args: argparse.Namespace) -> list[Any]:

@@ -1,4 +1,4 @@
-"""``armcap process``: a raw session MCAP in, a dataset with fused and derived topics out."""
+"""``armcap process``: raw session MCAPs in, datasets with fused and derived topics out."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ._cli import add_common_args, config_from_args
+from ._cli import UsageError, add_common_args, config_from_args, for_each_file
 
 
 def register(sub: Any) -> None:
@@ -20,8 +20,15 @@ def register(sub: Any) -> None:
         "smooth every joint (Kalman/RTS), and write a dataset with /fused/joints, "
         "/derived/body_frame, /derived/tcp and /derived/arm_angle next to the raw topics.",
     )
-    parser.add_argument("raw", metavar="RAW.mcap", help="raw session (armcap capture)")
-    parser.add_argument("--out", required=True, metavar="DATASET.mcap", help="output file")
+    parser.add_argument("raw", metavar="RAW.mcap", nargs="+", help="raw sessions (armcap capture)")
+    out = parser.add_mutually_exclusive_group(required=True)
+    out.add_argument("--out", metavar="DATASET.mcap", help="output file (one raw session)")
+    out.add_argument(
+        "--out-dir",
+        metavar="DIR",
+        help="one dataset per raw session, named as it is, in DIR (created if missing); a "
+        "session that fails is reported and the others are still processed",
+    )
     parser.add_argument(
         "--calibration",
         metavar="TOML",
@@ -65,39 +72,80 @@ def _clock_offset_from_skeleton(calibration: str, raw: str) -> int | None:
     return int(clock.kinect_ns_from_leap_ns(leap_ns)) - leap_ns
 
 
+def _outputs(raws: list[str], out: str | None, out_dir: str | None) -> dict[str, Path]:
+    """The output path of every raw file; refuses to overwrite an input."""
+    if out is not None:
+        if len(raws) > 1:
+            raise UsageError(f"--out names one file, but {len(raws)} raw sessions were given: "
+                             "use --out-dir")  # fmt: skip
+        paths = {raws[0]: Path(out)}
+    else:
+        assert out_dir is not None
+        folder = Path(out_dir)
+        paths = {raw: folder / Path(raw).name for raw in raws}
+        names = [p.name for p in paths.values()]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise UsageError(f"--out-dir: two raw sessions are both named {twice[0]}")
+    for raw, path in paths.items():
+        if path.resolve() == Path(raw).resolve():
+            raise UsageError(f"{raw}: the output would overwrite the raw session")
+    if out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    return paths
+
+
 def run(args: argparse.Namespace) -> int:
-    """Process one file and print its summary."""
+    """Process every raw file and print its summary (exit 2 if any failed)."""
     from .processing import process_file
 
     config = config_from_args(args).processing
     if args.arm is not None:
         config = dataclasses.replace(config, arm=args.arm)
+    outputs = _outputs(list(args.raw), args.out, args.out_dir)
     leap2kinect = None
     calibration_toml = None
-    clock_offset_ns = args.clock_offset_ns
     if args.calibration:
         from .calibration import read_leap2kinect
 
         leap2kinect = read_leap2kinect(args.calibration)  # checkerboard or skeleton TOML
         calibration_toml = Path(args.calibration).read_text(encoding="utf-8")
-        if clock_offset_ns is None and not args.kinect_only:
-            clock_offset_ns = _clock_offset_from_skeleton(args.calibration, args.raw)
-    result = process_file(
-        args.raw,
-        args.out,
-        leap2kinect=leap2kinect,
-        clock_offset_ns=clock_offset_ns,
-        config=config,
-        calibration_toml=calibration_toml,
-        kinect_only=args.kinect_only,
-    )
-    summary = result.summary.to_json()
+
+    def one(raw: str) -> dict[str, Any]:
+        clock_offset_ns = args.clock_offset_ns
+        if args.calibration and clock_offset_ns is None and not args.kinect_only:
+            clock_offset_ns = _clock_offset_from_skeleton(args.calibration, raw)
+        out = outputs[raw]
+        result = process_file(
+            raw,
+            out,
+            leap2kinect=leap2kinect,
+            clock_offset_ns=clock_offset_ns,
+            config=config,
+            calibration_toml=calibration_toml,
+            kinect_only=args.kinect_only,
+        )
+        if not args.json:
+            _print_summary(str(out), result.summary)
+        return {"raw": raw, "out": str(out), **result.summary.to_json()}
+
+    if len(outputs) == 1:  # errors end the command (exit 2), as for every command
+        summaries = [one(args.raw[0])]
+        failed: list[tuple[str, str]] = []
+    else:
+        done, failed = for_each_file("process", list(args.raw), one, progress=not args.json)
+        summaries = [summary for _, summary in done]
     if args.json:
-        print(json.dumps({"out": str(args.out), **summary}, indent=2))
-        return 0
-    s = result.summary
+        rows = summaries + [{"raw": raw, "error": message} for raw, message in failed]
+        print(json.dumps(rows[0] if len(outputs) == 1 else rows, indent=2))
+    elif len(outputs) > 1:
+        print(f"{len(summaries)} of {len(outputs)} raw sessions processed into {args.out_dir}")
+    return 2 if failed else 0
+
+
+def _print_summary(out: str, s: Any) -> None:
     mode = "Kinect only" if s.kinect_only else f"Kinect + Leap (clocks: {s.clock_source})"
-    print(f"{args.out}: {s.frames_out} frames ({mode})")
+    print(f"{out}: {s.frames_out} frames ({mode})")
     print(
         f"  in: {s.kinect_frames_in} Kinect frames ({s.kinect_rate_hz:.1f} Hz), "
         f"{s.leap_frames_in} Leap frames ({s.leap_hand_frames} with the hand)"
@@ -112,4 +160,3 @@ def run(args: argparse.Namespace) -> int:
         f"outliers gated {s.outliers_gated}, dropped stamps "
         f"{sum(s.duplicates_dropped.values()) + sum(s.out_of_order_dropped.values())}"
     )
-    return 0

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -13,6 +15,27 @@ DATA = Path(__file__).resolve().parent / "data"
 def data_dir() -> Path:
     """The folder of small test fixtures (copied real files, with PROVENANCE.md)."""
     return DATA
+
+
+@pytest.fixture(scope="session")
+def write_calibration_toml() -> Callable[[Path, np.ndarray], Path]:
+    """``write(path, leap2kinect)``: a checkerboard calibration TOML with that transform
+    (nominal intrinsics and error figures), as ``armcap calibrate`` writes it."""
+    from armcap.calibration import CalibrationResult, CameraIntrinsics, write_calibration
+
+    def intrinsics(name: str) -> CameraIntrinsics:
+        k = np.array([[365.0, 0, 256], [0, 365.0, 212], [0, 0, 1]])
+        return CameraIntrinsics(name, k, np.zeros(5), (512, 424), 0.2)
+
+    def write(path: Path, leap2kinect: np.ndarray) -> Path:
+        result = CalibrationResult(
+            np.asarray(leap2kinect, dtype=float), 1.0, 0.1, 0.2, 0.2, 1.0, 1.0, ("v",), (),
+            (), (1.0,), (0.1,), (7, 6), 0.04, intrinsics("kinect"), intrinsics("leap"),
+        )  # fmt: skip
+        write_calibration(result, path)
+        return path
+
+    return write
 
 
 def pytest_configure(config: pytest.Config) -> None:

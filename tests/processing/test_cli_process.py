@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 from armcap._cli import main
-from armcap.calibration import CalibrationResult, CameraIntrinsics, write_calibration
 from armcap.capture import open_source, record_session
 from armcap.configs import CaptureConfig
 from armcap.datasets import (
@@ -24,40 +23,14 @@ from armcap.processing import METADATA_PROCESSING, process_session
 _FAST = CaptureConfig(fsync=False)
 
 
-def _calibration(path, leap2kinect):
-    def intr(name):
-        k = np.array([[365.0, 0, 256], [0, 365.0, 212], [0, 0, 1]])
-        return CameraIntrinsics(name, k, np.zeros(5), (512, 424), 0.2)
-
-    result = CalibrationResult(
-        leap2kinect,
-        1.0,
-        0.1,
-        0.2,
-        0.2,
-        1.0,
-        1.0,
-        ("v",),
-        (),
-        (),
-        (1.0,),
-        (0.1,),
-        (7, 6),
-        0.04,
-        intr("kinect"),
-        intr("leap"),
-    )
-    write_calibration(result, path)
-
-
 @pytest.fixture(scope="module")
-def raw_synthetic(tmp_path_factory, session_factory):
+def raw_synthetic(tmp_path_factory, session_factory, write_calibration_toml):
     s = session_factory(10.0, 5)
     folder = tmp_path_factory.mktemp("raw")
     raw = folder / "raw.mcap"
     record_session([s.kinect_source(), s.leap_source()], raw, config=_FAST)
     cal = folder / "calibration.toml"
-    _calibration(cal, np.array(s.truth.leap2kinect))
+    write_calibration_toml(cal, np.array(s.truth.leap2kinect))
     return s, raw, cal
 
 
