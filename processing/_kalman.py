@@ -449,7 +449,7 @@ def smooth_banded(
     # chain of many nodes is numerically singular) and its states returned as NaN
     observed = np.zeros(n_points, bool)
     for p in placed:
-        observed[p.points[np.any(p.ok, axis=0)]] = True
+        observed[p.points[np.any(p.ok, axis=0) if p.any_ok is None else p.any_ok]] = True
     # the compiled constant-acceleration solver skips them (their columns are never
     # touched); the generic one solves them as chains cut at every node
     fast = d == 3 and n > 1 and _fast_sets(placed)
@@ -592,6 +592,7 @@ class _Placed:
     points: IntArray  # (kp,) the smoother's point of each column
     on_node: bool  # every measurement sits on a node
     sorted: bool = False  # nodes in non-decreasing order
+    any_ok: BoolArray | None = None  # (kp,) columns with a usable measurement, if known
 
 
 def _place_set(
@@ -613,13 +614,14 @@ def _place_set(
     k = np.empty(t.size, np.int64)
     s = np.empty(t.size)
     ok = np.empty(var.shape, bool)
-    if kern.place(np.ascontiguousarray(t), grid, float(edge_tol_s), z, var, k, s, ok):
+    any_ok = np.zeros(var.shape[1], bool)
+    if kern.place(np.ascontiguousarray(t), grid, float(edge_tol_s), z, var, k, s, ok, any_ok):
         # on the nodes (the last node is reached with s = 1 from the interval before it)
         node = k + (s == 1.0)
-        return _Placed(np.zeros((1, 2 * d)), z, var, ok, node, pts, True, _ascending(node))
+        return _Placed(np.zeros((1, 2 * d)), z, var, ok, node, pts, True, _ascending(node), any_ok)
     w_m = np.empty((t.size, 2 * d))  # interpolation weights (hermite_weights)
     kern.hermite_into(s, k, grid, w_m)
-    return _Placed(w_m, z, var, ok, k, pts, False, _ascending(k))
+    return _Placed(w_m, z, var, ok, k, pts, False, _ascending(k), any_ok)
 
 
 def _readonly(a: FloatArray) -> FloatArray:

@@ -1122,11 +1122,12 @@ def add_windows(y, delta, touched, w_point, w_lo, w_hi, offs):
 
 
 @_jit
-def place(t, grid, tol, z, var, k_out, s_out, ok_out):
+def place(t, grid, tol, z, var, k_out, s_out, ok_out, any_out):
     """Interval ``k_out`` and fraction ``s_out`` of every time ``t`` (m,) on ``grid`` (n >= 2)
     as :func:`~armcap.processing._kalman._place`, and ``ok_out`` (m, kp): variance and all
     three coordinates of ``z`` (m, kp, 3) finite and the time on the grid (within
-    ``tol``). Returns whether every time sits on a node (s 0 or 1)."""
+    ``tol``); ``any_out`` (kp,), False on entry, set where a column has one such row.
+    Returns whether every time sits on a node (s 0 or 1)."""
     n = grid.size
     lo_t, hi_t = grid[0] - tol, grid[n - 1] + tol
     all_on = True
@@ -1163,8 +1164,10 @@ def place(t, grid, tol, z, var, k_out, s_out, ok_out):
             all_on = False
         inside = tm >= lo_t and tm <= hi_t
         for c in range(var.shape[1]):
-            ok_out[m, c] = (inside and np.isfinite(var[m, c]) and np.isfinite(z[m, c, 0])
-                            and np.isfinite(z[m, c, 1]) and np.isfinite(z[m, c, 2]))  # fmt: skip
+            ok = (inside and np.isfinite(var[m, c]) and np.isfinite(z[m, c, 0])
+                  and np.isfinite(z[m, c, 1]) and np.isfinite(z[m, c, 2]))  # fmt: skip
+            ok_out[m, c] = ok
+            any_out[c] |= ok
     return all_on
 
 

@@ -144,10 +144,12 @@ def test_compiled_placement_equals_searchsorted_and_clip(order):
         rng.shuffle(t)
     k, s, inside = _place(t, grid, 0.01)
     k2, s2, ok = np.empty(t.size, np.int64), np.empty(t.size), np.empty((t.size, 1), bool)
-    kern.place(t, grid, 0.01, np.zeros((t.size, 1, 3)), np.ones((t.size, 1)), k2, s2, ok)
+    any_ok = np.zeros(1, bool)
+    kern.place(t, grid, 0.01, np.zeros((t.size, 1, 3)), np.ones((t.size, 1)), k2, s2, ok, any_ok)
     np.testing.assert_array_equal(k2, k)
     np.testing.assert_array_equal(s2, s)
     np.testing.assert_array_equal(ok[:, 0], inside)
+    assert any_ok[0] == inside.any()
     assert 0 < np.count_nonzero(inside) < t.size
 
 
