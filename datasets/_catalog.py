@@ -370,7 +370,7 @@ class Catalog:
         """Bring ``sessions`` and ``segments`` up to date with the files.
 
         Each new or changed file is read and validated (:func:`validate_dataset`, which
-        reads every message: about 3 s for a 10-minute raw session).
+        reads every message: about 1.2 s for a 10-minute raw session).
 
         Parameters
         ----------

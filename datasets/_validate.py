@@ -325,7 +325,9 @@ def validate_dataset(
         nans: dict[str, list[int]] = {}
         segments: list[tuple[int, int, int]] = []
         try:
-            for m in reader.messages():
+            # in storage order (no log-time merge of the chunks), which is also the order
+            # the monotonic check is about
+            for m in reader.messages(log_time_order=False):
                 times[m.topic].append(m.log_time_ns)
                 counted = _nan_values(m.topic, m.message)
                 if counted is not None:
@@ -342,12 +344,12 @@ def validate_dataset(
             )
         except DatasetError as exc:
             issues.append(Issue("error", "decode", str(exc)))
-        # Messages come in log_time order; check the order as stored with the raw times.
-        raw_order = _stored_order(path, info)
         for topic in info.topics:
             t = np.asarray(times[topic], dtype=np.int64)
+            backwards = int(np.count_nonzero(t[1:] < t[:-1]))  # as stored
+            if backwards:
+                t = np.sort(t, kind="stable")
             rate, max_gap, gaps, _, dups = _timing(t, gap_factor)
-            backwards = raw_order.get(topic, 0)
             nan_fraction = None
             if topic in nans and nans[topic][1] > 0:
                 nan_fraction = nans[topic][0] / nans[topic][1]
@@ -409,28 +411,3 @@ def validate_dataset(
         if segments:
             _check_segments(info, segments, issues)
     return ValidationReport(str(path), tuple(issues), MappingProxyType(stats))
-
-
-def _stored_order(path: Path, info: DatasetInfo) -> dict[str, int]:
-    """How often each topic's ``log_time`` decreases in file (storage) order."""
-    from mcap.records import Channel, Message
-
-    from ._scan import ScanItem, scan_records
-
-    out: dict[str, int] = {}
-    last: dict[int, int] = {}
-    topics: dict[int, str] = {}
-    with path.open("rb") as f:
-        for item in scan_records(f, file_size=info.file_size_bytes):
-            if not isinstance(item, ScanItem):
-                break
-            rec = item.record
-            if isinstance(rec, Channel):
-                topics[rec.id] = rec.topic
-            elif isinstance(rec, Message):
-                prev = last.get(rec.channel_id)
-                if prev is not None and rec.log_time < prev:
-                    topic = topics.get(rec.channel_id, str(rec.channel_id))
-                    out[topic] = out.get(topic, 0) + 1
-                last[rec.channel_id] = rec.log_time
-    return out
