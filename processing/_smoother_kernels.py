@@ -60,7 +60,13 @@ points (40.9 vs 42.3 ms, noise); the re-solve windows started at each point's pr
 decay width (the trunk's 340–440 nodes, from its process and measurement noise) instead
 of 64 nodes: 47 000 → 36 500 window nodes solved, 11.0 → 11.8 ms (the widened windows
 reuse the narrower ones' solutions already); the padded point counts 32 and 40 cost
-51.7 and 62.4 ms, in proportion (no remainder-loop penalty at 25).
+51.7 and 62.4 ms, in proportion (no remainder-loop penalty at 25); the point loops over
+the solved points only (an index list: the synthetic session never sees three foot and
+ankle joints), bitwise the same, 45.0 against 40.1 ms: the direct loops are faster even
+doing 25 points for 22; the whole kernel for a fixed point count on flat arrays with
+unsigned indices (a closure over the count, compiled once per count), bitwise the same
+and three more loops vectorised: 40.1 against 41.2 ms, within the noise (its hottest
+spot, the back substitution's loads of G and z, stayed where it was).
 """
 
 from __future__ import annotations
