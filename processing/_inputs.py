@@ -136,12 +136,30 @@ def kinect_input(obj: Any) -> KinectInput:
     if host is not None:
         _check("host_time_ns", host, (n,), "kinect")
     # a joint is missing when NotTracked or not finite, never at the origin
-    missing = (state == 0) | ~finite_points(positions)
-    if np.any(missing & (state != 0)):
+    missing, fixes = _kinect_missing(positions, state)
+    if fixes & 1:
         state = np.where(missing, 0, state).astype(np.uint8)
-    if np.any(missing & np.isfinite(positions[..., 0])):
+    if fixes & 2:
         positions = np.where(missing[..., None], np.nan, positions)
     return KinectInput(device, host, positions, state)
+
+
+def _kinect_missing(
+    positions: FloatArray, state: npt.NDArray[np.uint8]
+) -> tuple[npt.NDArray[np.bool_], int]:
+    """The missing joints (n, 25) and which fixes they need: 1 a state that is not 0, 2 a
+    position that is not NaN (one compiled pass over a long session)."""
+    if positions.flags.c_contiguous and positions.size >= 3 * _COMPILED_MIN_POINTS:
+        from . import _input_kernels as kern  # numba: imported on first use
+
+        missing = np.empty(state.shape, bool)
+        view, st = positions.view(), np.ascontiguousarray(state).view()
+        view.flags.writeable = st.flags.writeable = False  # one compiled signature
+        return missing, int(kern.kinect_missing_into(view, st, missing))
+    missing = (state == 0) | ~finite_points(positions)
+    fixes = 1 if np.any(missing & (state != 0)) else 0
+    fixes |= 2 if np.any(missing & np.isfinite(positions[..., 0])) else 0
+    return missing, fixes
 
 
 def leap_input(obj: Any) -> LeapInput:

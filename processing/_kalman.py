@@ -414,7 +414,7 @@ def smooth_banded(
         the trajectory near the measurements whose gating changed (the influence of one
         measurement decays exponentially along the chain), so it solves only windows
         around them, with the rest held fixed, and widens a window until the change at
-        its edges is below 1e-10 m: the result equals a full re-solve to that tolerance.
+        its edges is below 1e-8 m: the result equals a full re-solve to that tolerance.
     edge_tol_s : float
         Measurements up to this far before the first / after the last node still count
         (placed on that node).
@@ -635,8 +635,11 @@ def _ascending(a: IntArray) -> bool:
 
 
 #: A windowed re-solve is accepted when the change of the positions at its edges is
-#: below this (m); beyond the edges the change is smaller still.
-_WINDOW_TOL_M = 1e-10
+#: below this (m); beyond the edges the change is smaller still. 10 nm is 50 times below
+#: the solve's own rounding noise on the stiff trunk chains (equivalent forms of the same
+#: system differ by up to 5e-7 m); 1e-10 m took 25 % more window nodes (10.7 against
+#: 9.4 ms of re-solving on the 10-minute session).
+_WINDOW_TOL_M = 1e-8
 
 
 @dataclass(frozen=True, slots=True)

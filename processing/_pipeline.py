@@ -56,7 +56,7 @@ from ._fusion import (
     kinect_sigma_m,
     kinect_variance_m2,
 )
-from ._inputs import finite_points, kinect_input, leap_input
+from ._inputs import kinect_input, leap_input
 from ._kalman import Measurements, SmoothResult, gate_threshold, smooth_banded, state_dim
 from ._process_noise import process_noise_candidates, trunk_process_noise
 
@@ -123,11 +123,14 @@ class AlignedSession:
     kinect_time_ns : ndarray of shape (n,), int64
     kinect_m : ndarray of shape (n, 25, 3)
     kinect_var_m2, kinect_conf : ndarray of shape (n, 25)
+        The variance is ``inf`` wherever the joint is missing (``kinect_m`` NaN): the
+        smoother takes a sample as usable where its variance is finite.
     leap_time_ns : ndarray of shape (m,), int64
         Empty for a Kinect-only session.
     leap_m : ndarray of shape (m, 5, 3)
         The Leap points of ``FUSED_POINTS`` in the ``kinect`` frame.
     leap_var_m2 : ndarray of shape (m, 5)
+        ``inf`` wherever the point is missing, as ``kinect_var_m2``.
     leap_conf : ndarray of shape (m,)
     fused_joints : tuple of int
         Kinect joints the Leap points measure.
@@ -639,8 +642,9 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
     if use_leap and cfg.fusion == "thesis_blend":
         k_z, k_var, k_conf = _thesis_blend(aligned, cfg.max_gap_s)
     with_leap = use_leap and cfg.fusion == "inverse_variance"
-    k_ok = np.isfinite(k_var) & finite_points(k_z)
-    l_ok = np.isfinite(aligned.leap_var_m2) & finite_points(aligned.leap_m)
+    # a variance is finite only where its point is (AlignedSession): no pass over the points
+    k_ok = np.isfinite(k_var)
+    l_ok = np.isfinite(aligned.leap_var_m2)
     l_conf = np.ascontiguousarray(aligned.leap_conf, dtype=np.float64)
 
     def coverage(k_use: BoolArray, l_use: BoolArray | None, first: bool) -> _Sweep:

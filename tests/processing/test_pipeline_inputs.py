@@ -13,6 +13,7 @@ from armcap.processing import (
     JointFlag,
     MissingCalibrationError,
     ProcessingError,
+    align_session,
     arm_angles_rad,
     body2kinect_frames,
     process_session,
@@ -108,6 +109,29 @@ def test_nan_joints_and_all_nan_stretches(session_factory, offset_of):
     assert np.all(np.isfinite(r.arm_angle_rad[(t > 1) & (t < 4)]))
     assert r.summary.gaps_bridged >= 1
     assert np.isfinite(r.positions_m[100, KinectJoint.SpineMid]).all()
+
+
+def test_aligned_variances_are_finite_exactly_where_the_points_are(session_factory, offset_of):
+    """The smoother takes a sample as usable where its variance is finite, so alignment
+    must give every missing point (NaN on a Tracked Kinect joint, a NaN Leap point of a
+    confident hand, an absent hand) an infinite variance."""
+    s = session_factory(20.0, 0)
+    pos = np.array(s.kinect.positions_m)
+    pos[100, KinectJoint.SpineMid, 1] = np.nan  # Tracked, yet NaN
+    pos[200:260, KinectJoint.HandRight] = np.nan
+    tips = np.array(s.leap.finger_tips_m)
+    tips[300:320, 1] = np.nan  # the index tip of a confident hand
+    wrist = np.array(s.leap.wrist_m)
+    wrist[400, 2] = np.inf
+    kinect = _replace(s.kinect, positions_m=pos)
+    leap = _replace(s.leap, finger_tips_m=tips, wrist_m=wrist)
+    a = align_session(kinect, leap, leap2kinect=s.truth.leap2kinect, clock_offset_ns=offset_of(s))
+    k_points = np.all(np.isfinite(a.kinect_m), axis=-1)
+    l_points = np.all(np.isfinite(a.leap_m), axis=-1)
+    np.testing.assert_array_equal(np.isfinite(a.kinect_var_m2), k_points)
+    np.testing.assert_array_equal(np.isfinite(a.leap_var_m2), l_points)
+    assert not k_points[100, KinectJoint.SpineMid] and (~l_points).sum() >= 21
+    assert l_points.sum() > 0.5 * l_points.size
 
 
 def test_duplicated_and_out_of_order_stamps_are_dropped_and_reported(session_factory, offset_of):
@@ -279,3 +303,27 @@ def test_finite_points_compiled_and_numpy_paths_agree_with_the_definition(shape)
     twice = np.repeat(p, 2, axis=0)[::2]
     assert not twice.flags.c_contiguous or twice.size < 3 * 4096
     np.testing.assert_array_equal(finite_points(twice), expected)
+
+
+@pytest.mark.parametrize("frames", [600, 20])  # the compiled pass, and numpy's
+@pytest.mark.parametrize("fix", ["none", "state", "position", "both"])
+def test_kinect_missing_joints_and_their_fixes_by_definition(frames, fix) -> None:
+    """kinect_input's missing joints (NotTracked, or NaN/inf in any coordinate) and which
+    of its two fixes they need (a state set to 0, a position set to NaN)."""
+    from armcap.processing._inputs import _kinect_missing
+
+    rng = np.random.default_rng(7)
+    pos = rng.normal(size=(frames, 25, 3))
+    state = rng.integers(0, 3, (frames, 25)).astype(np.uint8)
+    pos[state == 0] = np.nan
+    state[3:6, 4:7] = 2  # a Tracked block at finite positions, then one change in it
+    pos[3:6, 4:7] = 0.5
+    if fix == "state":
+        pos[3, 4] = np.nan  # Tracked, at NaN: its state becomes 0
+    if fix == "position":
+        state[5, 6] = 0  # NotTracked, at a finite position: it becomes NaN
+    if fix == "both":
+        pos[3, 4, 2] = np.inf  # Tracked, one coordinate not finite: both
+    missing, fixes = _kinect_missing(pos, state)
+    np.testing.assert_array_equal(missing, (state == 0) | ~np.all(np.isfinite(pos), axis=-1))
+    assert fixes == {"none": 0, "state": 1, "position": 2, "both": 3}[fix]

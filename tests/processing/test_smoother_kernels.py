@@ -75,7 +75,8 @@ def test_one_set_between_nodes_equals_the_same_measurements_split_in_two_sets():
     )  # fmt: skip
     assert np.count_nonzero(gated) >= 5
     assert np.all(np.isnan(one.x[:, 3])) and np.all(np.isnan(split.x[:, 3]))
-    # positions: the windowed gating re-solves hold to 1e-10 m (the states beyond, such as
+    # the windowed gating re-solves stop once the change at their edges is below 1e-8 m;
+    # on this short session the positions agree to 1e-9 m (the states beyond, such as
     # accelerations, to a relative 1e-9)
     np.testing.assert_allclose(one.x[:, :3, :, 0], split.x[:, :3, :, 0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(one.x[:, :3], split.x[:, :3], rtol=1e-9, atol=1e-9)
