@@ -209,12 +209,12 @@ def fit_clock(
     resid = y - (icpt0 + slope0 * x)
     k = int(min(n_windows, max(2, device.size // 8)))
     edges = np.linspace(x[0], x[-1], k + 1)
-    window = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, k - 1)
-    # the first frame of least residual per window (x increases: windows are contiguous)
-    starts = np.concatenate([[0], np.flatnonzero(window[1:] != window[:-1]) + 1])
-    counts = np.diff(np.append(starts, window.size))
-    at_min = np.flatnonzero(resid == np.repeat(np.minimum.reduceat(resid, starts), counts))
-    env = at_min[np.concatenate([[True], window[at_min][1:] != window[at_min][:-1]])]
+    # window w holds edges[w] <= x < edges[w + 1] (the last one up to x[-1]); x increases,
+    # so each is a contiguous run: its bounds from k - 1 searches of x, not n of the edges
+    bounds = np.concatenate([[0], np.searchsorted(x, edges[1:k], side="left"), [x.size]])
+    # the first frame of least residual in each window that has frames
+    runs = zip(bounds[:-1], bounds[1:], strict=True)
+    env = np.array([lo + int(np.argmin(resid[lo:hi])) for lo, hi in runs if hi > lo], np.int64)
     ex, ey = x[env], y[env]
     if env.size >= 2:
         i, j = np.triu_indices(env.size, 1)
