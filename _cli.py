@@ -58,38 +58,35 @@ def not_built(what: str, issue: str) -> Handler:
 
 def for_each_file(
     command: str, files: Sequence[str], one: Callable[[str], T], *, progress: bool = True
-) -> tuple[list[tuple[str, T]], list[tuple[str, str]]]:
+) -> list[tuple[str, T | None, str | None]]:
     """``one(file)`` for every file, in order: a file that fails with an :class:`ArmcapError`
     or an ``OSError`` is reported on stderr as ``armcap COMMAND: error: FILE: …`` and the
     others still run (anything else is a bug, and propagates).
 
     With more than one file, a progress bar on stderr when it is a terminal and
-    ``progress``. Returns the (file, result) pairs of those that worked and the (file,
-    message) pairs of those that failed.
+    ``progress``. Returns, in the files' order, (file, result, None) for each that worked
+    and (file, None, message) for each that failed.
     """
     from .datasets import Progress
 
     many = len(files) > 1 and progress and sys.stderr.isatty()
     bar = Progress(len(files), "files", sys.stderr if many else None)
-    done: list[tuple[str, T]] = []
-    failed: list[tuple[str, str]] = []
+    outcomes: list[tuple[str, T | None, str | None]] = []
     try:
         for f in files:
             try:
-                done.append((f, one(f)))
-                ok = True
+                outcomes.append((f, one(f), None))
             except (ArmcapError, OSError) as exc:
                 text = str(exc) or type(exc).__name__
                 message = text if str(f) in text else f"{f}: {text}"
-                failed.append((f, message))
-                ok = False
+                outcomes.append((f, None, message))
                 if many:
                     sys.stderr.write("\n")  # the message on a line of its own, below the bar
                 print(f"armcap {command}: error: {message}", file=sys.stderr)
-            bar.advance(failed=not ok, note=str(f))
+            bar.advance(failed=outcomes[-1][2] is not None, note=str(f))
     finally:
         bar.close()
-    return done, failed
+    return outcomes
 
 
 def _stage_modules() -> list[Any]:

@@ -402,18 +402,25 @@ def run_segment(args: argparse.Namespace) -> int:
     if args.out is not None and len(files) > 1:
         raise UsageError(f"--out names one file, but {len(files)} files were given")
     if len(files) == 1:  # errors end the command (exit 2), as for every command
-        rows = [_segment_one(files[0], args.out, args)]
-        failed: list[tuple[str, str]] = []
+        row = _segment_one(files[0], args.out, args)
+        if args.json:
+            print(json.dumps(row, indent=2))
+        return 0
+    outcomes = for_each_file(
+        "dataset segment", files, lambda f: _segment_one(f, None, args), progress=not args.json
+    )
+    return _batch_end(outcomes, "segmented", args.json)
+
+
+def _batch_end(outcomes: list[tuple[str, Any, str | None]], done: str, as_json: bool) -> int:
+    """The end of a command over several files: the JSON rows in the files' order (each
+    file's result, or ``{"file": …, "error": …}``) or a count; exit 2 if any failed."""
+    failed = sum(error is not None for _, _, error in outcomes)
+    if as_json:
+        rows = [res if err is None else {"file": f, "error": err} for f, res, err in outcomes]
+        print(json.dumps(rows, indent=2))
     else:
-        done, failed = for_each_file(
-            "dataset segment", files, lambda f: _segment_one(f, None, args), progress=not args.json
-        )
-        rows = [row for _, row in done]
-    if args.json:
-        out = rows + [{"file": f, "error": message} for f, message in failed]
-        print(json.dumps(out[0] if len(files) == 1 else out, indent=2))
-    elif len(files) > 1:
-        print(f"{len(rows)} of {len(files)} files segmented")
+        print(f"{len(outcomes) - failed} of {len(outcomes)} files {done}")
     return 2 if failed else 0
 
 
@@ -590,17 +597,12 @@ def run_export(args: argparse.Namespace) -> int:
         return {"file": path, "format": args.format, "written": [str(p) for p in paths]}
 
     if len(files) == 1:  # errors end the command (exit 2), as for every command
-        rows = [one(files[0])]
-        failed: list[tuple[str, str]] = []
-    else:
-        done, failed = for_each_file("dataset export", files, one, progress=not args.json)
-        rows = [row for _, row in done]
-    if args.json:
-        out = rows + [{"file": f, "error": message} for f, message in failed]
-        print(json.dumps(out[0] if len(files) == 1 else out, indent=2))
-    elif len(files) > 1:
-        print(f"{len(rows)} of {len(files)} files exported")
-    return 2 if failed else 0
+        row = one(files[0])
+        if args.json:
+            print(json.dumps(row, indent=2))
+        return 0
+    outcomes = for_each_file("dataset export", files, one, progress=not args.json)
+    return _batch_end(outcomes, "exported", args.json)
 
 
 def _sessions(catalog: Any, args: argparse.Namespace) -> list[Any]:

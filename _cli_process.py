@@ -83,7 +83,7 @@ def _outputs(raws: list[str], out: str | None, out_dir: str | None) -> dict[str,
         assert out_dir is not None
         folder = Path(out_dir)
         paths = {raw: folder / Path(raw).name for raw in raws}
-        names = [p.name for p in paths.values()]
+        names = [Path(raw).name for raw in raws]
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise UsageError(f"--out-dir: two raw sessions are both named {twice[0]}")
@@ -130,16 +130,18 @@ def run(args: argparse.Namespace) -> int:
         return {"raw": raw, "out": str(out), **result.summary.to_json()}
 
     if len(outputs) == 1:  # errors end the command (exit 2), as for every command
-        summaries = [one(args.raw[0])]
-        failed: list[tuple[str, str]] = []
-    else:
-        done, failed = for_each_file("process", list(args.raw), one, progress=not args.json)
-        summaries = [summary for _, summary in done]
+        row = one(args.raw[0])
+        if args.json:
+            print(json.dumps(row, indent=2))
+        return 0
+    outcomes = for_each_file("process", list(args.raw), one, progress=not args.json)
+    failed = sum(error is not None for _, _, error in outcomes)
     if args.json:
-        rows = summaries + [{"raw": raw, "error": message} for raw, message in failed]
-        print(json.dumps(rows[0] if len(outputs) == 1 else rows, indent=2))
-    elif len(outputs) > 1:
-        print(f"{len(summaries)} of {len(outputs)} raw sessions processed into {args.out_dir}")
+        rows = [res if err is None else {"raw": raw, "error": err} for raw, res, err in outcomes]
+        print(json.dumps(rows, indent=2))
+    else:
+        print(f"{len(outcomes) - failed} of {len(outcomes)} raw sessions processed into "
+              f"{args.out_dir}")  # fmt: skip
     return 2 if failed else 0
 
 

@@ -112,7 +112,8 @@ def test_segment_and_export_of_several_files_go_on_past_a_bad_one(raw_dir, capsy
     bad.write_bytes(b"not an mcap at all")
     capsys.readouterr()
     rows, err = _json(["dataset", "segment", bad, good, "--json"], capsys, status=2)
-    assert "error" in rows[1] and "bad.mcap" in rows[1]["error"] and rows[0]["segments"]
+    # one row per file, in the files' order
+    assert "error" in rows[0] and "bad.mcap" in rows[0]["error"] and rows[1]["segments"]
     assert err.count("armcap dataset segment: error:") == 1
     rows, err = _json(
         ["dataset", "export", good, bad, "--format", "npz", "--out-dir", tmp_path / "x", "--json"],
@@ -134,3 +135,11 @@ def test_several_inputs_with_out_is_a_usage_error(raw_dir, tmp_path, capsys):
                  str(root / "raw")]) == 2  # fmt: skip
     assert "would overwrite the raw session" in capsys.readouterr().err
     assert not any(p.suffix == ".tmp" for p in (root / "raw").iterdir())
+    # two raw sessions of one name would write one output
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / NAMES[0]).write_bytes((root / "raw" / NAMES[0]).read_bytes())
+    assert main(["process", raws[0], str(other / NAMES[0]), "--calibration", str(cal),
+                 "--out-dir", str(tmp_path / "c")]) == 2  # fmt: skip
+    assert f"both named {NAMES[0]}" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
