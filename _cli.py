@@ -7,6 +7,7 @@ printed as one clear line and exit with status 2; stages not built yet exit with
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
@@ -17,6 +18,7 @@ from .configs import ArmcapConfig, ArmcapError, StageNotAvailableError, load_con
 __all__ = [
     "UsageError",
     "add_common_args",
+    "batch_end",
     "config_from_args",
     "for_each_file",
     "main",
@@ -87,6 +89,21 @@ def for_each_file(
     finally:
         bar.close()
     return outcomes
+
+
+def batch_end(
+    outcomes: list[tuple[str, Any, str | None]], done: str, as_json: bool, key: str = "file"
+) -> int:
+    """The end of a command over several files (:func:`for_each_file`): the JSON rows in
+    the files' order (each file's result, or ``{key: file, "error": …}``) or ``N of M
+    <done>``; returns the exit status, 2 if any failed."""
+    failed = sum(error is not None for _, _, error in outcomes)
+    if as_json:
+        rows = [res if err is None else {key: f, "error": err} for f, res, err in outcomes]
+        print(json.dumps(rows, indent=2))
+    else:
+        print(f"{len(outcomes) - failed} of {len(outcomes)} {done}")
+    return 2 if failed else 0
 
 
 def _stage_modules() -> list[Any]:

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from ._cli import UsageError, add_common_args, config_from_args, for_each_file
+from ._cli import UsageError, add_common_args, batch_end, config_from_args, for_each_file
 
 COMMANDS = (
     "info",
@@ -409,19 +409,7 @@ def run_segment(args: argparse.Namespace) -> int:
     outcomes = for_each_file(
         "dataset segment", files, lambda f: _segment_one(f, None, args), progress=not args.json
     )
-    return _batch_end(outcomes, "segmented", args.json)
-
-
-def _batch_end(outcomes: list[tuple[str, Any, str | None]], done: str, as_json: bool) -> int:
-    """The end of a command over several files: the JSON rows in the files' order (each
-    file's result, or ``{"file": …, "error": …}``) or a count; exit 2 if any failed."""
-    failed = sum(error is not None for _, _, error in outcomes)
-    if as_json:
-        rows = [res if err is None else {"file": f, "error": err} for f, res, err in outcomes]
-        print(json.dumps(rows, indent=2))
-    else:
-        print(f"{len(outcomes) - failed} of {len(outcomes)} files {done}")
-    return 2 if failed else 0
+    return batch_end(outcomes, "files segmented", args.json)
 
 
 def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> dict[str, Any]:
@@ -602,7 +590,7 @@ def run_export(args: argparse.Namespace) -> int:
             print(json.dumps(row, indent=2))
         return 0
     outcomes = for_each_file("dataset export", files, one, progress=not args.json)
-    return _batch_end(outcomes, "exported", args.json)
+    return batch_end(outcomes, "files exported", args.json)
 
 
 def _sessions(catalog: Any, args: argparse.Namespace) -> list[Any]:

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ._cli import UsageError, add_common_args, config_from_args, for_each_file
+from ._cli import UsageError, add_common_args, batch_end, config_from_args, for_each_file
 
 
 def register(sub: Any) -> None:
@@ -135,14 +135,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(row, indent=2))
         return 0
     outcomes = for_each_file("process", list(args.raw), one, progress=not args.json)
-    failed = sum(error is not None for _, _, error in outcomes)
-    if args.json:
-        rows = [res if err is None else {"raw": raw, "error": err} for raw, res, err in outcomes]
-        print(json.dumps(rows, indent=2))
-    else:
-        print(f"{len(outcomes) - failed} of {len(outcomes)} raw sessions processed into "
-              f"{args.out_dir}")  # fmt: skip
-    return 2 if failed else 0
+    return batch_end(outcomes, f"raw sessions processed into {args.out_dir}", args.json, "raw")
 
 
 def _print_summary(out: str, s: Any) -> None:
