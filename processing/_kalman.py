@@ -436,8 +436,8 @@ def smooth_banded(
     The system is block tridiagonal per point and solved by a compiled block Cholesky
     (Thomas) recursion over all points at once (:mod:`._smoother_kernels`); on the
     10-minute synthetic session (25 points, 18 000 nodes, constant acceleration, a Leap
-    set between the nodes) the whole call, gating included, takes about 0.08 s of CPU
-    (one solve about 0.045 s) against 0.15–0.2 s for LAPACK's banded Cholesky alone.
+    set between the nodes) the whole call, gating included, takes about 0.075 s of CPU
+    (one solve about 0.040 s) against 0.15–0.2 s for LAPACK's banded Cholesky alone.
     """
     from . import _smoother_kernels as kern  # numba: imported on first use
 
