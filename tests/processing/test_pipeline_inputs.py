@@ -132,6 +132,11 @@ def test_aligned_variances_are_finite_exactly_where_the_points_are(session_facto
     np.testing.assert_array_equal(np.isfinite(a.leap_var_m2), l_points)
     assert not k_points[100, KinectJoint.SpineMid] and (~l_points).sum() >= 21
     assert l_points.sum() > 0.5 * l_points.size
+    # and so does the thesis blend the smoother then takes instead of the Kinect's samples
+    from armcap.processing._pipeline import _thesis_blend
+
+    z, var, _ = _thesis_blend(a, ProcessingConfig().max_gap_s)
+    np.testing.assert_array_equal(np.isfinite(var), np.all(np.isfinite(z), axis=-1))
 
 
 def test_duplicated_and_out_of_order_stamps_are_dropped_and_reported(session_factory, offset_of):
