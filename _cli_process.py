@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
             _print_summary(str(out), result.summary)
         return {"raw": raw, "out": str(out), **result.summary.to_json()}
 
-    if len(outputs) == 1:  # errors end the command (exit 2), as for every command
+    if args.out is not None:  # one file: errors end the command (exit 2), as for every command
         row = one(args.raw[0])
         if args.json:
             print(json.dumps(row, indent=2))

@@ -143,3 +143,14 @@ def test_several_inputs_with_out_is_a_usage_error(raw_dir, tmp_path, capsys):
                  "--out-dir", str(tmp_path / "c")]) == 2  # fmt: skip
     assert f"both named {NAMES[0]}" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
+
+
+def test_process_out_dir_prints_a_list_even_for_one_file(raw_dir, tmp_path, capsys):
+    root, _, cal = raw_dir
+    rows, _ = _json(["process", root / "raw" / NAMES[0], "--calibration", cal, "--out-dir",
+                     tmp_path / "one", "--json"], capsys)  # fmt: skip
+    assert isinstance(rows, list) and len(rows) == 1 and rows[0]["frames_out"] > 0
+    rows, err = _json(["process", root / "raw" / "s03_broken.mcap", "--out-dir",
+                       tmp_path / "bad", "--json"], capsys, status=2)  # fmt: skip
+    assert rows[0]["raw"].endswith("s03_broken.mcap") and "recover" in rows[0]["error"]
+    assert "s03_broken.mcap" in err and not any((tmp_path / "bad").iterdir())
