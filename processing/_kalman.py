@@ -449,7 +449,7 @@ def smooth_banded(
     # chain of many nodes is numerically singular) and its states returned as NaN
     observed = np.zeros(n_points, bool)
     for p in placed:
-        observed[p.points[np.any(p.ok, axis=0) if p.any_ok is None else p.any_ok]] = True
+        observed[p.points[p.any_ok]] = True
     # the compiled constant-acceleration solver skips them (their columns are never
     # touched); the generic one solves them as chains cut at every node
     fast = d == 3 and n > 1 and _fast_sets(placed)
@@ -591,8 +591,8 @@ class _Placed:
     node: IntArray  # (m,) node k (the node itself when on_node)
     points: IntArray  # (kp,) the smoother's point of each column
     on_node: bool  # every measurement sits on a node
-    sorted: bool = False  # nodes in non-decreasing order
-    any_ok: BoolArray | None = None  # (kp,) columns with a usable measurement, if known
+    sorted: bool  # nodes in non-decreasing order
+    any_ok: BoolArray  # (kp,) columns with a usable measurement
 
 
 def _place_set(
@@ -608,7 +608,8 @@ def _place_set(
         k, s, inside = _place(t, grid, edge_tol_s)
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(var) & finite_points(z) & inside[:, None]
-        return _Placed(np.zeros((1, 2 * d)), z, var, ok, k.astype(np.int64), pts, True)
+        node = k.astype(np.int64)
+        return _Placed(np.zeros((1, 2 * d)), z, var, ok, node, pts, True, False, ok.any(axis=0))
     from . import _smoother_kernels as kern
 
     k = np.empty(t.size, np.int64)

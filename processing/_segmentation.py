@@ -816,7 +816,7 @@ def segment_motions(
     filled = np.where(points_valid[..., None], points, 0.0)
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
     huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
-    paths = _point_speeds(times, points, config)
+    paths = _point_speeds(times, points, speed, config)
     kept: list[tuple[float, float, float]] = []  # (start_s, end_s, peak)
     for i, (a, b) in enumerate(merged):
         peak = float(np.nanmax(speed[a : b + 1]))
@@ -906,16 +906,19 @@ def _points(
     return points, points_valid, np.stack(scales, axis=1)
 
 
-def _point_speeds(times: IntArray, points: FloatArray, config: DatasetConfig) -> FloatArray:
-    """Smoothed speed (m, k) of each point on the grid of :func:`tcp_speed_m_s`."""
-    speeds = [
+def _point_speeds(
+    times: IntArray, points: FloatArray, tcp_speed: FloatArray, config: DatasetConfig
+) -> FloatArray:
+    """Smoothed speed (m, k) of each point on the grid of :func:`tcp_speed_m_s`; column 0,
+    the TCP, is ``tcp_speed`` (already computed for the detection)."""
+    speeds = [tcp_speed] + [
         tcp_speed_m_s(
             times,
             points[:, j],
             smoothing_s=config.segment_smoothing_s,
             max_gap_s=config.segment_max_gap_s,
         )[1]
-        for j in range(points.shape[1])
+        for j in range(1, points.shape[1])
     ]
     return np.stack(speeds, axis=1)
 
