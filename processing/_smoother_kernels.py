@@ -327,81 +327,26 @@ def _dyn3(k, n, qi, ftqf, ftqi):
 def _between_top3(k, col, lo, w, z, var, act):
     """Sums over the measurements of column ``col`` in interval k (rows ``lo[k] ..
     lo[k + 1] - 1``, ``act`` the ones in use) of their terms on node k: w_a w_b / σ² for
-    a, b < 3 (upper, 6), a < 3 <= b (9), and w_a z_c / σ² for a < 3 (9, ``[a][c]``)."""
-    t00 = t01 = t02 = t11 = t12 = t22 = 0.0
-    u00 = u01 = u02 = u10 = u11 = u12 = u20 = u21 = u22 = 0.0
-    v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
-    for m in range(lo[k], lo[k + 1]):
-        if not act[m, col]:
-            continue
-        prec = 1.0 / var[m, col]
-        w0, w1, w2, w3, w4, w5 = w[m, 0], w[m, 1], w[m, 2], w[m, 3], w[m, 4], w[m, 5]
-        z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
-        a0, a1, a2 = prec * w0, prec * w1, prec * w2
-        t00 += a0 * w0
-        t01 += a0 * w1
-        t02 += a0 * w2
-        t11 += a1 * w1
-        t12 += a1 * w2
-        t22 += a2 * w2
-        u00 += a0 * w3
-        u01 += a0 * w4
-        u02 += a0 * w5
-        u10 += a1 * w3
-        u11 += a1 * w4
-        u12 += a1 * w5
-        u20 += a2 * w3
-        u21 += a2 * w4
-        u22 += a2 * w5
-        v00 += a0 * z0
-        v01 += a0 * z1
-        v02 += a0 * z2
-        v10 += a1 * z0
-        v11 += a1 * z1
-        v12 += a1 * z2
-        v20 += a2 * z0
-        v21 += a2 * z1
-        v22 += a2 * z2
-    return (t00, t01, t02, t11, t12, t22, u00, u01, u02, u10, u11, u12, u20, u21, u22,
-            v00, v01, v02, v10, v11, v12, v20, v21, v22)  # fmt: skip
+    a, b < 3 (upper, 6), a < 3 <= b (9), and w_a z_c / σ² for a < 3 (9, ``[a][c]``): the
+    first 24 values of :func:`_between_both3` (the compiler drops the rest)."""
+    return _between_both3(k, col, lo, w, z, var, act)[:24]
 
 
 @_inline
 def _between_bottom3(k, col, lo, w, z, var, act):
     """As :func:`_between_top3` for the terms on node k of interval k - 1: w_a w_b / σ²
-    for a, b >= 3 (upper, 6) and w_a z_c / σ² for a >= 3 (9)."""
-    t00 = t01 = t02 = t11 = t12 = t22 = 0.0
-    v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
-    for m in range(lo[k - 1], lo[k]):
-        if not act[m, col]:
-            continue
-        prec = 1.0 / var[m, col]
-        w3, w4, w5 = w[m, 3], w[m, 4], w[m, 5]
-        z0, z1, z2 = z[m, col, 0], z[m, col, 1], z[m, col, 2]
-        a3, a4, a5 = prec * w3, prec * w4, prec * w5
-        t00 += a3 * w3
-        t01 += a3 * w4
-        t02 += a3 * w5
-        t11 += a4 * w4
-        t12 += a4 * w5
-        t22 += a5 * w5
-        v00 += a3 * z0
-        v01 += a3 * z1
-        v02 += a3 * z2
-        v10 += a4 * z0
-        v11 += a4 * z1
-        v12 += a4 * z2
-        v20 += a5 * z0
-        v21 += a5 * z1
-        v22 += a5 * z2
-    return (t00, t01, t02, t11, t12, t22, v00, v01, v02, v10, v11, v12, v20, v21, v22)
+    for a, b >= 3 (upper, 6) and w_a z_c / σ² for a >= 3 (9), the last 15 values of
+    :func:`_between_both3` of interval k - 1."""
+    return _between_both3(k - 1, col, lo, w, z, var, act)[24:]
 
 
 @_inline
 def _between_both3(k, col, lo, w, z, var, act):
-    """:func:`_between_top3` (24 values) and then the terms of the same rows on node
-    k + 1 as :func:`_between_bottom3` at node k + 1 (15 values): one pass over the rows of
-    interval k, each sum accumulated as in those two."""
+    """The terms of the measurements of column ``col`` in interval k (rows ``lo[k] ..
+    lo[k + 1] - 1``, ``act`` the ones in use), in one pass over them: on node k, w_a w_b / σ²
+    for a, b < 3 (upper, 6), a < 3 <= b (9) and w_a z_c / σ² for a < 3 (9, ``[a][c]``);
+    then on node k + 1, w_a w_b / σ² for a, b >= 3 (upper, 6) and w_a z_c / σ² for a >= 3
+    (9)."""
     t00 = t01 = t02 = t11 = t12 = t22 = 0.0
     u00 = u01 = u02 = u10 = u11 = u12 = u20 = u21 = u22 = 0.0
     v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0
