@@ -32,10 +32,10 @@ class ProcessingConfig:
     process_noise_torso: float = 0.001
     #: A consistency test of that choice: the chi-square gate rejects about
     #: 1 - ``outlier_chi2_probability`` of the measurements when the model fits (0.1 %;
-    #: the synthetic world gates 0.01 % of the trunk's). Where it rejects more than this
-    #: fraction of the trunk's Kinect samples (the real recordings: 3-6 % at 0.001, the
-    #: smoothed trunk lagging 1.5-2 cm), the trunk's process noise is the most likely one
-    #: from ``process_noise_torso`` up to ``process_noise`` (half-decades; maximum
+    #: the synthetic world gates under 0.01 % of the trunk's). Where it rejects more than
+    #: this fraction of the Kinect samples of the trunk joints the body frame is fitted to
+    #: (the real recordings: 5-6 % at 0.001, the smoothed trunk lagging 1.5-2 cm), the
+    #: trunk's process noise is the most likely one from ``process_noise_torso`` up to ``process_noise`` (half-decades; maximum
     #: likelihood of the trunk's samples, ``armcap.processing._process_noise``) and the
     #: session is smoothed again with it. Noise larger than the Kinect model does not raise
     #: it. 1.0 turns the test off.

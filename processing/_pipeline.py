@@ -705,18 +705,19 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
             edge_tol_s=tol_ns / 1e9,
             links=links,
         )
-        return res, int(np.count_nonzero(res.gated[0][:, torso] & trunk_usable))
+        return res, int(np.count_nonzero(res.gated[0][:, trunk] & trunk_usable))
 
     # the consistency test of the trunk's process noise (trunk_max_gated_fraction): where
-    # the gate rejects more of the trunk's samples than a fitting model would, the most
-    # likely process noise from the configured one up to the arms' (_process_noise)
+    # the gate rejects more of the trunk's samples (the joints of the body frame) than a
+    # fitting model would, the most likely process noise of those samples, from the
+    # configured one up to the arms' (_process_noise), for every joint of the torso
     q = joint_process_noise(cfg)
     torso = list(TORSO_JOINTS)
-    trunk_usable = k_ok[:, torso]
+    trunk = list(TRUNK_JOINTS)
+    trunk_usable = k_ok[:, trunk]
     result, gated_trunk = smooth(q)
     limit = cfg.trunk_max_gated_fraction * np.count_nonzero(trunk_usable)
     if gated_trunk > limit and q[torso[0]] < q.max():
-        trunk = list(TRUNK_JOINTS)
         best, _ = trunk_process_noise(
             (aligned.kinect_time_ns - t0) / 1e9,
             k_z[:, trunk],

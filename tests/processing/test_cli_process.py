@@ -102,7 +102,8 @@ def test_process_real_kinect_recording(data_dir, tmp_path, capsys):
     with DatasetReader(out) as reader:
         assert reader.info.topics[TOPIC_TCP].messages == 154
     # the subject's trunk moves more than the default trunk process noise allows (at
-    # 0.001, 68 samples are gated, 3 % of the trunk's): the most likely one is 0.3
+    # 0.001, 44 of the 924 samples of the body frame's trunk joints, 4.8 %, are gated):
+    # the most likely one is 0.3
     assert summary["process_noise_torso"] > 0.01
     assert summary["outliers_gated"] < 20
     # both real sensors (unrelated recordings) without a calibration: a clear error
