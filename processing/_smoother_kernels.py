@@ -840,6 +840,27 @@ def window_solve3(w_point, w_lo, w_hi, offs, r, z_all, g_all, bb, qi, ftqf, ftqi
     return -1
 
 
+@_inline
+def _accumulate_one(k, m, col, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, iv_m,
+                    iv_rz):  # fmt: skip
+    """:func:`accumulate` of the one measurement (row ``m``, column ``col``) at node k."""
+    p = pts[col]
+    prec = sign / var[m, col]
+    if on_node:
+        nd_prec[k, p] += prec
+        for c in range(3):
+            nd_rz[k, c, p] += prec * z[m, col, c]
+    else:
+        s = slot[p]
+        d2 = w.shape[1]
+        for a in range(d2):
+            wa = prec * w[m, a]
+            for bb in range(d2):
+                iv_m[k, a, bb, s] += wa * w[m, bb]
+            for c in range(3):
+                iv_rz[k, a, c, s] += wa * z[m, col, c]
+
+
 @_jit
 def accumulate(sel, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, iv_m, iv_rz):
     """Add (sign 1) or remove (−1) the measurements ``sel`` (m, kp) of one set.
@@ -847,26 +868,12 @@ def accumulate(sel, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, i
     On the nodes they add 1/σ² and z/σ² to ``nd_prec``/``nd_rz``; between two nodes
     w·wᵀ/σ² and w·z/σ² to the interval terms of their point's slot.
     """
-    d2 = w.shape[1]
     for m in range(sel.shape[0]):
         k = node[m]
         for col in range(sel.shape[1]):
-            if not sel[m, col]:
-                continue
-            p = pts[col]
-            prec = sign / var[m, col]
-            if on_node:
-                nd_prec[k, p] += prec
-                for c in range(3):
-                    nd_rz[k, c, p] += prec * z[m, col, c]
-            else:
-                s = slot[p]
-                for a in range(d2):
-                    wa = prec * w[m, a]
-                    for bb in range(d2):
-                        iv_m[k, a, bb, s] += wa * w[m, bb]
-                    for c in range(3):
-                        iv_rz[k, a, c, s] += wa * z[m, col, c]
+            if sel[m, col]:
+                _accumulate_one(k, m, col, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot,
+                                iv_m, iv_rz)  # fmt: skip
 
 
 @_inline
@@ -1036,25 +1043,10 @@ def accumulate_at(mi, ci, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, s
                   iv_rz):  # fmt: skip
     """:func:`accumulate` of the measurements (``mi``, ``ci``) in this order (row-major:
     the same sums as the mask)."""
-    d2 = w.shape[1]
     for e in range(mi.size):
         m = mi[e]
-        col = ci[e]
-        k = node[m]
-        p = pts[col]
-        prec = sign / var[m, col]
-        if on_node:
-            nd_prec[k, p] += prec
-            for c in range(3):
-                nd_rz[k, c, p] += prec * z[m, col, c]
-        else:
-            s = slot[p]
-            for a in range(d2):
-                wa = prec * w[m, a]
-                for bb in range(d2):
-                    iv_m[k, a, bb, s] += wa * w[m, bb]
-                for c in range(3):
-                    iv_rz[k, a, c, s] += wa * z[m, col, c]
+        _accumulate_one(node[m], m, ci[e], w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot,
+                        iv_m, iv_rz)  # fmt: skip
 
 
 @_jit
