@@ -887,6 +887,30 @@ def _predict_one(x, m, p, k, w, on_node, c):
     return v
 
 
+@_inline
+def _d2_one(x, m, col, p, k, w, on_node, z, var):
+    """Squared residual over variance, summed over the coordinates, of measurement (m,
+    col) of point p at node k (:func:`_predict_one`)."""
+    acc = 0.0
+    for c in range(3):
+        r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
+        acc += r * r
+    return acc / var[m, col]
+
+
+@_inline
+def _first_row(node, lo):
+    """The first row whose node is >= ``lo`` (``node`` non-decreasing; its size if none)."""
+    a, b = 0, node.size
+    while a < b:
+        mid = (a + b) >> 1
+        if node[mid] < lo:
+            a = mid + 1
+        else:
+            b = mid
+    return a
+
+
 @_jit
 def predict(x, mi, ci, node, w, on_node, pts, out):
     """Predicted positions ``out`` (cnt, 3) of the measurements (mi, ci) from states x."""
@@ -905,11 +929,7 @@ def residual_d2(x, sel, node, w, on_node, z, var, pts, out):
             if not sel[m, col]:
                 continue
             p = pts[col]
-            acc = 0.0
-            for c in range(3):
-                r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
-                acc += r * r
-            out[m, col] = acc / var[m, col]
+            out[m, col] = _d2_one(x, m, col, p, k, w, on_node, z, var)
 
 
 @_jit
@@ -939,11 +959,7 @@ def residual_d2_near(x, ok, touched, node, w, on_node, z, var, pts, out):
             p = pts[col]
             if not (touched[k, p] or (not on_node and touched[k + 1, p])):
                 continue
-            acc = 0.0
-            for c in range(3):
-                r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
-                acc += r * r
-            out[m, col] = acc / var[m, col]
+            out[m, col] = _d2_one(x, m, col, p, k, w, on_node, z, var)
 
 
 @_jit
@@ -1015,13 +1031,7 @@ def gate_changes(d2, ok, gated, threshold, node, on_node, pts, w_point, w_lo, w_
         p = w_point[wi]
         lo = w_lo[wi] if on_node else w_lo[wi] - 1
         hi = w_hi[wi]
-        a, b = 0, n_m  # first row with node >= lo
-        while a < b:
-            mid = (a + b) >> 1
-            if node[mid] < lo:
-                a = mid + 1
-            else:
-                b = mid
+        a = _first_row(node, lo)
         m = max(a - 1, 0)
         while m < n_m and (m == 0 or node[m - 1] <= hi):
             for c in range(n_c):
@@ -1180,22 +1190,12 @@ def residual_d2_windows(x, ok, node, w, on_node, z, var, pts, w_point, w_lo, w_h
             c_lo = 0
         lo = w_lo[wi] if on_node else w_lo[wi] - 1  # between nodes: k + 1 in the window
         hi = w_hi[wi]
-        a, b = 0, n_m  # first row with node >= lo
-        while a < b:
-            mid = (a + b) >> 1
-            if node[mid] < lo:
-                a = mid + 1
-            else:
-                b = mid
+        a = _first_row(node, lo)
         m = a
         while m < n_m and node[m] <= hi:
             k = node[m]
             for col in range(c_lo, c_hi):
                 if pts[col] != p or not ok[m, col]:
                     continue
-                acc = 0.0
-                for c in range(3):
-                    r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
-                    acc += r * r
-                out[m, col] = acc / var[m, col]
+                out[m, col] = _d2_one(x, m, col, p, k, w, on_node, z, var)
             m += 1
