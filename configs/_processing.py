@@ -35,10 +35,10 @@ class ProcessingConfig:
     #: the synthetic world gates under 0.01 % of the trunk's). Where it rejects more than
     #: this fraction of the Kinect samples of the trunk joints the body frame is fitted to
     #: (the real recordings: 5-6 % at 0.001, the smoothed trunk lagging 1.5-2 cm), the
-    #: trunk's process noise is the most likely one from ``process_noise_torso`` up to ``process_noise`` (half-decades; maximum
-    #: likelihood of the trunk's samples, ``armcap.processing._process_noise``) and the
-    #: session is smoothed again with it. Noise larger than the Kinect model does not raise
-    #: it. 1.0 turns the test off.
+    #: trunk's process noise is the most likely one from ``process_noise_torso`` up to
+    #: ``process_noise`` (half-decades; maximum likelihood of the trunk's samples,
+    #: ``armcap.processing._process_noise``) and the session is smoothed again with it.
+    #: Noise larger than the Kinect model does not raise it. 1.0 turns the test off.
     trunk_max_gated_fraction: float = 0.005
     #: Chi-square quantile (3 dof) above which a measurement is an outlier.
     outlier_chi2_probability: float = 0.999
