@@ -28,8 +28,10 @@ class ProcessingConfig:
     process_noise: float = 50.0
     #: The same for the trunk, shoulders, head and legs, whose motion (sway, leaning) is
     #: far slower than the arm's; the body frame comes from these joints, so smoothing
-    #: them well steadies every quantity expressed in it.
-    process_noise_torso: float = 0.001
+    #: them well steadies every quantity expressed in it. The default is a still, seated
+    #: subject's (the most likely value for the synthetic world's 1.5 deg sway); the test
+    #: below raises it for a session whose trunk moves more.
+    process_noise_torso: float = 0.0001
     #: A consistency test of that choice: the chi-square gate rejects about
     #: 1 - ``outlier_chi2_probability`` of the measurements when the model fits (0.1 %;
     #: the synthetic world gates under 0.01 % of the trunk's). Where it rejects more than
@@ -40,6 +42,11 @@ class ProcessingConfig:
     #: ``armcap.processing._process_noise``) and the session is smoothed again with it.
     #: Noise larger than the Kinect model does not raise it. 1.0 turns the test off.
     trunk_max_gated_fraction: float = 0.005
+    #: The online (causal) processor's trunk process noise. It cannot test and re-estimate
+    #: it over the session, so it takes one that tolerates a moving trunk (the real
+    #: recordings' online SpineBase: 8.8 and 12.3 mm RMS from its measurements at 0.001,
+    #: 9.9 and 15.9 mm at 0.0001).
+    online_process_noise_torso: float = 0.001
     #: Chi-square quantile (3 dof) above which a measurement is an outlier.
     outlier_chi2_probability: float = 0.999
     arm_angle_reference: Literal["human", "yumi"] = "human"
@@ -68,7 +75,7 @@ class ProcessingConfig:
             raise ValueError(f"output_rate_hz: expected > 0, got {self.output_rate_hz}")
         if self.max_gap_s < 0:
             raise ValueError(f"max_gap_s: expected >= 0, got {self.max_gap_s}")
-        for name in ("process_noise", "process_noise_torso"):
+        for name in ("process_noise", "process_noise_torso", "online_process_noise_torso"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
         if not 0.5 < self.outlier_chi2_probability < 1.0:

@@ -157,7 +157,7 @@ class OnlineProcessor:
         self.filter = CausalKalman(
             KINECT_N_JOINTS,
             model=cfg.kalman_model,
-            process_noise=joint_process_noise(cfg),
+            process_noise=joint_process_noise(cfg, online=True),
             gate_probability=cfg.outlier_chi2_probability,
             max_gap_s=cfg.max_gap_s,
         )

@@ -617,10 +617,11 @@ TORSO_JOINTS: tuple[int, ...] = tuple(
 )
 
 
-def joint_process_noise(cfg: ProcessingConfig) -> FloatArray:
-    """Process noise (25,) per Kinect joint: the arms' and the trunk's."""
+def joint_process_noise(cfg: ProcessingConfig, *, online: bool = False) -> FloatArray:
+    """Process noise (25,) per Kinect joint: the arms' and the trunk's (``online``: the
+    causal processor's ``online_process_noise_torso``)."""
     q = np.full(KINECT_N_JOINTS, cfg.process_noise)
-    q[list(TORSO_JOINTS)] = cfg.process_noise_torso
+    q[list(TORSO_JOINTS)] = cfg.online_process_noise_torso if online else cfg.process_noise_torso
     return q
 
 

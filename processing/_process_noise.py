@@ -13,8 +13,9 @@ Measured (half-decades from 1e-4, the six trunk joints): the default synthetic w
 1e-4 and its "noisy Kinect" variant (1.2x the model's sigma) 3e-4, a synthetic trunk
 swaying 6 deg at 0.6 Hz 0.3, every one on three seeds; the real recordings Ges01_wavehand
 0.3 and joints.csv 1 (m²/s⁵). In the pipeline the candidates start at the configured
-value (0.001), so the first two keep it. 36 ms of CPU for a 10-minute session (the 11
-candidates from 0.001 to 50), only where the test fires.
+value (1e-4): the default world does not fire the test and keeps it, the noisy variant
+fires it and gets 3e-4. About 3.3 ms of CPU per candidate for a 10-minute session (36 ms
+for the 11 from 0.001 to 50; 13 from 1e-4), only where the test fires.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from armcap.capture import KinectFrame
+from armcap.capture import KinectFrame, KinectJoint
 from armcap.configs import ProcessingConfig
 from armcap.processing import (
     FrameFlag,
@@ -141,3 +141,20 @@ def test_online_clock_follows_the_lower_envelope():
         mapped = clock.add(dev, host)
     assert mapped - (dev + offset) == pytest.approx(20e6, abs=0.5e6)
     assert OnlineClock().add(5, None) == 5
+
+
+def test_online_uses_its_own_trunk_process_noise(session_factory, offset_of):
+    """The causal processor cannot re-estimate the trunk's process noise over the session,
+    so it takes ``online_process_noise_torso``, not the offline ``process_noise_torso``."""
+    s = session_factory(5.0, 0)
+    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    _, base = _run(s, **kw)
+    _, offline_changed = _run(s, config=ProcessingConfig(process_noise_torso=0.05), **kw)
+    _, online_changed = _run(s, config=ProcessingConfig(online_process_noise_torso=0.05), **kw)
+    trunk = [KinectJoint.SpineBase, KinectJoint.SpineShoulder]
+    pos = [np.array([o.positions_m[trunk] for o in out]) for out in (base, offline_changed)]
+    np.testing.assert_array_equal(pos[0], pos[1])
+    changed = np.array([o.positions_m[trunk] for o in online_changed])
+    assert np.nanmax(np.abs(changed - pos[0])) > 1e-4
+    with pytest.raises(ValueError, match="online_process_noise_torso"):
+        ProcessingConfig(online_process_noise_torso=0.0)

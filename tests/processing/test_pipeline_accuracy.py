@@ -97,8 +97,9 @@ def test_trunk_process_noise_raised_where_the_trunk_moves_faster(session_factory
         s.kinect, s.leap, **kw, config=ProcessingConfig(trunk_max_gated_fraction=1.0)
     )
     adapted = process_session(s.kinect, s.leap, **kw)
-    assert fixed.summary.process_noise_torso == 0.001
-    assert adapted.summary.process_noise_torso > 0.001
+    default_q = ProcessingConfig().process_noise_torso
+    assert fixed.summary.process_noise_torso == default_q
+    assert adapted.summary.process_noise_torso > 100 * default_q
     assert adapted.summary.outliers_gated < 0.1 * fixed.summary.outliers_gated
 
     def tcp_mm(r):
@@ -117,21 +118,22 @@ def test_trunk_process_noise_kept_where_the_model_fits(session_factory, offset_o
     fixed = process_session(
         s.kinect, s.leap, **kw, config=ProcessingConfig(trunk_max_gated_fraction=1.0)
     )
-    assert adapted.summary.process_noise_torso == 0.001
+    assert adapted.summary.process_noise_torso == ProcessingConfig().process_noise_torso
     assert np.array_equal(adapted.positions_m, fixed.positions_m, equal_nan=True)
     with pytest.raises(ValueError, match="trunk_max_gated_fraction"):
         ProcessingConfig(trunk_max_gated_fraction=0.0)
 
 
 def test_trunk_process_noise_kept_where_the_trunk_is_noisier_not_faster(session_factory, offset_of):
-    """Kinect trunk noise 1.2x the model's: 1.4 % of the trunk gated, so the test fires,
-    but the most likely process noise is not above the configured one (raising it to the
-    arms' would let the body frame follow the noise: TCP 9 mm instead of 4)."""
+    """Kinect trunk noise 1.2x the model's: the test fires, but the most likely process
+    noise stays near the still subject's (3e-4 against the default 1e-4 on seeds 0-2,
+    where a trunk swaying 6 deg at 0.6 Hz gives 0.3): raising it toward the arms' would
+    let the body frame follow the noise (TCP 9 mm instead of 4)."""
     s = session_factory(20.0, 0, kinect=KinectSimConfig(noise_hand_m=0.035, noise_spine_m=0.006))
     r = process_session(
         s.kinect, s.leap, leap2kinect=s.truth.leap2kinect, clock_offset_ns=offset_of(s)
     )
-    assert r.summary.process_noise_torso == 0.001
+    assert r.summary.process_noise_torso <= 10 * ProcessingConfig().process_noise_torso
     true = s.truth.kinect_truth()["tcp2body"][:, :3, 3]
     err = np.linalg.norm(r.tcp2body[:, :3, 3] - true, axis=1)[r.leap_sees_hand]
     assert 1e3 * np.sqrt(np.nanmean(err**2)) < 5.0

@@ -256,8 +256,10 @@ def test_arm_angle_unchanged_by_a_global_rotation(session_factory, offset_of):
     rot[:3, 3] = [0.3, -0.1, 0.5]
     moved = _replace(s.kinect, positions_m=s.kinect.positions_m @ rot[:3, :3].T + rot[:3, 3])
     r2 = _process(s, offset_of(s), kinect=moved, leap2kinect=rot @ s.truth.leap2kinect)
-    np.testing.assert_allclose(r2.arm_angle_rad, r.arm_angle_rad, atol=1e-6, equal_nan=True)
-    np.testing.assert_allclose(r2.tcp2body, r.tcp2body, atol=1e-6, equal_nan=True)
+    # equal up to rounding, which the stiff trunk chains amplify (trunk process noise 1e-4:
+    # up to 2.6e-6 m and rad here, 2.4e-7 at 1e-3; the sensors' noise is millimetres)
+    np.testing.assert_allclose(r2.arm_angle_rad, r.arm_angle_rad, atol=1e-5, equal_nan=True)
+    np.testing.assert_allclose(r2.tcp2body, r.tcp2body, atol=1e-5, equal_nan=True)
     # and the function itself, on a rotated skeleton
     j = r.positions_m
     jr = j @ rot[:3, :3].T + rot[:3, 3]
