@@ -72,7 +72,8 @@ Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions; s
 reaches, 420 boundaries). On the true TCP every reach is found and nothing else, worst
 boundary 4.4 ms. On the processed TCP (``process_session``, ~3 mm error with centimetre
 excursions where only the Kinect saw the hand), every reach and nothing else in all
-of these (median / p90 / worst, count beyond 50 ms):
+of these (median / p90 / worst, count beyond 50 ms; the first six rows at the former
+trunk process noise 0.001, the last four at today's 1e-4, ``process_noise_torso``):
 
 ==================================  ======================  ===========================
 TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
@@ -83,6 +84,10 @@ uniform weights                     10.7 / 40 / 402 ms, 28  10.6 / 30 / 1678 ms,
 + and the TCP's axes [**]           8.1 / 27 / 71 ms, 3     9.5 / 24 / 78 ms, 4
 + elbow, wrist, hand                9.7 / 31 / 69 ms, 8     10.0 / 26 / 89 ms, 7
 + and the TCP's axes (the CLI's)    8.0 / 27 / 59 ms, 3     9.5 / 24 / 78 ms, 3
+uniform weights, 1e-4               8.7 / 33 / 519 ms, 24   8.9 / 26 / 1683 ms, 16 [*]
+``sigma_m`` from the Leap flags     7.8 / 29 / 223 ms, 11   8.6 / 24 / 187 ms, 9
++ elbow, wrist, hand                7.7 / 24 / 68 ms, 5     8.3 / 23 / 86 ms, 4
++ and the TCP's axes (the CLI's)    6.4 / 20 / 59 ms, 2     7.1 / 20 / 87 ms, 2
 ==================================  ======================  ===========================
 
 [**] with the hand's Kinect noise (``kinect_sigma_hand_m``) for every joint the Leap
@@ -96,12 +101,26 @@ rule above rather than these numbers): + elbow, wrist 4 and 6 beyond 50 ms (wors
 the TCP with its axes alone 10 and 11 (worst 126, 114 ms). The axes' length does not
 matter (0.1 and 1 m: the same boundaries). Counts differ by ±2 with details that should
 not matter (e.g. the grid's phase), so small differences are noise. The joint fit costs
-~0.43 s CPU per 30 s session against ~0.12 s for the TCP alone. The boundaries left beyond
-50 ms (54-78 ms) are of two kinds: two ends of reaches that only the Kinect saw
-(seeds 7 and 9, 59 and 57 ms, 71 and 70 with the hand's noise for every joint: TCP,
-wrist and hand 1-5 cm off, the elbow 3-7 mm but moving only 16 mm in the last 150 ms),
-and four boundaries where the Leap saw the hand (seeds 14, 20, 20, 21) of reaches whose
-first or last ~150 ms move every point less than their 1-2 mm slowly drifting errors.
+~0.43 s CPU per 30 s session against ~0.12 s for the TCP alone.
+
+The boundaries left beyond 50 ms at 1e-4 (53-87 ms) are two ends of reaches that only
+the Kinect saw (seeds 7 and 9, 59 and 57 ms: TCP, wrist and hand 1-5 cm off, at seed 7
+an occlusion burst's 5 cm bias over the reach's end; the elbow 3-7 mm but moving only
+16 mm in the last 150 ms) and two where the Leap saw the hand (seed 20): the end of a
+slow, short reach (87 mm in 1.56 s, 87 ms) whose last 300 ms move the TCP 3 mm while
+its own error (``kinect`` frame, the body frame's part now steady at ~1.4 mm) swings
+by +-2 mm within 0.2 s, and a start 53 ms off. For scale, the Cramér-Rao bound of the
+end of that reach under white 1 mm noise at 30 Hz (1-D, the model with ``t0``, ``t1``
+and a path polynomial, no prior): 8.7 ms (1 sd) for a straight path, 17 ms for a
+quadratic, 42 ms for this quartic; 2.9 / 5.7 / 14.5 ms for 200 mm in 1 s. The bend
+prior is what keeps the curved path from costing that precision, and a slow, short
+reach is where it cannot fully. Tried at 1e-4 and dropped (beyond 50 ms, seeds 0-15 /
+16-31 against 2 / 2; within the noise of +-2 or worse): the smoother's Inferred factor
+on the Kinect-only TCP, wrist and hand ``sigma`` 1 / 3; a longer fit window (0.5 and 1 s
+of rest beyond the search instead of 0.2) 0 / 3 and 0 / 3, but medians 7.4-7.6 /
+7.9-8.8 ms; the same bounded by the previous motion's refined end and 0.3 s before the
+next one's detected start 2 / 2 and 2 / 2; a bend prior growing with the square of the
+path length (a joint-space reach's sagitta) 8 / 15, with its square root 2 / 1.
 
 Features that do not depend on the body frame do not help, because every one of them
 needs a Kinect-only joint as its reference. The body frame's error is mostly its
@@ -129,10 +148,12 @@ over the fit window (Schur complement of the per-point fits): 9 / 13 (rotation a
 translation), 4 / 6 (translation), 3 / 4 but median 9.2 / 9.8 ms (rotation); 1 s CPU.
 Without the elbow (wrist, hand and axes) 6 / 4; the hand and axes 6 / 5. The TCP's own
 noise from the fused HandTip and Thumb instead of ``tcp_sigma_m``: 3 / 3, the same.
-At the four Leap-seen boundaries left the TCP's own error (``kinect`` frame) stays
-within 1-2 mm, while the body frame's part of it swings by 2-12 mm within 0.5 s (its
-rotation error changes at a median 0.3-0.5 deg/s, in the pauses as in the reaches,
-seeds 0, 14, 20, 21): what would fix them is a steadier body frame, not the fit.
+At the four Leap-seen boundaries left at 0.001 the TCP's own error (``kinect`` frame)
+stays within 1-2 mm, while the body frame's part of it swings by 2-12 mm within 0.5 s
+(its rotation error changes at a median 0.3-0.5 deg/s, in the pauses as in the reaches,
+seeds 0, 14, 20, 21): what would fix them is a steadier body frame, not the fit. The
+trunk process noise 1e-4 gave that (the maximum-likelihood value of the synthetic
+trunk) and fixed two of them (seeds 14 and 21).
 
 Tried and dropped (worse on seeds 0-15): whitening the points by their error covariance
 in the pauses (combinations with independent errors, still of the model's form: 12
