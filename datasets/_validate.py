@@ -397,9 +397,12 @@ def validate_dataset(
         has_calibration = TOPIC_CALIBRATION in info.topics or ATTACHMENT_CALIBRATION in (
             info.attachments
         )
+        # leap2kinect is needed where both sensors were recorded, and by a processed file
+        # unless its raw topics show a Kinect-only session (processing keeps them)
         both = TOPIC_KINECT_FRAMES in info.topics and TOPIC_LEAP_FRAMES in info.topics
+        kinect_only = TOPIC_KINECT_FRAMES in info.topics and not both
         processed = any(t.startswith(("/fused/", "/derived/")) for t in info.topics)
-        if not has_calibration and (both or processed):
+        if not has_calibration and (both or (processed and not kinect_only)):
             issues.append(
                 Issue(
                     "warning",

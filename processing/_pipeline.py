@@ -223,7 +223,7 @@ def align_session(
                 f"both sensors were recorded (the Leap saw the hand in {n_hand} of {n_leap} "
                 "frames) but no leap2kinect calibration was given: run 'armcap calibrate' "
                 "and pass its result (armcap process --calibration calibration.toml), or "
-                "process the Kinect alone",
+                "process the Kinect alone (armcap process --kinect-only)",
                 stream="leap",
             )
         l2k = _check_transform(leap2kinect)

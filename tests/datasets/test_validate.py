@@ -135,3 +135,26 @@ def test_foreign_and_missing_files_never_raise(tmp_path, capsys) -> None:
     assert main(["dataset", "validate", "--json", str(text), str(other)]) == 1
     data = json.loads(capsys.readouterr().out)
     assert [d["corrupt"] for d in data] == [True, False]
+
+
+def test_kinect_only_sessions_need_no_calibration(tmp_path) -> None:
+    """A raw or processed Kinect-only session has no leap2kinect to calibrate."""
+    raw = tmp_path / "raw.mcap"
+    with DatasetWriter(raw, fsync=False) as w:
+        for i in range(5):
+            w.write(TOPIC_KINECT_FRAMES, KinectFrame(frame_index=i), log_time_ns=T0 + i * DT)
+            w.write(
+                TOPIC_TCP,
+                Tcp(time_ns=T0 + i * DT, position_m=[0.1, 0.2, 0.3], quat_wxyz=[1, 0, 0, 0]),
+                log_time_ns=T0 + i * DT,
+            )
+    assert _issues(validate_dataset(raw), "calibration") == []
+    leap_processed = tmp_path / "leap.mcap"
+    with DatasetWriter(leap_processed, fsync=False) as w:
+        w.write(TOPIC_LEAP_FRAMES, LeapFrame(frame_id=0), log_time_ns=T0)
+        w.write(
+            TOPIC_TCP,
+            Tcp(time_ns=T0, position_m=[0.1, 0.2, 0.3], quat_wxyz=[1, 0, 0, 0]),
+            log_time_ns=T0,
+        )
+    assert len(_issues(validate_dataset(leap_processed), "calibration")) == 1
