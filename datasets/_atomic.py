@@ -11,7 +11,28 @@ from typing import IO
 
 from ._errors import DatasetWriteError
 
-__all__ = ["atomic_output"]
+__all__ = ["atomic_output", "new_file_mode"]
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux says it."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)  # elsewhere: set and restore (not atomic across threads)
+    os.umask(mask)
+    return mask
+
+
+def new_file_mode(out: Path) -> int:
+    """The permissions a plain ``open(out, "w")`` would leave: those of the file it
+    replaces, else ``0o666`` less the umask (``mkstemp`` alone gives ``0o600``, which would
+    hide a dataset from the other members of a group)."""
+    try:
+        return os.stat(out).st_mode & 0o7777
+    except OSError:
+        return 0o666 & ~_umask()
 
 
 @contextlib.contextmanager
@@ -26,6 +47,7 @@ def atomic_output(out: Path, *, fsync: bool = True) -> Iterator[IO[bytes]]:
     tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "wb") as stream:
+            os.fchmod(stream.fileno(), new_file_mode(out))
             yield stream
             stream.flush()
             if fsync:

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..configs import ArmcapError, CostWeights, IocConfig
 from ..datasets import Catalog, IocFitTrajectories, Progress, write_ioc_fit
+from ..datasets._atomic import new_file_mode
 from ._bilevel import ReferenceMotion
 from ._features import weights_dict
 from ._reference import SegmentReferenceError, reference_from_segment
@@ -245,9 +246,12 @@ def _safe(name: str) -> str:
 def _atomic_write(path: Path, write: Callable[[Path], Any], suffix: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
     tmp = Path(tmp_name)
     try:
+        try:
+            os.fchmod(fd, new_file_mode(path))
+        finally:
+            os.close(fd)
         write(tmp)
         os.replace(tmp, path)
     except BaseException:

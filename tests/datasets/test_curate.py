@@ -212,3 +212,21 @@ def test_info_shows_segments_and_calibration(tmp_path, capsys) -> None:
     data = json.loads(capsys.readouterr().out)
     assert data["calibration"]["leap2kinect"][0] == [1.0, 0.0, 0.0, 0.0]
     assert data["segments"][0]["label"] == "reach"
+
+
+def test_outputs_get_the_permissions_of_a_plain_write(tmp_path) -> None:
+    """Written to a temporary file and renamed, an output still gets the mode a plain
+    ``open`` would give (``0o666`` less the umask; a replaced file keeps its own), not
+    ``mkstemp``'s ``0o600``, which would hide a shared dataset from a research group."""
+    import os
+
+    src = _session(tmp_path / "a.mcap")
+    old = os.umask(0o027)
+    try:
+        trim(src, tmp_path / "t.mcap", start_s=0.0, end_s=1.0)
+        assert (tmp_path / "t.mcap").stat().st_mode & 0o777 == 0o640
+        os.chmod(src, 0o664)
+        write_segments(src, [SegmentRecord(0, T0, T0 + DT)])  # in place
+        assert src.stat().st_mode & 0o777 == 0o664
+    finally:
+        os.umask(old)

@@ -130,6 +130,13 @@ def test_sequential_batch_recovers_weights_and_fills_the_catalog(sequential: Pat
         assert abs(fit.model_duration_s - fit.reference_duration_s) < 0.01
     assert (sequential / failed.result_path).is_file()
     assert not list(sequential.rglob(".*.tmp")) and not list(sequential.rglob(".*.json"))
+    # written atomically, yet readable as a plain write would leave them (not mkstemp's 0o600)
+    umask = os.umask(0o022)
+    os.umask(umask)
+    results = list((sequential / "ioc").rglob("*.*"))
+    assert len(results) >= 2
+    for result in results:
+        assert result.stat().st_mode & 0o777 == 0o666 & ~umask, result
 
 
 @pytest.mark.slow
