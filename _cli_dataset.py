@@ -134,15 +134,19 @@ def register(sub: Any) -> None:
     export = _add(
         group,
         "export",
-        "export as csv, parquet, npz (per topic), trc (OpenSim/Mokka) or txt (thesis layout)",
-        "csv/npz/parquet: one table per topic (<stem>.<topic>.<ext>); trc: the fused (else "
+        "export as csv, parquet, npz (per topic), mat (Matlab), trc (OpenSim/Mokka) or txt "
+        "(thesis layout)",
+        "csv/npz/parquet: one table per topic (<stem>.<topic>.<ext>); mat: one <stem>.mat with "
+        "a struct of column vectors per topic and the metadata; trc: the fused (else "
         "Kinect) joints as markers, units from [datasets] export_trc_units; txt: time, TCP "
         "position, TCP quaternion, arm angle per frame. Of several files, one that fails is "
         "reported and the others are still exported.",
         run_export,
     )
     export.add_argument("files", metavar="FILE", nargs="+")
-    export.add_argument("--format", required=True, choices=("csv", "parquet", "npz", "trc", "txt"))
+    export.add_argument(
+        "--format", required=True, choices=("csv", "parquet", "npz", "mat", "trc", "txt")
+    )
     export.add_argument("--out-dir", metavar="D", help="default: beside FILE")
     export.add_argument("--json", action="store_true", help="print the written files as JSON")
 

@@ -1,4 +1,4 @@
-"""Export: per-topic tables (csv, npz, parquet), TRC markers, the thesis's txt layout.
+"""Export: per-topic tables (csv, npz, parquet, mat), TRC markers, the thesis's txt layout.
 
 Tables are column name → 1-D array. Every table has ``log_time_ns`` (MCAP log time) and
 ``time_s`` (seconds from the file's first message); message fields follow, flattened
@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable
+import re
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
@@ -33,8 +34,8 @@ from ._topics import (
 
 __all__ = ["EXPORT_FORMATS", "ExportFormat", "export_dataset", "topic_tables"]
 
-ExportFormat = Literal["csv", "parquet", "npz", "trc", "txt"]
-EXPORT_FORMATS: tuple[str, ...] = ("csv", "parquet", "npz", "trc", "txt")
+ExportFormat = Literal["csv", "parquet", "npz", "mat", "trc", "txt"]
+EXPORT_FORMATS: tuple[str, ...] = ("csv", "parquet", "npz", "mat", "trc", "txt")
 
 _KINECT_NAMES: list[str] = list(KINECT_JOINT_NAMES)
 _XYZ = ("x", "y", "z")
@@ -196,6 +197,48 @@ def _write_npz(table: Table, out: Path) -> None:
         np.savez_compressed(raw, **arrays)
 
 
+def _matlab_name(name: str, taken: set[str]) -> str:
+    """A valid, unused Matlab identifier for ``name`` (letters, digits, _; <= 63 chars)."""
+    ident = re.sub(r"[^0-9A-Za-z_]", "_", name) or "x"
+    if not ident[0].isalpha():
+        ident = "x" + ident
+    ident = ident[:63]
+    base, k = ident, 1
+    while ident in taken:
+        suffix = f"_{k}"
+        ident, k = base[: 63 - len(suffix)] + suffix, k + 1
+    taken.add(ident)
+    return ident
+
+
+def _matlab_struct(fields: Mapping[str, Any]) -> dict[str, Any]:
+    taken: set[str] = set()
+    return {_matlab_name(k, taken): v for k, v in fields.items()}
+
+
+def write_mat(tables: Mapping[str, Table], metadata: Mapping[str, Any], out: Path) -> None:
+    """Every topic's table as a struct of column vectors in one Matlab v5 ``.mat`` file.
+
+    ``s = load('x.mat')`` gives ``s.derived_tcp.position_m_x`` (n×1 double),
+    ``s.kinect_frames.log_time_ns`` (int64) and so on, and ``s.metadata`` with the
+    session's metadata records (strings). Names that are not Matlab identifiers have
+    their other characters replaced by ``_`` (``x`` first where they start with a digit).
+    """
+    from scipy.io import savemat
+
+    taken: set[str] = set()
+    content: dict[str, Any] = {}
+    for topic, table in tables.items():
+        content[_matlab_name(_slug(topic), taken)] = _matlab_struct(
+            {k: np.asarray(v) for k, v in table.items()}
+        )
+    content[_matlab_name("metadata", taken)] = _matlab_struct(
+        {name: _matlab_struct(dict(record)) for name, record in metadata.items()}
+    )
+    with _atomic_output(out) as raw:
+        savemat(raw, content, do_compression=True, oned_as="column", long_field_names=True)
+
+
 def _write_parquet(table: Table, out: Path) -> None:
     try:
         import pyarrow as pa
@@ -333,9 +376,10 @@ def export_dataset(
     Parameters
     ----------
     path : str or Path
-    fmt : {"csv", "parquet", "npz", "trc", "txt"}
+    fmt : {"csv", "parquet", "npz", "mat", "trc", "txt"}
         ``csv``/``npz``/``parquet``: one ``<stem>.<topic>.<ext>`` per topic
-        (e.g. ``s1.kinect_frames.csv``); ``trc``: ``<stem>.trc`` with the fused joints
+        (e.g. ``s1.kinect_frames.csv``); ``mat``: ``<stem>.mat`` with one struct per
+        topic and the metadata (:func:`write_mat`); ``trc``: ``<stem>.trc`` with the fused joints
         (else the Kinect joints) as markers; ``txt``: ``<stem>.txt`` in the thesis layout.
     out_dir : str or Path, optional
         Default: beside the input.
@@ -362,6 +406,10 @@ def export_dataset(
         tables = topic_tables(reader)
         if not tables:
             raise DatasetError(f"{src}: no exportable topics", path=str(src))
+        if fmt == "mat":
+            out = folder / f"{src.stem}.mat"
+            write_mat(tables, reader.info.metadata, out)
+            return [out]
         writer = {"csv": _write_csv, "npz": _write_npz, "parquet": _write_parquet}[fmt]
         for topic, table in tables.items():
             out = folder / f"{src.stem}.{_slug(topic)}.{fmt}"

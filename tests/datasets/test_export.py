@@ -166,3 +166,40 @@ def test_txt_without_tcp_and_unknown_format(tmp_path) -> None:
         export_dataset(path, "txt", tmp_path)
     with pytest.raises(DatasetError, match="unknown export format 'xls'"):
         export_dataset(path, "xls", tmp_path)  # type: ignore[arg-type]
+
+
+def test_mat_file_has_a_struct_per_topic_and_the_metadata(tmp_path) -> None:
+    """Matlab's ``load`` of the .mat gives one struct of column vectors per topic; the
+    values are the tables' own, NaN kept, int64 time stamps exact."""
+    from armcap.datasets import DatasetReader, topic_tables
+    from scipy.io import loadmat
+
+    src, joints, tcp = _file(tmp_path / "s.mcap")
+    (out,) = export_dataset(src, "mat", tmp_path / "m")
+    assert out.name == "s.mat"
+    mat = loadmat(out, squeeze_me=False, struct_as_record=True)
+    with DatasetReader(src) as reader:
+        tables = topic_tables(reader)
+    for topic, table in tables.items():
+        struct = mat[topic.strip("/").replace("/", "_")][0, 0]
+        for column, values in table.items():
+            got = struct[column]
+            assert got.shape == (len(values), 1), (topic, column)
+            np.testing.assert_array_equal(got[:, 0], values)
+            assert got.dtype == np.asarray(values).dtype, (topic, column)
+    kinect = mat["kinect_frames"][0, 0]
+    assert np.isnan(kinect["HandRight_x"][4, 0])
+    np.testing.assert_array_equal(mat["derived_tcp"][0, 0]["position_m_y"][:, 0], tcp[:, 1])
+    session = mat["metadata"][0, 0]["armcap_session"][0, 0]  # "armcap.session"
+    assert str(session["subject"][0]) == "s7" and str(session["task"][0]) == "reach"
+
+
+def test_matlab_names_are_identifiers() -> None:
+    from armcap.datasets._export import _matlab_name
+
+    taken: set[str] = set()
+    assert _matlab_name("body2frame_03", taken) == "body2frame_03"
+    assert _matlab_name("3d-pos.x", taken) == "x3d_pos_x"
+    assert _matlab_name("3d pos x", taken) == "x3d_pos_x_1"  # unique
+    long = _matlab_name("a" * 80, taken)
+    assert len(long) == 63 and _matlab_name("a" * 80, taken) == "a" * 61 + "_1"

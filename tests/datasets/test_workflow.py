@@ -1,6 +1,6 @@
 """A directory of raw sessions to a segmented, validated, indexed dataset, exported for
-Matlab (npz), pandas (csv) and OpenSim (trc), through the command line as a new user runs
-it (README, "Curating datasets"); a bad file on the way is named and the
+Matlab (mat), NumPy (npz), pandas (csv) and OpenSim (trc), through the command line as a
+new user runs it (README, "Curating datasets"); a bad file on the way is named and the
 others go on."""
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from armcap._cli import main
 from armcap.capture import generate_session, record_session
 from armcap.configs import CaptureConfig, SyntheticConfig
 from armcap.datasets import TOPIC_TCP, DatasetReader
+from scipy.io import loadmat
 
 NAMES = ("s01_reach.mcap", "s02_reach.mcap")
 
@@ -85,7 +86,7 @@ def test_raw_directory_to_segmented_validated_indexed_exported_dataset(raw_dir, 
 
     # export for Matlab, pandas and OpenSim
     out = root / "export"
-    for fmt in ("npz", "csv", "trc"):
+    for fmt in ("mat", "npz", "csv", "trc"):
         rows, _ = _json(
             ["dataset", "export", *files, "--format", fmt, "--out-dir", out, "--json"], capsys
         )
@@ -101,6 +102,9 @@ def test_raw_directory_to_segmented_validated_indexed_exported_dataset(raw_dir, 
         assert npz, tables
         with np.load(npz[0]) as arrays:
             assert max(len(arrays[k]) for k in arrays.files) == n_tcp
+        assert f"{stem}.mat" in tables, tables
+        mat = loadmat(out / f"{stem}.mat")
+        assert mat["derived_tcp"][0, 0]["position_m_x"].shape == (n_tcp, 1)
 
 
 def test_segment_and_export_of_several_files_go_on_past_a_bad_one(raw_dir, capsys, tmp_path):
