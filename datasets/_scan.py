@@ -3,8 +3,10 @@
 Unlike ``mcap.stream_reader.StreamReader``, which raises whatever the damage happens to
 trigger (``struct.error``, a zstd error, ``EndOfFile``), this scan checks each record's
 length against the bytes that are left, validates each chunk's CRC, and stops at the
-first record it cannot read, saying where and why. :func:`scan_records` is what
-``dataset info`` falls back to without a summary section and what ``recover`` rebuilds from.
+first record it cannot read, saying where and why. Of a chunk cut short by the end of
+the file (a truncated copy, a full disk) it still yields the whole records at its start.
+:func:`scan_records` is what ``dataset info`` falls back to without a summary section and
+what ``recover`` rebuilds from.
 """
 
 from __future__ import annotations
@@ -132,6 +134,52 @@ def _chunk_records(chunk: Chunk) -> list[McapRecord]:
     return records
 
 
+_CHUNK_FIXED = struct.Struct("<QQQII")  # start, end, uncompressed size, CRC, len(compression)
+
+
+def _salvage_chunk(payload: bytes) -> list[McapRecord]:
+    """The complete records at the start of a chunk whose end is missing (a truncated file).
+
+    A streaming decompressor gives the prefix of the records that the available bytes
+    encode; those records are whole and in order, but the chunk's CRC, which covers the
+    missing part too, cannot check them: damage inside them on top of the truncation
+    would go unnoticed (the scan's reason says so). A decoding error salvages nothing.
+    """
+    try:
+        if len(payload) < _CHUNK_FIXED.size:
+            return []
+        *_, compression_len = _CHUNK_FIXED.unpack_from(payload)
+        pos = _CHUNK_FIXED.size
+        compression = payload[pos : pos + compression_len].decode("utf-8")
+        pos += compression_len + 8  # the records' length, which the truncation broke
+        compressed = payload[pos:]
+        if compression == "zstd":
+            import zstandard
+
+            data = zstandard.ZstdDecompressor().decompressobj().decompress(compressed)
+        elif compression == "lz4":
+            import lz4.frame  # type: ignore[import-not-found]
+
+            data = lz4.frame.LZ4FrameDecompressor().decompress(compressed)
+        elif compression == "":
+            data = compressed
+        else:
+            return []
+        records: list[McapRecord] = []
+        at = 0
+        while at + 9 <= len(data):
+            opcode, length = _RECORD_PREFIX.unpack_from(data, at)
+            if at + 9 + length > len(data):
+                break
+            record = _parse(opcode, data[at + 9 : at + 9 + length])
+            at += 9 + length
+            if record is not None:
+                records.append(record)
+        return records
+    except Exception:  # damage beyond truncation: keep nothing of this chunk
+        return []
+
+
 def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDamage]:
     """Yield the records of an MCAP stream in file order; a final ScanDamage on damage.
 
@@ -169,11 +217,21 @@ def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDama
             else "unknown"
         )
         if length > left:
-            yield ScanDamage(
-                offset,
+            reason = (
                 f"file ends inside a {name} record at byte {offset} "
-                f"(needs {length} bytes, {max(left, 0)} left)",
+                f"(needs {length} bytes, {max(left, 0)} left)"
             )
+            if opcode == Opcode.CHUNK:
+                salvaged = _salvage_chunk(f.read(max(left, 0)))
+                n_messages = sum(isinstance(r, Message) for r in salvaged)
+                for i, rec in enumerate(salvaged):
+                    yield ScanItem(offset, rec, chunk_end=i == len(salvaged) - 1)
+                if n_messages:
+                    reason += (
+                        f"; the {n_messages} whole messages at its start were read "
+                        "(not CRC-checked: the checksum covers the missing part)"
+                    )
+            yield ScanDamage(offset, reason)
             return
         payload = f.read(length)
         try:

@@ -1,4 +1,5 @@
-"""recover: truncated and damaged files keep every message of every intact chunk."""
+"""recover: truncated and damaged files keep every message of every intact chunk, and the
+whole messages at the start of a chunk that the end of the file cuts short."""
 
 from __future__ import annotations
 
@@ -69,10 +70,12 @@ def test_recover_keeps_every_message_of_intact_chunks(many_chunks, tmp_path):
         with pytest.raises(CorruptDatasetError, match="armcap dataset recover"):
             dataset_info(bad)
         result = recover(bad)
-        expected = sum(n for _, end, n in table if end <= cut)
+        intact = sum(n for _, end, n in table if end <= cut)
+        cut_chunk = sum(n for start, end, n in table if start < cut < end)
         assert not result.complete
         assert result.stopped_at is not None and result.stopped_at <= cut
-        assert result.messages_total == expected
+        # every message of the intact chunks, and at most those of the chunk cut short
+        assert intact <= result.messages_total <= intact + cut_chunk
         with DatasetReader(result.output) as reader:
             got = [m.message.index for m in reader.messages(TOPIC_SEGMENTS)]
             assert reader.session["subject"] == "s3"
@@ -142,3 +145,33 @@ def test_cli_info_json_and_recover(many_chunks, tmp_path, capsys):
     rec = json.loads(capsys.readouterr().out)
     assert rec["complete"] is False and rec["messages_total"] > 0
     assert dataset_info(tmp_path / "ok.mcap").message_count == rec["messages_total"]
+
+
+def test_a_chunk_cut_short_keeps_its_whole_first_messages(tmp_path):
+    """One 1 MB chunk (a session recorded faster than real time) cut at 60 %: the
+    streaming decompressor gives its first records, byte-identical to the original's."""
+    path = tmp_path / "one_chunk.mcap"
+    with DatasetWriter(path, chunk_size_bytes=1 << 22, fsync=False) as w:
+        for i in range(20000):
+            w.write(TOPIC_LEAP_FRAMES, LeapFrame(device_time_ns=i, frame_id=i), log_time_ns=i)
+    with path.open("rb") as f:
+        (chunk,) = make_reader(f).get_summary().chunk_indexes
+        original = [m.data for _, _, m in make_reader(f).iter_messages()]
+    data = path.read_bytes()
+    cut = chunk.chunk_start_offset + int(0.6 * chunk.chunk_length)
+    bad = tmp_path / "cut.mcap"
+    bad.write_bytes(data[:cut])
+    result = recover(bad)
+    assert result.stopped_at == chunk.chunk_start_offset
+    assert "not CRC-checked" in result.reason
+    n = result.messages_total
+    assert 0.3 * len(original) < n < 0.9 * len(original), n
+    with open(result.output, "rb") as f:
+        kept = [m.data for _, _, m in make_reader(f).iter_messages()]
+    assert kept == original[:n]
+    # a compressed stream that does not decode (here its zstd magic garbled) gives nothing
+    garbled = bytearray(data[:cut])
+    at = data.index(b"\x28\xb5\x2f\xfd", chunk.chunk_start_offset)
+    garbled[at : at + 4] = b"\xff" * 4
+    bad.write_bytes(bytes(garbled))
+    assert recover(bad).messages_total == 0
