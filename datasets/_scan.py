@@ -228,7 +228,7 @@ def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDama
                     yield ScanItem(offset, rec, chunk_end=i == len(salvaged) - 1)
                 if n_messages:
                     reason += (
-                        f"; the {n_messages} whole messages at its start were read "
+                        f"; its first {n_messages} messages are whole "
                         "(not CRC-checked: the checksum covers the missing part)"
                     )
             yield ScanDamage(offset, reason)
