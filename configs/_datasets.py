@@ -29,6 +29,13 @@ class DatasetConfig:
     segment_min_duration_s: float = 0.3
     segment_min_pause_s: float = 0.15
     segment_min_distance_m: float = 0.01
+    #: Where each frame's noise is known (a processed TCP: the Leap's or the Kinect's),
+    #: a motion must also move its TCP at least this many times the median noise of its
+    #: frames: the Kinect hand's centimetre errors in a pause that the Leap did not see
+    #: move the smoothed TCP there and back like a motion (synthetic seeds 0-63: such
+    #: false motions at 2.6-4.2 times the Kinect's 25 mm, the true ones at 10.5 times
+    #: and above; a Kinect-only motion then needs 15 cm). 0: off.
+    segment_min_distance_sigmas: float = 6.0
     segment_smoothing_s: float = 0.1
     #: Smoothing and thresholds used instead when segmenting a raw session from the
     #: Kinect hand joints (about 2.5 cm of noise, against millimetres for the TCP).
@@ -72,6 +79,7 @@ class DatasetConfig:
             "segment_min_duration_s",
             "segment_min_pause_s",
             "segment_min_distance_m",
+            "segment_min_distance_sigmas",
             "segment_smoothing_s",
             "segment_kinect_smoothing_s",
             "segment_refine_window_s",

@@ -664,6 +664,30 @@ def _search(
     return b0, b1
 
 
+def _min_jerk_extent(
+    a_s: float, b_s: float, speed_a: float, speed_b: float, peak: float
+) -> tuple[float, float]:
+    """Start and end of the minimum-jerk motion whose speed is ``speed_a`` at ``a_s``,
+    ``speed_b`` at ``b_s`` (on its rising and falling flanks) and ``peak`` at most.
+
+    Its speed is ``peak · 16 τ² (1 - τ)²`` at progress ``τ``, so a flank speed ``v`` is
+    reached at ``τ(1 - τ) = √(v / peak) / 4``; the duration follows from ``b_s - a_s``.
+    Where the speeds are not finite or not below the peak, ``(a_s, b_s)``.
+    """
+
+    def progress(v: float) -> float:
+        if not (np.isfinite(v) and 0.0 <= v < peak):
+            return 0.0
+        x = np.sqrt(v / peak) / 4.0
+        return float((1.0 - np.sqrt(max(1.0 - 4.0 * x, 0.0))) / 2.0)
+
+    tau_a, tau_b = progress(speed_a), progress(speed_b)
+    if not tau_a + tau_b < 0.9:
+        return a_s, b_s
+    duration_s = (b_s - a_s) / (1.0 - tau_a - tau_b)
+    return a_s - tau_a * duration_s, b_s + tau_b * duration_s
+
+
 def _refine(
     t_s: FloatArray,
     p_m: FloatArray,
@@ -772,6 +796,7 @@ def segment_motions(
     times, positions = _check_inputs(times_ns, tcp_position_m)
     valid = np.all(np.isfinite(positions), axis=1)
     scale = _noise_scale(sigma_m, valid)
+    sigma_abs = None if scale is None else np.asarray(sigma_m, dtype=np.float64)
     points, points_valid, points_scale = _points(
         positions, valid, scale, extra_positions_m, extra_sigma_m
     )
@@ -802,15 +827,13 @@ def segment_motions(
     grid_dt_s = float(grid_s[1] - grid_s[0])
     window_s = config.segment_refine_window_s
     # A rest-to-rest motion needs rest before and after it: one already moving at the
-    # first valid frame (or still moving at the last) is not one.
+    # first valid frame (or still moving at the last) is not one. Here the speed must have
+    # risen and fallen inside the data; after the refinement, its fitted start and end
+    # must leave segment_min_pause_s of rest to the first and last frames.
+    first_s = last_s = 0.0
     if valid.any():
         first_s, last_s = t_all_s[valid][0], t_all_s[valid][-1]
-        merged = [
-            (a, b)
-            for a, b in merged
-            if grid_s[a] - first_s >= config.segment_min_pause_s
-            and last_s - grid_s[b] >= config.segment_min_pause_s
-        ]
+        merged = [(a, b) for a, b in merged if grid_s[a] > first_s and grid_s[b] < last_s]
     noise_m2 = np.array(
         [
             _rest_noise_m2(
@@ -841,15 +864,21 @@ def segment_motions(
     kept: list[tuple[float, float, float]] = []  # (start_s, end_s, peak)
     for i, (a, b) in enumerate(merged):
         peak = float(np.nanmax(speed[a : b + 1]))
+        # The first guess: where a minimum-jerk motion with this peak speed, at this
+        # speed at the detected start and end, would start and end (a slow motion's speed
+        # crosses the thresholds long after it started: a 37 mm reach in 1.9 s, 0.45 s).
+        start_s, end_s = _min_jerk_extent(
+            float(grid_s[a]), float(grid_s[b]), float(speed[a]), float(speed[b]), peak
+        )
         # Fit window: the rest around the motion, up to the neighbouring motions.
-        lo = grid_s[a] - window_s - 0.2
-        hi = grid_s[b] + window_s + 0.2
+        lo = start_s - window_s - 0.2
+        hi = end_s + window_s + 0.2
         if i > 0:
             lo = max(lo, grid_s[merged[i - 1][1]])
         if i + 1 < len(merged):
             hi = min(hi, grid_s[merged[i + 1][0]])
+        start_s, end_s = max(start_s, lo), min(end_s, hi)
         sel = valid & (t_all_s >= lo) & (t_all_s <= hi)
-        start_s, end_s = float(grid_s[a]), float(grid_s[b])
         if np.count_nonzero(sel) >= 8:
             sel = points_valid.any(axis=1) & (t_all_s >= lo) & (t_all_s <= hi)
             path_m = np.maximum(np.nansum(paths[a : b + 1], axis=0) * grid_dt_s, 1e-3)
@@ -869,7 +898,8 @@ def segment_motions(
         prev_end = kept[-1][1] if kept else 0.0
         start_s = max(start_s, prev_end, lo, 0.0)
         end_s = min(end_s, hi, float(t_all_s[-1]))
-        if end_s <= start_s:
+        pause_s = config.segment_min_pause_s
+        if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
             continue
         kept.append((start_s, end_s, peak))
 
@@ -884,6 +914,12 @@ def segment_motions(
         distance = float(np.linalg.norm(p1 - p0))
         if not distance >= config.segment_min_distance_m:
             continue
+        if sigma_abs is not None and config.segment_min_distance_sigmas > 0:
+            inside = valid & (times >= start_ns) & (times <= end_ns)
+            if inside.any():
+                noise_m = float(np.median(sigma_abs[inside]))
+                if not distance >= config.segment_min_distance_sigmas * noise_m:
+                    continue
         out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance))
     return tuple(out)
 

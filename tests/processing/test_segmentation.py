@@ -185,9 +185,12 @@ def test_processed_tcp_without_the_bend_prior_drifts_early_and_late(processed) -
     times, tcp, truth, _ = processed[0]
     loose = DatasetConfig(segment_bend_prior=1e6)
     found = segment_motions(times, tcp, config=loose)
-    assert len(found) == len(truth)
-    start_ms = (np.array([s.start_ns for s in found]) - truth[:, 0]) / 1e6
-    end_ms = (np.array([s.end_ns for s in found]) - truth[:, 1]) / 1e6
+    # each found motion against the true one it overlaps (the first reach's start drifts
+    # into the session's first 0.15 s, which leaves it no rest before: it is dropped)
+    pairs = [(s, [a, b]) for s in found for a, b in truth if s.start_ns < b and s.end_ns > a]
+    assert len(pairs) == len(found) >= len(truth) - 1
+    start_ms = np.array([s.start_ns - t[0] for s, t in pairs]) / 1e6
+    end_ms = np.array([s.end_ns - t[1] for s, t in pairs]) / 1e6
     assert start_ms.min() < -150.0 and end_ms.max() > 150.0
     # ... and the true TCP still needs none: its pauses are noise-free.
     times, _, truth, true_tcp = processed[0]
@@ -219,6 +222,47 @@ def test_motion_in_progress_at_the_first_or_last_frame_is_not_rest_to_rest() -> 
     found = segment_motions(t, p, config=CONFIG)
     assert len(found) == 1
     assert abs(found[0].start_ns - 2.0e9) < 5e6 and abs(found[0].end_ns - 3.0e9) < 5e6
+
+
+def test_a_reach_that_comes_to_rest_just_before_the_last_frame_is_found() -> None:
+    # 0.17 s of rest after it (more than segment_min_pause_s); synthetic seed 48 is where
+    # the former rule, counted from the smoothed speed's end, dropped such a reach
+    t, p = _min_jerk_track([(2.0, 3.0), (6.9, 7.8)])
+    found = segment_motions(t, p, config=CONFIG)
+    errors = _match(found, (np.array([(2.0, 3.0), (6.9, 7.8)]) * 1e9).astype(np.int64))
+    assert errors.max() < 5.0
+
+
+def test_min_jerk_extent_inverts_the_speed_profile() -> None:
+    from armcap.processing._segmentation import _min_jerk_extent
+
+    t0, t1, peak = 1.0, 2.9, 0.04
+    tau = np.array([0.2, 0.7])
+    speed = peak * 16 * tau**2 * (1 - tau) ** 2
+    a, b = t0 + tau * (t1 - t0)
+    assert _min_jerk_extent(a, b, speed[0], speed[1], peak) == pytest.approx((t0, t1))
+    assert _min_jerk_extent(a, b, float("nan"), peak, peak) == (a, b)  # no flank: as given
+
+
+def test_kinect_only_excursion_in_a_pause_is_not_a_motion() -> None:
+    # between two Leap-seen reaches, 0.9 s that only the Kinect saw (noise 25 mm) carry a
+    # 7 cm excursion there and back, as an occluded Kinect hand does: 2.8 times the
+    # Kinect's noise, not a motion; without the test it is two
+    spans = [(1.0, 2.2), (5.0, 6.2)]
+    t, p = _min_jerk_track(spans)
+    t_s = t / 1e9
+    kinect = (t_s > 2.8) & (t_s < 3.7)
+    bump = np.clip((t_s - 2.9) / 0.35, 0, 1) - np.clip((t_s - 3.25) / 0.35, 0, 1)
+    p = p.copy()
+    p[:, 2] += 0.07 * (3 * bump**2 - 2 * bump**3)
+    cfg = ProcessingConfig()
+    sigma = np.where(kinect, cfg.kinect_sigma_hand_m, cfg.leap_sigma_m)
+    truth = (np.array(spans) * 1e9).astype(np.int64)
+    assert _match(segment_motions(t, p, config=CONFIG, sigma_m=sigma), truth).max() < 5.0
+    off = DatasetConfig(segment_min_distance_sigmas=0.0)
+    assert len(segment_motions(t, p, config=off, sigma_m=sigma)) == 4
+    with pytest.raises(ValueError, match="segment_min_distance_sigmas"):
+        DatasetConfig(segment_min_distance_sigmas=-1.0)
 
 
 def test_rest_only_and_tiny_jitter_give_no_segments() -> None:
@@ -544,3 +588,25 @@ def test_tcp_axis_points_are_the_rotation_columns_times_the_lever() -> None:
         tcp_axis_points_m(quat[:, :3])
     with pytest.raises(ProcessingError, match="lever_m: expected > 0, got 0.0"):
         tcp_axis_points_m(quat, lever_m=0.0)
+
+
+@pytest.mark.parametrize(("seed", "worst_ms"), [(35, 100.0), (44, 50.0), (48, 100.0), (60, 50.0)])
+def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: float) -> None:
+    """Synthetic seeds where, fitted as ``armcap dataset segment`` does, the occluded
+    Kinect hand's excursions in pauses that the Leap did not see counted as motions (35:
+    an 11 cm swing there and back, 48: the 4 cm the TCP moves as the Leap first sees the
+    hand, 60: a 6.6 cm swing at the end), a reach that came to rest 0.19 s before the
+    last frame was dropped (48), and a 37 mm reach in 1.9 s started 227 ms late (44).
+    Measured now: every reach, nothing else; worst 62, 21, 91, 34 ms."""
+    _, result, truth_ns = _processed(seed)
+    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
+    sigma, extra, extra_sigma = _joint_fit_inputs(result)
+    found = segment_motions(
+        result.time_ns,
+        tcp,
+        config=CONFIG,
+        sigma_m=sigma,
+        extra_positions_m=extra,
+        extra_sigma_m=extra_sigma,
+    )
+    assert _match(found, truth_ns).max() < worst_ms
