@@ -32,10 +32,11 @@ class DatasetConfig:
     #: Where each frame's noise is known (a processed TCP: the Leap's or the Kinect's),
     #: a motion must also move its TCP at least this many times the median noise of its
     #: frames: the Kinect hand's centimetre errors in a pause that the Leap did not see
-    #: move the smoothed TCP there and back like a motion (synthetic seeds 0-63: such
-    #: false motions at 2.6-4.2 times the Kinect's 25 mm, the true ones at 10.5 times
-    #: and above; a Kinect-only motion then needs 15 cm). 0: off.
-    segment_min_distance_sigmas: float = 6.0
+    #: move the smoothed TCP there and back like a motion (synthetic seeds 0-95: 7 such
+    #: false motions at 1.3-4.2 times the Kinect's 25 mm; the true Kinect-only reaches at
+    #: 5.7, 15 and 16 times, the Leap-seen ones at 10 times and above). A Kinect-only
+    #: motion then needs 12.5 cm. 0: off.
+    segment_min_distance_sigmas: float = 5.0
     segment_smoothing_s: float = 0.1
     #: Smoothing and thresholds used instead when segmenting a raw session from the
     #: Kinect hand joints (about 2.5 cm of noise, against millimetres for the TCP).

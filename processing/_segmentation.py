@@ -14,11 +14,19 @@ Three steps, all over whole-session arrays:
    does not, and what lies between two motions belongs to neither (centimetre tracking
    errors in a pause look like a small movement that never comes to rest, and used to
    join two reaches into one), while what lies between a motion and rest belongs to
-   the motion (a reach whose speed has two peaks). Motions shorter than
-   ``segment_min_duration_s`` or whose TCP travels less than ``segment_min_distance_m``
-   are dropped.
+   the motion (a reach whose speed has two peaks). After the refinement, motions
+   shorter than ``segment_min_duration_s``, whose TCP travels less than
+   ``segment_min_distance_m``, or (given each frame's noise ``sigma_m``) less than
+   ``segment_min_distance_sigmas`` times the median noise of their frames, are dropped,
+   and so are motions with less than ``segment_min_pause_s`` of data before or after
+   their fitted start and end. The noise test is what keeps the occluded Kinect hand's
+   centimetre swings in a pause the Leap did not see (the smoothed TCP moves there and
+   back at up to 0.3 m/s) from counting as motions.
 3. **Refinement.** A threshold crossing lags the true onset (a rest-to-rest motion leaves
-   rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). Each
+   rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). The
+   first guess of each boundary is where a minimum-jerk motion with the detected peak
+   speed and the speeds at the detected start and end would start and end (a 37 mm reach
+   in 1.9 s crosses the stop threshold 0.45 s after its onset). Each
    motion's start and end are re-estimated together as the ``(t0, t1)`` whose model
    "at rest, then ``p = g(m((t - t0) / (t1 - t0)))``, then at rest" best explains the
    *raw* positions around it; ``m`` is the minimum-jerk profile and ``g`` a quartic
@@ -753,11 +761,12 @@ def segment_motions(
     config : DatasetConfig
         Thresholds (``segment_*``).
     sigma_m : ndarray of shape (n,), optional
-        Each frame's position noise (metres, any common scale: only ratios matter), e.g.
-        small where the Leap saw the hand and large where only the Kinect did. The
-        refinement weighs a frame by ``(σ_ref / σ)²`` and scales its Huber threshold by
-        ``σ / σ_ref`` (``σ_ref`` the median over valid frames, whose pauses set the
-        reference noise). None (default): every frame alike.
+        Each frame's position noise (metres), e.g. small where the Leap saw the hand and
+        large where only the Kinect did. The refinement weighs a frame by ``(σ_ref / σ)²``
+        and scales its Huber threshold by ``σ / σ_ref`` (``σ_ref`` the median over valid
+        frames, whose pauses set the reference noise: only ratios matter there); a motion
+        must move the TCP ``segment_min_distance_sigmas`` times the median ``σ`` of its
+        frames. None (default): every frame alike, and no such test.
     extra_positions_m : ndarray of shape (n, k, 3), optional
         Other points of the moving arm in the same frame as the TCP (e.g. elbow, wrist,
         hand, hand tip, thumb of ``/fused/joints`` in the body frame), NaN where missing.

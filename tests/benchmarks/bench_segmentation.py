@@ -1,16 +1,17 @@
 """Segmentation accuracy on processed and true TCP of synthetic sessions.
 
-Run: ``python tests/benchmarks/bench_segmentation.py [SEED ...]`` (default 0-15, 30 s,
-default world). Each session is processed as ``armcap demo`` does (true calibration and
-clock offset); per seed it prints the reaches found, missed and extra and the boundary
-errors (ms), then per TCP the median, p90 and worst boundary error,
-the count of boundaries beyond 50 ms, and whether the issue's target ("every true segment
-is found, with start and end within 50 ms, and nothing else") is MET. The TCPs: the
-processed one segmented with per-frame noise from the ``/fused/joints`` Leap flags
-(``tcp_sigma_m``) and fitted jointly with the fused elbow, wrist and hand in the body
-frame (``arm_points_in_body``) and the TCP's orientation (``tcp_axis_points_m``), as
-``armcap dataset segment`` does (``processed``); the same without the orientation
-(``processed-arm``); the TCP alone with its Leap-flag noise (``processed-tcp``); the same without it
+Run: ``python tests/benchmarks/bench_segmentation.py [--jobs N] [SEED ...]`` (default
+0-15, 30 s, default world; ``--jobs 2`` runs the seeds in two processes). Each session is
+processed as ``armcap demo`` does (true calibration and clock offset); per seed it prints
+the reaches found, missed and extra and the boundary errors (ms), then per TCP the median,
+p90 and worst boundary error, the count of boundaries beyond 50 ms, and whether the
+issue's target ("every true segment is found, with start and end within 50 ms, and
+nothing else") is MET. The TCPs: the processed one segmented with per-frame noise from
+the ``/fused/joints`` Leap flags (``tcp_sigma_m``) and fitted jointly with the fused
+elbow, wrist and hand in the body frame (``arm_points_in_body``) and the TCP's
+orientation (``tcp_axis_points_m``), as ``armcap dataset segment`` does
+(``processed``); the same without the orientation (``processed-arm``); the TCP alone
+with its Leap-flag noise (``processed-tcp``); the same without it
 (``processed-uniform``); and the true one.
 """
 
@@ -69,43 +70,65 @@ def errors_ms(found, truth_ns):
     return np.array(out), len(spans) - len(used)
 
 
-def main() -> None:
-    seeds = [int(a) for a in sys.argv[1:]] or list(range(16))
+NAMES = ("processed", "processed-arm", "processed-tcp", "processed-uniform", "true")
+
+
+def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int]]]:
+    """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra)."""
     config = DatasetConfig()
-    names = ("processed", "processed-arm", "processed-tcp", "processed-uniform", "true")
-    pooled: dict[str, list[np.ndarray]] = {name: [] for name in names}
-    counts = {name: [0, 0] for name in pooled}  # missed, extra
-    for seed in seeds:
-        times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes = processed(seed)
-        rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1)))
-        arm = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
-        joint = {
-            "extra_positions_m": np.concatenate([points, axes], axis=1),
-            "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
-        }
-        runs = (
-            ("processed", tcp, sigma_m, joint),
-            ("processed-arm", tcp, sigma_m, arm),
-            ("processed-tcp", tcp, sigma_m, {}),
-            ("processed-uniform", tcp, None, {}),
-            ("true", true_tcp, None, {}),
+    times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes = processed(seed)
+    rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1)))
+    arm = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
+    joint = {
+        "extra_positions_m": np.concatenate([points, axes], axis=1),
+        "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
+    }
+    runs = (
+        ("processed", tcp, sigma_m, joint),
+        ("processed-arm", tcp, sigma_m, arm),
+        ("processed-tcp", tcp, sigma_m, {}),
+        ("processed-uniform", tcp, None, {}),
+        ("true", true_tcp, None, {}),
+    )
+    lines, out = [], {}
+    for name, positions, sigma, kwargs in runs:
+        t0 = time.process_time()
+        found = segment_motions(times, positions, config=config, sigma_m=sigma, **kwargs)
+        elapsed = time.process_time() - t0
+        err, extra = errors_ms(found, truth_ns)
+        missed = int(np.isnan(err[:, 0]).sum())
+        out[name] = (np.abs(err).ravel(), missed, extra)
+        worst = np.nanmax(np.abs(err), axis=1)
+        lines.append(
+            f"seed {seed} {name:17s} TCP RMSE {0 if name == 'true' else rmse_mm:.1f} mm: "
+            f"{len(truth_ns)} reaches, missed {missed}, extra {extra}, "
+            f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) "
+            f"{np.round(worst).astype(int).tolist()}"
         )
-        for name, positions, sigma, kwargs in runs:
-            t0 = time.process_time()
-            found = segment_motions(times, positions, config=config, sigma_m=sigma, **kwargs)
-            elapsed = time.process_time() - t0
-            err, extra = errors_ms(found, truth_ns)
-            missed = int(np.isnan(err[:, 0]).sum())
+    return lines, out
+
+
+def main() -> None:
+    args = sys.argv[1:]
+    jobs = 1
+    if args[:1] == ["--jobs"]:
+        jobs, args = int(args[1]), args[2:]
+    seeds = [int(a) for a in args] or list(range(16))
+    pooled: dict[str, list[np.ndarray]] = {name: [] for name in NAMES}
+    counts = {name: [0, 0] for name in NAMES}  # missed, extra
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(jobs) as pool:
+            results = list(pool.map(run_seed, seeds))
+    else:
+        results = map(run_seed, seeds)
+    for lines, out in results:
+        print("\n".join(lines), flush=True)
+        for name, (err, missed, extra) in out.items():
+            pooled[name].append(err)
             counts[name][0] += missed
             counts[name][1] += extra
-            pooled[name].append(np.abs(err).ravel())
-            worst = np.nanmax(np.abs(err), axis=1)
-            print(
-                f"seed {seed} {name:17s} TCP RMSE {0 if name == 'true' else rmse_mm:.1f} mm: "
-                f"{len(truth_ns)} reaches, missed {missed}, extra {extra}, "
-                f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) "
-                f"{np.round(worst).astype(int).tolist()}"
-            )
     print(
         f"seeds {seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else seeds
     )

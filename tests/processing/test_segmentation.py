@@ -247,7 +247,8 @@ def test_min_jerk_extent_inverts_the_speed_profile() -> None:
 def test_kinect_only_excursion_in_a_pause_is_not_a_motion() -> None:
     # between two Leap-seen reaches, 0.9 s that only the Kinect saw (noise 25 mm) carry a
     # 7 cm excursion there and back, as an occluded Kinect hand does: 2.8 times the
-    # Kinect's noise, not a motion; without the test it is two
+    # Kinect's noise (below segment_min_distance_sigmas, 5), not a motion; without the
+    # test it is two
     spans = [(1.0, 2.2), (5.0, 6.2)]
     t, p = _min_jerk_track(spans)
     t_s = t / 1e9
