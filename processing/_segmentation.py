@@ -672,6 +672,36 @@ def _search(
     return b0, b1
 
 
+def _inside_data(
+    speed: FloatArray,
+    a: int,
+    b: int,
+    grid_s: FloatArray,
+    first_s: float,
+    last_s: float,
+    start_speed: float,
+) -> tuple[int, int] | None:
+    """The part of the detected motion ``(a, b)`` that rises and falls inside the data.
+
+    A run that touches the first (last) valid frame is a motion already in progress
+    there, unless its speed falls below ``start_speed`` between that frame and its peak:
+    then what precedes (follows) the last (first) such grid point is start-up tracking
+    noise that the hysteresis joined to it, and is cut off. None: in progress.
+    """
+    peak = a + int(np.nanargmax(speed[a : b + 1]))
+    if grid_s[a] <= first_s:
+        low = np.flatnonzero(speed[a:peak] < start_speed)
+        if low.size == 0:
+            return None
+        a += int(low[-1])
+    if grid_s[b] >= last_s:
+        low = np.flatnonzero(speed[peak + 1 : b + 1] < start_speed)
+        if low.size == 0:
+            return None
+        b = peak + 1 + int(low[0])
+    return a, b
+
+
 def _min_jerk_extent(
     a_s: float, b_s: float, speed_a: float, speed_b: float, peak: float
 ) -> tuple[float, float]:
@@ -840,9 +870,14 @@ def segment_motions(
     # risen and fallen inside the data; after the refinement, its fitted start and end
     # must leave segment_min_pause_s of rest to the first and last frames.
     first_s = last_s = 0.0
+    start = config.segment_start_speed_m_s
     if valid.any():
         first_s, last_s = t_all_s[valid][0], t_all_s[valid][-1]
-        merged = [(a, b) for a, b in merged if grid_s[a] > first_s and grid_s[b] < last_s]
+        merged = [
+            m
+            for a, b in merged
+            if (m := _inside_data(speed, a, b, grid_s, first_s, last_s, start)) is not None
+        ]
     noise_m2 = np.array(
         [
             _rest_noise_m2(

@@ -591,14 +591,18 @@ def test_tcp_axis_points_are_the_rotation_columns_times_the_lever() -> None:
         tcp_axis_points_m(quat, lever_m=0.0)
 
 
-@pytest.mark.parametrize(("seed", "worst_ms"), [(35, 100.0), (44, 50.0), (48, 100.0), (60, 50.0)])
+@pytest.mark.parametrize(
+    ("seed", "worst_ms"), [(35, 100.0), (44, 50.0), (48, 100.0), (60, 50.0), (76, 150.0)]
+)
 def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: float) -> None:
     """Synthetic seeds where, fitted as ``armcap dataset segment`` does, the occluded
     Kinect hand's excursions in pauses that the Leap did not see counted as motions (35:
     an 11 cm swing there and back, 48: the 4 cm the TCP moves as the Leap first sees the
     hand, 60: a 6.6 cm swing at the end), a reach that came to rest 0.19 s before the
-    last frame was dropped (48), and a 37 mm reach in 1.9 s started 227 ms late (44).
-    Measured now: every reach, nothing else; worst 62, 21, 91, 34 ms."""
+    last frame was dropped (48), a 37 mm reach in 1.9 s started 227 ms late (44), and the
+    Kinect-only start-up noise that the hysteresis joined to the first reach made it a
+    motion in progress at the first frame, dropped (76). Measured now: every reach,
+    nothing else; worst 62, 21, 91, 34, 100 ms."""
     _, result, truth_ns = _processed(seed)
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, extra, extra_sigma = _joint_fit_inputs(result)
