@@ -24,8 +24,8 @@ class DatasetConfig:
     (``segment_bend_prior``) weighed by the noise measured in the pauses.
     """
 
-    segment_start_speed_m_s: float = 0.035
-    segment_stop_speed_m_s: float = 0.02
+    segment_start_speed_m_s: float = 0.025
+    segment_stop_speed_m_s: float = 0.015
     segment_min_duration_s: float = 0.3
     segment_min_pause_s: float = 0.15
     segment_min_distance_m: float = 0.01

@@ -679,23 +679,25 @@ def _inside_data(
     grid_s: FloatArray,
     first_s: float,
     last_s: float,
-    start_speed: float,
+    ratio: float,
 ) -> tuple[int, int] | None:
     """The part of the detected motion ``(a, b)`` that rises and falls inside the data.
 
     A run that touches the first (last) valid frame is a motion already in progress
-    there, unless its speed falls below ``start_speed`` between that frame and its peak:
-    then what precedes (follows) the last (first) such grid point is start-up tracking
-    noise that the hysteresis joined to it, and is cut off. None: in progress.
+    there, unless its speed falls below ``ratio`` of its peak between that frame and the
+    peak (``segment_split_ratio``, the split's criterion): then what precedes (follows)
+    the last (first) such grid point is start-up tracking noise that the hysteresis
+    joined to it, and is cut off. None: in progress.
     """
     peak = a + int(np.nanargmax(speed[a : b + 1]))
+    low_speed = ratio * speed[peak]
     if grid_s[a] <= first_s:
-        low = np.flatnonzero(speed[a:peak] < start_speed)
+        low = np.flatnonzero(speed[a:peak] < low_speed)
         if low.size == 0:
             return None
         a += int(low[-1])
     if grid_s[b] >= last_s:
-        low = np.flatnonzero(speed[peak + 1 : b + 1] < start_speed)
+        low = np.flatnonzero(speed[peak + 1 : b + 1] < low_speed)
         if low.size == 0:
             return None
         b = peak + 1 + int(low[0])
@@ -870,13 +872,13 @@ def segment_motions(
     # risen and fallen inside the data; after the refinement, its fitted start and end
     # must leave segment_min_pause_s of rest to the first and last frames.
     first_s = last_s = 0.0
-    start = config.segment_start_speed_m_s
+    ratio = config.segment_split_ratio
     if valid.any():
         first_s, last_s = t_all_s[valid][0], t_all_s[valid][-1]
         merged = [
             m
             for a, b in merged
-            if (m := _inside_data(speed, a, b, grid_s, first_s, last_s, start)) is not None
+            if (m := _inside_data(speed, a, b, grid_s, first_s, last_s, ratio)) is not None
         ]
     noise_m2 = np.array(
         [
