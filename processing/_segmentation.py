@@ -75,13 +75,19 @@ reach that is not, e.g. with a long deceleration tail, gets boundaries where the
 fits best, which can be a few tens of milliseconds inside the last millimetre of
 motion). Nothing here knows the synthetic world's reach durations or distances.
 
-Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions; seeds
-0-15: 209 reaches, 418 boundaries; seeds 16-31, held out while choosing the method: 210
-reaches, 420 boundaries). On the true TCP every reach is found and nothing else, worst
-boundary 4.4 ms. On the processed TCP (``process_session``, ~3 mm error with centimetre
-excursions where only the Kinect saw the hand), every reach and nothing else in all
-of these (median / p90 / worst, count beyond 50 ms; the first six rows at the former
-trunk process noise 0.001, the last four at today's 1e-4, ``process_noise_torso``):
+Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions). Seeds
+0-31 were used to choose the method; 32-63, first run on 2026-12-12, showed failures the
+first 32 had not (3 false motions, 1 missed reach, boundaries up to 1178 ms off) and led
+to the noise test, the minimum-jerk first guess, the cut of start-up noise and the lower
+thresholds; 64-95 were fresh then (before the last two: 4 missed, 16 beyond 50 ms, worst
+101 ms). Today, seeds 0-95 (1248 reaches, 2496 boundaries): on the true TCP every reach
+and nothing else, worst boundary 6.3 ms; on the processed TCP, fitted as ``armcap dataset
+segment`` does, one reach missed (seed 69: its end falls inside a 0.47 s gap of the
+TCP), nothing extra, median 7.5 ms, p90 22 ms, 22 boundaries beyond 50 ms (the missed
+one's two among them), worst 112 ms (a Kinect-only reach). The 50 ms target is not met on
+processed data. The history on seeds 0-15 and 16-31 (median / p90 / worst, count beyond
+50 ms; the first six rows at the former trunk process noise 0.001, the last four at 1e-4,
+``process_noise_torso``, all before the changes of 2026-12-12's second half):
 
 ==================================  ======================  ===========================
 TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
@@ -111,10 +117,11 @@ matter (0.1 and 1 m: the same boundaries). Counts differ by ±2 with details tha
 not matter (e.g. the grid's phase), so small differences are noise. The joint fit costs
 ~0.43 s CPU per 30 s session against ~0.12 s for the TCP alone.
 
-The boundaries left beyond 50 ms at 1e-4 (53-87 ms) are two ends of reaches that only
-the Kinect saw (seeds 7 and 9, 59 and 57 ms: TCP, wrist and hand 1-5 cm off, at seed 7
-an occlusion burst's 5 cm bias over the reach's end; the elbow 3-7 mm but moving only
-16 mm in the last 150 ms) and two where the Leap saw the hand (seed 20): the end of a
+The boundaries that were left beyond 50 ms at 1e-4 on seeds 0-31 (53-87 ms) were two
+ends of reaches that only the Kinect saw (seeds 7 and 9, 59 and 57 ms: TCP, wrist and
+hand 1-5 cm off, at seed 7 an occlusion burst's 5 cm bias over the reach's end; the
+elbow 3-7 mm but moving only 16 mm in the last 150 ms) and two where the Leap saw the
+hand (seed 20): the end of a
 slow, short reach (87 mm in 1.56 s, 87 ms) whose last 300 ms move the TCP 3 mm while
 its own error (``kinect`` frame, the body frame's part now steady at ~1.4 mm) swings
 by +-2 mm within 0.2 s, and a start 53 ms off. For scale, the Cramér-Rao bound of the
