@@ -121,18 +121,17 @@ The boundaries that were left beyond 50 ms at 1e-4 on seeds 0-31 (53-87 ms) were
 ends of reaches that only the Kinect saw (seeds 7 and 9, 59 and 57 ms: TCP, wrist and
 hand 1-5 cm off, at seed 7 an occlusion burst's 5 cm bias over the reach's end; the
 elbow 3-7 mm but moving only 16 mm in the last 150 ms) and two where the Leap saw the
-hand (seed 20): the end of a
-slow, short reach (87 mm in 1.56 s, 87 ms) whose last 300 ms move the TCP 3 mm while
-its own error (``kinect`` frame, the body frame's part now steady at ~1.4 mm) swings
-by +-2 mm within 0.2 s, and a start 53 ms off. For scale, the Cramér-Rao bound of the
-end of that reach under white 1 mm noise at 30 Hz (1-D, the model with ``t0``, ``t1``
-and a path polynomial, no prior): 8.7 ms (1 sd) for a straight path, 17 ms for a
-quadratic, 42 ms for this quartic; 2.9 / 5.7 / 14.5 ms for 200 mm in 1 s. The bend
-prior is what keeps the curved path from costing that precision, and a slow, short
-reach is where it cannot fully. Tried at 1e-4 and dropped (beyond 50 ms, seeds 0-15 /
-16-31 against 2 / 2; within the noise of +-2 or worse): the smoother's Inferred factor
-on the Kinect-only TCP, wrist and hand ``sigma`` 1 / 3; a longer fit window (0.5 and 1 s
-of rest beyond the search instead of 0.2) 0 / 3 and 0 / 3, but medians 7.4-7.6 /
+hand (seed 20): the end of a slow, short reach (87 mm in 1.56 s, 87 ms) whose last 300
+ms move the TCP 3 mm while its own error (``kinect`` frame, the body frame's part now
+steady at ~1.4 mm) swings by +-2 mm within 0.2 s, and a start 53 ms off. For scale, the
+Cramér-Rao bound of the end of that reach under white 1 mm noise at 30 Hz (1-D, the
+model with ``t0``, ``t1`` and a path polynomial, no prior): 8.7 ms (1 sd) for a straight
+path, 17 ms for a quadratic, 42 ms for this quartic; 2.9 / 5.7 / 14.5 ms for 200 mm in 1
+s. The bend prior is what keeps the curved path from costing that precision, and a slow,
+short reach is where it cannot fully. Tried at 1e-4 and dropped (beyond 50 ms, seeds
+0-15 / 16-31 against 2 / 2; within the noise of +-2 or worse): the smoother's Inferred
+factor on the Kinect-only TCP, wrist and hand ``sigma`` 1 / 3; a longer fit window (0.5
+and 1 s of rest beyond the search instead of 0.2) 0 / 3 and 0 / 3, but medians 7.4-7.6 /
 7.9-8.8 ms; the same bounded by the previous motion's refined end and 0.3 s before the
 next one's detected start 2 / 2 and 2 / 2; a bend prior growing with the square of the
 path length (a joint-space reach's sagitta) 8 / 15, with its square root 2 / 1.
