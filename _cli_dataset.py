@@ -488,23 +488,28 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
                 path=str(path),
             )
         start = reader.info.start_ns or 0
-    found = segment_motions(times, positions, config=config, sigma_m=sigma_m, **joint_fit)
+    rejected: list[Any] = []
+    found = segment_motions(
+        times, positions, config=config, sigma_m=sigma_m, rejected=rejected, **joint_fit
+    )
     records = [SegmentRecord(m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s) for m in found]
     out = write_segments(path, records, out_path)
+
+    def as_json(m: Any) -> dict[str, Any]:
+        return {
+            "index": m.index,
+            "start_ns": m.start_ns,
+            "end_ns": m.end_ns,
+            "duration_s": m.duration_s,
+            "peak_speed_m_s": m.peak_speed_m_s,
+            "distance_m": m.distance_m,
+        }
+
     row = {
         "file": out.path,
         "source": source,
-        "segments": [
-            {
-                "index": m.index,
-                "start_ns": m.start_ns,
-                "end_ns": m.end_ns,
-                "duration_s": m.duration_s,
-                "peak_speed_m_s": m.peak_speed_m_s,
-                "distance_m": m.distance_m,
-            }
-            for m in found
-        ],
+        "segments": [as_json(m) for m in found],
+        "not_kept_below_noise": [as_json(m) for m in rejected],
     }
     if args.json:
         return row
@@ -514,6 +519,15 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             f"  {m.index:3d}  {(m.start_ns - start) / 1e9:9.3f} s .. "
             f"{(m.end_ns - start) / 1e9:9.3f} s  ({m.duration_s:.3f} s, peak "
             f"{m.peak_speed_m_s:.3f} m/s, {100 * m.distance_m:.1f} cm)"
+        )
+    if rejected:
+        first = rejected[0]
+        print(
+            f"  not kept: {len(rejected)} motion(s) that moved the TCP less than "
+            f"{config.segment_min_distance_sigmas:g} times the noise of their frames, taken "
+            "for tracking error ([datasets] segment_min_distance_sigmas), e.g. "
+            f"{(first.start_ns - start) / 1e9:.3f} s .. {(first.end_ns - start) / 1e9:.3f} s "
+            f"({100 * first.distance_m:.1f} cm)"
         )
     print(f"wrote {len(found)} segments to {out.path}")
     return row

@@ -787,6 +787,7 @@ def segment_motions(
     sigma_m: FloatArray | None = None,
     extra_positions_m: FloatArray | None = None,
     extra_sigma_m: FloatArray | None = None,
+    rejected: list[MotionSegment] | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
 
@@ -815,6 +816,10 @@ def segment_motions(
     extra_sigma_m : ndarray of shape (n, k), optional
         Each extra point's per-frame noise, as ``sigma_m`` (only ratios within a point
         matter). None: every frame of a point alike.
+    rejected : list, optional
+        Gets the motions that the noise test (``segment_min_distance_sigmas``) dropped
+        appended, as MotionSegment with index -1, so that a caller can say what was not
+        kept.
 
     Returns
     -------
@@ -971,6 +976,8 @@ def segment_motions(
             if inside.any():
                 noise_m = float(np.median(sigma_abs[inside]))
                 if not distance >= config.segment_min_distance_sigmas * noise_m:
+                    if rejected is not None:
+                        rejected.append(MotionSegment(-1, start_ns, end_ns, peak, distance))
                     continue
         out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance))
     return tuple(out)

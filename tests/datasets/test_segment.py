@@ -113,3 +113,24 @@ def test_segment_without_tcp_or_kinect_is_a_clear_error(tmp_path, capsys) -> Non
         pass
     assert main(["dataset", "segment", str(path)]) == 2
     assert "neither '/derived/tcp' nor '/kinect/frames'" in capsys.readouterr().err
+
+
+def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
+    tmp_path, data_dir, capsys
+) -> None:
+    """joints.csv (real, Kinect only): a 2.4 cm wobble at 0.07 m/s is tracking error at
+    the Kinect's 25 mm noise; the command keeps the five large motions and names it."""
+    from armcap.capture import open_source
+    from armcap.processing import process_file
+
+    raw, out = tmp_path / "raw.mcap", tmp_path / "joints.mcap"
+    record_session([open_source(data_dir / "kinect-csv" / "joints.csv", device="kinect")], raw)
+    process_file(raw, out, fsync=False)
+    assert main(["dataset", "segment", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "wrote 5 segments" in text
+    assert "not kept: 1 motion(s) that moved the TCP less than 5 times" in text
+    assert main(["dataset", "segment", str(out), "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)
+    (dropped,) = row["not_kept_below_noise"]
+    assert dropped["distance_m"] < 0.125 < min(s["distance_m"] for s in row["segments"])

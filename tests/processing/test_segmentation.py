@@ -260,6 +260,10 @@ def test_kinect_only_excursion_in_a_pause_is_not_a_motion() -> None:
     sigma = np.where(kinect, cfg.kinect_sigma_hand_m, cfg.leap_sigma_m)
     truth = (np.array(spans) * 1e9).astype(np.int64)
     assert _match(segment_motions(t, p, config=CONFIG, sigma_m=sigma), truth).max() < 5.0
+    rejected: list = []
+    segment_motions(t, p, config=CONFIG, sigma_m=sigma, rejected=rejected)
+    assert len(rejected) == 2 and all(m.index == -1 for m in rejected)
+    assert all(2.8e9 < m.start_ns < m.end_ns < 3.8e9 for m in rejected)
     off = DatasetConfig(segment_min_distance_sigmas=0.0)
     assert len(segment_motions(t, p, config=off, sigma_m=sigma)) == 4
     with pytest.raises(ValueError, match="segment_min_distance_sigmas"):
