@@ -395,6 +395,20 @@ def _joint_fit_inputs(result):
     return sigma, extra, extra_sigma
 
 
+def _segment_as_the_cli(result):
+    """segment_motions on a processed session as ``armcap dataset segment`` runs it."""
+    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
+    sigma, extra, extra_sigma = _joint_fit_inputs(result)
+    return segment_motions(
+        result.time_ns,
+        tcp,
+        config=CONFIG,
+        sigma_m=sigma,
+        extra_positions_m=extra,
+        extra_sigma_m=extra_sigma,
+    )
+
+
 def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsys) -> None:
     # `armcap dataset segment` on a processed file reads /fused/joints' Leap flags and the
     # elbow, wrist and hand (into the body frame of /derived/body_frame) and segments
@@ -416,15 +430,8 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsy
     assert "weighted by the Leap flags of /fused/joints" in data["source"]
     assert "fitted with its elbow, wrist and hand and the TCP's orientation" in data["source"]
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
-    sigma, points, points_sigma = _joint_fit_inputs(result)
-    expected = segment_motions(
-        result.time_ns,
-        tcp,
-        config=CONFIG,
-        sigma_m=sigma,
-        extra_positions_m=points,
-        extra_sigma_m=points_sigma,
-    )
+    sigma, _, _ = _joint_fit_inputs(result)
+    expected = _segment_as_the_cli(result)
     tcp_only = segment_motions(result.time_ns, tcp, config=CONFIG, sigma_m=sigma)
     uniform = segment_motions(result.time_ns, tcp, config=CONFIG)
     got = [(s["start_ns"], s["end_ns"]) for s in data["segments"]]
@@ -500,15 +507,7 @@ def test_joint_fit_meets_50_ms_where_the_tcp_alone_did_not() -> None:
         extra_positions_m=extra[:, :3],
         extra_sigma_m=extra_sigma[:, :3],
     )
-    joint = segment_motions(
-        result.time_ns,
-        tcp,
-        config=CONFIG,
-        sigma_m=sigma,
-        extra_positions_m=extra,
-        extra_sigma_m=extra_sigma,
-    )
-    errors = _match(joint, truth_ns)
+    errors = _match(_segment_as_the_cli(result), truth_ns)
     assert tcp_only.max() > 200.0
     assert _match(arm_only, truth_ns).max() < tcp_only.max() / 2  # the arm points alone
     assert errors.max() < 50.0
@@ -608,14 +607,4 @@ def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: 
     motion in progress at the first frame, dropped (76). Measured now: every reach,
     nothing else; worst 62, 21, 91, 34, 100 ms."""
     _, result, truth_ns = _processed(seed)
-    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
-    sigma, extra, extra_sigma = _joint_fit_inputs(result)
-    found = segment_motions(
-        result.time_ns,
-        tcp,
-        config=CONFIG,
-        sigma_m=sigma,
-        extra_positions_m=extra,
-        extra_sigma_m=extra_sigma,
-    )
-    assert _match(found, truth_ns).max() < worst_ms
+    assert _match(_segment_as_the_cli(result), truth_ns).max() < worst_ms
