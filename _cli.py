@@ -23,6 +23,7 @@ __all__ = [
     "for_each_file",
     "main",
     "not_built",
+    "run_files",
 ]
 
 Handler = Callable[[argparse.Namespace], int]
@@ -104,6 +105,28 @@ def batch_end(
     else:
         print(f"{len(outcomes) - failed} of {len(outcomes)} {done}")
     return 2 if failed else 0
+
+
+def run_files(
+    command: str,
+    files: Sequence[str],
+    one: Callable[[str], dict[str, Any]],
+    *,
+    as_json: bool,
+    done: str,
+    single: bool,
+    key: str = "file",
+) -> int:
+    """A command over files: ``single`` (one file, its errors end the command with exit 2,
+    as for every command; ``--json`` prints its row as an object), else
+    :func:`for_each_file` then :func:`batch_end`."""
+    if single:
+        row = one(files[0])
+        if as_json:
+            print(json.dumps(row, indent=2))
+        return 0
+    outcomes = for_each_file(command, files, one, progress=not as_json)
+    return batch_end(outcomes, done, as_json, key)
 
 
 def _stage_modules() -> list[Any]:

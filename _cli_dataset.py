@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from ._cli import UsageError, add_common_args, batch_end, config_from_args, for_each_file
+from ._cli import UsageError, add_common_args, config_from_args, run_files
 
 COMMANDS = (
     "info",
@@ -405,15 +405,14 @@ def run_segment(args: argparse.Namespace) -> int:
     files = list(args.files)
     if args.out is not None and len(files) > 1:
         raise UsageError(f"--out names one file, but {len(files)} files were given")
-    if len(files) == 1:  # errors end the command (exit 2), as for every command
-        row = _segment_one(files[0], args.out, args)
-        if args.json:
-            print(json.dumps(row, indent=2))
-        return 0
-    outcomes = for_each_file(
-        "dataset segment", files, lambda f: _segment_one(f, None, args), progress=not args.json
+    return run_files(
+        "dataset segment",
+        files,
+        lambda f: _segment_one(f, args.out, args),
+        as_json=args.json,
+        done="files segmented",
+        single=len(files) == 1,
     )
-    return batch_end(outcomes, "files segmented", args.json)
 
 
 def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> dict[str, Any]:
@@ -602,13 +601,14 @@ def run_export(args: argparse.Namespace) -> int:
                 print(f"wrote {written}")
         return {"file": path, "format": args.format, "written": [str(p) for p in paths]}
 
-    if len(files) == 1:  # errors end the command (exit 2), as for every command
-        row = one(files[0])
-        if args.json:
-            print(json.dumps(row, indent=2))
-        return 0
-    outcomes = for_each_file("dataset export", files, one, progress=not args.json)
-    return batch_end(outcomes, "files exported", args.json)
+    return run_files(
+        "dataset export",
+        files,
+        one,
+        as_json=args.json,
+        done="files exported",
+        single=len(files) == 1,
+    )
 
 
 def _sessions(catalog: Any, args: argparse.Namespace) -> list[Any]:

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
-from ._cli import UsageError, add_common_args, batch_end, config_from_args, for_each_file
+from ._cli import UsageError, add_common_args, config_from_args, run_files
 
 
 def register(sub: Any) -> None:
@@ -129,13 +128,15 @@ def run(args: argparse.Namespace) -> int:
             _print_summary(str(out), result.summary)
         return {"raw": raw, "out": str(out), **result.summary.to_json()}
 
-    if args.out is not None:  # one file: errors end the command (exit 2), as for every command
-        row = one(args.raw[0])
-        if args.json:
-            print(json.dumps(row, indent=2))
-        return 0
-    outcomes = for_each_file("process", list(args.raw), one, progress=not args.json)
-    return batch_end(outcomes, f"raw sessions processed into {args.out_dir}", args.json, "raw")
+    return run_files(
+        "process",
+        list(args.raw),
+        one,
+        as_json=args.json,
+        done=f"raw sessions processed into {args.out_dir}",
+        single=args.out is not None,
+        key="raw",
+    )
 
 
 def _print_summary(out: str, s: Any) -> None:
