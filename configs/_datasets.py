@@ -33,7 +33,7 @@ class DatasetConfig:
     #: a motion must also move its TCP at least this many times the median noise of its
     #: frames: the Kinect hand's centimetre errors in a pause that the Leap did not see
     #: move the smoothed TCP there and back like a motion (synthetic seeds 0-95: 7 such
-    #: false motions at 1.3-4.2 times the Kinect's 25 mm; the true Kinect-only reaches at
+    #: false motions at 1.4-4.2 times the Kinect's 25 mm; the true Kinect-only reaches at
     #: 5.7, 15 and 16 times, the Leap-seen ones at 10 times and above). A Kinect-only
     #: motion then needs 12.5 cm. 0: off.
     segment_min_distance_sigmas: float = 5.0

@@ -26,7 +26,7 @@ Three steps, all over whole-session arrays:
    rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). The
    first guess of each boundary is where a minimum-jerk motion with the detected peak
    speed and the speeds at the detected start and end would start and end (a 37 mm reach
-   in 1.9 s crosses the stop threshold 0.45 s after its onset). Each
+   in 1.9 s reaches the stop speed 0.38 s after its onset). Each
    motion's start and end are re-estimated together as the ``(t0, t1)`` whose model
    "at rest, then ``p = g(m((t - t0) / (t1 - t0)))``, then at rest" best explains the
    *raw* positions around it; ``m`` is the minimum-jerk profile and ``g`` a quartic
@@ -79,15 +79,16 @@ Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions). 
 0-31 were used to choose the method; 32-63, first run on 2026-12-12, showed failures the
 first 32 had not (3 false motions, 1 missed reach, boundaries up to 1178 ms off) and led
 to the noise test, the minimum-jerk first guess, the cut of start-up noise and the lower
-thresholds; 64-95 were fresh then (before the last two: 4 missed, 16 beyond 50 ms, worst
-101 ms). Today, seeds 0-95 (1248 reaches, 2496 boundaries): on the true TCP every reach
-and nothing else, worst boundary 6.3 ms; on the processed TCP, fitted as ``armcap dataset
-segment`` does, one reach missed (seed 69: its end falls inside a 0.47 s gap of the
-TCP), nothing extra, median 7.5 ms, p90 22 ms, 22 boundaries beyond 50 ms (the missed
-one's two among them), worst 112 ms (a Kinect-only reach). The 50 ms target is not met on
-processed data. The history on seeds 0-15 and 16-31 (median / p90 / worst, count beyond
-50 ms; the first six rows at the former trunk process noise 0.001, the last four at 1e-4,
-``process_noise_torso``, all before the changes of 2026-12-12's second half):
+thresholds; 64-95 were fresh then (before the last two, with the noise test at 6: 4
+missed, 16 beyond 50 ms, worst 101 ms). Today, seeds 0-95 (1248 reaches, 2496
+boundaries): on the true TCP every reach and nothing else, worst boundary 6.3 ms; on the
+processed TCP, fitted as ``armcap dataset segment`` does, one reach missed (seed 69: its
+end falls inside a 0.47 s gap of the TCP), nothing extra, median 7.5 ms, p90 22 ms, 22
+boundaries beyond 50 ms (the missed one's two among them), worst 112 ms (a Kinect-only
+reach). The 50 ms target is not met on processed data. The history on seeds 0-15 and
+16-31 (median / p90 / worst, count beyond 50 ms; the first six rows at the former trunk
+process noise 0.001, the last four at 1e-4, ``process_noise_torso``, all before the
+changes of 2026-12-12's second half):
 
 ==================================  ======================  ===========================
 TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
@@ -923,7 +924,7 @@ def segment_motions(
         peak = float(np.nanmax(speed[a : b + 1]))
         # The first guess: where a minimum-jerk motion with this peak speed, at this
         # speed at the detected start and end, would start and end (a slow motion's speed
-        # crosses the thresholds long after it started: a 37 mm reach in 1.9 s, 0.45 s).
+        # crosses the thresholds long after it started: a 37 mm reach in 1.9 s, 0.38 s).
         start_s, end_s = _min_jerk_extent(
             float(grid_s[a]), float(grid_s[b]), float(speed[a]), float(speed[b]), peak
         )

@@ -602,9 +602,9 @@ def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: 
     Kinect hand's excursions in pauses that the Leap did not see counted as motions (35:
     an 11 cm swing there and back, 48: the 4 cm the TCP moves as the Leap first sees the
     hand, 60: a 6.6 cm swing at the end), a reach that came to rest 0.19 s before the
-    last frame was dropped (48), a 37 mm reach in 1.9 s started 227 ms late (44), and the
-    Kinect-only start-up noise that the hysteresis joined to the first reach made it a
-    motion in progress at the first frame, dropped (76). Measured now: every reach,
-    nothing else; worst 62, 21, 91, 34, 100 ms."""
+    last frame was dropped (48), a 37 mm reach in 1.9 s started 227 ms late (44; now
+    31 ms), and the Kinect-only start-up noise that the hysteresis joined to the first
+    reach made it a motion in progress at the first frame, dropped (76). Measured now:
+    every reach, nothing else; worst boundary 62, 47, 91, 32, 100 ms."""
     _, result, truth_ns = _processed(seed)
     assert _match(_segment_as_the_cli(result), truth_ns).max() < worst_ms
