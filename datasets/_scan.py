@@ -97,21 +97,28 @@ def _parse(opcode: int, payload: bytes) -> McapRecord | None:
     return None  # indexes, statistics, summary offsets: not needed by a scan
 
 
-def _chunk_records(chunk: Chunk) -> list[McapRecord]:
-    if chunk.compression == "zstd":
+def _decompress(compression: str, data: bytes, size: int, *, partial: bool = False) -> bytes:
+    """A chunk's records from its ``compression``; ``partial``: of a compressed stream
+    whose end is missing, as much as its available bytes decode (streaming)."""
+    if compression == "zstd":
         import zstandard
 
-        data = zstandard.ZstdDecompressor().decompress(
-            chunk.data, max_output_size=chunk.uncompressed_size
-        )
-    elif chunk.compression == "lz4":
+        if partial:
+            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
         import lz4.frame  # type: ignore[import-not-found]
 
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
-        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+        if partial:
+            return lz4.frame.LZ4FrameDecompressor().decompress(data)
+        return lz4.frame.decompress(data)
+    if compression == "":
+        return data
+    raise ValueError(f"unknown chunk compression {compression!r}")
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord]:
+    data = _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
     if len(data) != chunk.uncompressed_size:
         raise ValueError(
             f"chunk decompresses to {len(data)} bytes, expected {chunk.uncompressed_size}"
@@ -148,23 +155,11 @@ def _salvage_chunk(payload: bytes) -> list[McapRecord]:
     try:
         if len(payload) < _CHUNK_FIXED.size:
             return []
-        *_, compression_len = _CHUNK_FIXED.unpack_from(payload)
+        *_, size, _, compression_len = _CHUNK_FIXED.unpack_from(payload)
         pos = _CHUNK_FIXED.size
         compression = payload[pos : pos + compression_len].decode("utf-8")
         pos += compression_len + 8  # the records' length, which the truncation broke
-        compressed = payload[pos:]
-        if compression == "zstd":
-            import zstandard
-
-            data = zstandard.ZstdDecompressor().decompressobj().decompress(compressed)
-        elif compression == "lz4":
-            import lz4.frame  # type: ignore[import-not-found]
-
-            data = lz4.frame.LZ4FrameDecompressor().decompress(compressed)
-        elif compression == "":
-            data = compressed
-        else:
-            return []
+        data = _decompress(compression, payload[pos:], size, partial=True)
         records: list[McapRecord] = []
         at = 0
         while at + 9 <= len(data):
