@@ -495,14 +495,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     out = write_segments(path, records, out_path)
 
     def as_json(m: Any) -> dict[str, Any]:
-        return {
-            "index": m.index,
-            "start_ns": m.start_ns,
-            "end_ns": m.end_ns,
-            "duration_s": m.duration_s,
-            "peak_speed_m_s": m.peak_speed_m_s,
-            "distance_m": m.distance_m,
-        }
+        return {**dataclasses.asdict(m), "duration_s": m.duration_s}
 
     row = {
         "file": out.path,
