@@ -285,7 +285,14 @@ def _window_ns(info: DatasetInfo, start_s: float, end_s: float) -> tuple[int, in
             f"{info.path}: trim window: expected 0 <= start < end, got {start_s} .. {end_s} s",
             path=info.path,
         )
-    return info.start_ns + round(start_s * 1e9), info.start_ns + round(end_s * 1e9)
+    lo, hi = info.start_ns + round(start_s * 1e9), info.start_ns + round(end_s * 1e9)
+    if info.end_ns is not None and lo > info.end_ns:
+        raise DatasetError(
+            f"{info.path}: trim window {start_s} .. {end_s} s starts after the data, which "
+            f"spans 0 .. {info.duration_s:.3f} s from its first message",
+            path=info.path,
+        )
+    return lo, hi
 
 
 def trim(path: str | Path, out: str | Path, *, start_s: float, end_s: float) -> DatasetInfo:

@@ -86,6 +86,9 @@ def test_trim_rejects_bad_windows(tmp_path) -> None:
     src = _session(tmp_path / "a.mcap", n=10)
     with pytest.raises(ValueError, match="expected 0 <= start < end"):
         trim(src, tmp_path / "o.mcap", start_s=2.0, end_s=1.0)
+    # A window past the last message would write a file of the static topics alone.
+    with pytest.raises(ValueError, match=r"starts after the data, which spans 0 \.\. 0\.090 s"):
+        trim(src, tmp_path / "o.mcap", start_s=0.1, end_s=5.0)
     assert not (tmp_path / "o.mcap").exists()
 
 
