@@ -122,8 +122,9 @@ def register(sub: Any) -> None:
         group,
         "merge",
         "merge files of one session",
-        "Merge messages in time order; subject, task, arm and calibration must agree "
-        "unless --force (then the first file's values are kept and the conflicts recorded).",
+        "Merge messages in time order; every file must be an armcap session and subject, "
+        "task, arm and calibration must agree unless --force (then the first file's values "
+        "are kept and the conflicts recorded).",
         run_merge,
     )
     merge.add_argument("files", metavar="FILE", nargs="+")

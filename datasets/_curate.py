@@ -457,9 +457,9 @@ def merge(paths: Sequence[str | Path], out: str | Path, *, force: bool = False) 
     Raises
     ------
     MergeConflictError
-        Subject, task or arm of the ``armcap.session`` records differ, or two files carry
-        different calibration attachments, and ``force`` is False; the message names the
-        key and both values.
+        Subject, task or arm of the ``armcap.session`` records differ, two files carry
+        different calibration attachments, or a file has no ``armcap.session`` record (not
+        an armcap file), and ``force`` is False; the message names the key and the values.
 
     Notes
     -----
@@ -475,6 +475,18 @@ def merge(paths: Sequence[str | Path], out: str | Path, *, force: bool = False) 
         raise DatasetError("merge: give at least two files", path=None)
     srcs = [check_dataset_path(p) for p in paths]
     infos = [dataset_info(p) for p in srcs]
+    for info in infos:
+        if METADATA_SESSION not in info.metadata and not force:
+            # Not an armcap file: its time base, topics and subject are unknown, so a merge
+            # could put it decades away from the session (a foreign file's log times).
+            raise MergeConflictError(
+                f"{info.path}: no '{METADATA_SESSION}' metadata record, so it is not an "
+                "armcap session file and may use another time base (pass --force to merge "
+                "it anyway)",
+                path=info.path,
+                key=METADATA_SESSION,
+                values=tuple("yes" if METADATA_SESSION in i.metadata else "no" for i in infos),
+            )
     metadata, conflicts = _merge_metadata(infos, force=force)
     attachments: dict[str, tuple[str, str, bytes, int]] = {}
     for src, info in zip(srcs, infos, strict=True):

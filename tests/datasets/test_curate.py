@@ -25,6 +25,7 @@ from armcap.datasets import (
     trim,
     write_segments,
 )
+from mcap.writer import Writer
 
 T0 = 1_000_000_000_000
 DT = 10_000_000  # 100 Hz
@@ -140,6 +141,26 @@ def test_merge_conflicting_calibration_names_the_attachment(tmp_path) -> None:
     b = _session(tmp_path / "b.mcap", calibration=b"[cal]\na = 2\n", t0=T0 + 10**10)
     with pytest.raises(MergeConflictError, match="attachment 'calibration.toml' differs"):
         merge([a, b], tmp_path / "m.mcap")
+
+
+def test_merge_of_a_file_that_is_not_an_armcap_session_is_an_error_unless_forced(
+    tmp_path,
+) -> None:
+    a = _session(tmp_path / "a.mcap")
+    foreign = tmp_path / "foreign.mcap"
+    with open(foreign, "wb") as f:  # another tool's file: log times from 0
+        writer = Writer(f)
+        writer.start()
+        schema = writer.register_schema("x", "jsonschema", b"{}")
+        channel = writer.register_channel("/foo", "json", schema)
+        writer.add_message(channel, log_time=0, data=b'{"x": 1}', publish_time=0)
+        writer.finish()
+    with pytest.raises(MergeConflictError, match="foreign.mcap: no 'armcap.session'") as err:
+        merge([a, foreign], tmp_path / "m.mcap")
+    assert err.value.values == ("yes", "no")
+    assert not (tmp_path / "m.mcap").exists()
+    info = merge([a, foreign], tmp_path / "m.mcap", force=True)
+    assert info.topics["/foo"].messages == 1 and info.topics[TOPIC_TCP].messages == 300
 
 
 def test_cli_merge_conflict_is_one_line_exit_2(tmp_path, capsys) -> None:
