@@ -84,6 +84,9 @@ class SensorStatus:
         Frames on which the per-frame hook (live view, online processing) failed.
     skipped_records : int
         Malformed lines or frames the file reader skipped (known once the file ends).
+    link : str
+        A live source's connection problem, empty when connected (and for files):
+        ``"never connected: <last error>"`` or ``"connection lost: <last error>"``.
     """
 
     name: str
@@ -99,6 +102,7 @@ class SensorStatus:
     error: str
     hook_errors: int = 0
     skipped_records: int = 0
+    link: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,7 +213,26 @@ class _SourceState:
             error=self.error,
             hook_errors=self.hook_errors,
             skipped_records=self.skipped_records,
+            link=self.link(),
         )
+
+    def link(self) -> str:
+        """A live source's connection problem (see :attr:`SensorStatus.link`), else ""."""
+        stats = getattr(self.source, "stats", None)
+        if not (_is_live(self.source) and callable(stats)):
+            return ""
+        try:
+            s = stats()
+            connections, connected = int(s.connections), bool(s.connected)
+            error = s.last_error
+        except Exception:  # a source without the live counters
+            return ""
+        detail = f": {error}" if error else ""
+        if connections == 0:
+            return f"never connected{detail}"
+        if not connected and not self.finished:
+            return f"connection lost{detail}"
+        return ""
 
 
 def _is_live(source: FrameSource) -> bool:
@@ -334,7 +357,8 @@ def record_session(
         The ``.mcap`` file to write (replaced if it exists).
     duration_s : float, optional
         Stop after this much recorded time (per source, from its first frame), or wall
-        time in real time. Default: until every source ends, or Ctrl-C.
+        time in real time or with a live source (which may deliver no frame at all, e.g.
+        a Leap service that is not running). Default: until every source ends, or Ctrl-C.
     realtime : bool
         Replay file sources at their recorded pace instead of as fast as possible.
     metadata : mapping of str to str, optional
@@ -379,6 +403,7 @@ def record_session(
     stop = stop_event or threading.Event()
     states = [_SourceState(src) for src in sources]
     duration_ns = None if duration_s is None else int(round(duration_s * 1e9))
+    wall_clock = realtime or any(_is_live(src) for src in sources)
     t0 = time.monotonic()
     writer = DatasetWriter(
         out_path,
@@ -434,10 +459,12 @@ def record_session(
         interrupted = False
         duration_reached = False
         try:
-            while any(th.is_alive() for th in threads):
+            # Leave on a stop at once: a live source's thread may wait for a frame that
+            # never comes (its service not running) until _join_sources closes it.
+            while any(th.is_alive() for th in threads) and not stop.is_set():
                 time.sleep(0.05)
                 now = time.monotonic()
-                if realtime and duration_s is not None and now - t0 >= duration_s:
+                if wall_clock and duration_s is not None and now - t0 >= duration_s:
                     duration_reached = True
                     stop.set()
                 if status_callback is not None and now >= next_status:
@@ -530,6 +557,8 @@ def format_status(status: RecorderStatus) -> str:
             text += f" conf {conf}"
         if s.error:
             text += " ERROR"
+        elif s.link:
+            text += " NOT CONNECTED"
         elif s.finished:
             text += " done"
         parts.append(text)
@@ -554,6 +583,8 @@ def format_summary(summary: RecordingSummary) -> str:
         lines.append(line)
         if s.error:
             lines.append(f"    error: {s.error}")
+        if s.link:
+            lines.append(f"    {s.link}")
         if s.skipped_records:
             lines.append(
                 f"    {s.skipped_records} malformed records skipped by the reader (listed in "

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from armcap.capture import (
     KinectFrame,
+    LeapWebSocketSource,
     format_status,
     format_summary,
     frame_from_message,
@@ -99,6 +100,35 @@ def test_duration_cuts_recorded_time(session, tmp_path):
     span_s = (arrays.device_times_ns[-1] - arrays.device_times_ns[0]) / 1e9
     assert 1.9 < span_s < 2.0
     assert 55 <= len(arrays.times_ns) <= 61
+
+
+def test_duration_is_wall_time_with_a_live_source_that_never_connects(session, tmp_path):
+    # Before: the Leap service not running, the recorder waited for its first frame
+    # forever (--duration counted from a source's first frame) and said nothing of why.
+    leap = LeapWebSocketSource(
+        "ws://127.0.0.1:9/v6.json", reconnect_initial_s=0.02, reconnect_max_s=0.05
+    )  # nothing listens on port 9
+    statuses = []
+    t0 = time.monotonic()
+    try:
+        summary = record_session(
+            [session.kinect_source(), leap],
+            tmp_path / "no-leap.mcap",
+            duration_s=0.5,
+            config=CaptureConfig(status_interval_s=0.1),
+            status_callback=statuses.append,
+        )
+    finally:
+        leap.close()
+    assert time.monotonic() - t0 < 5.0
+    assert summary.stopped_by == "duration"
+    kinect, live = summary.sensors
+    assert 13 <= kinect.frames <= 16 and live.frames == 0  # 0.5 s of the file at 30 Hz
+    assert live.link.startswith("never connected: connect ws://127.0.0.1:9/v6.json")
+    assert "refused" in live.link.lower() and kinect.link == ""
+    assert "NOT CONNECTED" in format_status(statuses[-1])
+    assert "never connected" in format_summary(summary)
+    assert dataset_info(tmp_path / "no-leap.mcap").from_summary
 
 
 class _BrokenSource:
