@@ -167,9 +167,15 @@ def read_segment_samples(
     if isinstance(segment, SegmentRecord):
         seg = segment
     else:
-        found = [s for s in read_segments(path) if s.index == int(segment)]
+        segments = read_segments(path)
+        found = [s for s in segments if s.index == int(segment)]
         if not found:
-            raise SegmentReferenceError(f"{path}: no segment {segment} on '/segments'")
+            have = (
+                f"it has segments {segments[0].index}..{segments[-1].index}"
+                if segments
+                else "it has none (run 'armcap process', then 'armcap dataset segment')"
+            )
+            raise SegmentReferenceError(f"{path}: no segment {segment} on '/segments'; {have}")
         seg = found[0]
     where = f"{label}#{seg.index}"
     with DatasetReader(path) as reader:

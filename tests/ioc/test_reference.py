@@ -155,8 +155,15 @@ def test_left_arm_is_mirrored(tmp_path: Path, human_motion: tuple) -> None:
 def test_segment_errors(tmp_path: Path, human_motion: tuple) -> None:
     cfg, fns, result = human_motion
     path = write_motion_dataset(tmp_path / "m.mcap", [result], fns, cfg)
-    with pytest.raises(SegmentReferenceError, match="no segment 7"):
+    with pytest.raises(
+        SegmentReferenceError, match="no segment 7 on '/segments'; it has segments 0..0"
+    ):
         reference_from_segment(path, 7, config=cfg)
+    unsegmented = tmp_path / "unsegmented.mcap"
+    with DatasetWriter(unsegmented, fsync=False):  # a raw session: no /segments
+        pass
+    with pytest.raises(SegmentReferenceError, match=r"it has none \(run 'armcap process'"):
+        reference_from_segment(unsegmented, 0, config=cfg)
     raw = tmp_path / "raw.mcap"
     with DatasetWriter(raw, fsync=False) as w:
         w.write(TOPIC_SEGMENTS, Segment(index=0, start_ns=0, end_ns=10), log_time_ns=0)
