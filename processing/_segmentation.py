@@ -85,7 +85,11 @@ boundaries): on the true TCP every reach and nothing else, worst boundary 6.3 ms
 processed TCP, fitted as ``armcap dataset segment`` does, one reach missed (seed 69: its
 end falls inside a 0.47 s gap of the TCP), nothing extra, median 7.5 ms, p90 22 ms, 22
 boundaries beyond 50 ms (the missed one's two among them), worst 112 ms (a Kinect-only
-reach). The 50 ms target is not met on processed data. The history on seeds 0-15 and
+reach). The 50 ms target is not met on processed data. Noise alone sets a floor there:
+the true TCP plus white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47
+boundaries beyond 50 ms on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's
+``true+1mm`` row), more than the processed TCP's 22 with its 2-3 mm error, which the
+joint fit of the arm points and axes makes up for. The history on seeds 0-15 and
 16-31 (median / p90 / worst, count beyond 50 ms; the first six rows at the former trunk
 process noise 0.001, the last four at 1e-4, ``process_noise_torso``, all before the
 changes of 2026-12-12's second half):

@@ -12,7 +12,10 @@ elbow, wrist and hand in the body frame (``arm_points_in_body``) and the TCP's
 orientation (``tcp_axis_points_m``), as ``armcap dataset segment`` does
 (``processed``); the same without the orientation (``processed-arm``); the TCP alone
 with its Leap-flag noise (``processed-tcp``); the same without it
-(``processed-uniform``); and the true one.
+(``processed-uniform``); the true one; and the true one plus white Gaussian noise of 1 mm
+RMS (3-D) per frame (``true+1mm``, uniform weights), the floor that noise alone sets: a
+slow reach leaves rest with its position growing like ``(t - t0)³``, so a millimetre of
+error hides tens of milliseconds of its start or end.
 """
 
 from __future__ import annotations
@@ -70,7 +73,10 @@ def errors_ms(found, truth_ns):
     return np.array(out), len(spans) - len(used)
 
 
-NAMES = ("processed", "processed-arm", "processed-tcp", "processed-uniform", "true")
+NAMES = ("processed", "processed-arm", "processed-tcp", "processed-uniform", "true", "true+1mm")
+
+#: RMS (3-D) of the white noise added to the true TCP for the ``true+1mm`` row.
+WHITE_NOISE_M = 1e-3
 
 
 def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int]]]:
@@ -83,13 +89,18 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int
         "extra_positions_m": np.concatenate([points, axes], axis=1),
         "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
     }
+    rng = np.random.default_rng(seed)
+    noisy_tcp = true_tcp + rng.normal(0.0, WHITE_NOISE_M / np.sqrt(3.0), true_tcp.shape)
     runs = (
         ("processed", tcp, sigma_m, joint),
         ("processed-arm", tcp, sigma_m, arm),
         ("processed-tcp", tcp, sigma_m, {}),
         ("processed-uniform", tcp, None, {}),
         ("true", true_tcp, None, {}),
+        ("true+1mm", noisy_tcp, None, {}),
     )
+    rmse_of = {name: 1e3 * WHITE_NOISE_M if name == "true+1mm" else rmse_mm for name in NAMES}
+    rmse_of["true"] = 0.0
     lines, out = [], {}
     for name, positions, sigma, kwargs in runs:
         t0 = time.process_time()
@@ -100,7 +111,7 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int
         out[name] = (np.abs(err).ravel(), missed, extra)
         worst = np.nanmax(np.abs(err), axis=1)
         lines.append(
-            f"seed {seed} {name:17s} TCP RMSE {0 if name == 'true' else rmse_mm:.1f} mm: "
+            f"seed {seed} {name:17s} TCP RMSE {rmse_of[name]:.1f} mm: "
             f"{len(truth_ns)} reaches, missed {missed}, extra {extra}, "
             f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) "
             f"{np.round(worst).astype(int).tolist()}"
