@@ -38,6 +38,25 @@ def write_calibration_toml() -> Callable[[Path, np.ndarray], Path]:
     return write
 
 
+@pytest.fixture(scope="session")
+def write_foreign_mcap() -> Callable[..., Path]:
+    """``write(path, topic="/x", log_time_ns=1)``: a valid MCAP of another tool (one JSON
+    message, no armcap metadata, no protobuf schema)."""
+    from mcap.writer import Writer
+
+    def write(path: Path, topic: str = "/x", log_time_ns: int = 1) -> Path:
+        with open(path, "wb") as f:
+            writer = Writer(f)
+            writer.start()
+            schema = writer.register_schema("x", "jsonschema", b"{}")
+            channel = writer.register_channel(topic, "json", schema)
+            writer.add_message(channel, log_time=log_time_ns, data=b"{}", publish_time=log_time_ns)
+            writer.finish()
+        return path
+
+    return write
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Compiled casadi functions (ioc) go to pytest's cache folder, not the user's ~/.cache:
     built once (about 2 s per model variant) and reused across runs of the suite."""

@@ -25,7 +25,6 @@ from armcap.datasets import (
     trim,
     write_segments,
 )
-from mcap.writer import Writer
 
 T0 = 1_000_000_000_000
 DT = 10_000_000  # 100 Hz
@@ -144,17 +143,11 @@ def test_merge_conflicting_calibration_names_the_attachment(tmp_path) -> None:
 
 
 def test_merge_of_a_file_that_is_not_an_armcap_session_is_an_error_unless_forced(
-    tmp_path,
+    tmp_path, write_foreign_mcap
 ) -> None:
     a = _session(tmp_path / "a.mcap")
-    foreign = tmp_path / "foreign.mcap"
-    with open(foreign, "wb") as f:  # another tool's file: log times from 0
-        writer = Writer(f)
-        writer.start()
-        schema = writer.register_schema("x", "jsonschema", b"{}")
-        channel = writer.register_channel("/foo", "json", schema)
-        writer.add_message(channel, log_time=0, data=b'{"x": 1}', publish_time=0)
-        writer.finish()
+    # another tool's file: log times from 0
+    foreign = write_foreign_mcap(tmp_path / "foreign.mcap", "/foo", log_time_ns=0)
     with pytest.raises(MergeConflictError, match="foreign.mcap: no 'armcap.session'") as err:
         merge([a, foreign], tmp_path / "m.mcap")
     assert err.value.values == ("yes", "no")

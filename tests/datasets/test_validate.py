@@ -19,7 +19,6 @@ from armcap.datasets import (
     validate_dataset,
     write_segments,
 )
-from mcap.writer import Writer
 
 T0 = 5_000_000_000
 DT = 33_333_333
@@ -114,7 +113,7 @@ def test_truncated_file_is_reported_with_recover_hint(tmp_path, capsys) -> None:
     assert "Traceback" not in out.err
 
 
-def test_foreign_and_missing_files_never_raise(tmp_path, capsys) -> None:
+def test_foreign_and_missing_files_never_raise(tmp_path, capsys, write_foreign_mcap) -> None:
     text = tmp_path / "notes.mcap"
     text.write_text("not an mcap file\n")
     assert validate_dataset(text).corrupt
@@ -122,14 +121,7 @@ def test_foreign_and_missing_files_never_raise(tmp_path, capsys) -> None:
     missing = validate_dataset(tmp_path / "nope.mcap")
     assert missing.issues[0].check == "file" and "no such file" in missing.issues[0].message
     # A valid MCAP without armcap metadata or protobuf schemas.
-    other = tmp_path / "other.mcap"
-    with other.open("wb") as f:
-        w = Writer(f)
-        w.start()
-        schema = w.register_schema("x", "jsonschema", b"{}")
-        ch = w.register_channel("/x", "json", schema)
-        w.add_message(ch, log_time=1, data=b"{}", publish_time=1)
-        w.finish()
+    other = write_foreign_mcap(tmp_path / "other.mcap")
     report = validate_dataset(other)
     assert not report.ok() and _issues(report, "metadata")
     assert main(["dataset", "validate", "--json", str(text), str(other)]) == 1
