@@ -526,10 +526,18 @@ def _record_source_reports(writer: DatasetWriter, states: list[_SourceState]) ->
 
 
 def _join_sources(threads: list[threading.Thread], states: list[_SourceState]) -> None:
+    # A live source blocks in frames() until closed (which then drains its queue): close
+    # it now rather than after the wait below, which would add a second to every stop.
+    for th, state in zip(threads, states, strict=True):
+        if th.is_alive() and _is_live(state.source):
+            close = getattr(state.source, "close", None)
+            if close is not None:
+                with contextlib.suppress(Exception):
+                    close()
     deadline = time.monotonic() + 1.0
     for th in threads:
         th.join(timeout=max(0.0, deadline - time.monotonic()))
-    # Live sources may block in frames() until closed.
+    # Any other source still blocking is closed too.
     for th, state in zip(threads, states, strict=True):
         if th.is_alive():
             close = getattr(state.source, "close", None)
