@@ -923,7 +923,7 @@ def segment_motions(
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
     huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
     paths = _point_speeds(times, points, speed, config)
-    kept: list[tuple[float, float, float]] = []  # (start_s, end_s, peak)
+    kept: list[tuple[float, float, float, float, float]] = []  # start_s, end_s, peak, lo, hi
     for i, (a, b) in enumerate(merged):
         peak = float(np.nanmax(speed[a : b + 1]))
         # The first guess: where a minimum-jerk motion with this peak speed, at this
@@ -963,16 +963,20 @@ def segment_motions(
         pause_s = config.segment_min_pause_s
         if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
             continue
-        kept.append((start_s, end_s, peak))
+        kept.append((start_s, end_s, peak, lo, hi))
 
     out: list[MotionSegment] = []
-    for start_s, end_s, peak in kept:
+    for start_s, end_s, peak, lo, hi in kept:
         if end_s - start_s < config.segment_min_duration_s:
             continue
         start_ns = int(times[0] + round(start_s * 1e9))
         end_ns = int(times[0] + round(end_s * 1e9))
-        p0 = _position_at(times, positions, valid, start_ns)
-        p1 = _position_at(times, positions, valid, end_ns)
+        # A boundary inside a gap of the TCP: the rest on its far side, within the fit
+        # window, holds the position (a reach whose last 0.2 s the tracking lost).
+        rest_before = valid & (t_all_s >= lo) & (t_all_s <= start_s)
+        rest_after = valid & (t_all_s >= end_s) & (t_all_s <= hi)
+        p0 = _position_at(times, positions, valid, start_ns, rest_before)
+        p1 = _position_at(times, positions, valid, end_ns, rest_after)
         distance = float(np.linalg.norm(p1 - p0))
         if not distance >= config.segment_min_distance_m:
             continue
@@ -1065,12 +1069,22 @@ def _noise_scale(
 
 
 def _position_at(
-    times: IntArray, positions: FloatArray, valid: npt.NDArray[np.bool_], t_ns: int
+    times: IntArray,
+    positions: FloatArray,
+    valid: npt.NDArray[np.bool_],
+    t_ns: int,
+    rest: npt.NDArray[np.bool_],
 ) -> FloatArray:
-    """Mean of the valid positions within 100 ms of ``t_ns`` (robust to noise)."""
+    """Mean of the valid positions within 100 ms of ``t_ns`` (robust to noise); without
+    any, of those within 100 ms of the ``rest`` frame nearest to ``t_ns`` (NaN without
+    one)."""
     near = valid & (np.abs(times - t_ns) <= 100_000_000)
     if not near.any():
-        return np.full(3, np.nan)
+        if not rest.any():
+            return np.full(3, np.nan)
+        rest_idx = np.flatnonzero(rest)
+        nearest = int(rest_idx[np.argmin(np.abs(times[rest_idx] - t_ns))])
+        near = rest & (np.abs(times - times[nearest]) <= 100_000_000)
     return np.asarray(positions[near].mean(axis=0))
 
 

@@ -59,6 +59,23 @@ def test_min_jerk_reaches_are_found_exactly() -> None:
     assert all(s.peak_speed_m_s > 0.2 and s.distance_m > 0.2 for s in found)
 
 
+def test_a_reach_whose_end_the_tracking_lost_is_found() -> None:
+    # The TCP is lost (NaN) for 0.5 s from 0.2 s before the second reach's end: longer
+    # than segment_max_gap_s, so the speed has a gap there. The fit still finds the end
+    # from the frames around the gap; the distance, which needs the position at the end,
+    # used to be NaN (no frame within 100 ms of it) and the reach was dropped (synthetic
+    # seed 69, processed, below).
+    spans = [(1.0, 2.2), (3.0, 4.5), (5.1, 6.0)]
+    t, p = _min_jerk_track(spans)
+    lost = (t / 1e9 > 4.3) & (t / 1e9 < 4.8)
+    p[lost] = np.nan
+    assert (lost.sum() - 1) / 30.0 > CONFIG.segment_max_gap_s
+    found = segment_motions(t, p, config=CONFIG)
+    errors = _match(found, (np.array(spans) * 1e9).astype(np.int64))
+    assert errors.max() < 5.0
+    assert found[1].distance_m == pytest.approx(0.25 * np.hypot(1.0, 0.5), rel=1e-3)
+
+
 @pytest.mark.parametrize("seed", [0, 3])
 def test_true_tcp_of_synthetic_sessions_within_50_ms(seed: int) -> None:
     times, tcp, truth = _truth_tcp(seed)
@@ -595,7 +612,8 @@ def test_tcp_axis_points_are_the_rotation_columns_times_the_lever() -> None:
 
 
 @pytest.mark.parametrize(
-    ("seed", "worst_ms"), [(35, 100.0), (44, 50.0), (48, 100.0), (60, 50.0), (76, 150.0)]
+    ("seed", "worst_ms"),
+    [(35, 100.0), (44, 50.0), (48, 100.0), (60, 50.0), (69, 50.0), (76, 150.0)],
 )
 def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: float) -> None:
     """Synthetic seeds where, fitted as ``armcap dataset segment`` does, the occluded
@@ -604,7 +622,8 @@ def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: 
     hand, 60: a 6.6 cm swing at the end), a reach that came to rest 0.19 s before the
     last frame was dropped (48), a 37 mm reach in 1.9 s started 227 ms late (44; now
     31 ms), and the Kinect-only start-up noise that the hysteresis joined to the first
-    reach made it a motion in progress at the first frame, dropped (76). Measured now:
-    every reach, nothing else; worst boundary 62, 47, 91, 32, 100 ms."""
+    reach made it a motion in progress at the first frame, dropped (76), and a reach
+    whose end fell inside a 0.47 s gap of the TCP was dropped (69). Measured now: every
+    reach, nothing else; worst boundary 62, 47, 91, 32, 30, 100 ms."""
     _, result, truth_ns = _processed(seed)
     assert _match(_segment_as_the_cli(result), truth_ns).max() < worst_ms
