@@ -82,17 +82,17 @@ to the noise test, the minimum-jerk first guess, the cut of start-up noise and t
 thresholds; 64-95 were fresh then (before the last two, with the noise test at 6: 4
 missed, 16 beyond 50 ms, worst 101 ms). Today, seeds 0-95 (1248 reaches, 2496
 boundaries): on the true TCP every reach and nothing else, worst boundary 6.3 ms; on the
-processed TCP, fitted as ``armcap dataset segment`` does, one reach missed (seed 69: its
-end falls inside a 0.47 s gap of the TCP), nothing extra, median 7.5 ms, p90 22 ms, 22
-boundaries beyond 50 ms (the missed one's two among them), worst 112 ms (a Kinect-only
-reach). The 50 ms target is not met on processed data. Noise alone sets a floor there:
-the true TCP plus white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47
-boundaries beyond 50 ms on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's
-``true+1mm`` row), more than the processed TCP's 22 with its 2-3 mm error, which the
-joint fit of the arm points and axes makes up for. The history on seeds 0-15 and
-16-31 (median / p90 / worst, count beyond 50 ms; the first six rows at the former trunk
-process noise 0.001, the last four at 1e-4, ``process_noise_torso``, all before the
-changes of 2026-12-12's second half):
+processed TCP, fitted as ``armcap dataset segment`` does, every reach and nothing else
+(seed 69's reach, whose end falls inside a 0.47 s gap of the TCP, was missed until its
+end position was taken from the rest beyond the gap; now 4 and 13 ms off), median 7.5
+ms, p90 22 ms, 20 boundaries beyond 50 ms, worst 112 ms (a Kinect-only reach). The 50 ms
+target is not met on processed data. Noise alone sets a floor there: the true TCP plus
+white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47 boundaries beyond 50 ms
+on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's ``true+1mm`` row), more
+than the processed TCP's 20 with its 2-3 mm error, which the joint fit of the arm points
+and axes makes up for. The history on seeds 0-15 and 16-31 (median / p90 / worst, count
+beyond 50 ms; the first six rows at the former trunk process noise 0.001, the last four
+at 1e-4, ``process_noise_torso``, all before the changes of 2026-12-12's second half):
 
 ==================================  ======================  ===========================
 TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
