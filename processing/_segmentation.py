@@ -139,7 +139,12 @@ factor on the Kinect-only TCP, wrist and hand ``sigma`` 1 / 3; a longer fit wind
 and 1 s of rest beyond the search instead of 0.2) 0 / 3 and 0 / 3, but medians 7.4-7.6 /
 7.9-8.8 ms; the same bounded by the previous motion's refined end and 0.3 s before the
 next one's detected start 2 / 2 and 2 / 2; a bend prior growing with the square of the
-path length (a joint-space reach's sagitta) 8 / 15, with its square root 2 / 1.
+path length (a joint-space reach's sagitta) 8 / 15, with its square root 2 / 1. Also
+dropped (seeds 0-95 after the gap fix, against 20 beyond 50 ms): a bend prior split
+into the component along each point's chord and the two across it (the true synthetic
+paths bend 0.37 and 0.87 path lengths RMS, medians over 52 reaches), along / across
+0.3 / 0.6: 23 (and one reach missed), 0.15 / 0.3: 37, 0.15 / 0.6: 54 (one missed), 0.2 /
+0.45: 31, 0.45 / 0.3: 30, 0.3 / 0.2: 25; the isotropic 0.3 stays.
 
 Features that do not depend on the body frame do not help, because every one of them
 needs a Kinect-only joint as its reference. The body frame's error is mostly its
