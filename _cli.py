@@ -1,6 +1,7 @@
 """The armcap command line: one subcommand per stage, each defined in its own ``_cli_*`` module.
 
-Every subcommand takes ``--config FILE``. Errors from the :class:`ArmcapError` tree are
+Every subcommand takes ``--config FILE``. Errors from the :class:`ArmcapError` tree, and
+the machine's own (``OSError``: an output folder that is a file, a denied permission), are
 printed as one clear line and exit with status 2; stages not built yet exit with 3.
 """
 
@@ -10,6 +11,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
 from . import __version__
@@ -187,3 +189,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error
         return 141
+    except OSError as exc:  # the machine said no (a folder that is a file, permissions, ...)
+        print(f"armcap {args.command}: error: {_os_error_text(exc)}", file=sys.stderr)
+        return 2
+
+
+def _os_error_text(exc: OSError) -> str:
+    """``<path>: <reason>`` of an OSError, clearer where a folder was expected."""
+    if exc.filename is None:
+        return str(exc)
+    path = Path(str(exc.filename))
+    if isinstance(exc, FileExistsError) and path.exists() and not path.is_dir():
+        return f"{path}: exists and is not a folder (an output folder was expected)"
+    return f"{path}: {exc.strerror or exc}"

@@ -61,6 +61,23 @@ def test_bad_config_is_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize(
+    "command",
+    [["demo", "--no-ioc", "--out"], ["calibrate", "render-synthetic", "--out"]],
+)
+def test_an_output_folder_that_is_a_file_is_one_clear_line(
+    command: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: FileExistsError from mkdir, as a traceback.
+    taken = tmp_path / "notes.txt"
+    taken.write_text("not a folder\n")
+    code = main([*command, str(taken)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert f"{taken}: exists and is not a folder" in err
+    assert taken.read_text() == "not a folder\n"
+
+
 def test_every_command_is_built() -> None:
     """No subcommand is left on the ``not_built`` placeholder."""
     for path, leaf in _leaf_parsers(build_parser()):

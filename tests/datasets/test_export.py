@@ -158,6 +158,16 @@ def test_cli_export_json_lists_the_files(tmp_path, capsys) -> None:
     assert sorted(data["written"]) == sorted(str(p) for p in out.iterdir())
 
 
+def test_cli_export_to_a_folder_that_is_a_file_is_one_line(tmp_path, capsys) -> None:
+    src, _, _ = _file(tmp_path / "s.mcap")
+    taken = tmp_path / "export"
+    taken.write_bytes(b"")
+    code = main(["dataset", "export", str(src), "--format", "csv", "--out-dir", str(taken)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert f"{taken}: exists and is not a folder" in err
+
+
 def test_txt_without_tcp_and_unknown_format(tmp_path) -> None:
     path = tmp_path / "k.mcap"
     with DatasetWriter(path, fsync=False) as w:
