@@ -220,14 +220,25 @@ def read_leap2kinect(path: str | Path) -> npt.NDArray[np.float64]:
     """
     where = str(path)
     data = read_toml(path)
-    try:
-        t = np.asarray(data["calibration"]["leap2kinect"], dtype=np.float64)
-    except (KeyError, TypeError, ValueError) as exc:
+    table = data.get("calibration")
+    if not isinstance(table, dict) or "leap2kinect" not in table:
+        missing = "[calibration] table" if not isinstance(table, dict) else "leap2kinect key"
         raise CalibrationError(
-            f"{where}: no [calibration] leap2kinect: {exc!r}", files=(where,)
+            f"{where}: no {missing}; expected [calibration] leap2kinect = a 4x4 matrix, "
+            "as 'armcap calibrate extrinsics' or 'armcap calibrate skeleton' writes it",
+            files=(where,),
+        )
+    try:
+        t = np.asarray(table["leap2kinect"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise CalibrationError(
+            f"{where}: [calibration] leap2kinect: expected 4x4 numbers ({exc})", files=(where,)
         ) from None
     if t.shape != (4, 4):
-        raise CalibrationError(f"{where}: leap2kinect has shape {t.shape}", files=(where,))
+        raise CalibrationError(
+            f"{where}: [calibration] leap2kinect: expected shape (4, 4), got {t.shape}",
+            files=(where,),
+        )
     _check_rigid(t, where)
     return t
 

@@ -217,6 +217,21 @@ def test_toml_round_trip(tmp_path: Path) -> None:
     )
     with pytest.raises(CalibrationError, match="not a rigid transform with det"):
         read_leap2kinect(flipped)
+    for body, message in (
+        ("[other]\nx = 1\n", r"no \[calibration\] table; expected \[calibration\] leap2kinect"),
+        ("[calibration]\nmethod = 'x'\n", "no leap2kinect key; expected"),
+        (
+            "[calibration]\nleap2kinect = 'x'\n",
+            r"\[calibration\] leap2kinect: expected 4x4 numbers \(could not",
+        ),
+        (
+            "[calibration]\nleap2kinect = [[1, 0], [0, 1]]\n",
+            r"\[calibration\] leap2kinect: expected shape \(4, 4\), got \(2, 2\)",
+        ),
+    ):
+        bad.write_text(body)
+        with pytest.raises(CalibrationError, match=f"bad.toml: {message}"):
+            read_leap2kinect(bad)
 
 
 def test_raw_mcap_file(tmp_path: Path) -> None:
