@@ -156,7 +156,12 @@ class LeapPlaybackReader(RecordingReader[LeapFrame]):
         self.compressed = not raw.lstrip().startswith(b"{")
         doc = _decode(raw, self.name)
         if not isinstance(doc, dict) or not isinstance(doc.get("frames"), list):
-            found = f"keys {sorted(doc)[:8]}" if isinstance(doc, dict) else type(doc).__name__
+            if not isinstance(doc, dict):
+                found = type(doc).__name__
+            elif "frames" in doc:  # the key is there, its value is not a list of frames
+                found = f"'frames' of type {type(doc['frames']).__name__}, not a list"
+            else:
+                found = f"keys {sorted(doc)[:8]}"
             raise RecordingFormatError(
                 f"{self.name}: not a leapjs-playback recording: expected {EXPECTED}, found {found}",
                 path=self.name,

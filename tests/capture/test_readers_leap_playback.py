@@ -127,7 +127,8 @@ def test_malformed_frames_are_skipped_and_reported(data_dir: Path, tmp_path: Pat
         (b"", "an empty file"),
         (b"\x00\x01garbage\xff", "garbage"),
         (b"N4IgLgpgzglg9gOwFwEYAMAaEVwEMBGANgN4B0AvgLpA", "LZ-string data"),
-        (b'{"metadata": {}, "frames": 3}', "keys"),
+        (b'{"metadata": {}, "frames": 3}', "'frames' of type int, not a list"),
+        (b'{"metadata": {}, "hands": []}', "keys ['hands', 'metadata']"),
     ],
 )
 def test_not_a_playback_file(tmp_path: Path, content: bytes, found: str):
