@@ -346,7 +346,20 @@ def calibrate_from_skeleton(
         raise CalibrationError(f"need at least 2 frames per sensor, got Kinect {n}, Leap {m}")
     seen = np.all(np.isfinite(lp), axis=(1, 2)) & (conf > 0)
     if not seen.any():
-        raise CalibrationError(f"leap: the hand is never seen in the {m} Leap frames")
+        present = int(np.count_nonzero(conf > 0))
+        if present == 0:
+            raise CalibrationError(f"leap: the hand is never seen in the {m} Leap frames")
+        finite = np.all(np.isfinite(lp[conf > 0]), axis=2)  # (present, points)
+        missing = [name for j, name in enumerate(SKELETON_POINTS) if not finite[:, j].any()]
+        why = (
+            f"{', '.join(missing)} missing in every frame; a recording without arm data?"
+            if missing
+            else "each frame misses one of them"
+        )
+        raise CalibrationError(
+            f"leap: the hand is seen in {present} of {m} Leap frames, but never with all of "
+            f"{', '.join(SKELETON_POINTS)} ({why})"
+        )
     lp = np.where(seen[:, None, None], lp, np.nan)
     conf = np.where(seen, conf, 0.0)
     if not np.isfinite(kp).any():

@@ -166,6 +166,20 @@ def test_bad_input_is_a_clear_error() -> None:
     args = (k.device_time_ns, k.positions_m, k.tracking_state, lp.device_time_ns)
     with pytest.raises(CalibrationError, match="the hand is never seen in the"):
         calibrate_from_skeleton(*args, np.full_like(points, np.nan), np.zeros(len(lp)))
+    no_wrist = points.copy()
+    no_wrist[:, 0] = np.nan  # a recording without arm data (the real wave.json.lz)
+    seen = int(np.count_nonzero(lp.confidence > 0))
+    with pytest.raises(
+        CalibrationError,
+        match=rf"seen in {seen} of {len(lp)} Leap frames, but never with all of wrist, hand, "
+        r"thumb, hand_tip \(wrist missing in every frame",
+    ):
+        calibrate_from_skeleton(*args, no_wrist, lp.confidence)
+    alternating = points.copy()
+    alternating[::2, 0] = np.nan
+    alternating[1::2, 1] = np.nan
+    with pytest.raises(CalibrationError, match=r"\(each frame misses one of them\)"):
+        calibrate_from_skeleton(*args, alternating, lp.confidence)
     with pytest.raises(CalibrationError, match=r"leap: points must be \(m, 4, 3\)"):
         calibrate_from_skeleton(*args, points[:, :3], lp.confidence)
     with pytest.raises(CalibrationError, match=r"kinect: expected positions \(n, 25, 3\)"):
