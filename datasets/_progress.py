@@ -18,9 +18,14 @@ class Progress:
     unit : str
         What an item is, plural (``"files"``, ``"fits"``).
     stream : text stream or None
-        Where the bar goes (e.g. ``sys.stderr``); None draws nothing.
+        Where the bar goes (e.g. ``sys.stderr``); None draws nothing. On a terminal the
+        bar is redrawn in place; elsewhere (a log file, a cluster job's output) it is one
+        line per ``log_interval_s`` at most, plus the first and the last, so that a log
+        does not become a single line of carriage returns.
     done : int
         Items already done before this run (they count toward the bar, not the eta).
+    log_interval_s : float
+        Least time between two lines where the stream is not a terminal.
 
     Examples
     --------
@@ -31,12 +36,24 @@ class Progress:
     (2, 1)
     """
 
-    def __init__(self, total: int, unit: str, stream: IO[str] | None, *, done: int = 0) -> None:
+    def __init__(
+        self,
+        total: int,
+        unit: str,
+        stream: IO[str] | None,
+        *,
+        done: int = 0,
+        log_interval_s: float = 10.0,
+    ) -> None:
         self.total, self.unit, self.stream = int(total), unit, stream
         self.done, self.failed = int(done), 0
         self._start_done = self.done
         self._start = time.perf_counter()
         self._width = 0
+        isatty = getattr(stream, "isatty", None)
+        self._tty = bool(isatty()) if callable(isatty) else False
+        self._log_interval_s = float(log_interval_s)
+        self._last_log: float | None = None
         self._draw("")
 
     def advance(self, *, failed: bool = False, note: str = "") -> None:
@@ -58,13 +75,21 @@ class Progress:
             f"[{bar:-<{width}}] {self.done}/{self.total} {self.unit}, {self.failed} failed, "
             f"{elapsed:.0f} s{eta}  {note}"
         )
-        # pad over the previous line's tail (a shorter line would leave it visible)
-        self.stream.write("\r" + line.ljust(self._width))
-        self._width = len(line)
+        if self._tty:
+            # pad over the previous line's tail (a shorter line would leave it visible)
+            self.stream.write("\r" + line.ljust(self._width))
+            self._width = len(line)
+        else:
+            now = time.perf_counter()
+            last = self._last_log
+            if not (last is None or self.done >= self.total or now - last >= self._log_interval_s):
+                return
+            self.stream.write(line.rstrip() + "\n")
+            self._last_log = now
         self.stream.flush()
 
     def close(self) -> None:
         """End the bar's line."""
-        if self.stream is not None:
+        if self.stream is not None and self._tty:
             self.stream.write("\n")
             self.stream.flush()
