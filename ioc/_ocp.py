@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
@@ -159,6 +159,14 @@ class OcpResult:
             object.__setattr__(self, name, _readonly(getattr(self, name)))
         for name in ("terms", "contributions", "weights"):
             object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+
+
+#: Initial durations (times the guess) of the retries of a cold solve that IPOPT did not
+#: solve cleanly, in order, until one is.
+_RETRY_DURATION_FACTORS = (0.85, 1.2, 0.7, 1.5)
+
+#: Pseudo-random seeds the inverse kinematics tries after the guess and the natural pose.
+_IK_SEEDS = 8
 
 
 def _failed(message: str, n_joints: int, weights: Mapping[str, float], t: float) -> OcpResult:
@@ -541,7 +549,11 @@ class PointToPointOcp:
             q_ref = ca.SX.sym("q_ref", fns.n_joints)
             p_t, r_t = ca.SX.sym("p", 3), ca.SX.sym("R", 3, 3)
             p_q, r_q = fns.tcp_pose(q)
-            g = [p_q - p_t] + ([vex_rotation_error(r_q, r_t)] if orient else [])
+            g = [p_q - p_t]
+            if orient:
+                # vex(R R_t^T - I) is zero at a half turn too, where IPOPT then stops (8 of 9
+                # seeds of a YuMi pose did): cos(angle) >= 0 keeps those out.
+                g += [vex_rotation_error(r_q, r_t), ca.trace(ca.mtimes(r_q, r_t.T))]
             nlp = {
                 "x": q,
                 "p": ca.vertcat(q_ref, p_t, ca.vec(r_t)),
@@ -560,10 +572,9 @@ class PointToPointOcp:
         r_target = target.rotation if orient else np.eye(3)
         q0 = np.clip(np.asarray(q_guess_rad, dtype=np.float64), fns.lower_rad, fns.upper_rad)
         p = np.concatenate([q0, target.position_m, np.asarray(r_target).ravel(order="F")])
-        n_g = 6 if orient else 3
-        sol = solver(
-            x0=q0, p=p, lbx=fns.lower_rad, ubx=fns.upper_rad, lbg=np.zeros(n_g), ubg=np.zeros(n_g)
-        )
+        lbg = np.array([0.0] * 6 + [1.0]) if orient else np.zeros(3)
+        ubg = np.array([0.0] * 6 + [np.inf]) if orient else np.zeros(3)
+        sol = solver(x0=q0, p=p, lbx=fns.lower_rad, ubx=fns.upper_rad, lbg=lbg, ubg=ubg)
         q_sol = np.array(sol["x"]).ravel()
         p_sol, r_sol = fns.tcp_pose(q_sol)
         err = np.linalg.norm(np.array(p_sol).ravel() - target.position_m)
@@ -572,6 +583,26 @@ class PointToPointOcp:
         stats = solver.stats()
         ok = bool(stats["success"]) and err < 1e-6
         return ok, q_sol, str(stats["return_status"])
+
+    def _reach(self, target: TcpTarget, q_guess_rad: npt.ArrayLike) -> tuple[bool, FloatArray, str]:
+        """:meth:`inverse_kinematics` from ``q_guess_rad``, then, where that fails, from the
+        natural pose and :data:`_IK_SEEDS` fixed pseudo-random poses within the limits (a
+        local solver seeded far from the answer can stop short of a reachable pose: a
+        YuMi pose 50 deg from the natural one in joint 1 failed from the natural seed)."""
+        ok, q, status = self.inverse_kinematics(target, q_guess_rad)
+        if ok:
+            return ok, q, status
+        fns = self.functions
+        rng = np.random.default_rng(0)
+        seeds = [
+            fns.natural_q_rad,
+            *rng.uniform(fns.lower_rad, fns.upper_rad, (_IK_SEEDS, fns.n_joints)),
+        ]
+        for seed in seeds:
+            ok_k, q_k, status_k = self.inverse_kinematics(target, seed)
+            if ok_k:
+                return ok_k, q_k, status_k
+        return ok, q, status
 
     def parameters(
         self, weights: Mapping[str, float], start: TcpTarget, end: TcpTarget
@@ -598,6 +629,15 @@ class PointToPointOcp:
     ) -> OcpResult:
         """Solve the point-to-point problem; never raises on a failed solve.
 
+        A cold start (no ``initial``) that IPOPT does not solve cleanly (not
+        ``Solve_Succeeded``) is retried from other initial durations
+        (:data:`_RETRY_DURATION_FACTORS` times the guess) until one is, and the converged
+        attempt of least objective is returned (``solve_time_s`` and ``iterations`` over
+        all attempts). The minimum-jerk initial guess is a poor start at some durations: a
+        YuMi reach whose optimum is T = 0.777 s failed (``Error_In_Step_Computation``, or
+        an "acceptable" T = 1.96 s) from every guess in 0.77-0.78 s and solved from 0.75
+        or 0.8 s.
+
         Parameters
         ----------
         start, end : TcpTarget
@@ -619,6 +659,40 @@ class PointToPointOcp:
         -------
         result : OcpResult
         """
+        kwargs = {"q_start_guess_rad": q_start_guess_rad, "q_end_guess_rad": q_end_guess_rad}
+        first = self._solve_once(
+            start, end, weights, initial=initial, duration_guess_s=duration_guess_s, **kwargs
+        )
+        if initial is not None or first.message == "Solve_Succeeded" or first.iterations == 0:
+            return first  # warm starts, clean solves and unreachable poses: no retry
+        t0 = self.config.t_guess_s if duration_guess_s is None else float(duration_guess_s)
+        attempts = [first]
+        for factor in _RETRY_DURATION_FACTORS:
+            attempts.append(
+                self._solve_once(start, end, weights, duration_guess_s=t0 * factor, **kwargs)
+            )
+            if attempts[-1].message == "Solve_Succeeded":
+                break
+        converged = [r for r in attempts if r.converged]
+        best = min(converged, key=lambda r: r.objective) if converged else first
+        return replace(
+            best,
+            solve_time_s=sum(r.solve_time_s for r in attempts),
+            iterations=sum(r.iterations for r in attempts),
+        )
+
+    def _solve_once(
+        self,
+        start: TcpTarget,
+        end: TcpTarget,
+        weights: CostWeights | Mapping[str, float] | None,
+        *,
+        q_start_guess_rad: npt.ArrayLike | None,
+        q_end_guess_rad: npt.ArrayLike | None,
+        initial: OcpResult | None = None,
+        duration_guess_s: float | None,
+    ) -> OcpResult:
+        """One IPOPT solve of :meth:`solve` (its parameters), from one initial guess."""
         alpha = weights_dict(self.config.weights if weights is None else weights)
         extra = [name for name, value in alpha.items() if value > 0.0 and name not in self.terms]
         if extra:
@@ -646,7 +720,7 @@ class PointToPointOcp:
                 ("start", start, q_start_guess_rad),
                 ("end", end, q_end_guess_rad),
             ):
-                ok, q_ik, status = self.inverse_kinematics(target, seed if guess is None else guess)
+                ok, q_ik, status = self._reach(target, seed if guess is None else guess)
                 if not ok:
                     return _failed(
                         f"{label} pose unreachable: inverse kinematics failed ({status}) for "

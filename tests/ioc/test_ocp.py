@@ -137,3 +137,43 @@ def test_bad_requests_raise() -> None:
         TcpTarget(np.array([0.0, 1.0]))
     with pytest.raises(ValueError, match="rotation"):
         TcpTarget(np.zeros(3), 2.0 * np.eye(3))
+
+
+#: A YuMi reach (joint angles, degrees) whose end pose the inverse kinematics missed from
+#: the natural pose (it stopped at a half-turn error of the orientation, where the vex
+#: error is zero too) and whose OCP failed from initial durations near its optimum.
+_FAR_START_DEG = [-51.37, -32.63, 0.70, -26.30, 72.64, 44.38, -34.51]
+_FAR_END_DEG = [-46.88, -32.63, 12.14, -29.52, 102.46, 42.63, -26.97]
+
+
+def _far_reach() -> tuple[object, object, TcpTarget, TcpTarget]:
+    cfg = IocConfig(model="yumi")
+    fns = arm_model_functions(cfg)
+    start = TcpTarget.from_joints(fns, np.deg2rad(_FAR_START_DEG))
+    end = TcpTarget.from_joints(fns, np.deg2rad(_FAR_END_DEG))
+    return prepare_ocp(fns, config=cfg), fns, start, end
+
+
+def test_poses_far_from_the_natural_one_are_reached() -> None:
+    # Without joint-angle guesses the inverse kinematics starts from the natural pose,
+    # from which it fails here; then it tries other seeds ("end pose unreachable" before).
+    ocp, fns, start, end = _far_reach()
+    result = ocp.solve(start, end)
+    _assert_valid(result, start, end, fns)
+    assert result.start_error_rad < 1e-6 and result.end_error_rad < 1e-6
+
+
+def test_a_cold_solve_is_retried_from_other_durations() -> None:
+    ocp, fns, start, end = _far_reach()
+    q0, q1 = np.deg2rad(_FAR_START_DEG), np.deg2rad(_FAR_END_DEG)
+    clean = ocp.solve(start, end, q_start_guess_rad=q0, q_end_guess_rad=q1)
+    assert clean.message == "Solve_Succeeded"
+    # From a guess at the optimum itself IPOPT fails (measured: Error_In_Step_Computation
+    # from 0.776-0.778 s, a worse "acceptable" 1.96 s from 0.777 s): solve() retries.
+    for guess_s in (clean.duration_s, round(clean.duration_s, 3)):
+        r = ocp.solve(
+            start, end, q_start_guess_rad=q0, q_end_guess_rad=q1, duration_guess_s=guess_s
+        )
+        assert r.message == "Solve_Succeeded", (guess_s, r.message)
+        assert r.duration_s == pytest.approx(clean.duration_s, abs=1e-3)
+        assert r.objective == pytest.approx(clean.objective, rel=1e-4)
