@@ -23,16 +23,40 @@ class PoseArgumentError(ArmcapError, ValueError):
 
 
 def _parse_weights(text: str) -> dict[str, float]:
+    from .ioc import COST_TERMS
+
     out = {}
     for item in text.split(","):
         name, sep, value = item.partition("=")
         if not sep:
             raise PoseArgumentError(f"--weights: expected name=value items, got '{item}'")
+        name = name.strip()
+        if name not in COST_TERMS:
+            raise PoseArgumentError(
+                f"--weights: unknown cost term '{name}' (terms: {', '.join(COST_TERMS)})"
+            )
         try:
-            out[name.strip()] = float(value)
+            out[name] = float(value)
         except ValueError:
             raise PoseArgumentError(f"--weights: '{name}': not a number: '{value}'") from None
+        if not (np.isfinite(out[name]) and out[name] >= 0):
+            raise PoseArgumentError(
+                f"--weights: '{name}': expected a finite value >= 0, got {value}"
+            )
     return out
+
+
+def _parse_free(text: str) -> tuple[str, ...]:
+    """--free: names of cost terms."""
+    from .ioc import COST_TERMS
+
+    free = tuple(n.strip() for n in text.split(","))
+    unknown = [n for n in free if n not in COST_TERMS]
+    if unknown:
+        raise PoseArgumentError(
+            f"--free: unknown cost term(s) {unknown} (terms: {', '.join(COST_TERMS)})"
+        )
+    return free
 
 
 def _parse_pose(text: str, functions: Any, option: str) -> tuple[Any, np.ndarray | None]:
@@ -50,6 +74,14 @@ def _parse_pose(text: str, functions: Any, option: str) -> tuple[Any, np.ndarray
                 f"{option}: expected {functions.n_joints} joint angles, got {q_deg.size}"
             )
         q = np.deg2rad(q_deg)
+        lower, upper = np.asarray(functions.lower_rad), np.asarray(functions.upper_rad)
+        outside = np.flatnonzero((q < lower) | (q > upper))
+        if outside.size:
+            j = int(outside[0])
+            raise PoseArgumentError(
+                f"{option}: joint {j + 1} at {q_deg[j]:g} deg is outside its limits "
+                f"[{np.rad2deg(lower[j]):.1f}, {np.rad2deg(upper[j]):.1f}] deg"
+            )
         return TcpTarget.from_joints(functions, q), q
     try:
         values = np.array([float(v) for v in text.split(",")])
@@ -154,7 +186,7 @@ def _fit(args: argparse.Namespace) -> int:
     from .ioc import arm_model_functions, fit_weights, prepare_ocp
 
     cfg = _config(args)
-    free = tuple(n.strip() for n in args.free.split(","))
+    free = _parse_free(args.free)
     initial = dict(
         zip(
             ("time", "angle_acceleration", "angle_jerk", "hand_acceleration", "geodesic", "energy"),
@@ -329,7 +361,7 @@ def _batch(args: argparse.Namespace) -> int:
 
         initial = weights_dict(cfg.weights)
         initial.update(_parse_weights(args.weights))
-    free = tuple(n.strip() for n in args.free.split(","))
+    free = _parse_free(args.free)
     workers = args.workers if args.workers is not None else max(1, os.cpu_count() or 1)
     summary = run_batch(
         args.root,

@@ -50,7 +50,13 @@ def test_generate_writes_trajectory_csv(tmp_path: Path, capsys: pytest.CaptureFi
 
 @pytest.mark.parametrize(
     ("start", "match"),
-    [("1,2", "expected x,y,z"), ("q=1,2,3", "expected 7 joint angles"), ("a,b,c", "numbers")],
+    [
+        ("1,2", "expected x,y,z"),
+        ("q=1,2,3", "expected 7 joint angles"),
+        ("a,b,c", "numbers"),
+        # Before: an IK failure "for position [...]" that named no joint.
+        ("q=0,0,0,0,300,0,0", "--start: joint 5 at 300 deg is outside its limits [-290.0, 290.0]"),
+    ],
 )
 def test_generate_bad_pose_is_one_clear_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], start: str, match: str
@@ -77,3 +83,32 @@ def test_fit_missing_reference_is_an_error(
     code = main(["ioc", "fit", str(tmp_path / "nope.csv")])
     assert code == 2
     assert "nope.csv" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("weights", "match"),
+    [
+        ("time=1,foo=2", "--weights: unknown cost term 'foo' (terms: time, angle_acceleration"),
+        ("time=-1", "--weights: 'time': expected a finite value >= 0, got -1"),
+        ("time=nan", "--weights: 'time': expected a finite value >= 0, got nan"),
+        ("time", "--weights: expected name=value items, got 'time'"),
+    ],
+)
+def test_bad_weights_are_one_clear_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], weights: str, match: str
+) -> None:
+    # Before: the ValueError of weights_dict as a traceback, exit 1.
+    args = ["--start", "0.35,-0.2,0.25", "--end", "0.3,-0.4,0.3", "--out", str(tmp_path / "x.csv")]
+    code = main(["ioc", "generate", *args, "--weights", weights])
+    err = capsys.readouterr().err
+    assert code == 2 and match in err and "Traceback" not in err
+
+
+def test_unknown_free_weight_is_one_clear_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for command in (["fit", str(tmp_path / "r.csv")], ["batch", str(tmp_path)]):
+        code = main(["ioc", *command, "--free", "energy,foo"])
+        err = capsys.readouterr().err
+        assert code == 2 and "Traceback" not in err
+        assert "--free: unknown cost term(s) ['foo'] (terms: time," in err
