@@ -165,6 +165,12 @@ class OcpResult:
 #: solve cleanly, in order, until one is.
 _RETRY_DURATION_FACTORS = (0.85, 1.2, 0.7, 1.5)
 
+#: IPOPT statuses of a cold solve that are not retried: a clean solve, and the budgets
+#: the caller set (``ipopt.max_iter``, ``max_cpu_time``), which a retry would only repeat.
+_NO_RETRY_STATUSES = frozenset(
+    {"Solve_Succeeded", "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded"}
+)
+
 #: Pseudo-random seeds the inverse kinematics tries after the guess and the natural pose.
 _IK_SEEDS = 8
 
@@ -630,13 +636,13 @@ class PointToPointOcp:
         """Solve the point-to-point problem; never raises on a failed solve.
 
         A cold start (no ``initial``) that IPOPT does not solve cleanly (not
-        ``Solve_Succeeded``) is retried from other initial durations
-        (:data:`_RETRY_DURATION_FACTORS` times the guess) until one is, and the converged
-        attempt of least objective is returned (``solve_time_s`` and ``iterations`` over
-        all attempts). The minimum-jerk initial guess is a poor start at some durations: a
-        YuMi reach whose optimum is T = 0.777 s failed (``Error_In_Step_Computation``, or
-        an "acceptable" T = 1.96 s) from every guess in 0.77-0.78 s and solved from 0.75
-        or 0.8 s.
+        ``Solve_Succeeded``, nor stopped by an iteration or time budget) is retried from
+        other initial durations (:data:`_RETRY_DURATION_FACTORS` times the guess) until one
+        is, and the converged attempt of least objective is returned (``solve_time_s`` and
+        ``iterations`` over all attempts). The minimum-jerk initial guess is a poor start at
+        some durations: a YuMi reach whose optimum is T = 0.777 s failed
+        (``Error_In_Step_Computation``, or an "acceptable" T = 1.96 s) from every guess in
+        0.77-0.78 s and solved from 0.75 or 0.8 s.
 
         Parameters
         ----------
@@ -663,8 +669,12 @@ class PointToPointOcp:
         first = self._solve_once(
             start, end, weights, initial=initial, duration_guess_s=duration_guess_s, **kwargs
         )
-        if initial is not None or first.message == "Solve_Succeeded" or first.iterations == 0:
-            return first  # warm starts, clean solves and unreachable poses: no retry
+        if (
+            initial is not None
+            or first.message in _NO_RETRY_STATUSES
+            or first.iterations == 0  # an unreachable pose
+        ):
+            return first
         t0 = self.config.t_guess_s if duration_guess_s is None else float(duration_guess_s)
         attempts = [first]
         for factor in _RETRY_DURATION_FACTORS:
