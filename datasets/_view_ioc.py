@@ -34,6 +34,7 @@ arm_angle_rad``; only ``t_s`` and the TCP position are required).
 
 from __future__ import annotations
 
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -205,6 +206,9 @@ def read_ioc_fit(path: str | Path) -> IocFitTrajectories:
         array, or arrays of inconsistent shapes; the message names the file and entry.
     """
     path = Path(path)
+    if not zipfile.is_zipfile(path):  # np.load would call a text file pickled data
+        what = "no such file" if not path.is_file() else "not a zip archive"
+        raise ViewError(f"{path}: not a NumPy .npz file ({what})", path=str(path))
     try:
         npz = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as exc:

@@ -105,8 +105,16 @@ def test_foreign_and_incomplete_fit_files_are_refused(tmp_path: Path) -> None:
         read_ioc_fit(partial)
     garbage = tmp_path / "garbage.npz"
     garbage.write_bytes(b"not a zip file")
-    with pytest.raises(ViewError, match=r"garbage\.npz: not a NumPy \.npz file"):
+    # Before: numpy's "This file contains pickled (object) data" for any non-zip file.
+    with pytest.raises(ViewError, match=r"garbage\.npz: not a NumPy \.npz file \(not a zip"):
         read_ioc_fit(garbage)
+    array = tmp_path / "array.npz"
+    with open(array, "wb") as f:  # a .npy saved under an .npz name
+        np.save(f, np.zeros(3))
+    with pytest.raises(ViewError, match=r"array\.npz: not a NumPy \.npz file \(not a zip"):
+        read_ioc_fit(array)
+    with pytest.raises(ViewError, match=r"gone\.npz: not a NumPy \.npz file \(no such file"):
+        read_ioc_fit(tmp_path / "gone.npz")
 
 
 def _temporal(
