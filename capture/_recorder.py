@@ -593,6 +593,8 @@ def format_summary(summary: RecordingSummary) -> str:
             lines.append(f"    error: {s.error}")
         if s.link:
             lines.append(f"    {s.link}")
+        elif s.frames == 0 and not s.error:
+            lines.append("    no frames: the source delivered none (an empty recording?)")
         if s.skipped_records:
             lines.append(
                 f"    {s.skipped_records} malformed records skipped by the reader (listed in "

@@ -176,6 +176,21 @@ def test_realtime_stop_event_finishes_file_and_reports_status(session, tmp_path)
     assert 10 <= info.topics[TOPIC_KINECT_FRAMES].messages <= 60
 
 
+class _EmptySource:
+    device = "leap"
+    name = "empty.json"
+
+    def frames(self, *, start_ns=None, end_ns=None):
+        yield from ()
+
+
+def test_a_source_without_frames_is_named_in_the_summary(session, tmp_path):
+    summary = record_session([session.kinect_source(), _EmptySource()], tmp_path / "e.mcap")
+    text = format_summary(summary)
+    assert "leap (empty.json): 0 frames" in text
+    assert text.count("no frames: the source delivered none") == 1  # not for the Kinect
+
+
 def test_no_sources_is_an_error(tmp_path):
     with pytest.raises(ValueError, match="no sources"):
         record_session([], tmp_path / "x.mcap")
