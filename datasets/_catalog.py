@@ -25,6 +25,7 @@ opening for update; opened read-only (``Catalog(root, readonly=True)``, what
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import math
@@ -286,7 +287,21 @@ class Catalog:
             raise DatasetError(f"{self.root}: not a folder", path=str(self.root))
         self.path = self.root / CATALOG_NAME
         self.readonly = readonly
+        try:
+            self._open()
+        except sqlite3.DatabaseError as exc:  # a damaged file, or not SQLite at all
+            with contextlib.suppress(Exception):
+                self._db.close()
+            raise DatasetError(
+                f"{self.path}: not a readable SQLite catalog ({exc}); move it aside and run "
+                f"'armcap dataset index {self.root}' to rebuild it from the files (the next "
+                "'armcap ioc batch' refits the IOC results it listed; their files stay)",
+                path=str(self.path),
+            ) from None
+
+    def _open(self) -> None:
         hint = f"run 'armcap dataset index {self.root}'"
+        readonly = self.readonly
         if readonly:
             if not self.path.is_file():
                 raise DatasetError(f"{self.path}: no catalog yet: {hint}", path=str(self.path))

@@ -215,3 +215,19 @@ def test_cli_index_then_ls(tmp_path, capsys) -> None:
     assert "1 added" in capsys.readouterr().out
     assert main(["dataset", "ls", str(tmp_path), "--raw"]) == 0
     assert "s0" not in capsys.readouterr().out.splitlines()[-1]  # only the header
+
+
+def test_a_damaged_catalog_is_one_clear_line_and_left_alone(tmp_path, capsys) -> None:
+    # Before: sqlite3.DatabaseError as a traceback from ls, index and ioc batch.
+    _session(tmp_path / "s01" / "a.mcap", "s01", "reach", 1)
+    damaged = tmp_path / CATALOG_NAME
+    damaged.write_bytes(b"not an SQLite file, e.g. a half-copied one\n")
+    for readonly in (True, False):
+        with pytest.raises(DatasetError, match="not a readable SQLite catalog"):
+            Catalog(tmp_path, readonly=readonly)
+    for command in (["dataset", "ls"], ["dataset", "index"], ["ioc", "batch"]):
+        assert main([*command, str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert "not a readable SQLite catalog" in err and "Traceback" not in err
+        assert f"move it aside and run 'armcap dataset index {tmp_path}'" in err
+    assert damaged.read_bytes() == b"not an SQLite file, e.g. a half-copied one\n"
