@@ -53,17 +53,22 @@ class BatchReport:
         contribution name, ``{"mean", "sd", "min", "max"}``.
     failures : tuple of dict
         ``session, segment, model, status, reason``.
+    unreadable : tuple of dict
+        ``result_path, reason`` of each result file named by the catalog that could not be
+        read (its rows then lack contributions, RMSE and identifiability).
     """
 
     fits: tuple[dict[str, Any], ...]
     spread: tuple[dict[str, Any], ...]
     failures: tuple[dict[str, Any], ...]
+    unreadable: tuple[dict[str, Any], ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         return {
             "fits": list(self.fits),
             "spread": list(self.spread),
             "failures": list(self.failures),
+            "unreadable": list(self.unreadable),
         }
 
 
@@ -77,14 +82,21 @@ def _stats(values: list[float]) -> dict[str, float]:
     }
 
 
-def _load(root: Path, rel: str, cache: dict[str, Any]) -> Mapping[str, Any]:
+def _load(
+    root: Path, rel: str, cache: dict[str, Any], unreadable: dict[str, str]
+) -> Mapping[str, Any]:
+    """The result file ``rel`` (cached); {} and its reason in ``unreadable`` if unreadable."""
     if not rel:
         return {}
     if rel not in cache:
         try:
-            cache[rel] = json.loads((root / rel).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+            data = json.loads((root / rel).read_text(encoding="utf-8"))
+            if not isinstance(data, dict):
+                raise ValueError(f"a JSON {type(data).__name__}, not an object")
+            cache[rel] = data
+        except (OSError, ValueError) as exc:
             cache[rel] = {}
+            unreadable[rel] = f"{type(exc).__name__}: {exc}"
     return cache[rel]  # type: ignore[no-any-return]
 
 
@@ -99,13 +111,14 @@ def batch_report(root: str | Path, *, model: str | None = None) -> BatchReport:
     """
     root = Path(root)
     cache: dict[str, Any] = {}
+    unreadable: dict[str, str] = {}
     with Catalog(root) as cat:
         sessions = {s.path: s for s in cat.sessions()}
         rows = cat.ioc_results(model=model)
     fits, failures = [], []
     for row in rows:
         info = sessions.get(row.session)
-        data = _load(root, row.result_path, cache)
+        data = _load(root, row.result_path, cache, unreadable)
         ref = next(
             (
                 r
@@ -164,7 +177,12 @@ def batch_report(root: str | Path, *, model: str | None = None) -> BatchReport:
                 if values:
                     entry[kind][name] = _stats(values)
         spread.append(entry)
-    return BatchReport(tuple(fits), tuple(spread), tuple(failures))
+    return BatchReport(
+        tuple(fits),
+        tuple(spread),
+        tuple(failures),
+        tuple({"result_path": k, "reason": v} for k, v in unreadable.items()),
+    )
 
 
 def _num(value: Any, fmt: str) -> str:
@@ -234,6 +252,12 @@ def format_report(report: BatchReport) -> str:
             f"  {fail['session']}#{fail['segment']} {fail['model']} {fail['status']}: "
             f"{fail['reason']}"
         )
+    if report.unreadable:
+        lines.append(
+            f"unreadable result files: {len(report.unreadable)} (their rows show the "
+            "catalog's weights only)"
+        )
+        lines += [f"  {u['result_path']}: {u['reason']}" for u in report.unreadable]
     return "\n".join(lines)
 
 

@@ -117,3 +117,35 @@ def test_report_of_an_empty_root(tmp_path: Path) -> None:
     report = batch_report(tmp_path)
     assert report.fits == () and report.failures == ()
     assert format_report(report).endswith("failures: 0")
+
+
+def test_an_unreadable_result_file_is_named(tmp_path: Path) -> None:
+    # Before: its row lost contributions, RMSE and identifiability without a word.
+    from armcap.datasets import TOPIC_TCP, DatasetWriter, SegmentRecord, Tcp, write_segments
+
+    with DatasetWriter(tmp_path / "a.mcap", fsync=False) as w:
+        for i in range(10):
+            t = 10**9 + i * 10**8
+            w.write(TOPIC_TCP, Tcp(time_ns=t, position_m=[0, 0, 0], valid=True), log_time_ns=t)
+    write_segments(
+        tmp_path / "a.mcap",
+        [SegmentRecord(0, 10**9, 14 * 10**8), SegmentRecord(1, 15 * 10**8, 19 * 10**8)],
+    )
+    (tmp_path / "ioc").mkdir()
+    (tmp_path / "ioc" / "seg000.json").write_text("{broken", encoding="utf-8")
+    (tmp_path / "ioc" / "seg001.json").write_text("[1, 2]", encoding="utf-8")
+    with Catalog(tmp_path) as cat:
+        cat.update()
+        for i in (0, 1):
+            cat.add_ioc_result(
+                "a.mcap", i, "yumi", status="converged", weights={"time": 1.0},
+                result_path=f"ioc/seg00{i}.json",
+            )  # fmt: skip
+    report = batch_report(tmp_path)
+    assert len(report.fits) == 2 and report.fits[0]["weights"] == {"time": 1.0}
+    reasons = {u["result_path"]: u["reason"] for u in report.unreadable}
+    assert reasons["ioc/seg000.json"].startswith("JSONDecodeError: Expecting property name")
+    assert reasons["ioc/seg001.json"] == "ValueError: a JSON list, not an object"
+    text = format_report(report)
+    assert "unreadable result files: 2 (their rows show the catalog's weights only)" in text
+    assert "  ioc/seg000.json: JSONDecodeError" in text
