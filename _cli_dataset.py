@@ -284,17 +284,25 @@ def run_recover(args: argparse.Namespace) -> int:
                     "messages": dict(result.messages),
                     "messages_total": result.messages_total,
                     "last_log_time_ns": result.last_log_time_ns,
+                    "skipped_chunks": [
+                        {"offset": offset, "reason": reason} for offset, reason in result.skipped
+                    ],
                 },
                 indent=2,
             )
         )
         return 0
-    state = (
-        "was intact"
-        if result.complete
-        else f"stopped at byte {result.stopped_at} of {result.source_size_bytes}: {result.reason}"
-    )
+    if result.complete:
+        state = "was intact"
+    elif result.stopped_at is None:
+        state = f"read to its end ({result.source_size_bytes} bytes)"
+    else:
+        state = (
+            f"stopped at byte {result.stopped_at} of {result.source_size_bytes}: {result.reason}"
+        )
     print(f"{result.source}: {state}")
+    for offset, reason in result.skipped:
+        print(f"  skipped a damaged chunk at byte {offset}, its messages lost: {reason}")
     print(f"wrote {result.output}: kept {result.messages_total} messages")
     for topic, n in result.messages.items():
         print(f"  {topic}: {n}")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
+from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
@@ -14,7 +15,7 @@ from .. import __version__
 from ._atomic import atomic_output
 from ._errors import CorruptDatasetError
 from ._info import check_dataset_path
-from ._scan import ScanDamage, scan_records
+from ._scan import ScanDamage, ScanSkipped, scan_records
 from ._topics import PROFILE
 
 __all__ = ["METADATA_RECOVERY", "RecoverResult", "recover"]
@@ -42,6 +43,9 @@ class RecoverResult:
     source_size_bytes : int
     last_log_time_ns : int or None
         Latest ``log_time`` kept.
+    skipped : tuple of (int, str)
+        Byte offset and reason of each damaged chunk skipped (its messages are lost; what
+        follows it was kept).
     """
 
     source: str
@@ -52,6 +56,7 @@ class RecoverResult:
     reason: str
     source_size_bytes: int
     last_log_time_ns: int | None
+    skipped: tuple[tuple[int, str], ...] = ()
 
     @property
     def messages_total(self) -> int:
@@ -70,7 +75,10 @@ def recover(
 
     The file is read record by record (chunks are decompressed and CRC-checked); every
     schema, channel, metadata record, attachment and message before the first damaged
-    record is kept, in order, and reading stops there. The output gets a fresh summary
+    record is kept, in order, and reading stops there. A chunk whose bytes are all there
+    but damaged (it does not decompress or fails its CRC) is skipped instead, and reading
+    goes on after it; the channels and schemas it defined are then taken from the file's
+    summary section, when that is intact. The output gets a fresh summary
     section and an ``armcap.recovery`` metadata record saying where the source stopped.
     It is written to a temporary file and renamed, so a failure never leaves a partial
     output; ``out`` may equal ``path`` to repair in place.
@@ -101,15 +109,20 @@ def recover(
     counts: dict[str, int] = {}
     last_time: int | None = None
     damage: ScanDamage | None = None
+    skipped: list[ScanSkipped] = []
+    summary_schemas, summary_channels = _summary_records(path)
     with atomic_output(out_path) as dst, path.open("rb") as src:
         writer = Writer(dst, chunk_size=chunk_size_bytes, compression=CompressionType.ZSTD)
         schema_ids: dict[int, int] = {}
         channels: dict[int, tuple[int, str]] = {}
         started = False
-        for item in scan_records(src, file_size=size):
+        for item in scan_records(src, file_size=size, skip_damaged_chunks=True):
             if isinstance(item, ScanDamage):
                 damage = item
                 break
+            if isinstance(item, ScanSkipped):
+                skipped.append(item)
+                continue
             rec = item.record
             if isinstance(rec, Header):
                 writer.start(profile=rec.profile or PROFILE, library=rec.library)
@@ -119,6 +132,23 @@ def recover(
                 writer.start(profile=PROFILE, library=f"armcap {__version__}")
                 started = True
             if isinstance(rec, Message):
+                if rec.channel_id not in channels and rec.channel_id in summary_channels:
+                    # defined in a skipped chunk: register it from the summary section
+                    channel = summary_channels[rec.channel_id]
+                    schema = summary_schemas.get(channel.schema_id)
+                    if schema is not None and schema.id not in schema_ids:
+                        schema_ids[schema.id] = writer.register_schema(
+                            schema.name, schema.encoding, schema.data
+                        )
+                    channels[channel.id] = (
+                        writer.register_channel(
+                            channel.topic,
+                            channel.message_encoding,
+                            schema_ids.get(channel.schema_id, 0),
+                            dict(channel.metadata),
+                        ),
+                        channel.topic,
+                    )
                 if rec.channel_id not in channels:
                     continue
                 new_id, topic = channels[rec.channel_id]
@@ -156,15 +186,18 @@ def recover(
             )
         if not started:
             writer.start(profile=PROFILE, library=f"armcap {__version__}")
+        complete = damage is None and not skipped
         writer.add_metadata(
             METADATA_RECOVERY,
             {
                 "source": path.name,
                 "source_size_bytes": str(size),
-                "complete": "true" if damage is None else "false",
+                "complete": "true" if complete else "false",
                 "stopped_at": "" if damage is None else str(damage.offset),
                 "reason": "" if damage is None else damage.reason,
                 "messages_kept": str(sum(counts.values())),
+                "skipped_chunks_at": ",".join(str(k.offset) for k in skipped),
+                "skipped_reason": skipped[0].reason if skipped else "",
             },
         )
         writer.finish()
@@ -172,9 +205,23 @@ def recover(
         source=str(path),
         output=str(out_path),
         messages=MappingProxyType(counts),
-        complete=damage is None,
+        complete=complete,
         stopped_at=None if damage is None else damage.offset,
         reason="" if damage is None else damage.reason,
         source_size_bytes=size,
         last_log_time_ns=last_time,
+        skipped=tuple((k.offset, k.reason) for k in skipped),
     )
+
+
+def _summary_records(path: Path) -> tuple[dict[int, Schema], dict[int, Channel]]:
+    """Schemas and channels of the file's summary section; empty when it is unreadable
+    (a truncated file has none)."""
+    try:
+        with path.open("rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # no or a damaged summary section: the scan's records only
+        return {}, {}
+    if summary is None:
+        return {}, {}
+    return dict(summary.schemas), dict(summary.channels)

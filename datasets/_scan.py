@@ -5,6 +5,10 @@ trigger (``struct.error``, a zstd error, ``EndOfFile``), this scan checks each r
 length against the bytes that are left, validates each chunk's CRC, and stops at the
 first record it cannot read, saying where and why. Of a chunk cut short by the end of
 the file (a truncated copy, a full disk) it still yields the whole records at its start.
+With ``skip_damaged_chunks`` (what ``recover`` uses) a chunk whose bytes are all there but
+do not decompress or fail their CRC (bit rot, a bad copy) is skipped with a
+:class:`ScanSkipped` item and the scan goes on to the next record, as long as that one
+starts with a known opcode (else its length is damaged too, and the scan stops).
 :func:`scan_records` is what ``dataset info`` falls back to without a summary section and
 what ``recover`` rebuilds from.
 """
@@ -33,7 +37,7 @@ from mcap.records import (
     Schema,
 )
 
-__all__ = ["MCAP_MAGIC", "ScanDamage", "ScanItem", "scan_records"]
+__all__ = ["MCAP_MAGIC", "ScanDamage", "ScanItem", "ScanSkipped", "scan_records"]
 
 MCAP_MAGIC = bytes((137, 77, 67, 65, 80, 48, 13, 10))
 _RECORD_PREFIX = struct.Struct("<BQ")
@@ -79,6 +83,22 @@ class ScanDamage:
         Byte offset of the first record that could not be read.
     reason : str
         What was wrong, e.g. "file ends inside a Chunk record (needs 52310 bytes, 1204 left)".
+    """
+
+    offset: int
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class ScanSkipped:
+    """A damaged chunk the scan skipped (``skip_damaged_chunks``); its messages are lost.
+
+    Attributes
+    ----------
+    offset : int
+        Byte offset of the chunk record.
+    reason : str
+        What was wrong with it.
     """
 
     offset: int
@@ -175,7 +195,9 @@ def _salvage_chunk(payload: bytes) -> list[McapRecord]:
         return []
 
 
-def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDamage]:
+def scan_records(
+    f: BinaryIO, *, file_size: int, skip_damaged_chunks: bool = False
+) -> Iterator[ScanItem | ScanSkipped | ScanDamage]:
     """Yield the records of an MCAP stream in file order; a final ScanDamage on damage.
 
     Parameters
@@ -184,11 +206,15 @@ def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDama
         Positioned at the start of the file.
     file_size : int
         Its size in bytes (lengths are checked against it before reading).
+    skip_damaged_chunks : bool
+        Skip a whole chunk that cannot be read (module docstring) instead of stopping.
 
     Yields
     ------
     ScanItem
         Each readable record; a Footer item ends a complete file.
+    ScanSkipped
+        A damaged chunk skipped (only with ``skip_damaged_chunks``).
     ScanDamage
         Last item when the file stops early or a record cannot be read.
     """
@@ -198,6 +224,7 @@ def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDama
         yield ScanDamage(0, f"not an MCAP file (expected the MCAP magic, found {found})")
         return
     offset = 8
+    after_skip = False
     while True:
         prefix = f.read(9)
         if len(prefix) < 9:
@@ -211,6 +238,14 @@ def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDama
             if opcode in Opcode._value2member_map_
             else "unknown"
         )
+        if after_skip and name == "unknown":
+            yield ScanDamage(
+                offset,
+                f"unknown record (opcode {opcode}) at byte {offset}, after a damaged chunk: "
+                "the chunk's length is damaged too",
+            )
+            return
+        after_skip = False
         if length > left:
             reason = (
                 f"file ends inside a {name} record at byte {offset} "
@@ -233,8 +268,14 @@ def scan_records(f: BinaryIO, *, file_size: int) -> Iterator[ScanItem | ScanDama
             record = _parse(opcode, payload)
             inner = _chunk_records(record) if isinstance(record, Chunk) else None
         except Exception as exc:  # any parse failure is damage at this record
-            yield ScanDamage(offset, f"unreadable {name} record at byte {offset}: {exc}")
-            return
+            reason = f"unreadable {name} record at byte {offset}: {exc}"
+            if not (skip_damaged_chunks and opcode == Opcode.CHUNK):
+                yield ScanDamage(offset, reason)
+                return
+            yield ScanSkipped(offset, reason)
+            offset += 9 + length
+            after_skip = True
+            continue
         if inner is not None:
             for i, rec in enumerate(inner):
                 yield ScanItem(offset, rec, chunk_end=i == len(inner) - 1)

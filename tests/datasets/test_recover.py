@@ -92,20 +92,59 @@ def test_intact_file_recovers_completely(many_chunks, tmp_path):
     assert dict(result.messages) == {t: i.messages for t, i in info.topics.items()}
 
 
-def test_corrupt_chunk_stops_there(many_chunks, tmp_path):
-    data = bytearray(many_chunks.read_bytes())
-    with many_chunks.open("rb") as f:
-        chunks = sorted(
+def _chunks(path):
+    with path.open("rb") as f:
+        return sorted(
             make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
         )
-    victim = chunks[10]
+
+
+def _messages_outside(path, chunk):
+    """(log_time, data) of every message of ``path`` not in ``chunk``, in file order."""
+    data = path.read_bytes()
+    return [
+        (item.record.log_time, bytes(item.record.data))
+        for item in scan_records(io.BytesIO(data), file_size=len(data))
+        if isinstance(item, ScanItem)
+        and isinstance(item.record, Message)
+        and item.offset != chunk.chunk_start_offset
+    ]
+
+
+@pytest.mark.parametrize("victim_index", [10, 0])
+def test_a_damaged_chunk_is_skipped_and_the_rest_kept(many_chunks, tmp_path, victim_index):
+    # Before: reading stopped at the damaged chunk, losing every later chunk and the
+    # metadata written after them. Chunk 0 also holds the channel and schema records.
+    data = bytearray(many_chunks.read_bytes())
+    victim = _chunks(many_chunks)[victim_index]
     mid = victim.chunk_start_offset + victim.chunk_length // 2
     data[mid : mid + 16] = b"\xff" * 16  # garbage inside the compressed data
     bad = tmp_path / "garbage.mcap"
     bad.write_bytes(bytes(data))
     result = recover(bad)
-    assert result.stopped_at == victim.chunk_start_offset
-    assert "Chunk" in result.reason
+    assert not result.complete and result.stopped_at is None
+    ((offset, reason),) = result.skipped
+    assert offset == victim.chunk_start_offset and "Chunk" in reason
+    with DatasetReader(result.output) as r:
+        kept = [(m.log_time, bytes(m.data)) for _, _, m in r._raw(r.info.topics, None, None)]
+        assert r.info.metadata["armcap.session"]["subject"] == "s3"
+        assert r.info.metadata[METADATA_RECOVERY]["skipped_chunks_at"] == str(offset)
+    assert sorted(kept) == sorted(_messages_outside(many_chunks, victim))
+    assert result.messages_total == len(kept) > 0
+
+
+def test_a_chunk_whose_length_is_damaged_stops_the_scan(many_chunks, tmp_path):
+    data = bytearray(many_chunks.read_bytes())
+    chunks = _chunks(many_chunks)
+    victim = chunks[10]
+    start = victim.chunk_start_offset
+    data[start + 1 : start + 9] = (victim.chunk_length - 9 - 100).to_bytes(8, "little")
+    bad = tmp_path / "short.mcap"
+    bad.write_bytes(bytes(data))
+    result = recover(bad)
+    # The length now ends inside the chunk: it is skipped, and what follows is no record.
+    assert len(result.skipped) == 1 and result.stopped_at == start + victim.chunk_length - 100
+    assert "after a damaged chunk" in result.reason
     assert result.last_log_time_ns == chunks[9].message_end_time
 
 
