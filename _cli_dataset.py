@@ -284,6 +284,7 @@ def run_recover(args: argparse.Namespace) -> int:
                     "messages": dict(result.messages),
                     "messages_total": result.messages_total,
                     "last_log_time_ns": result.last_log_time_ns,
+                    "orphaned_messages": result.orphaned_messages,
                     "skipped_chunks": [
                         {"offset": offset, "reason": reason} for offset, reason in result.skipped
                     ],
@@ -303,6 +304,11 @@ def run_recover(args: argparse.Namespace) -> int:
     print(f"{result.source}: {state}")
     for offset, reason in result.skipped:
         print(f"  skipped a damaged chunk at byte {offset}, its messages lost: {reason}")
+    if result.orphaned_messages:
+        print(
+            f"  dropped {result.orphaned_messages} messages on channels defined nowhere in "
+            "what could be read (in a skipped chunk, and no intact summary section)"
+        )
     print(f"wrote {result.output}: kept {result.messages_total} messages")
     for topic, n in result.messages.items():
         print(f"  {topic}: {n}")

@@ -46,6 +46,9 @@ class RecoverResult:
     skipped : tuple of (int, str)
         Byte offset and reason of each damaged chunk skipped (its messages are lost; what
         follows it was kept).
+    orphaned_messages : int
+        Messages dropped because their channel is defined nowhere in what could be read
+        (e.g. in a skipped chunk, of a file without an intact summary section).
     """
 
     source: str
@@ -57,6 +60,7 @@ class RecoverResult:
     source_size_bytes: int
     last_log_time_ns: int | None
     skipped: tuple[tuple[int, str], ...] = ()
+    orphaned_messages: int = 0
 
     @property
     def messages_total(self) -> int:
@@ -110,6 +114,7 @@ def recover(
     last_time: int | None = None
     damage: ScanDamage | None = None
     skipped: list[ScanSkipped] = []
+    orphaned = 0
     summary_schemas, summary_channels = _summary_records(path)
     with atomic_output(out_path) as dst, path.open("rb") as src:
         writer = Writer(dst, chunk_size=chunk_size_bytes, compression=CompressionType.ZSTD)
@@ -150,6 +155,7 @@ def recover(
                         channel.topic,
                     )
                 if rec.channel_id not in channels:
+                    orphaned += 1
                     continue
                 new_id, topic = channels[rec.channel_id]
                 writer.add_message(
@@ -198,6 +204,7 @@ def recover(
                 "messages_kept": str(sum(counts.values())),
                 "skipped_chunks_at": ",".join(str(k.offset) for k in skipped),
                 "skipped_reason": skipped[0].reason if skipped else "",
+                "orphaned_messages": str(orphaned),
             },
         )
         writer.finish()
@@ -211,6 +218,7 @@ def recover(
         source_size_bytes=size,
         last_log_time_ns=last_time,
         skipped=tuple((k.offset, k.reason) for k in skipped),
+        orphaned_messages=orphaned,
     )
 
 

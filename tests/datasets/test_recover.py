@@ -23,7 +23,7 @@ from armcap.datasets import (
 )
 from armcap.datasets._scan import ScanItem, scan_records
 from mcap.reader import make_reader
-from mcap.records import Message
+from mcap.records import Channel, Message
 
 
 @pytest.fixture
@@ -114,7 +114,7 @@ def _messages_outside(path, chunk):
 @pytest.mark.parametrize("victim_index", [10, 0])
 def test_a_damaged_chunk_is_skipped_and_the_rest_kept(many_chunks, tmp_path, victim_index):
     # Before: reading stopped at the damaged chunk, losing every later chunk and the
-    # metadata written after them. Chunk 0 also holds the channel and schema records.
+    # metadata written after them. Chunk 0 is the first, and defines a channel.
     data = bytearray(many_chunks.read_bytes())
     victim = _chunks(many_chunks)[victim_index]
     mid = victim.chunk_start_offset + victim.chunk_length // 2
@@ -131,6 +131,36 @@ def test_a_damaged_chunk_is_skipped_and_the_rest_kept(many_chunks, tmp_path, vic
         assert r.info.metadata[METADATA_RECOVERY]["skipped_chunks_at"] == str(offset)
     assert sorted(kept) == sorted(_messages_outside(many_chunks, victim))
     assert result.messages_total == len(kept) > 0
+
+
+def test_messages_whose_channel_was_in_a_skipped_chunk_are_counted(many_chunks, tmp_path):
+    # No summary section (cut before the last chunk, as a crash leaves it) and the chunk
+    # that defines the /segments channel damaged: its later messages cannot be kept.
+    data = bytes(many_chunks.read_bytes())
+    items = [i for i in scan_records(io.BytesIO(data), file_size=len(data))]
+    chunks = _chunks(many_chunks)
+    starts = {c.chunk_start_offset for c in chunks}
+    (victim_at,) = {
+        i.offset
+        for i in items
+        if isinstance(i.record, Channel) and i.record.topic == TOPIC_SEGMENTS and i.offset in starts
+    }
+    ids = {i.record.id for i in items if isinstance(i.record, Channel) and i.offset == victim_at}
+    cut = chunks[-1].chunk_start_offset
+    lost = sum(
+        isinstance(i.record, Message) and i.record.channel_id in ids and victim_at < i.offset < cut
+        for i in items
+    )
+    victim = next(c for c in chunks if c.chunk_start_offset == victim_at)
+    damaged = bytearray(data[:cut])
+    mid = victim_at + victim.chunk_length // 2
+    damaged[mid : mid + 16] = b"\xff" * 16
+    bad = tmp_path / "crashed.mcap"
+    bad.write_bytes(bytes(damaged))
+    result = recover(bad)
+    assert [offset for offset, _ in result.skipped] == [victim_at]
+    assert result.orphaned_messages == lost > 0
+    assert TOPIC_SEGMENTS not in result.messages
 
 
 def test_a_chunk_whose_length_is_damaged_stops_the_scan(many_chunks, tmp_path):
