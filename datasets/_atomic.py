@@ -11,7 +11,7 @@ from typing import IO
 
 from ._errors import DatasetWriteError
 
-__all__ = ["atomic_output", "new_file_mode"]
+__all__ = ["atomic_output", "atomic_path", "new_file_mode"]
 
 
 def _umask() -> int:
@@ -36,28 +36,37 @@ def new_file_mode(out: Path) -> int:
 
 
 @contextlib.contextmanager
-def atomic_output(out: Path, *, fsync: bool = True) -> Iterator[IO[bytes]]:
-    """A temporary file beside ``out``, renamed onto it when the block succeeds (after an
-    ``fsync`` unless told otherwise); removed when it fails."""
+def atomic_path(out: Path, *, suffix: str = ".tmp") -> Iterator[Path]:
+    """A temporary file's path beside ``out`` (ending in ``suffix``, with the mode of
+    :func:`new_file_mode`), renamed onto ``out`` when the block succeeds; removed when it
+    fails. For writers that take a path; :func:`atomic_output` gives a stream."""
     folder = out.parent if str(out.parent) else Path(".")
-    try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
-    except OSError as exc:
-        raise DatasetWriteError(f"{out}: cannot write: {exc}", path=str(out)) from exc
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=folder)
     tmp = Path(tmp_name)
     try:
-        with os.fdopen(fd, "wb") as stream:
-            os.fchmod(stream.fileno(), new_file_mode(out))
-            yield stream
-            stream.flush()
-            if fsync:
-                os.fsync(stream.fileno())
+        try:
+            os.fchmod(fd, new_file_mode(out))
+        finally:
+            os.close(fd)
+        yield tmp
         os.replace(tmp, out)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise DatasetWriteError(f"{out}: cannot write: {exc}", path=str(out)) from exc
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+@contextlib.contextmanager
+def atomic_output(out: Path, *, fsync: bool = True) -> Iterator[IO[bytes]]:
+    """A temporary file beside ``out``, renamed onto it when the block succeeds (after an
+    ``fsync`` unless told otherwise); removed when it fails."""
+    try:
+        with atomic_path(out) as tmp, tmp.open("wb") as stream:
+            yield stream
+            stream.flush()
+            if fsync:
+                os.fsync(stream.fileno())
+    except DatasetWriteError:
+        raise
+    except OSError as exc:
+        raise DatasetWriteError(f"{out}: cannot write: {exc}", path=str(out)) from exc

@@ -26,10 +26,8 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import re
 import signal
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -41,7 +39,7 @@ import numpy as np
 
 from ..configs import ArmcapError, CostWeights, IocConfig
 from ..datasets import Catalog, IocFitTrajectories, Progress, write_ioc_fit
-from ..datasets._atomic import new_file_mode
+from ..datasets._atomic import atomic_path
 from ._bilevel import ReferenceMotion
 from ._features import weights_dict
 from ._reference import SegmentReferenceError, reference_from_segment
@@ -245,19 +243,8 @@ def _safe(name: str) -> str:
 
 def _atomic_write(path: Path, write: Callable[[Path], Any], suffix: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    tmp = Path(tmp_name)
-    try:
-        try:
-            os.fchmod(fd, new_file_mode(path))
-        finally:
-            os.close(fd)
+    with atomic_path(path, suffix=suffix) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
 
 
 def _jsonable(value: Any) -> Any:
