@@ -121,6 +121,21 @@ def recover(
         schema_ids: dict[int, int] = {}
         channels: dict[int, tuple[int, str]] = {}
         started = False
+
+        def add_schema(schema: Schema) -> None:
+            if schema.id not in schema_ids:
+                schema_ids[schema.id] = writer.register_schema(
+                    schema.name, schema.encoding, schema.data
+                )
+
+        def add_channel(channel: Channel) -> None:
+            if channel.id not in channels:
+                schema_id = schema_ids.get(channel.schema_id, 0)
+                new_id = writer.register_channel(
+                    channel.topic, channel.message_encoding, schema_id, dict(channel.metadata)
+                )
+                channels[channel.id] = (new_id, channel.topic)
+
         for item in scan_records(src, file_size=size, skip_damaged_chunks=True):
             if isinstance(item, ScanDamage):
                 damage = item
@@ -140,20 +155,9 @@ def recover(
                 if rec.channel_id not in channels and rec.channel_id in summary_channels:
                     # defined in a skipped chunk: register it from the summary section
                     channel = summary_channels[rec.channel_id]
-                    schema = summary_schemas.get(channel.schema_id)
-                    if schema is not None and schema.id not in schema_ids:
-                        schema_ids[schema.id] = writer.register_schema(
-                            schema.name, schema.encoding, schema.data
-                        )
-                    channels[channel.id] = (
-                        writer.register_channel(
-                            channel.topic,
-                            channel.message_encoding,
-                            schema_ids.get(channel.schema_id, 0),
-                            dict(channel.metadata),
-                        ),
-                        channel.topic,
-                    )
+                    if channel.schema_id in summary_schemas:
+                        add_schema(summary_schemas[channel.schema_id])
+                    add_channel(channel)
                 if rec.channel_id not in channels:
                     orphaned += 1
                     continue
@@ -168,15 +172,9 @@ def recover(
                 counts[topic] = counts.get(topic, 0) + 1
                 last_time = rec.log_time if last_time is None else max(last_time, rec.log_time)
             elif isinstance(rec, Schema):
-                if rec.id not in schema_ids:
-                    schema_ids[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
+                add_schema(rec)
             elif isinstance(rec, Channel):
-                if rec.id not in channels:
-                    schema_id = schema_ids.get(rec.schema_id, 0)
-                    new_id = writer.register_channel(
-                        rec.topic, rec.message_encoding, schema_id, dict(rec.metadata)
-                    )
-                    channels[rec.id] = (new_id, rec.topic)
+                add_channel(rec)
             elif isinstance(rec, Metadata):
                 if rec.name != METADATA_RECOVERY:
                     writer.add_metadata(rec.name, dict(rec.metadata))
