@@ -145,17 +145,26 @@ def _chunk_records(chunk: Chunk) -> list[McapRecord]:
         )
     if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
         raise ValueError("chunk CRC mismatch")
+    return _records_in(data, strict=True)
+
+
+def _records_in(data: bytes, *, strict: bool) -> list[McapRecord]:
+    """The records of a decompressed chunk, in order. A record cut short at the end is an
+    error (``strict``) or where the list stops (a chunk salvaged from a truncated file)."""
     records: list[McapRecord] = []
     pos = 0
     while pos < len(data):
         if pos + 9 > len(data):
-            raise ValueError("chunk ends inside a record prefix")
+            if strict:
+                raise ValueError("chunk ends inside a record prefix")
+            break
         opcode, length = _RECORD_PREFIX.unpack_from(data, pos)
-        pos += 9
-        if pos + length > len(data):
-            raise ValueError("chunk ends inside a record")
-        record = _parse(opcode, data[pos : pos + length])
-        pos += length
+        if pos + 9 + length > len(data):
+            if strict:
+                raise ValueError("chunk ends inside a record")
+            break
+        record = _parse(opcode, data[pos + 9 : pos + 9 + length])
+        pos += 9 + length
         if record is not None:
             records.append(record)
     return records
@@ -180,17 +189,7 @@ def _salvage_chunk(payload: bytes) -> list[McapRecord]:
         compression = payload[pos : pos + compression_len].decode("utf-8")
         pos += compression_len + 8  # the records' length, which the truncation broke
         data = _decompress(compression, payload[pos:], size, partial=True)
-        records: list[McapRecord] = []
-        at = 0
-        while at + 9 <= len(data):
-            opcode, length = _RECORD_PREFIX.unpack_from(data, at)
-            if at + 9 + length > len(data):
-                break
-            record = _parse(opcode, data[at + 9 : at + 9 + length])
-            at += 9 + length
-            if record is not None:
-                records.append(record)
-        return records
+        return _records_in(data, strict=False)
     except Exception:  # damage beyond truncation: keep nothing of this chunk
         return []
 
