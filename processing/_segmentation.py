@@ -978,10 +978,10 @@ def segment_motions(
         end_ns = int(times[0] + round(end_s * 1e9))
         # A boundary inside a gap of the TCP: the rest on its far side, within the fit
         # window, holds the position (a reach whose last 0.2 s the tracking lost).
-        rest_before = valid & (t_all_s >= lo) & (t_all_s <= start_s)
-        rest_after = valid & (t_all_s >= end_s) & (t_all_s <= hi)
-        p0 = _position_at(times, positions, valid, start_ns, rest_before)
-        p1 = _position_at(times, positions, valid, end_ns, rest_after)
+        lo_ns = int(times[0] + round(lo * 1e9))
+        hi_ns = int(times[0] + round(hi * 1e9))
+        p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
+        p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
         distance = float(np.linalg.norm(p1 - p0))
         if not distance >= config.segment_min_distance_m:
             continue
@@ -1078,13 +1078,14 @@ def _position_at(
     positions: FloatArray,
     valid: npt.NDArray[np.bool_],
     t_ns: int,
-    rest: npt.NDArray[np.bool_],
+    rest_ns: tuple[int, int],
 ) -> FloatArray:
     """Mean of the valid positions within 100 ms of ``t_ns`` (robust to noise); without
-    any, of those within 100 ms of the ``rest`` frame nearest to ``t_ns`` (NaN without
-    one)."""
+    any, of those within 100 ms of the valid frame in ``rest_ns`` (a time span) nearest to
+    ``t_ns`` (NaN without one)."""
     near = valid & (np.abs(times - t_ns) <= 100_000_000)
     if not near.any():
+        rest = valid & (times >= rest_ns[0]) & (times <= rest_ns[1])
         if not rest.any():
             return np.full(3, np.nan)
         rest_idx = np.flatnonzero(rest)
