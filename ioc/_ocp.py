@@ -665,7 +665,12 @@ class PointToPointOcp:
         -------
         result : OcpResult
         """
-        kwargs = {"q_start_guess_rad": q_start_guess_rad, "q_end_guess_rad": q_end_guess_rad}
+        ends: list[FloatArray] = []  # the IK end configurations, found once for all attempts
+        kwargs = {
+            "q_start_guess_rad": q_start_guess_rad,
+            "q_end_guess_rad": q_end_guess_rad,
+            "ends": ends,
+        }
         first = self._solve_once(
             start, end, weights, initial=initial, duration_guess_s=duration_guess_s, **kwargs
         )
@@ -701,8 +706,10 @@ class PointToPointOcp:
         q_end_guess_rad: npt.ArrayLike | None,
         initial: OcpResult | None = None,
         duration_guess_s: float | None,
+        ends: list[FloatArray],
     ) -> OcpResult:
-        """One IPOPT solve of :meth:`solve` (its parameters), from one initial guess."""
+        """One IPOPT solve of :meth:`solve` (its parameters), from one initial guess.
+        ``ends``: the IK end configurations of a cold start; filled here when empty."""
         alpha = weights_dict(self.config.weights if weights is None else weights)
         extra = [name for name, value in alpha.items() if value > 0.0 and name not in self.terms]
         if extra:
@@ -725,13 +732,11 @@ class PointToPointOcp:
             w0 = st.with_slacks(np.array(initial.primal[:n_z]))
         else:
             seed = fns.natural_q_rad
-            ends = []
-            for label, target, guess in (
-                ("start", start, q_start_guess_rad),
-                ("end", end, q_end_guess_rad),
-            ):
+            targets = (("start", start, q_start_guess_rad), ("end", end, q_end_guess_rad))
+            for label, target, guess in targets if not ends else ():
                 ok, q_ik, status = self._reach(target, seed if guess is None else guess)
                 if not ok:
+                    ends.clear()
                     return _failed(
                         f"{label} pose unreachable: inverse kinematics failed ({status}) for "
                         f"position {np.round(target.position_m, 4).tolist()} m",
