@@ -321,6 +321,7 @@ def _write_fit_npz(out: Path, fns: Any, references: list[Any], fit: Any) -> list
                 "reference_duration_s": ref.duration_s,
                 "duration_error_s": result.duration_s - ref.duration_s,
                 "contributions": dict(result.contributions),
+                "ends_seeded_from": fit.end_seeds[i] if fit.end_seeds else None,
                 "npz": npz.name,
             }
         )

@@ -168,7 +168,8 @@ def fit_task_payload(
         fns, ocp = _problem(config, terms)
         fit = fit_weights(ocp, references, free=free, initial=initial, method=method)  # type: ignore[arg-type]
         refs = []
-        for ref, result in zip(references, fit.results, strict=bool(fit.results)):
+        seeds = fit.end_seeds or (None,) * len(references)
+        for ref, result, seeded in zip(references, fit.results, seeds, strict=bool(fit.results)):
             t = np.asarray(result.t_s)
             _, _, psi = sample_trajectory(result, fns, t / result.duration_s)
             joints = np.array(fns.joint_positions.map(len(t))(result.q_rad.T))
@@ -185,6 +186,7 @@ def fit_task_payload(
                     "reference_duration_s": ref.duration_s,
                     "duration_error_s": result.duration_s - ref.duration_s,
                     "contributions": dict(result.contributions),
+                    "ends_seeded_from": seeded,
                     "terms": dict(result.terms),
                     "arrays": {
                         "model_t_s": t,

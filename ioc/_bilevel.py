@@ -304,6 +304,36 @@ class FitStart:
         object.__setattr__(self, "weights", MappingProxyType(dict(self.weights)))
 
 
+def end_seeds(
+    ocp: PointToPointOcp, ref: ReferenceMotion, config: IocConfig
+) -> tuple[FloatArray | None, FloatArray | None, str]:
+    """Seeds of the inner problem's end configurations for ``ref``, and what they came from.
+
+    The model's joints where the reference has them (``"model joints"``); else, with
+    ``config.ik_reference_arm_angle`` and a known arm angle near each end, configurations
+    reaching the end poses with the reference's arm angle there (``"arm angle"``; the start's
+    nearest the natural pose, the end's nearest the start's, so that both lie on one branch;
+    ``"arm angle at the start"`` when only the start's is reachable, the end then seeded from
+    it); else none (``"pose"``: the OCP's inverse kinematics from the natural pose). The
+    pose leaves a 7-joint arm's swivel free, and the inner problem only improves it locally:
+    from the natural pose a YuMi fit to a human reach kept its elbow 82 deg from the
+    reference's arm angle (3.5 deg seeded).
+    """
+    if ref.q_start_rad is not None or ref.q_end_rad is not None:
+        return ref.q_start_rad, ref.q_end_rad, "model joints"
+    psi = ref.arm_angle_rad[np.isfinite(ref.arm_angle_rad)]
+    if not config.ik_reference_arm_angle or psi.size == 0:
+        return None, None, "pose"
+    fns = ocp.functions
+    ok, q_start, _ = ocp.reach_nearest(ref.start, fns.natural_q_rad, arm_angle_rad=float(psi[0]))
+    if not ok:
+        return None, None, "pose"
+    ok, q_end, _ = ocp.reach_nearest(ref.end, q_start, arm_angle_rad=float(psi[-1]))
+    if not ok:
+        return q_start, q_start, "arm angle at the start"
+    return q_start, q_end, "arm angle"
+
+
 def _time_one(weights: Mapping[str, float]) -> dict[str, float]:
     t = weights["time"]
     return {k: v / t for k, v in weights.items()} if t > 0 else dict(weights)
@@ -336,6 +366,8 @@ class IocFit:
     weights_time_one : mapping of str to float
         ``weights`` divided by the time weight (so time = 1), as the thesis's tables report them;
         equal to ``weights`` when the time weight is 1 or 0.
+    end_seeds : tuple of str
+        Per reference, what seeded the inner problem's end configurations (:func:`end_seeds`).
     """
 
     weights: Mapping[str, float]
@@ -351,6 +383,7 @@ class IocFit:
     normalisation: str = "first_fixed"
     starts: tuple[FitStart, ...] = ()
     weights_time_one: Mapping[str, float] = field(default_factory=dict)
+    end_seeds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "weights", MappingProxyType(dict(self.weights)))
@@ -396,14 +429,18 @@ class _Problem:
         self.best: tuple[float, FloatArray] = (np.inf, np.zeros(len(names)))
         self._residual_fns: list[Any] = []
         self.warm: list[OcpResult] = []
+        #: per reference, what seeded the inner problem's end configurations
+        self.end_seeds: list[str] = []
         for ref in references:
+            q_start, q_end, seeded = end_seeds(ocp, ref, config)
+            self.end_seeds.append(seeded)
             result = ocp.solve(
                 ref.start,
                 ref.end,
                 base,
                 duration_guess_s=ref.duration_s,
-                q_start_guess_rad=ref.q_start_rad,
-                q_end_guess_rad=ref.q_end_rad,
+                q_start_guess_rad=q_start,
+                q_end_guess_rad=q_end,
             )
             if not result.converged:
                 raise _InnerFailed(
@@ -841,6 +878,7 @@ def fit_weights(
         method=method,
         normalisation=normalisation,
         starts=tuple(runs),
+        end_seeds=tuple(problem.end_seeds),
     )
 
 

@@ -38,7 +38,14 @@ from ._casadi_model import ArmFunctions
 from ._features import COST_TERMS, cost_integrals, gauss_legendre, weights_dict
 from ._hessian import constraint_jacobian, lagrangian_hessian, objective_gradient
 
-__all__ = ["OcpResult", "PointToPointOcp", "TcpTarget", "prepare_ocp", "vex_rotation_error"]
+__all__ = [
+    "OcpResult",
+    "PointToPointOcp",
+    "TcpTarget",
+    "arm_angle_terms",
+    "prepare_ocp",
+    "vex_rotation_error",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -204,6 +211,25 @@ def vex_rotation_error(rotation: Any, target: Any) -> Any:
     """
     a = ca.mtimes(rotation, ca.transpose(target))
     return 0.5 * ca.vertcat(a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1])
+
+
+def arm_angle_terms(functions: ArmFunctions, q: Any) -> tuple[Any, Any]:
+    """``(|p| sin psi, |p| cos psi)`` of the model's arm angle at joint angles ``q``.
+
+    ``psi = atan2(w^T (r x p), r^T p)`` with ``p`` the shoulder-to-elbow vector's part
+    across the unit shoulder-to-wrist vector ``w`` and ``r`` the model's reference axis
+    (:func:`armcap.capture.arm_angle_rad`, at the origins of ``functions.arm_angle_joints``).
+    Both terms are smooth in ``q`` (no atan2): constraints hold the angle with them. Works on
+    numpy arrays and casadi expressions.
+    """
+    joints = functions.joint_positions(q)
+    i_s, i_e, i_w = functions.arm_angle_joints
+    shoulder, elbow, wrist = joints[:, i_s], joints[:, i_e], joints[:, i_w]
+    w = (wrist - shoulder) / ca.norm_2(wrist - shoulder)
+    e = elbow - shoulder
+    p = e - w * ca.dot(w, e)
+    r = ca.DM(functions.arm_angle_reference)
+    return ca.dot(w, ca.cross(r, p)), ca.dot(r, p)
 
 
 def _rotation_angle(r: FloatArray, target: FloatArray) -> float:
@@ -526,7 +552,7 @@ class PointToPointOcp:
         self.config = config
         self.terms = terms
         self._structures: dict[tuple[bool, bool], _Structure] = {}
-        self._ik: dict[bool, Any] = {}
+        self._ik: dict[tuple[bool, bool], Any] = {}
 
     def _structure(self, start_orientation: bool, end_orientation: bool) -> _Structure:
         key = (start_orientation, end_orientation)
@@ -537,9 +563,18 @@ class PointToPointOcp:
         return self._structures[key]
 
     def inverse_kinematics(
-        self, target: TcpTarget, q_guess_rad: npt.ArrayLike
+        self,
+        target: TcpTarget,
+        q_guess_rad: npt.ArrayLike,
+        *,
+        arm_angle_rad: float | None = None,
+        start_rad: npt.ArrayLike | None = None,
     ) -> tuple[bool, FloatArray, str]:
         """Joint angles reaching ``target`` closest to ``q_guess_rad`` (within joint limits).
+
+        With ``arm_angle_rad`` the arm angle (the model's own, :func:`arm_angle_terms`) is
+        held at that value too: the redundant arm's swivel, which the pose alone leaves free.
+        ``start_rad``: where the (local) solver starts, default ``q_guess_rad``.
 
         Returns
         -------
@@ -549,20 +584,29 @@ class PointToPointOcp:
             IPOPT's return status.
         """
         orient = target.rotation is not None
+        swivel = arm_angle_rad is not None
         fns = self.functions
-        if orient not in self._ik:
+        if (orient, swivel) not in self._ik:
             q = ca.SX.sym("q", fns.n_joints)
             q_ref = ca.SX.sym("q_ref", fns.n_joints)
             p_t, r_t = ca.SX.sym("p", 3), ca.SX.sym("R", 3, 3)
+            cs_t = ca.SX.sym("cs", 2)  # cos, sin of the target arm angle
             p_q, r_q = fns.tcp_pose(q)
             g = [p_q - p_t]
             if orient:
                 # vex(R R_t^T - I) is zero at a half turn too, where IPOPT then stops (8 of 9
                 # seeds of a YuMi pose did): cos(angle) >= 0 keeps those out.
                 g += [vex_rotation_error(r_q, r_t), ca.trace(ca.mtimes(r_q, r_t.T))]
+            if swivel:
+                # |p| sin(psi - psi_t) = 0 and |p| cos(psi - psi_t) >= 0
+                sin_p, cos_p = arm_angle_terms(fns, q)
+                g += [
+                    sin_p * cs_t[0] - cos_p * cs_t[1],
+                    cos_p * cs_t[0] + sin_p * cs_t[1],
+                ]
             nlp = {
                 "x": q,
-                "p": ca.vertcat(q_ref, p_t, ca.vec(r_t)),
+                "p": ca.vertcat(q_ref, p_t, ca.vec(r_t), cs_t),
                 "f": ca.sumsqr(q - q_ref),
                 "g": ca.vertcat(*g),
             }
@@ -573,39 +617,96 @@ class PointToPointOcp:
                 "ipopt.tol": 1e-12,
                 "ipopt.max_iter": 500,
             }
-            self._ik[orient] = ca.nlpsol("ik", "ipopt", nlp, opts)
-        solver = self._ik[orient]
+            self._ik[orient, swivel] = ca.nlpsol("ik", "ipopt", nlp, opts)
+        solver = self._ik[orient, swivel]
         r_target = target.rotation if orient else np.eye(3)
+        psi_t = 0.0 if arm_angle_rad is None else float(arm_angle_rad)
         q0 = np.clip(np.asarray(q_guess_rad, dtype=np.float64), fns.lower_rad, fns.upper_rad)
-        p = np.concatenate([q0, target.position_m, np.asarray(r_target).ravel(order="F")])
-        lbg = np.array([0.0] * 6 + [1.0]) if orient else np.zeros(3)
-        ubg = np.array([0.0] * 6 + [np.inf]) if orient else np.zeros(3)
-        sol = solver(x0=q0, p=p, lbx=fns.lower_rad, ubx=fns.upper_rad, lbg=lbg, ubg=ubg)
+        p = np.concatenate(
+            [
+                q0,
+                target.position_m,
+                np.asarray(r_target).ravel(order="F"),
+                [np.cos(psi_t), np.sin(psi_t)],
+            ]
+        )
+        # position; orientation (vex, trace >= 1); arm angle (sine = 0, cosine >= 0)
+        lbg = [0.0] * 3 + [0.0, 0.0, 0.0, 1.0] * orient + [0.0, 0.0] * swivel
+        ubg = [0.0] * 3 + [0.0, 0.0, 0.0, np.inf] * orient + [0.0, np.inf] * swivel
+        x0 = q0 if start_rad is None else np.asarray(start_rad, dtype=np.float64)
+        x0 = np.clip(x0, fns.lower_rad, fns.upper_rad)
+        sol = solver(x0=x0, p=p, lbx=fns.lower_rad, ubx=fns.upper_rad, lbg=lbg, ubg=ubg)
         q_sol = np.array(sol["x"]).ravel()
         p_sol, r_sol = fns.tcp_pose(q_sol)
         err = np.linalg.norm(np.array(p_sol).ravel() - target.position_m)
         if orient:
             err = max(err, _rotation_angle(np.array(r_sol), np.asarray(target.rotation)))
+        if swivel:
+            sin_p, cos_p = (float(v) for v in arm_angle_terms(fns, q_sol))
+            # the angle's error; an elbow on the shoulder-wrist line has no arm angle
+            err = max(err, abs(np.angle(np.exp(1j * (np.arctan2(sin_p, cos_p) - psi_t)))))
+            err = err if np.hypot(sin_p, cos_p) > 1e-6 else np.inf
         stats = solver.stats()
         ok = bool(stats["success"]) and err < 1e-6
         return ok, q_sol, str(stats["return_status"])
 
-    def _reach(self, target: TcpTarget, q_guess_rad: npt.ArrayLike) -> tuple[bool, FloatArray, str]:
+    def _ik_seeds(self) -> list[FloatArray]:
+        """The natural pose and :data:`_IK_SEEDS` fixed pseudo-random poses within the limits."""
+        fns = self.functions
+        rng = np.random.default_rng(0)
+        return [
+            fns.natural_q_rad,
+            *rng.uniform(fns.lower_rad, fns.upper_rad, (_IK_SEEDS, fns.n_joints)),
+        ]
+
+    def reach_nearest(
+        self, target: TcpTarget, q_near_rad: npt.ArrayLike, *, arm_angle_rad: float | None = None
+    ) -> tuple[bool, FloatArray, str]:
+        """Of the :meth:`inverse_kinematics` solutions from ``q_near_rad``, the natural pose
+        and the fixed seeds, the one nearest ``q_near_rad``.
+
+        Slower than :meth:`reach` (every seed is solved), for seeds that matter: the local
+        solver from one seed can end far away (a YuMi reach with a free orientation and a
+        held arm angle ended with the wrist joints 190-210 deg from the natural pose, and the
+        inner problem from there in another of its local optima). Each seed's solution
+        (nearest the seed: with the objective nearest ``q_near_rad`` from the start, the
+        solver declared a reachable arm angle infeasible from all nine seeds) is then moved
+        as near ``q_near_rad`` as its neighbourhood allows.
+        """
+        near = np.asarray(q_near_rad, dtype=np.float64)
+        best: tuple[float, FloatArray, str] | None = None
+        status = ""
+        for seed in (near, *self._ik_seeds()):
+            ok, q, status = self.inverse_kinematics(target, seed, arm_angle_rad=arm_angle_rad)
+            if not ok:
+                continue
+            ok, q_nearer, _ = self.inverse_kinematics(
+                target, near, arm_angle_rad=arm_angle_rad, start_rad=q
+            )
+            q = q_nearer if ok else q
+            d = float(np.sum((q - near) ** 2))
+            if best is None or d < best[0]:
+                best = (d, q, status)
+        if best is None:
+            return False, near, status
+        return True, best[1], best[2]
+
+    def reach(
+        self,
+        target: TcpTarget,
+        q_guess_rad: npt.ArrayLike,
+        *,
+        arm_angle_rad: float | None = None,
+    ) -> tuple[bool, FloatArray, str]:
         """:meth:`inverse_kinematics` from ``q_guess_rad``, then, where that fails, from the
         natural pose and :data:`_IK_SEEDS` fixed pseudo-random poses within the limits (a
         local solver seeded far from the answer can stop short of a reachable pose: a
         YuMi pose 50 deg from the natural one in joint 1 failed from the natural seed)."""
-        ok, q, status = self.inverse_kinematics(target, q_guess_rad)
+        ok, q, status = self.inverse_kinematics(target, q_guess_rad, arm_angle_rad=arm_angle_rad)
         if ok:
             return ok, q, status
-        fns = self.functions
-        rng = np.random.default_rng(0)
-        seeds = [
-            fns.natural_q_rad,
-            *rng.uniform(fns.lower_rad, fns.upper_rad, (_IK_SEEDS, fns.n_joints)),
-        ]
-        for seed in seeds:
-            ok_k, q_k, status_k = self.inverse_kinematics(target, seed)
+        for seed in self._ik_seeds():
+            ok_k, q_k, status_k = self.inverse_kinematics(target, seed, arm_angle_rad=arm_angle_rad)
             if ok_k:
                 return ok_k, q_k, status_k
         return ok, q, status
@@ -734,7 +835,7 @@ class PointToPointOcp:
             seed = fns.natural_q_rad
             targets = (("start", start, q_start_guess_rad), ("end", end, q_end_guess_rad))
             for label, target, guess in targets if not ends else ():
-                ok, q_ik, status = self._reach(target, seed if guess is None else guess)
+                ok, q_ik, status = self.reach(target, seed if guess is None else guess)
                 if not ok:
                     ends.clear()
                     return _failed(

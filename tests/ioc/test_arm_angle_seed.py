@@ -1,0 +1,141 @@
+"""The inner problem's end configurations are seeded with the reference's arm angle.
+
+The end poses leave a 7-joint arm's swivel free and the inner problem only improves it
+locally, so the elbow stays on the side the end configurations' inverse kinematics put it.
+Seeded by the pose alone (nearest the natural pose), a YuMi fit to a processed synthetic
+human reach (BOBYQA, 3 weights, the defaults) kept its elbow 82 deg RMS from the reference's
+arm angle; seeded with the reference's arm angle at its ends, 3.5 deg. Here: YuMi fits to
+two human-model motions written as a dataset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from armcap.capture import arm_angle_rad
+from armcap.configs import IocConfig
+from armcap.ioc import (
+    TcpTarget,
+    arm_model_functions,
+    fit_weights,
+    prepare_ocp,
+    reference_from_segment,
+    write_motion_dataset,
+)
+from armcap.ioc._bilevel import end_seeds
+
+THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
+
+
+def _psi(fns, q: np.ndarray) -> float:
+    joints = np.array(fns.joint_positions(q))
+    i_s, i_e, i_w = fns.arm_angle_joints
+    return float(
+        arm_angle_rad(
+            joints[:, i_s], joints[:, i_e], joints[:, i_w], np.asarray(fns.arm_angle_reference)
+        )
+    )
+
+
+def _wrapped(a: float) -> float:
+    return float(np.angle(np.exp(1j * a)))
+
+
+@pytest.fixture(scope="module")
+def yumi():
+    cfg = IocConfig(model="yumi", n_knots=12, fit_max_evals=40)
+    fns = arm_model_functions(cfg)
+    return cfg, fns, prepare_ocp(fns, config=cfg)
+
+
+@pytest.mark.parametrize("model", ["yumi", "human"])
+def test_inverse_kinematics_holds_the_arm_angle(model: str) -> None:
+    cfg = IocConfig(model=model)
+    fns = arm_model_functions(cfg)
+    ocp = prepare_ocp(fns, config=cfg)
+    p_nat = np.array(fns.tcp_pose(fns.natural_q_rad)[0]).ravel()
+    target = TcpTarget(p_nat + np.array([0.05, -0.05, 0.03]))
+    ok, q_free, _ = ocp.reach(target, fns.natural_q_rad)
+    assert ok
+    psi_free = _psi(fns, q_free)
+    for offset_deg in (-40.0, 35.0):
+        psi_t = psi_free + np.deg2rad(offset_deg)
+        ok, q, status = ocp.reach(target, fns.natural_q_rad, arm_angle_rad=psi_t)
+        assert ok, status
+        p = np.array(fns.tcp_pose(q)[0]).ravel()
+        np.testing.assert_allclose(p, target.position_m, atol=1e-7)
+        assert abs(_wrapped(_psi(fns, q) - psi_t)) < 1e-6
+        assert np.all(q >= fns.lower_rad - 1e-9) and np.all(q <= fns.upper_rad + 1e-9)
+
+
+def test_an_unreachable_pose_with_an_arm_angle_is_not_reported_reached(yumi) -> None:
+    cfg, fns, ocp = yumi
+    far = TcpTarget(np.array([1.5, -0.3, 0.4]))  # the YuMi reaches about 0.56 m
+    ok, _, _ = ocp.reach_nearest(far, fns.natural_q_rad, arm_angle_rad=0.5)
+    assert not ok
+    ok, _, _ = ocp.inverse_kinematics(far, fns.natural_q_rad, arm_angle_rad=0.5)
+    assert not ok
+
+
+@pytest.fixture(scope="module")
+def human_dataset(tmp_path_factory: pytest.TempPathFactory):
+    """Two human-model reaches (known weights) as a processed dataset."""
+    cfg = IocConfig(model="human", n_knots=12)
+    fns = arm_model_functions(cfg)
+    ocp = prepare_ocp(fns, config=cfg)
+    q0 = fns.natural_q_rad
+    motions = []
+    for dq_deg in ([-20.0, 20.0, 10.0, 30.0, 0, 0, 0], [15.0, -10.0, -20.0, -25.0, 0, 0, 0]):
+        end = TcpTarget.from_joints(fns, q0 + np.deg2rad(dq_deg))
+        result = ocp.solve(TcpTarget.from_joints(fns, q0), end, THESIS)
+        assert result.converged, result.message
+        motions.append(result)
+    return write_motion_dataset(tmp_path_factory.mktemp("human") / "h.mcap", motions, fns, cfg)
+
+
+def _reference(path, segment: int, cfg: IocConfig, fns):
+    return reference_from_segment(
+        path, segment, config=cfg, arm_angle_reference=fns.arm_angle_reference
+    )
+
+
+def test_end_seeds_take_the_reference_arm_angle(yumi, human_dataset) -> None:
+    cfg, fns, ocp = yumi
+    ref = _reference(human_dataset, 0, cfg, fns)
+    q0, q1, seeded = end_seeds(ocp, ref, cfg)
+    assert seeded == "arm angle"
+    for q, target, psi in (
+        (q0, ref.start, ref.arm_angle_rad[0]),
+        (q1, ref.end, ref.arm_angle_rad[-1]),
+    ):
+        assert abs(_wrapped(_psi(fns, q) - psi)) < 1e-6
+        np.testing.assert_allclose(
+            np.array(fns.tcp_pose(q)[0]).ravel(), target.position_m, atol=1e-7
+        )
+    # the pose alone puts the elbow elsewhere
+    ok, q_pose, _ = ocp.reach(ref.start, fns.natural_q_rad)
+    assert ok and abs(_wrapped(_psi(fns, q_pose) - ref.arm_angle_rad[0])) > np.deg2rad(30.0)
+    off = dataclasses.replace(cfg, ik_reference_arm_angle=False)
+    assert end_seeds(ocp, ref, off) == (None, None, "pose")
+    no_angle = dataclasses.replace(ref, arm_angle_rad=np.full(len(ref.s), np.nan))
+    assert end_seeds(ocp, no_angle, cfg)[2] == "pose"
+    with_q = dataclasses.replace(ref, q_start_rad=q0, q_end_rad=q1)
+    assert end_seeds(ocp, with_q, cfg)[2] == "model joints"
+
+
+@pytest.mark.parametrize("segment", [0, 1])
+def test_yumi_fit_to_a_human_motion_follows_its_arm_angle(yumi, human_dataset, segment) -> None:
+    cfg, fns, ocp = yumi
+    fits = {}
+    for seeded in (True, False):
+        c = dataclasses.replace(cfg, ik_reference_arm_angle=seeded, fit_max_evals=10)
+        ref = _reference(human_dataset, segment, c, fns)
+        fits[seeded] = fit_weights(ocp, [ref], initial=THESIS, method="bobyqa", config=c)
+    good, plain = fits[True], fits[False]
+    assert good.end_seeds == ("arm angle",) and plain.end_seeds == ("pose",)
+    # measured: 47.8 against 127.5 deg (segment 0), 20.9 against 171.5 deg (segment 1)
+    assert good.rmse["arm_angle_deg"] < 0.5 * plain.rmse["arm_angle_deg"], (good.rmse, plain.rmse)
+    assert good.rmse["arm_angle_deg"] < 60.0, good.rmse
+    assert good.rmse["path_mm"] < 10.0, good.rmse
