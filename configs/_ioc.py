@@ -116,12 +116,13 @@ class IocConfig:
     #: convention the model's own arm angle uses); "dataset" takes /derived/arm_angle as stored;
     #: "none" leaves it out of the loss.
     reference_arm_angle: Literal["model", "dataset", "none"] = "model"
-    #: Seed the inner problem's end configurations with the reference's arm angle: each end's
-    #: inverse kinematics also holds the reference's arm angle there (the start's nearest the
-    #: natural pose, the end's nearest the start's), falling back to the pose alone where the
-    #: model cannot. Seeded by the pose alone, a YuMi fit to a human reach kept its elbow out,
-    #: 82 deg from the reference's arm angle. References with the model's joints (ioc
-    #: generate CSVs) are seeded with those.
+    #: Seed the inner problem's end configurations with the reference's arm angle too: the
+    #: start reached with the reference's arm angle on up to 3 branches of the inverse
+    #: kinematics, the end followed along the reference's path; of these and the pose-alone
+    #: seed, the one whose solution at the start weights fits best is kept (ioc/_bilevel.py,
+    #: end_seed_candidates). Seeded by the pose alone, YuMi fits to human reaches kept the
+    #: elbow 82-118 deg RMS from the reference's arm angle. References with the model's
+    #: joints (ioc generate CSVs) are seeded with those.
     ik_reference_arm_angle: bool = True
     #: Constrain the OCP's end TCP orientations to the reference's. Off by default: the
     #: dataset's TCP axes come from the hand's geometry and differ from the model's tool frame

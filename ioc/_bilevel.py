@@ -304,34 +304,75 @@ class FitStart:
         object.__setattr__(self, "weights", MappingProxyType(dict(self.weights)))
 
 
-def end_seeds(
+#: Start branches of the arm-angle seeds tried per reference (:func:`end_seed_candidates`).
+_ARM_ANGLE_BRANCHES = 3
+
+
+def end_seed_candidates(
     ocp: PointToPointOcp, ref: ReferenceMotion, config: IocConfig
-) -> tuple[FloatArray | None, FloatArray | None, str]:
+) -> list[tuple[FloatArray | None, FloatArray | None, str]]:
     """Seeds of the inner problem's end configurations for ``ref``, and what they came from.
 
-    The model's joints where the reference has them (``"model joints"``); else, with
-    ``config.ik_reference_arm_angle`` and a known arm angle near each end, configurations
-    reaching the end poses with the reference's arm angle there (``"arm angle"``; the start's
-    nearest the natural pose, the end's nearest the start's, so that both lie on one branch;
-    ``"arm angle at the start"`` when only the start's is reachable, the end then seeded from
-    it); else none (``"pose"``: the OCP's inverse kinematics from the natural pose). The
-    pose leaves a 7-joint arm's swivel free, and the inner problem only improves it locally:
-    from the natural pose a YuMi fit to a human reach kept its elbow 82 deg from the
-    reference's arm angle (3.5 deg seeded).
+    The model's joints where the reference has them (``"model joints"``, the only
+    candidate). Else the pose alone (``(None, None, "pose")``: the OCP's inverse kinematics
+    from the natural pose), and with ``config.ik_reference_arm_angle`` and a known arm angle
+    up to :data:`_ARM_ANGLE_BRANCHES` more (``"arm angle"``): the start reached with the
+    reference's arm angle on each of its nearest distinct branches
+    (:meth:`PointToPointOcp.reach_all`), the end followed from it along the reference's
+    path, each sample's inverse kinematics (with its arm angle where the model reaches it)
+    nearest the previous sample's, so that both ends lie on one branch (an end found
+    nearest the start's alone came out on another, and the fitted path was 92 mm off).
+
+    The pose leaves a 7-joint arm's swivel free, and the inner problem only improves it
+    locally: from the natural pose a YuMi fit to a human reach kept its elbow 82 deg RMS
+    from the reference's arm angle. Which start branch the inner problem keeps near the
+    reference's arm angle is only known by solving, so the fit solves from every candidate
+    and keeps the one that explains the reference best.
     """
     if ref.q_start_rad is not None or ref.q_end_rad is not None:
-        return ref.q_start_rad, ref.q_end_rad, "model joints"
-    psi = ref.arm_angle_rad[np.isfinite(ref.arm_angle_rad)]
-    if not config.ik_reference_arm_angle or psi.size == 0:
-        return None, None, "pose"
+        return [(ref.q_start_rad, ref.q_end_rad, "model joints")]
+    out: list[tuple[FloatArray | None, FloatArray | None, str]] = [(None, None, "pose")]
+    psi = np.asarray(ref.arm_angle_rad, dtype=np.float64)
+    known = np.flatnonzero(np.isfinite(psi))
+    if not config.ik_reference_arm_angle or known.size == 0:
+        return out
     fns = ocp.functions
-    ok, q_start, _ = ocp.reach_nearest(ref.start, fns.natural_q_rad, arm_angle_rad=float(psi[0]))
-    if not ok:
-        return None, None, "pose"
-    ok, q_end, _ = ocp.reach_nearest(ref.end, q_start, arm_angle_rad=float(psi[-1]))
-    if not ok:
-        return q_start, q_start, "arm angle at the start"
-    return q_start, q_end, "arm angle"
+    starts = ocp.reach_all(ref.start, fns.natural_q_rad, arm_angle_rad=psi[known[0]])
+    for q_start in starts[:_ARM_ANGLE_BRANCHES]:
+        q = q_start
+        for k in range(1, len(ref.s) - 1):
+            target = TcpTarget(ref.tcp_positions_m[k])
+            angle = float(psi[k]) if np.isfinite(psi[k]) else None
+            ok, q_k, _ = ocp.inverse_kinematics(target, q, arm_angle_rad=angle)
+            if not ok and angle is not None:  # the model cannot hold this arm angle here
+                ok, q_k, _ = ocp.inverse_kinematics(target, q)
+            q = q_k if ok else q
+        ok, q_end, _ = ocp.inverse_kinematics(ref.end, q, arm_angle_rad=psi[known[-1]])
+        if not ok:
+            ok, q_end, _ = ocp.reach(ref.end, q)
+        if ok:
+            out.append((q_start, q_end, "arm angle"))
+    return out
+
+
+def _reference_residuals(
+    ref: ReferenceMotion, result: OcpResult, fns: ArmFunctions, cfg: IocConfig
+) -> tuple[list[FloatArray], dict[str, list[FloatArray]]]:
+    """One reference's weighted residuals (path in mm, arm angle in deg where known,
+    duration in s) and their squares per kind, unweighted (for the RMSEs)."""
+    _, p, psi = sample_trajectory(result, fns, ref.s)
+    dp = (p - ref.tcp_positions_m) * 1e3
+    parts = [np.sqrt(cfg.loss_path_weight / len(ref.s)) * dp.ravel()]
+    sq: dict[str, list[FloatArray]] = {"path": [np.sum(dp**2, axis=1)], "angle": []}
+    dpsi = np.rad2deg(np.angle(np.exp(1j * (psi - ref.arm_angle_rad))))
+    ok = np.isfinite(dpsi)
+    if np.any(ok):
+        parts.append(np.sqrt(cfg.loss_arm_angle_weight / ok.sum()) * dpsi[ok])
+        sq["angle"].append(dpsi[ok] ** 2)
+    dt = result.duration_s - ref.duration_s
+    parts.append(np.array([np.sqrt(cfg.loss_duration_weight) * dt]))
+    sq["duration"] = [np.array([dt**2])]
+    return parts, sq
 
 
 def _time_one(weights: Mapping[str, float]) -> dict[str, float]:
@@ -367,7 +408,8 @@ class IocFit:
         ``weights`` divided by the time weight (so time = 1), as the thesis's tables report them;
         equal to ``weights`` when the time weight is 1 or 0.
     end_seeds : tuple of str
-        Per reference, what seeded the inner problem's end configurations (:func:`end_seeds`).
+        Per reference, what seeded the inner problem's end configurations
+        (:func:`end_seed_candidates`).
     """
 
     weights: Mapping[str, float]
@@ -432,21 +474,28 @@ class _Problem:
         #: per reference, what seeded the inner problem's end configurations
         self.end_seeds: list[str] = []
         for ref in references:
-            q_start, q_end, seeded = end_seeds(ocp, ref, config)
-            self.end_seeds.append(seeded)
-            result = ocp.solve(
-                ref.start,
-                ref.end,
-                base,
-                duration_guess_s=ref.duration_s,
-                q_start_guess_rad=q_start,
-                q_end_guess_rad=q_end,
-            )
-            if not result.converged:
-                raise _InnerFailed(
-                    f"{ref.name}: inner solve at the start weights failed: {result.message}"
+            best: tuple[float, OcpResult, str] | None = None
+            failed = ""
+            for q_start, q_end, seeded in end_seed_candidates(ocp, ref, config):
+                result = ocp.solve(
+                    ref.start,
+                    ref.end,
+                    base,
+                    duration_guess_s=ref.duration_s,
+                    q_start_guess_rad=q_start,
+                    q_end_guess_rad=q_end,
                 )
-            self.warm.append(result)
+                if not result.converged:
+                    failed = failed or result.message
+                    continue
+                parts, _ = _reference_residuals(ref, result, ocp.functions, config)
+                loss = float(sum(part @ part for part in parts))
+                if best is None or loss < best[0]:
+                    best = (loss, result, seeded)
+            if best is None:
+                raise _InnerFailed(f"{ref.name}: inner solve at the start weights failed: {failed}")
+            self.warm.append(best[1])
+            self.end_seeds.append(best[2])
 
     def reset(self) -> None:
         self.evaluations = 0
@@ -493,24 +542,13 @@ class _Problem:
         return out
 
     def residuals(self, results: list[OcpResult]) -> tuple[FloatArray, dict[str, float]]:
-        cfg = self.config
-        fns = self.ocp.functions
-        parts = []
-        sq = {"path": [], "angle": [], "duration": []}
+        parts: list[FloatArray] = []
+        sq: dict[str, list[FloatArray]] = {"path": [], "angle": [], "duration": []}
         for ref, result in zip(self.references, results, strict=True):
-            _, p, psi = sample_trajectory(result, fns, ref.s)
-            m = len(ref.s)
-            dp = (p - ref.tcp_positions_m) * 1e3
-            parts.append(np.sqrt(cfg.loss_path_weight / m) * dp.ravel())
-            sq["path"].append(np.sum(dp**2, axis=1))
-            dpsi = np.rad2deg(np.angle(np.exp(1j * (psi - ref.arm_angle_rad))))
-            ok = np.isfinite(dpsi)
-            if np.any(ok):
-                parts.append(np.sqrt(cfg.loss_arm_angle_weight / ok.sum()) * dpsi[ok])
-                sq["angle"].append(dpsi[ok] ** 2)
-            dt = result.duration_s - ref.duration_s
-            parts.append(np.array([np.sqrt(cfg.loss_duration_weight) * dt]))
-            sq["duration"].append(np.array([dt**2]))
+            ref_parts, ref_sq = _reference_residuals(ref, result, self.ocp.functions, self.config)
+            parts += ref_parts
+            for key, values in ref_sq.items():
+                sq[key] += values
         rmse = {
             "path_mm": float(np.sqrt(np.mean(np.concatenate(sq["path"])))),
             "arm_angle_deg": float(np.sqrt(np.mean(np.concatenate(sq["angle"]))))

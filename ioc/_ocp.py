@@ -659,37 +659,38 @@ class PointToPointOcp:
             *rng.uniform(fns.lower_rad, fns.upper_rad, (_IK_SEEDS, fns.n_joints)),
         ]
 
-    def reach_nearest(
-        self, target: TcpTarget, q_near_rad: npt.ArrayLike, *, arm_angle_rad: float | None = None
-    ) -> tuple[bool, FloatArray, str]:
-        """Of the :meth:`inverse_kinematics` solutions from ``q_near_rad``, the natural pose
-        and the fixed seeds, the one nearest ``q_near_rad``.
+    def reach_all(
+        self,
+        target: TcpTarget,
+        q_near_rad: npt.ArrayLike,
+        *,
+        arm_angle_rad: float | None = None,
+        distinct_rad: float = np.deg2rad(10.0),
+    ) -> list[FloatArray]:
+        """The distinct :meth:`inverse_kinematics` solutions from ``q_near_rad``, the natural
+        pose and the fixed seeds, nearest ``q_near_rad`` first (empty when none reaches).
 
-        Slower than :meth:`reach` (every seed is solved), for seeds that matter: the local
-        solver from one seed can end far away (a YuMi reach with a free orientation and a
-        held arm angle ended with the wrist joints 190-210 deg from the natural pose, and the
-        inner problem from there in another of its local optima). Each seed's solution
-        (nearest the seed: with the objective nearest ``q_near_rad`` from the start, the
-        solver declared a reachable arm angle infeasible from all nine seeds) is then moved
-        as near ``q_near_rad`` as its neighbourhood allows.
+        A pose with a held arm angle has several separate solution branches (a YuMi reach
+        with a free orientation: wrist joints 0-210 deg apart), and which one the inner
+        problem starts from decides where it ends. Each seed's solution (nearest the seed:
+        with the objective nearest ``q_near_rad`` from the start, the solver declared a
+        reachable arm angle infeasible from all ten starts) is moved as near ``q_near_rad``
+        as its neighbourhood allows; solutions within ``distinct_rad`` in every joint count
+        as one.
         """
         near = np.asarray(q_near_rad, dtype=np.float64)
-        best: tuple[float, FloatArray, str] | None = None
-        status = ""
+        found: list[FloatArray] = []
         for seed in (near, *self._ik_seeds()):
-            ok, q, status = self.inverse_kinematics(target, seed, arm_angle_rad=arm_angle_rad)
+            ok, q, _ = self.inverse_kinematics(target, seed, arm_angle_rad=arm_angle_rad)
             if not ok:
                 continue
             ok, q_nearer, _ = self.inverse_kinematics(
                 target, near, arm_angle_rad=arm_angle_rad, start_rad=q
             )
             q = q_nearer if ok else q
-            d = float(np.sum((q - near) ** 2))
-            if best is None or d < best[0]:
-                best = (d, q, status)
-        if best is None:
-            return False, near, status
-        return True, best[1], best[2]
+            if all(np.max(np.abs(q - other)) > distinct_rad for other in found):
+                found.append(q)
+        return sorted(found, key=lambda q: float(np.sum((q - near) ** 2)))
 
     def reach(
         self,

@@ -2,10 +2,11 @@
 
 The end poses leave a 7-joint arm's swivel free and the inner problem only improves it
 locally, so the elbow stays on the side the end configurations' inverse kinematics put it.
-Seeded by the pose alone (nearest the natural pose), a YuMi fit to a processed synthetic
-human reach (BOBYQA, 3 weights, the defaults) kept its elbow 82 deg RMS from the reference's
-arm angle; seeded with the reference's arm angle at its ends, 3.5 deg. Here: YuMi fits to
-two human-model motions written as a dataset.
+Seeded by the pose alone (nearest the natural pose), YuMi fits (``ioc fit``, defaults) to
+processed synthetic human reaches kept the elbow 118 and 82 deg RMS from the references' arm
+angle; seeded with it 7.3 and 82 deg (the second picks, by the start weights' loss, a branch
+from which the fit does not improve the arm angle; from the other one it reaches 3.5 deg).
+Here: YuMi fits to two human-model motions written as a dataset.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from armcap.ioc import (
     reference_from_segment,
     write_motion_dataset,
 )
-from armcap.ioc._bilevel import end_seeds
+from armcap.ioc._bilevel import end_seed_candidates
 
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 
@@ -73,8 +74,7 @@ def test_inverse_kinematics_holds_the_arm_angle(model: str) -> None:
 def test_an_unreachable_pose_with_an_arm_angle_is_not_reported_reached(yumi) -> None:
     cfg, fns, ocp = yumi
     far = TcpTarget(np.array([1.5, -0.3, 0.4]))  # the YuMi reaches about 0.56 m
-    ok, _, _ = ocp.reach_nearest(far, fns.natural_q_rad, arm_angle_rad=0.5)
-    assert not ok
+    assert ocp.reach_all(far, fns.natural_q_rad, arm_angle_rad=0.5) == []
     ok, _, _ = ocp.inverse_kinematics(far, fns.natural_q_rad, arm_angle_rad=0.5)
     assert not ok
 
@@ -101,28 +101,38 @@ def _reference(path, segment: int, cfg: IocConfig, fns):
     )
 
 
-def test_end_seeds_take_the_reference_arm_angle(yumi, human_dataset) -> None:
+def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -> None:
     cfg, fns, ocp = yumi
     ref = _reference(human_dataset, 0, cfg, fns)
-    q0, q1, seeded = end_seeds(ocp, ref, cfg)
-    assert seeded == "arm angle"
-    for q, target, psi in (
-        (q0, ref.start, ref.arm_angle_rad[0]),
-        (q1, ref.end, ref.arm_angle_rad[-1]),
-    ):
-        assert abs(_wrapped(_psi(fns, q) - psi)) < 1e-6
-        np.testing.assert_allclose(
-            np.array(fns.tcp_pose(q)[0]).ravel(), target.position_m, atol=1e-7
-        )
-    # the pose alone puts the elbow elsewhere
+    candidates = end_seed_candidates(ocp, ref, cfg)
+    assert candidates[0] == (None, None, "pose")
+    seeded = candidates[1:]
+    assert 1 <= len(seeded) <= 3 and {c[2] for c in seeded} == {"arm angle"}
+    for q0, q1, _ in seeded:
+        for q, target, psi in (
+            (q0, ref.start, ref.arm_angle_rad[0]),
+            (q1, ref.end, ref.arm_angle_rad[-1]),
+        ):
+            assert abs(_wrapped(_psi(fns, q) - psi)) < 1e-6
+            np.testing.assert_allclose(
+                np.array(fns.tcp_pose(q)[0]).ravel(), target.position_m, atol=1e-7
+            )
+    # the start branches differ; the pose alone puts the elbow elsewhere
+    starts = [c[0] for c in seeded]
+    assert all(
+        np.max(np.abs(a - b)) > np.deg2rad(10.0)
+        for i, a in enumerate(starts)
+        for b in starts[i + 1 :]
+    )
     ok, q_pose, _ = ocp.reach(ref.start, fns.natural_q_rad)
     assert ok and abs(_wrapped(_psi(fns, q_pose) - ref.arm_angle_rad[0])) > np.deg2rad(30.0)
     off = dataclasses.replace(cfg, ik_reference_arm_angle=False)
-    assert end_seeds(ocp, ref, off) == (None, None, "pose")
+    assert end_seed_candidates(ocp, ref, off) == [(None, None, "pose")]
     no_angle = dataclasses.replace(ref, arm_angle_rad=np.full(len(ref.s), np.nan))
-    assert end_seeds(ocp, no_angle, cfg)[2] == "pose"
+    assert end_seed_candidates(ocp, no_angle, cfg) == [(None, None, "pose")]
+    q0, q1, _ = seeded[0]
     with_q = dataclasses.replace(ref, q_start_rad=q0, q_end_rad=q1)
-    assert end_seeds(ocp, with_q, cfg)[2] == "model joints"
+    assert [c[2] for c in end_seed_candidates(ocp, with_q, cfg)] == ["model joints"]
 
 
 @pytest.mark.parametrize("segment", [0, 1])
