@@ -22,6 +22,17 @@ class PoseArgumentError(ArmcapError, ValueError):
     """A --start/--end/--weights value that cannot be parsed."""
 
 
+def _at_least_one(text: str) -> int:
+    """An argparse type: an integer >= 1 (a count of starts, branches or workers)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
 def _parse_weights(text: str) -> dict[str, float]:
     from .ioc import COST_TERMS
 
@@ -218,6 +229,7 @@ def _fit(args: argparse.Namespace) -> int:
         method=args.method,
         normalisation=args.normalisation,
         starts=args.starts,
+        branches=args.branches,
     )
     report = {
         "weights": dict(fit.weights),
@@ -231,6 +243,7 @@ def _fit(args: argparse.Namespace) -> int:
                 "evaluations": s.evaluations,
                 "converged": s.converged,
                 "message": s.message,
+                "ends_seeded_from": list(s.end_seeds),
             }
             for s in fit.starts
         ],
@@ -269,6 +282,7 @@ def _fit(args: argparse.Namespace) -> int:
             print(
                 f"start {i}: loss {s.loss:.4g}, {s.evaluations} evaluations, "
                 + ", ".join(f"{k}={v:.4g}" for k, v in s.weights.items() if v > 0)
+                + (f" (ends seeded by {', '.join(s.end_seeds)})" if s.end_seeds else "")
             )
         print("rmse: " + ", ".join(f"{k} {v:.3g}" for k, v in fit.rmse.items()))
         print(
@@ -499,7 +513,16 @@ def register(sub: Any) -> None:
         default=None,
         help="hold the non-free weights (first_fixed) or the sum of all weights (sum_fixed)",
     )
-    fit.add_argument("--starts", type=int, default=None, help="multi-start: number of starts")
+    fit.add_argument(
+        "--starts", type=_at_least_one, default=None, help="multi-start: number of starts"
+    )
+    fit.add_argument(
+        "--branches",
+        type=_at_least_one,
+        default=None,
+        help="fit from each reference's N best end seeds (arm-angle IK branches, pose alone), "
+        "ranked at the start weights; N x starts fits (default [ioc] fit_seed_branches)",
+    )
     fit.add_argument("--free", default=_FREE, help=f"weights to fit (default {_FREE})")
     fit.add_argument("--weights", default=None, help="starting weights, name=value,...")
     fit.add_argument("--out", default=None, help="write the fit as JSON")
@@ -513,7 +536,10 @@ def register(sub: Any) -> None:
     batch.add_argument("root", help="dataset root (its catalog.sqlite is updated first)")
     batch.add_argument("--model", choices=("yumi", "human"), default=None)
     batch.add_argument(
-        "--workers", type=int, default=None, help="local processes (default: one per core)"
+        "--workers",
+        type=_at_least_one,
+        default=None,
+        help="local processes (default: one per core)",
     )
     batch.add_argument(
         "--scheduler",

@@ -106,6 +106,12 @@ class IocConfig:
     fit_starts: int = 1
     fit_starts_radius_log: float = 1.0
     fit_starts_seed: int = 0
+    #: Fit from each reference's this many best end seeds at the start weights (the
+    #: ik_reference_arm_angle branches and the pose-alone seed, ranked by their loss there),
+    #: every start from each; the lowest loss is kept. The start weights' ranking is a
+    #: heuristic: on a processed segment the YuMi fit from the second seed reached an
+    #: arm-angle RMSE of 3.5 deg, from the first 82 deg.
+    fit_seed_branches: int = 1
     #: Central-difference step in log-weights of the identifiability report.
     fit_identifiability_step_log: float = 0.05
     #: Reference hand-off (DESIGN.md, "IOC hand-off"): a dataset segment becomes a reference on

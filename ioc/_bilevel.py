@@ -290,6 +290,8 @@ class FitStart:
     evaluations : int
     converged : bool
     message : str
+    end_seeds : tuple of str
+        Per reference, what seeded the end configurations of this start (its branch).
     """
 
     initial: Mapping[str, float]
@@ -298,6 +300,7 @@ class FitStart:
     evaluations: int
     converged: bool
     message: str
+    end_seeds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "initial", MappingProxyType(dict(self.initial)))
@@ -473,8 +476,11 @@ class _Problem:
         self.warm: list[OcpResult] = []
         #: per reference, what seeded the inner problem's end configurations
         self.end_seeds: list[str] = []
+        #: per reference, its converged start-weight solutions by loss (best first), with
+        #: what seeded them: the branches :meth:`use_branch` chooses from
+        self.ranked: list[list[tuple[float, OcpResult, str]]] = []
         for ref in references:
-            best: tuple[float, OcpResult, str] | None = None
+            ranked: list[tuple[float, OcpResult, str]] = []
             failed = ""
             for q_start, q_end, seeded in end_seed_candidates(ocp, ref, config):
                 result = ocp.solve(
@@ -489,13 +495,23 @@ class _Problem:
                     failed = failed or result.message
                     continue
                 parts, _ = _reference_residuals(ref, result, ocp.functions, config)
-                loss = float(sum(part @ part for part in parts))
-                if best is None or loss < best[0]:
-                    best = (loss, result, seeded)
-            if best is None:
+                ranked.append((float(sum(part @ part for part in parts)), result, seeded))
+            if not ranked:
                 raise _InnerFailed(f"{ref.name}: inner solve at the start weights failed: {failed}")
-            self.warm.append(best[1])
-            self.end_seeds.append(best[2])
+            self.ranked.append(sorted(ranked, key=lambda item: item[0]))
+        self.use_branch(0)
+
+    @property
+    def n_branches(self) -> int:
+        """The most start-weight solutions any reference has."""
+        return max(len(ranked) for ranked in self.ranked)
+
+    def use_branch(self, k: int) -> None:
+        """Warm-start every reference from its k-th best start-weight solution (its last
+        where it has fewer)."""
+        chosen = [ranked[min(k, len(ranked) - 1)] for ranked in self.ranked]
+        self.warm = [result for _, result, _ in chosen]
+        self.end_seeds = [seeded for _, _, seeded in chosen]
 
     def reset(self) -> None:
         self.evaluations = 0
@@ -764,6 +780,7 @@ def fit_weights(
     method: Literal["bobyqa", "cobyla", "cobyla+bobyqa", "lm"] | None = None,
     normalisation: Literal["first_fixed", "sum_fixed"] | None = None,
     starts: int | None = None,
+    branches: int | None = None,
     config: IocConfig | None = None,
     identifiability: bool = True,
 ) -> IocFit:
@@ -787,6 +804,11 @@ def fit_weights(
         Default ``config.fit_normalisation``; see the module docstring.
     starts : int, optional
         Number of starts (default ``config.fit_starts``); each gets ``config.fit_max_evals``.
+    branches : int, optional
+        Fit from each reference's ``branches`` best end seeds at the start weights
+        (:func:`end_seed_candidates`; default ``config.fit_seed_branches``), every start from
+        each: ``branches * starts`` fits, the lowest loss kept. Where no reference has more
+        than one seed, one.
     config : IocConfig, optional
         Loss weights, tolerances, evaluation budget, starts (default ``ocp.config``).
     identifiability : bool
@@ -803,6 +825,9 @@ def fit_weights(
     method = config.fit_method if method is None else method
     normalisation = config.fit_normalisation if normalisation is None else normalisation
     starts = config.fit_starts if starts is None else starts
+    branches = config.fit_seed_branches if branches is None else branches
+    if branches < 1:
+        raise ValueError(f"branches: expected >= 1, got {branches}")
     if normalisation not in ("first_fixed", "sum_fixed"):
         raise ValueError(
             f"normalisation: expected 'first_fixed' or 'sum_fixed', got {normalisation!r}"
@@ -864,27 +889,38 @@ def fit_weights(
     points = _start_points(
         x_base[:n_free], starts, config.fit_starts_radius_log, config.fit_starts_seed
     )
-    for x_free in points:
-        x0 = problem.project(np.concatenate([x_free, x_base[n_free:]]))
-        x, ok, message = _fit_one(problem, x0, method, config)
-        total_evals += problem.evaluations
-        loss = problem.best[0] if np.isfinite(problem.best[0]) else float("nan")
-        runs.append(
-            FitStart(
-                problem.weights(x0), problem.weights(x), loss, problem.evaluations, ok, message
+    best_branch = 0
+    for branch in range(min(branches, problem.n_branches)):
+        problem.use_branch(branch)
+        for x_free in points:
+            x0 = problem.project(np.concatenate([x_free, x_base[n_free:]]))
+            x, ok, message = _fit_one(problem, x0, method, config)
+            total_evals += problem.evaluations
+            loss = problem.best[0] if np.isfinite(problem.best[0]) else float("nan")
+            runs.append(
+                FitStart(
+                    problem.weights(x0),
+                    problem.weights(x),
+                    loss,
+                    problem.evaluations,
+                    ok,
+                    message,
+                    tuple(problem.end_seeds),
+                )
             )
-        )
-        if np.isfinite(loss) and (best is None or loss < best[0]):
-            best = (loss, x, ok, message)
+            if np.isfinite(loss) and (best is None or loss < best[0]):
+                best = (loss, x, ok, message)
+                best_branch = branch
     if best is None:
         return failed(runs[0].weights, runs[0].message, total_evals, tuple(runs))
+    problem.use_branch(best_branch)
     _, x, ok, message = best
     x_best = problem.weights(x)
-    if starts > 1:
+    if len(runs) > 1:
         agree = sum(1 for r in runs if np.isfinite(r.loss) and _same_ratios(r.weights, x_best))
         message = (
-            f"best of {starts} starts ({agree} within {_AGREE_LOG:.0%} of its weight ratios): "
-            f"{message}"
+            f"best of {len(runs)} starts ({agree} within {_AGREE_LOG:.0%} of its weight "
+            f"ratios): {message}"
         )
     try:
         results = problem.solve(x)

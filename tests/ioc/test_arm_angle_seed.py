@@ -149,3 +149,25 @@ def test_yumi_fit_to_a_human_motion_follows_its_arm_angle(yumi, human_dataset, s
     assert good.rmse["arm_angle_deg"] < 0.5 * plain.rmse["arm_angle_deg"], (good.rmse, plain.rmse)
     assert good.rmse["arm_angle_deg"] < 60.0, good.rmse
     assert good.rmse["path_mm"] < 10.0, good.rmse
+
+
+def test_branches_fit_from_each_ranked_seed_and_keep_the_best(yumi, human_dataset) -> None:
+    cfg, fns, ocp = yumi
+    c = dataclasses.replace(cfg, fit_max_evals=6)
+    ref = _reference(human_dataset, 0, c, fns)
+    one = fit_weights(ocp, [ref], initial=THESIS, method="bobyqa", config=c, identifiability=False)
+    many = fit_weights(
+        ocp, [ref], initial=THESIS, method="bobyqa", config=c, branches=3, identifiability=False
+    )
+    n_seeds = len(end_seed_candidates(ocp, ref, c))  # the pose and the arm-angle branches
+    assert n_seeds >= 2
+    assert len(one.starts) == 1 and len(many.starts) == min(3, n_seeds)
+    assert {s.end_seeds for s in many.starts} == {("pose",), ("arm angle",)}
+    assert many.starts[0].end_seeds == one.end_seeds  # branch 0 is the single fit
+    assert many.starts[0].loss == pytest.approx(one.loss, rel=1e-9)
+    losses = [s.loss for s in many.starts]
+    assert many.loss == pytest.approx(min(losses), rel=1e-6)
+    assert many.end_seeds == many.starts[int(np.argmin(losses))].end_seeds
+    assert many.message.startswith(f"best of {len(many.starts)} starts")
+    with pytest.raises(ValueError, match="branches"):
+        fit_weights(ocp, [ref], initial=THESIS, config=c, branches=0)

@@ -112,3 +112,23 @@ def test_unknown_free_weight_is_one_clear_line(
         err = capsys.readouterr().err
         assert code == 2 and "Traceback" not in err
         assert "--free: unknown cost term(s) ['foo'] (terms: time," in err
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["fit", "r.csv", "--starts", "0"],
+        ["fit", "r.csv", "--branches", "0"],
+        ["fit", "r.csv", "--branches", "two"],
+        ["batch", ".", "--workers", "0"],
+    ],
+)
+def test_counts_below_one_are_one_clear_line(
+    capsys: pytest.CaptureFixture[str], command: list[str]
+) -> None:
+    # Before: fit_weights' ValueError (starts, branches) or the process pool's as a traceback.
+    with pytest.raises(SystemExit) as exc:
+        main(["ioc", *command])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "Traceback" not in err
+    assert f"argument {command[2]}: expected an integer >= 1, got" in err
