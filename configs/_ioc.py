@@ -109,8 +109,9 @@ class IocConfig:
     #: Fit from each reference's this many best end seeds at the start weights (the
     #: ik_reference_arm_angle branches and the pose-alone seed, ranked by their loss there),
     #: every start from each; the lowest loss is kept. The start weights' ranking is a
-    #: heuristic: on a processed segment the YuMi fit from the second seed reached an
-    #: arm-angle RMSE of 3.5 deg, from the first 82 deg.
+    #: heuristic, and the inner problem's local optima are sensitive to the seeds: on one
+    #: processed segment all three seeds' YuMi fits stayed 82 deg off in arm angle, while
+    #: seeds 1-2 deg from the second one's (a prototype) reached 3.5 deg.
     fit_seed_branches: int = 1
     #: Central-difference step in log-weights of the identifiability report.
     fit_identifiability_step_log: float = 0.05
