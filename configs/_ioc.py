@@ -113,6 +113,12 @@ class IocConfig:
     #: processed segment all three seeds' YuMi fits stayed 82 deg off in arm angle, while
     #: seeds 1-2 deg from the second one's (a prototype) reached 3.5 deg.
     fit_seed_branches: int = 1
+    #: What every inner solve of a fit starts from: the start weights' solution's primal
+    #: values ("primal", IPOPT's default barrier) or its primal and dual values
+    #: ("primal-dual", IPOPT's warm-start mode, mu_init 1e-4). Far from the start weights the
+    #: latter took 3x the iterations: YuMi fits of three processed segments took 32, 82, 49 s
+    #: against 81, 81, 286 s, to losses 7179, 131, 7139 against 7181, 121, 8843.
+    fit_warm_start: Literal["primal", "primal-dual"] = "primal"
     #: Central-difference step in log-weights of the identifiability report.
     fit_identifiability_step_log: float = 0.05
     #: Reference hand-off (DESIGN.md, "IOC hand-off"): a dataset segment becomes a reference on
@@ -187,6 +193,12 @@ class IocConfig:
             raise ValueError(f"fit_max_evals: expected >= 2, got {self.fit_max_evals}")
         if self.fit_starts < 1:
             raise ValueError(f"fit_starts: expected >= 1, got {self.fit_starts}")
+        if self.fit_seed_branches < 1:
+            raise ValueError(f"fit_seed_branches: expected >= 1, got {self.fit_seed_branches}")
+        if self.fit_warm_start not in ("primal", "primal-dual"):
+            raise ValueError(
+                f"fit_warm_start: expected 'primal' or 'primal-dual', got {self.fit_warm_start!r}"
+            )
         for name in (
             "fit_xtol_log",
             "fit_initial_step_log",

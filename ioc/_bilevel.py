@@ -511,6 +511,12 @@ class _Problem:
         where it has fewer)."""
         chosen = [ranked[min(k, len(ranked) - 1)] for ranked in self.ranked]
         self.warm = [result for _, result, _ in chosen]
+        if self.config.fit_warm_start == "primal":
+            # IPOPT's primal-dual warm start (mu_init 1e-4) took 114 iterations (median;
+            # up to 335) at weights far from the start's, against 41 (122) from the
+            # primal values alone with the default barrier: a YuMi segment fit 286 -> 49 s
+            empty = np.zeros(0)
+            self.warm = [dataclasses.replace(r, dual_x=empty, dual_g=empty) for r in self.warm]
         self.end_seeds = [seeded for _, _, seeded in chosen]
 
     def reset(self) -> None:

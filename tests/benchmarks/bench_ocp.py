@@ -22,6 +22,7 @@ the target is met:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
@@ -200,20 +201,26 @@ def section_bilevel(args: argparse.Namespace, fns: object, ocp: object) -> None:
     guess = {"time": 1.0, "energy": 0.02 * 1.3, "geodesic": 0.97 * 0.8, "hand_acceleration": 0.65}
     print(f"truth {THESIS}, start {guess}")
     for method in args.methods:
-        tic, tic_wall = time.process_time(), time.perf_counter()
-        fit = fit_weights(ocp, [ref], initial=guess, method=method)  # type: ignore[arg-type]
-        cpu = time.process_time() - tic
-        err = max(abs(fit.weights[k] / v - 1) for k, v in THESIS.items())
-        print(
-            f"{method:14s}: {cpu:5.1f} s CPU ({time.perf_counter() - tic_wall:.1f} s wall), "
-            f"{fit.evaluations} evaluations, converged {fit.converged} ({fit.message}), weights "
-            + ", ".join(f"{k} {fit.weights[k]:.4f}" for k in THESIS)
-            + f" (max relative error {err:.1e}), path RMSE {fit.rmse['path_mm']:.3f} mm, "
-            f"target <= 30 s {'MET' if cpu <= 30.0 else 'NOT MET'}"
-        )
-        if fit.identifiability is not None:
-            for line in fit.identifiability.describe():
-                print(f"    {line}")
+        cpus = {}
+        # the inner solves' warm start: the default, then IPOPT's primal-dual warm start
+        for warm in ("primal", "primal-dual"):
+            config = dataclasses.replace(ocp.config, fit_warm_start=warm)  # type: ignore[attr-defined]
+            tic, tic_wall = time.process_time(), time.perf_counter()
+            fit = fit_weights(ocp, [ref], initial=guess, method=method, config=config)  # type: ignore[arg-type]
+            cpus[warm] = cpu = time.process_time() - tic
+            err = max(abs(fit.weights[k] / v - 1) for k, v in THESIS.items())
+            print(
+                f"{method + ', ' + warm:25s}: {cpu:5.1f} s CPU "
+                f"({time.perf_counter() - tic_wall:.1f} s wall), {fit.evaluations} evaluations, "
+                f"converged {fit.converged} ({fit.message}), weights "
+                + ", ".join(f"{k} {fit.weights[k]:.4f}" for k in THESIS)
+                + f" (max relative error {err:.1e}), path RMSE {fit.rmse['path_mm']:.3f} mm, "
+                f"target <= 30 s {'MET' if cpu <= 30.0 else 'NOT MET'}"
+            )
+            if fit.identifiability is not None and warm == "primal":
+                for line in fit.identifiability.describe():
+                    print(f"    {line}")
+        print(f"    primal-dual / primal CPU: {cpus['primal-dual'] / cpus['primal']:.2f}")
 
 
 def main() -> None:

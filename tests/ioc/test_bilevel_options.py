@@ -133,3 +133,37 @@ def test_cli_fit_normalisation_and_starts(
     assert out["loss"] == pytest.approx(min(s["loss"] for s in out["starts"]), rel=1e-9)
     assert out["weights_time_one"]["time"] == 1.0
     assert sum(out["weights"].values()) == pytest.approx(sum(GUESS.values()), rel=1e-9)
+
+
+def test_both_warm_starts_fit_the_truth_and_primal_drops_the_duals(problem: tuple) -> None:
+    ocp, _, ref = problem
+    base = IocConfig(model="yumi", n_knots=8, fit_max_evals=30)
+    fits, solves = {}, {}
+    original = ocp.solve
+    for warm in ("primal", "primal-dual"):
+        cfg = IocConfig(model="yumi", n_knots=8, fit_max_evals=30, fit_warm_start=warm)
+        seen: list[bool] = []
+
+        def spy(*args, _seen=seen, **kwargs):
+            initial = kwargs.get("initial")
+            if initial is not None:
+                _seen.append(initial.dual_x.size > 0)
+            return original(*args, **kwargs)
+
+        ocp.solve = spy
+        try:
+            fits[warm] = fit_weights(
+                ocp, [ref], free=("hand_acceleration",), initial=GUESS, method="bobyqa",
+                config=cfg, identifiability=False,
+            )  # fmt: skip
+        finally:
+            del ocp.solve
+        solves[warm] = seen
+    assert base.fit_warm_start == "primal"  # the default
+    assert solves["primal"] and not any(solves["primal"])  # primal values only
+    assert solves["primal-dual"] and all(solves["primal-dual"])
+    for fit in fits.values():
+        assert fit.converged, fit.message
+        assert fit.weights["hand_acceleration"] == pytest.approx(0.52, rel=0.02)
+    with pytest.raises(ValueError, match="fit_warm_start"):
+        IocConfig(fit_warm_start="dual")  # type: ignore[arg-type]
