@@ -37,6 +37,36 @@ class UsageError(ArmcapError, ValueError):
     own usage errors)."""
 
 
+def _number(text: str, kind: type, what: str, ok: Callable[[float], bool]) -> Any:
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if not ok(value):  # NaN fails every comparison
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (a duration, a length)."""
+    return _number(text, float, "a number > 0", lambda v: 0.0 < v < float("inf"))
+
+
+def non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0 (a noise level, a blur)."""
+    return _number(text, float, "a number >= 0", lambda v: 0.0 <= v < float("inf"))
+
+
+def at_least_one(text: str) -> int:
+    """argparse type: an integer >= 1 (a count)."""
+    return _number(text, int, "an integer >= 1", lambda v: v >= 1)
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (an index, a seed)."""
+    return _number(text, int, "an integer >= 0", lambda v: v >= 0)
+
+
 def add_common_args(parser: argparse.ArgumentParser) -> None:
     """Flags every subcommand shares."""
     parser.add_argument(

@@ -7,7 +7,14 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ._cli import add_common_args, config_from_args
+from ._cli import (
+    add_common_args,
+    at_least_one,
+    config_from_args,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+)
 
 __all__ = ["register"]
 
@@ -19,7 +26,9 @@ def _board_args(parser: argparse.ArgumentParser) -> None:
         metavar="COLSxROWS",
         help="inner corners, one count odd and one even (e.g. 9x6)",
     )
-    parser.add_argument("--square", required=True, type=float, metavar="METRES", help="square size")
+    parser.add_argument(
+        "--square", required=True, type=positive_float, metavar="METRES", help="square size"
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -51,7 +60,7 @@ def register(sub: Any) -> None:
     )
     intr.add_argument(
         "--subpix-window",
-        type=int,
+        type=at_least_one,
         metavar="PX",
         help="sub-pixel window half size (default: calibration.subpix_window_px)",
     )
@@ -83,14 +92,18 @@ def register(sub: Any) -> None:
         "extrinsics command can be tried and checked.",
     )
     synth.add_argument("--out", required=True, metavar="DIR")
-    synth.add_argument("--seed", type=int, help="random seed (default: synthetic.seed)")
     synth.add_argument(
-        "--views", type=int, help="number of views (default: synthetic.board.n_views)"
+        "--seed", type=non_negative_int, help="random seed (default: synthetic.seed)"
     )
     synth.add_argument(
-        "--noise", type=float, default=2.0, metavar="GREY", help="noise std (0..255)"
+        "--views", type=at_least_one, help="number of views (default: synthetic.board.n_views)"
     )
-    synth.add_argument("--blur", type=float, default=0.6, metavar="PX", help="blur sigma")
+    synth.add_argument(
+        "--noise", type=non_negative_float, default=2.0, metavar="GREY", help="noise std (0..255)"
+    )
+    synth.add_argument(
+        "--blur", type=non_negative_float, default=0.6, metavar="PX", help="blur sigma"
+    )
     add_common_args(synth)
     synth.set_defaults(handler=_run_render)
 

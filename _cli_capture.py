@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._cli import add_common_args, config_from_args
+from ._cli import add_common_args, config_from_args, positive_float
 from .configs import ArmcapConfig, ArmcapError, write_config
 
 __all__ = ["register"]
@@ -37,7 +37,7 @@ def register(sub: Any) -> None:
         "--leap", metavar="SRC", help=f"Leap source: {_HELP_SRC}, or a ws:// service address"
     )
     parser.add_argument("--out", required=True, metavar="FILE", help="output .mcap file")
-    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    parser.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds")
     parser.add_argument(
         "--realtime",
         action="store_true",

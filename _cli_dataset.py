@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from ._cli import UsageError, add_common_args, config_from_args, run_files
+from ._cli import UsageError, add_common_args, config_from_args, non_negative_float, run_files
 
 COMMANDS = (
     "info",
@@ -197,8 +197,12 @@ def _add_filters(p: argparse.ArgumentParser) -> None:
     p.add_argument("--subject", help="only this subject")
     p.add_argument("--task", help="only this task")
     p.add_argument("--date", metavar="PREFIX", help="recorded on (UTC, ISO prefix: 2026-12)")
-    p.add_argument("--min-duration", type=float, metavar="S", help="at least S seconds long")
-    p.add_argument("--max-duration", type=float, metavar="S", help="at most S seconds long")
+    p.add_argument(
+        "--min-duration", type=non_negative_float, metavar="S", help="at least S seconds long"
+    )
+    p.add_argument(
+        "--max-duration", type=non_negative_float, metavar="S", help="at most S seconds long"
+    )
     p.add_argument(
         "--quality",
         choices=("ok", "issues"),

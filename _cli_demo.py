@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ._cli import add_common_args, config_from_args
+from ._cli import UsageError, add_common_args, config_from_args, non_negative_int, positive_float
 from .configs import ArmcapConfig, ArmcapError
 
 
@@ -52,13 +52,13 @@ def register(sub: Any) -> None:
     )
     parser.add_argument(
         "--duration",
-        type=float,
+        type=positive_float,
         default=None,
         metavar="S",
         help="session length in seconds (default: the config's, 30 s)",
     )
     parser.add_argument(
-        "--seed", type=int, default=None, help="random seed (default: the config's)"
+        "--seed", type=non_negative_int, default=None, help="random seed (default: the config's)"
     )
     parser.add_argument("--no-ioc", action="store_true", help="skip the IOC fit (the slowest step)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -367,10 +367,13 @@ def run(args: argparse.Namespace) -> int:
     """Handler of ``armcap demo``."""
     config: ArmcapConfig = config_from_args(args)
     synthetic = config.synthetic
-    if args.duration is not None:
-        synthetic = dataclasses.replace(synthetic, duration_s=args.duration)
-    if args.seed is not None:
-        synthetic = dataclasses.replace(synthetic, seed=args.seed)
+    try:  # the synthetic world's own limits (e.g. 0.5 s to 6 h)
+        if args.duration is not None:
+            synthetic = dataclasses.replace(synthetic, duration_s=args.duration)
+        if args.seed is not None:
+            synthetic = dataclasses.replace(synthetic, seed=args.seed)
+    except ValueError as exc:
+        raise UsageError(f"--duration/--seed: {exc}") from None
     config = dataclasses.replace(config, synthetic=synthetic)  # recorded with the session
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

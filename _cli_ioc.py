@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ._cli import add_common_args, config_from_args
+from ._cli import add_common_args, at_least_one, config_from_args, non_negative_int
 from .configs import ArmcapError
 
 #: Upper-level methods (ioc/_bilevel.py); "lm" uses the exact loss Jacobian.
@@ -20,17 +20,6 @@ _FREE = "energy,geodesic,hand_acceleration"
 
 class PoseArgumentError(ArmcapError, ValueError):
     """A --start/--end/--weights value that cannot be parsed."""
-
-
-def _at_least_one(text: str) -> int:
-    """An argparse type: an integer >= 1 (a count of starts, branches or workers)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
 
 
 def _parse_weights(text: str) -> dict[str, float]:
@@ -499,7 +488,7 @@ def register(sub: Any) -> None:
     )
     fit.add_argument(
         "--segment",
-        type=int,
+        type=non_negative_int,
         action="append",
         default=None,
         help="segment index of the .mcap dataset(s) (repeat for a joint fit of several)",
@@ -514,11 +503,11 @@ def register(sub: Any) -> None:
         help="hold the non-free weights (first_fixed) or the sum of all weights (sum_fixed)",
     )
     fit.add_argument(
-        "--starts", type=_at_least_one, default=None, help="multi-start: number of starts"
+        "--starts", type=at_least_one, default=None, help="multi-start: number of starts"
     )
     fit.add_argument(
         "--branches",
-        type=_at_least_one,
+        type=at_least_one,
         default=None,
         help="fit from each reference's N best end seeds (arm-angle IK branches, pose alone), "
         "ranked at the start weights; N x starts fits (default [ioc] fit_seed_branches)",
@@ -537,7 +526,7 @@ def register(sub: Any) -> None:
     batch.add_argument("--model", choices=("yumi", "human"), default=None)
     batch.add_argument(
         "--workers",
-        type=_at_least_one,
+        type=at_least_one,
         default=None,
         help="local processes (default: one per core)",
     )
