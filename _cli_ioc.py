@@ -183,24 +183,11 @@ def _write_baselines(
 
 
 def _fit(args: argparse.Namespace) -> int:
-    from .ioc import arm_model_functions, fit_weights, prepare_ocp
+    from .ioc import arm_model_functions, fit_weights, prepare_ocp, weights_dict
 
     cfg = _config(args)
     free = _parse_free(args.free)
-    initial = dict(
-        zip(
-            ("time", "angle_acceleration", "angle_jerk", "hand_acceleration", "geodesic", "energy"),
-            (
-                cfg.weights.time,
-                cfg.weights.angle_acceleration,
-                cfg.weights.angle_jerk,
-                cfg.weights.hand_acceleration,
-                cfg.weights.geodesic,
-                cfg.weights.energy,
-            ),
-            strict=True,
-        )
-    )
+    initial = weights_dict(cfg.weights)
     if args.weights:
         initial.update(_parse_weights(args.weights))
     fns = arm_model_functions(cfg)

@@ -4,8 +4,9 @@ The end poses leave a 7-joint arm's swivel free and the inner problem only impro
 locally, so the elbow stays on the side the end configurations' inverse kinematics put it.
 Seeded by the pose alone (nearest the natural pose), YuMi fits (``ioc fit``, defaults) to
 processed synthetic human reaches kept the elbow 118 and 82 deg RMS from the references' arm
-angle; seeded with it 7.3 and 82 deg (for the second, seeds 1-2 deg from one of the branches
-tried reached 3.5 deg in a prototype: the inner problem's local optima are that sensitive).
+angle; seeded with it 7.5 and 82.0 deg (7.3 and 82 with the primal-dual warm start; for the
+second, seeds 1-2 deg from one of the branches tried reached 3.5 deg in a prototype: the inner
+problem's local optima are that sensitive).
 Here: YuMi fits to two human-model motions written as a dataset.
 """
 
