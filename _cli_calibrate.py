@@ -239,8 +239,10 @@ def _run_render(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for view in views:
-        cv2.imwrite(str(out / f"kinect_{view.index:02d}.png"), view.kinect_image)
-        cv2.imwrite(str(out / f"leap_{view.index:02d}.png"), view.leap_image)
+        for sensor, image in (("kinect", view.kinect_image), ("leap", view.leap_image)):
+            path = out / f"{sensor}_{view.index:02d}.png"
+            if not cv2.imwrite(str(path), image):
+                raise OSError(f"{path}: cannot write the image")
     for cam in (kinect_ir_camera(), leap_camera()):
         write_intrinsics(
             CameraIntrinsics(

@@ -183,6 +183,7 @@ def _write_baselines(
 
 
 def _fit(args: argparse.Namespace) -> int:
+    from .datasets import write_text_atomic
     from .ioc import arm_model_functions, fit_weights, prepare_ocp, weights_dict
 
     cfg = _config(args)
@@ -244,7 +245,7 @@ def _fit(args: argparse.Namespace) -> int:
     if args.out:
         report = {"format": "armcap.ioc_fit_result", "model": cfg.model, **report}
         report["references"] = _write_fit_npz(Path(args.out), fns, references, fit)
-        Path(args.out).write_text(json.dumps(report, indent=2), encoding="utf-8")
+        write_text_atomic(args.out, json.dumps(report, indent=2))
     if args.json:
         print(json.dumps(report))
     else:

@@ -24,6 +24,7 @@ import numpy.typing as npt
 
 from .. import __version__
 from ..configs import dumps_toml, read_toml
+from ..datasets import write_text_atomic
 from ._errors import CalibrationError
 from ._intrinsics import CameraIntrinsics
 
@@ -177,7 +178,7 @@ def write_intrinsics(intr: CameraIntrinsics, path: str | Path) -> None:
         "camera": _intrinsics_table(intr),
         "board": _board_table(intr.board, intr.square_m),
     }
-    Path(path).write_text(dumps_toml(data), encoding="utf-8")
+    write_text_atomic(path, dumps_toml(data))
 
 
 def read_intrinsics(path: str | Path) -> CameraIntrinsics:
@@ -231,7 +232,7 @@ def write_calibration(result: CalibrationResult, path: str | Path) -> None:
             },
         },
     }
-    Path(path).write_text(dumps_toml(data), encoding="utf-8")
+    write_text_atomic(path, dumps_toml(data))
 
 
 def read_calibration(path: str | Path) -> CalibrationResult:

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..configs import CalibrationConfig, dumps_toml, read_toml
+from ..datasets import write_text_atomic
 from ._clock_offset import ClockOffset
 from ._errors import CalibrationError
 from ._result import CalibrationResult
@@ -198,7 +199,7 @@ def write_skeleton_calibration(
             "spread_mm": float(checkerboard.spread_mm),
             "spread_deg": float(checkerboard.spread_deg),
         }
-    Path(path).write_text(dumps_toml({"calibration": cal}), encoding="utf-8")
+    write_text_atomic(path, dumps_toml({"calibration": cal}))
 
 
 def _check_rigid(t: npt.NDArray[np.float64], where: str) -> None:

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..datasets import write_text_atomic
 from ..datasets._skeleton import KINECT_N_JOINTS
 from ._frame import KinectFrame, LeapFrame
 from ._leap_json import leap_frame_to_json
@@ -210,7 +211,7 @@ def write_leap_playback(
     text = json.dumps({"metadata": meta, "frames": objects}, separators=(",", ":"))
     if compress:
         text = compress_to_base64(text)
-    Path(path).write_text(text, encoding="ascii" if compress else "utf-8")
+    write_text_atomic(path, text, encoding="ascii" if compress else "utf-8")
     return len(objects)
 
 

@@ -4,6 +4,7 @@
 converts its frames to and from these messages.
 """
 
+from ._atomic import write_text_atomic
 from ._catalog import CATALOG_NAME, Catalog, IocResultRow, SegmentRow, SessionRow
 from ._curate import (
     METADATA_CURATION,
@@ -179,6 +180,7 @@ __all__ += [
     "read_ioc_fit",
     "read_session_view",
     "write_ioc_fit",
+    "write_text_atomic",
     *_LAZY_VIEW,
 ]
 

@@ -1,4 +1,8 @@
-"""Atomic output files: written beside the target and renamed onto it only when complete."""
+"""Atomic output files: written beside the target and renamed onto it only when complete.
+
+A missing parent folder of the target is created (as ``--out-dir`` options do), so that
+``--out sessions/2026-12-13/s01.mcap`` works without a ``mkdir`` first.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ from typing import IO
 
 from ._errors import DatasetWriteError
 
-__all__ = ["atomic_output", "atomic_path", "new_file_mode"]
+__all__ = ["atomic_output", "atomic_path", "new_file_mode", "write_text_atomic"]
 
 
 def _umask() -> int:
@@ -39,8 +43,10 @@ def new_file_mode(out: Path) -> int:
 def atomic_path(out: Path, *, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary file's path beside ``out`` (ending in ``suffix``, with the mode of
     :func:`new_file_mode`), renamed onto ``out`` when the block succeeds; removed when it
-    fails. For writers that take a path; :func:`atomic_output` gives a stream."""
+    fails. For writers that take a path; :func:`atomic_output` gives a stream. A missing
+    parent folder is created."""
     folder = out.parent if str(out.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=folder)
     tmp = Path(tmp_name)
     try:
@@ -70,3 +76,10 @@ def atomic_output(out: Path, *, fsync: bool = True) -> Iterator[IO[bytes]]:
         raise
     except OSError as exc:
         raise DatasetWriteError(f"{out}: cannot write: {exc}", path=str(out)) from exc
+
+
+def write_text_atomic(out: str | Path, text: str, *, encoding: str = "utf-8") -> None:
+    """Write ``text`` to ``out`` by :func:`atomic_output`: a crash leaves the old file or
+    none, never half of the new one (a calibration or a fit report read later)."""
+    with atomic_output(Path(out), fsync=False) as stream:
+        stream.write(text.encode(encoding))

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ._atomic import atomic_output
 from ._view_errors import ViewError
 
 __all__ = [
@@ -192,7 +193,8 @@ def write_ioc_fit(path: str | Path, fit: IocFitTrajectories) -> Path:
         value = getattr(fit, name)
         if value is not None:
             arrays[name] = np.asarray(value)
-    np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
+    with atomic_output(path, fsync=False) as stream:
+        np.savez_compressed(stream, **arrays)  # type: ignore[arg-type]
     return path
 
 

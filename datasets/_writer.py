@@ -214,6 +214,8 @@ class DatasetWriter:
     def open(self) -> None:
         """Open the file, write the header and the session metadata, flush, start the thread."""
         try:
+            if self._given_stream is None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
             self._stream = self._given_stream or self.path.open("wb")
             self._mcap = Writer(
                 self._stream,

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
 from ..capture import quaternions_wxyz_from_matrices
+from ..datasets import write_text_atomic
 from ._bilevel import sample_trajectory
 from ._casadi_model import ArmFunctions
 from ._ocp import OcpResult
@@ -61,7 +63,9 @@ def write_trajectory_csv(
             quat[i] = -quat[i]
     table = np.column_stack([s * result.duration_s, q, p, quat, psi])
     path = Path(path)
+    text = io.StringIO()
     np.savetxt(
-        path, table, delimiter=",", header=",".join(TRAJECTORY_COLUMNS), comments="", fmt="%.9g"
+        text, table, delimiter=",", header=",".join(TRAJECTORY_COLUMNS), comments="", fmt="%.9g"
     )
+    write_text_atomic(path, text.getvalue())
     return path

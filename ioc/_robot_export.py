@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..configs import ArmcapError
+from ..datasets import write_text_atomic
 
 __all__ = [
     "RAPID_AXIS_OF_MODEL_JOINT",
@@ -231,5 +232,5 @@ def write_rapid_module(
         upper_rad=upper_rad,
         comment=comment,
     )
-    path.write_text(text, encoding="ascii")
+    write_text_atomic(path, text, encoding="ascii")
     return path

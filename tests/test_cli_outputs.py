@@ -1,0 +1,61 @@
+"""Output files: a missing parent folder is created, and text outputs are atomic."""
+
+from __future__ import annotations
+
+import pytest
+from armcap._cli import main
+from armcap.datasets import DatasetReader, _atomic, dataset_info, write_text_atomic
+
+
+def test_capture_creates_the_output_folder(tmp_path, capsys) -> None:
+    out = tmp_path / "sessions" / "2026-12-13" / "s01.mcap"
+    code = main(["capture", "--kinect", "synthetic", "--out", str(out), "--duration", "1",
+                 "--quiet"])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    assert dataset_info(out).topics["/kinect/frames"].messages > 20
+
+
+def test_curation_outputs_create_their_folder(tmp_path, capsys) -> None:
+    raw = tmp_path / "raw.mcap"
+    assert main(["capture", "--kinect", "synthetic", "--out", str(raw), "--duration", "3",
+                 "--quiet"]) == 0  # fmt: skip
+    trimmed = tmp_path / "a" / "b" / "t.mcap"
+    assert main(["dataset", "trim", str(raw), "--start", "0.5", "--end", "1.5",
+                 "--out", str(trimmed)]) == 0  # fmt: skip
+    second = tmp_path / "t2.mcap"
+    assert main(["dataset", "trim", str(raw), "--start", "1.5", "--end", "2.5",
+                 "--out", str(second)]) == 0  # fmt: skip
+    merged = tmp_path / "c" / "m.mcap"
+    assert main(["dataset", "merge", str(trimmed), str(second), "--out", str(merged)]) == 0
+    processed = tmp_path / "d" / "p.mcap"
+    assert main(["process", str(raw), "--kinect-only", "--out", str(processed)]) == 0
+    capsys.readouterr()
+    with DatasetReader(processed) as reader:
+        assert any(True for _ in reader.messages("/derived/tcp"))
+    frames = [dataset_info(p).topics["/kinect/frames"].messages for p in (trimmed, second)]
+    assert dataset_info(merged).topics["/kinect/frames"].messages == sum(frames)
+
+
+def test_write_text_atomic_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatch) -> None:
+    path = tmp_path / "new" / "calibration.toml"
+    write_text_atomic(path, "a = 1\n")
+    assert path.read_text() == "a = 1\n"
+
+    def boom(*args, **kwargs):
+        raise OSError("disk full (injected)")
+
+    monkeypatch.setattr(_atomic.os, "replace", boom)
+    with pytest.raises(OSError, match="disk full"):
+        write_text_atomic(path, "a = 2\n")
+    assert path.read_text() == "a = 1\n"
+    assert [p.name for p in path.parent.iterdir()] == ["calibration.toml"]  # no temporary
+
+
+def test_calibration_toml_lands_in_a_new_folder(tmp_path, capsys) -> None:
+    raw = tmp_path / "raw.mcap"
+    assert main(["capture", "--kinect", "synthetic", "--leap", "synthetic", "--out", str(raw),
+                 "--duration", "20", "--quiet"]) == 0  # fmt: skip
+    out = tmp_path / "calibrations" / "cal.toml"
+    assert main(["calibrate", "skeleton", str(raw), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert "leap2kinect" in out.read_text()
