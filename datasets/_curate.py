@@ -93,9 +93,25 @@ class SegmentRecord:
 class _Copier:
     """Copy records into an MCAP writer, registering schemas/channels once per topic."""
 
-    def __init__(self, stream: IO[bytes], *, library: str = "") -> None:
+    def __init__(
+        self,
+        stream: IO[bytes],
+        *,
+        metadata: Mapping[str, Mapping[str, str]],
+        attachments: Sequence[tuple[str, str, bytes, int]],
+        curation: Mapping[str, str],
+        library: str = "",
+    ) -> None:
         self.writer = Writer(stream, chunk_size=1 << 20, compression=CompressionType.ZSTD)
         self.writer.start(profile=PROFILE, library=library or f"armcap {__version__}")
+        # Metadata and attachments (the calibration) before the messages: a copy cut short
+        # keeps them for 'dataset recover', which keeps only the records before the damage.
+        for name, record in metadata.items():
+            if name != METADATA_CURATION:
+                self.writer.add_metadata(name, dict(record))
+        self.writer.add_metadata(METADATA_CURATION, dict(curation))
+        for att_name, media_type, blob, log_time in attachments:
+            self.writer.add_attachment(log_time, log_time, att_name, media_type, blob)
         self._channels: dict[str, tuple[int, str]] = {}  # topic -> (id, schema name)
         self._schemas: dict[tuple[str, bytes], int] = {}
         self.counts: dict[str, int] = {}
@@ -138,18 +154,7 @@ class _Copier:
         )
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
-    def finish(
-        self,
-        metadata: Mapping[str, Mapping[str, str]],
-        attachments: Sequence[tuple[str, str, bytes, int]],
-        curation: Mapping[str, str],
-    ) -> None:
-        for name, record in metadata.items():
-            if name != METADATA_CURATION:
-                self.writer.add_metadata(name, dict(record))
-        self.writer.add_metadata(METADATA_CURATION, dict(curation))
-        for att_name, media_type, blob, log_time in attachments:
-            self.writer.add_attachment(log_time, log_time, att_name, media_type, blob)
+    def finish(self) -> None:
         self.writer.finish()  # type: ignore[no-untyped-call]
 
 
@@ -249,7 +254,13 @@ def _copy_window(
         metadata = {k: dict(v) for k, v in info.metadata.items()}
         attachments = _attachments(src) if info.attachments else []
         with _atomic_output(out) as stream:
-            copier = _Copier(stream, library=info.library)
+            copier = _Copier(
+                stream,
+                metadata=metadata,
+                attachments=attachments,
+                curation=curation,
+                library=info.library,
+            )
             # Static topics first, stamped at the window start (they describe the session).
             static = [t for t in _STATIC_TOPICS if t in info.topics]
             for schema, channel, msg in reader._raw(static, None, None):
@@ -273,7 +284,7 @@ def _copy_window(
                     for i, s in enumerate(segments)
                 ]
             _write_segments(copier, str(src), segments)
-            copier.finish(metadata, attachments, curation)
+            copier.finish()
     return dataset_info(out)
 
 
@@ -517,7 +528,18 @@ def merge(paths: Sequence[str | Path], out: str | Path, *, force: bool = False) 
     readers = [DatasetReader(p) for p in srcs]
     try:
         with _atomic_output(out_path) as stream:
-            copier = _Copier(stream)
+            copier = _Copier(
+                stream,
+                metadata=metadata,
+                attachments=list(attachments.values()),
+                curation={
+                    "operation": "merge",
+                    "sources": ",".join(p.name for p in srcs),
+                    "conflicts": ",".join(sorted(set(conflicts))),
+                    "forced": "true" if force else "false",
+                    "software_version": f"armcap {__version__}",
+                },
+            )
             static_done: set[str] = set()
             for src, reader in zip(srcs, readers, strict=True):
                 static = [t for t in _STATIC_TOPICS if t in reader.info.topics]
@@ -553,17 +575,7 @@ def merge(paths: Sequence[str | Path], out: str | Path, *, force: bool = False) 
                     for i, s in enumerate(unique)
                 ],
             )
-            copier.finish(
-                metadata,
-                list(attachments.values()),
-                {
-                    "operation": "merge",
-                    "sources": ",".join(p.name for p in srcs),
-                    "conflicts": ",".join(sorted(set(conflicts))),
-                    "forced": "true" if force else "false",
-                    "software_version": f"armcap {__version__}",
-                },
-            )
+            copier.finish()
     finally:
         for reader in readers:
             reader.close()

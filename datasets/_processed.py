@@ -199,7 +199,7 @@ def write_processed_file(
         The new ``armcap.session`` record (also logged on ``/session``).
     topics : list of DerivedTopic
     metadata : mapping of str to mapping of str to str
-        More metadata records, written after the messages.
+        More metadata records, written after the session's (before the messages).
     attachments : mapping of str to bytes
         TOML attachments.
     fsync : bool
@@ -227,7 +227,12 @@ def _write(
     attachments: Mapping[str, bytes],
 ) -> None:
     w = BulkWriter(stream, library=f"armcap {__version__}", profile=PROFILE)
+    # metadata and the calibration first: a copy cut short keeps them ('dataset recover')
     w.add_metadata(METADATA_SESSION, session)
+    for name, record in metadata.items():
+        w.add_metadata(name, record)
+    for name, blob in attachments.items():
+        w.add_attachment(name, blob, media_type=MEDIA_TYPE_TOML)
     for schema in summary.schemas.values():
         w.add_schema(schema)
     for channel in summary.channels.values():
@@ -297,10 +302,6 @@ def _write(
         cid = channel_for(t.topic, t.message_class)
         records, offsets = message_records(cid, t.log_time_ns, t.log_time_ns, t.pieces)
         w.add_messages(cid, records, offsets, t.log_time_ns)
-    for name, record in metadata.items():
-        w.add_metadata(name, record)
-    for name, blob in attachments.items():
-        w.add_attachment(name, blob, media_type=MEDIA_TYPE_TOML)
     w.finish()
 
 

@@ -169,3 +169,31 @@ def test_write_batch_writes_like_write(tmp_path):
         (m.log_time_ns, m.publish_time_ns, m.message) for m in mb
     ]
     assert len(mb) == 50
+
+
+def test_a_cut_copy_of_a_processed_or_curated_file_recovers_its_metadata_and_calibration(
+    raw_synthetic, tmp_path, capsys
+):
+    """Metadata and the calibration are written before the messages, so that recover, which
+    keeps only the records before the damage, keeps them from a file cut anywhere after."""
+    _, raw, cal = raw_synthetic
+    out = tmp_path / "dataset.mcap"
+    assert main(["process", str(raw), "--calibration", str(cal), "--out", str(out)]) == 0
+    processed = tmp_path / "processed.mcap"
+    processed.write_bytes(out.read_bytes())
+    assert main(["dataset", "segment", str(out)]) == 0  # rewritten in place by the copier
+    capsys.readouterr()
+    for source in (processed, out):
+        data = source.read_bytes()
+        cut = tmp_path / f"cut-{source.name}"
+        cut.write_bytes(data[: int(0.6 * len(data))])
+        fixed = tmp_path / f"fixed-{source.name}"
+        assert main(["dataset", "recover", str(cut), "--out", str(fixed)]) == 0
+        with DatasetReader(fixed) as reader:
+            assert {"armcap.session", METADATA_PROCESSING} <= set(reader.metadata), source
+            assert "calibration.toml" in reader.attachments(), source
+            kept = sum(topic.messages for topic in reader.info.topics.values())
+        with DatasetReader(source) as reader:
+            whole = sum(topic.messages for topic in reader.info.topics.values())
+        assert 0 < kept < whole, source
+    capsys.readouterr()
