@@ -254,9 +254,16 @@ def run(args: argparse.Namespace) -> int:
                 with contextlib.suppress(Exception):
                     close()
     print(format_summary(summary))
-    if args.process and not online and not summary.errors:
+    # A sensor that gave nothing (a Leap service that never answered, an empty file) is a
+    # failed recording of it, even though the file of the others is complete and valid.
+    silent = [s for s in summary.sensors if s.frames == 0 and not s.error]
+    for s in silent:
+        why = s.link or "the source delivered none"
+        print(f"armcap capture: error: {s.device} ({s.name}): no frames recorded ({why})",
+              file=sys.stderr)  # fmt: skip
+    if args.process and not online and not summary.errors and not silent:
         _process_after(args, config)
-    return 2 if summary.errors else 0
+    return 2 if summary.errors or silent else 0
 
 
 def _process_after(args: argparse.Namespace, config: ArmcapConfig) -> None:

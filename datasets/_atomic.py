@@ -46,8 +46,17 @@ def atomic_path(out: Path, *, suffix: str = ".tmp") -> Iterator[Path]:
     fails. For writers that take a path; :func:`atomic_output` gives a stream. A missing
     parent folder is created."""
     folder = out.parent if str(out.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=folder)
+    except FileExistsError as exc:  # a file where a folder of the path should be
+        raise DatasetWriteError(
+            f"{out}: cannot write: {exc.filename} is a file, not a folder", path=str(out)
+        ) from exc
+    except OSError as exc:  # named by the target, not by a temporary name it never saw
+        raise DatasetWriteError(
+            f"{out}: cannot write: {exc.strerror or exc}", path=str(out)
+        ) from exc
     tmp = Path(tmp_name)
     try:
         try:

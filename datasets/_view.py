@@ -24,6 +24,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from ..configs import ViewConfig
+from ._atomic import atomic_path
 from ._view_blueprint import default_blueprint
 from ._view_data import SessionView, read_session_view
 from ._view_errors import ViewError
@@ -272,12 +273,18 @@ def save_view(
     rec = new_recording(Path(paths[0]).stem, recording_id=recording_id_of(paths))
     try:
         # Log first, then save: the blueprint depends on what was found, and the stream
-        # buffers everything until its sink is set.
+        # buffers everything until its sink is set. Saved beside ``out`` and renamed onto
+        # it when whole (a missing folder is created).
         contents = log_view(rec, paths, config=config, leap2kinect=leap2kinect, reference=reference)
-        rec.save(out, default_blueprint=contents.blueprint())
-        rec.flush()
+        with atomic_path(out, suffix=".rrd") as tmp:
+            try:
+                rec.save(tmp, default_blueprint=contents.blueprint())
+                rec.flush()
+                rec.disconnect()  # writes the footer; a reader needs it
+            except RuntimeError as exc:  # rerun's own I/O errors
+                raise ViewError(f"{out}: cannot write the view: {exc}", path=str(out)) from exc
     finally:
-        rec.disconnect()  # writes the footer; a reader needs it
+        rec.disconnect()
     return out, contents
 
 

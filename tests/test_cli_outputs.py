@@ -59,3 +59,26 @@ def test_calibration_toml_lands_in_a_new_folder(tmp_path, capsys) -> None:
     assert main(["calibrate", "skeleton", str(raw), "--out", str(out)]) == 0
     capsys.readouterr()
     assert "leap2kinect" in out.read_text()
+
+
+def test_view_save_creates_its_folder(tmp_path, capsys) -> None:
+    raw = tmp_path / "raw.mcap"
+    assert main(["capture", "--kinect", "synthetic", "--out", str(raw), "--duration", "1",
+                 "--quiet"]) == 0  # fmt: skip
+    out = tmp_path / "views" / "raw.rrd"
+    assert main(["view", str(raw), "--save", str(out)]) == 0, capsys.readouterr().err
+    assert out.stat().st_size > 1000
+    assert [p.name for p in out.parent.iterdir()] == ["raw.rrd"]  # no temporary left
+
+
+def test_an_output_below_a_file_is_one_line_naming_the_file(tmp_path, capsys) -> None:
+    raw = tmp_path / "raw.mcap"
+    assert main(["capture", "--kinect", "synthetic", "--out", str(raw), "--duration", "2",
+                 "--quiet"]) == 0  # fmt: skip
+    capsys.readouterr()
+    out = raw / "t.mcap"
+    assert main(["dataset", "trim", str(raw), "--start", "0", "--end", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.strip() == f"armcap dataset: error: {out}: cannot write: {raw} is a file, not a folder"
+    )

@@ -98,3 +98,16 @@ def test_a_failing_hook_never_stops_the_recording(tmp_path: Path) -> None:
                              config=load_config().capture)  # fmt: skip
     assert summary.messages["/kinect/frames"] == len(session.kinect) == len(calls)
     assert summary.sensors[0].hook_errors == (len(calls) + 1) // 2
+
+
+def test_a_leap_that_never_answers_fails_the_capture_but_keeps_the_kinect(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "no-leap.mcap"
+    code = main(["capture", "--kinect", "synthetic", "--leap", "ws://127.0.0.1:9/v6.json",
+                 "--out", str(out), "--duration", "1", "--quiet"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2
+    expected = "armcap capture: error: leap (ws://127.0.0.1:9/v6.json): no frames recorded"
+    assert f"{expected} (never connected: connect ws://127.0.0.1:9/v6.json" in err
+    assert dataset_info(out).topics["/kinect/frames"].messages >= 25  # the file is kept
