@@ -9,12 +9,11 @@ directions, with:
 - decompression reading codes from the bit stream held little-endian (first bit read =
   least significant) in 60-bit Python ints, one mask and one shift per code, and the
   dictionary a list indexed by code (about 20-30x the PyPI port);
-- compression walking a trie of ``dict`` subclasses in C (``itertools.accumulate`` of
-  ``dict.__getitem__`` over the characters), with Python code only at the end of each
-  match (``__missing__``), and the variable-width codes packed by NumPy afterwards
-  (about 3x the PyPI port: the per-character trie step, memory-bound, is the floor of
-  pure Python). The cyclic GC is paused while the trie is built (it has no cycles, and
-  rescanning it made compression 4x slower); peak memory is about 70 MB for 4 MB of JSON.
+- compression by a compiled LZW parse (:mod:`._lzstring_kernels`: the trie as one
+  open-addressing hash table from (node, code unit) to child, one probe per character),
+  the variable-width codes packed by NumPy afterwards. About 19x the PyPI port; the
+  pure-Python trie it replaced (``dict`` subclasses walked by ``itertools.accumulate``)
+  was about 3x, and held ~70 MB for 4 MB of JSON.
 
 The files in the wild were written by ``lz-string`` 1.3, whose flush pads the stream to
 16 bits: the decoders accept up to 3 extra zero characters after the end marker.
@@ -40,10 +39,7 @@ marker. ``None`` gives ``""`` in both directions, as in the reference.
 
 from __future__ import annotations
 
-import gc
 import re
-from collections import deque
-from itertools import accumulate, count
 
 import numpy as np
 
@@ -147,72 +143,25 @@ def _values_to_text(values: np.ndarray, offset: int = 0) -> str:
 # the core
 
 
-def _compress_codes(text: str) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """The LZW parse of ``text`` (non-empty) in lz-string's dictionary order.
-
-    The dictionary is a trie of :class:`dict` subclasses (child by character). The walk
-    along the text is C code: ``itertools.accumulate`` applies ``dict.__getitem__`` to the
-    current node and the next character; only a miss, i.e. the end of a match (once per
-    code, not per character), runs Python: ``__missing__`` records the matched node, adds
-    the new entry (match + this character) and goes on from this character's node. A new
-    character gets its code before that entry, as in lz-string.
+def _compress_codes(text: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The LZW parse of ``text`` (non-empty, code units: no character above U+FFFF) in
+    lz-string's dictionary order (:func:`._lzstring_kernels.lzw_parse`).
 
     Returns
     -------
     codes : ndarray of int64, shape (n_out,)
         Dictionary code of each output match (codes 0-2 are reserved; the first
-        character's node is 3), in output order.
+        character's node is 3), in output order. A new character gets its code before the
+        entry that ends with it, as in lz-string.
     literal_index : ndarray of int64, shape (n_literals,)
         Which outputs are a character's first use, written as a literal instead.
-    literal_chars : list of str
-        Those characters.
+    literal_units : ndarray of int64, shape (n_literals,)
+        Those characters' code units.
     """
-    root: dict[str, _Node] = {}
-    root_get = root.get
-    emitted: list[_Node] = []
-    emit = emitted.append
-    created: list[_Node] = []
-    create = created.append
-    literal_index: list[int] = [0]
-    literal_chars: list[str] = [text[0]]
+    from ._lzstring_kernels import lzw_parse  # numba: imported when first compressing
 
-    class _Node(dict):  # type: ignore[type-arg]
-        __slots__ = ()
-        __hash__ = object.__hash__  # type: ignore[assignment]
-
-        def __missing__(self, ch: str) -> _Node:
-            emit(self)
-            node = root_get(ch)
-            if node is None:  # first sight of ch: its code comes before the new entry's
-                node = root[ch] = _Node()
-                create(node)
-                literal_index.append(len(emitted))  # ch's next output is its only literal
-                literal_chars.append(ch)
-            child = _Node()
-            create(child)
-            self[ch] = child
-            return node
-
-    chars = iter(text)
-    first = root[next(chars)] = _Node()
-    create(first)
-    # each node holds dicts, and 2 of them are made per code: the cyclic GC would rescan
-    # the growing trie over and over (4x the run time); the trie has no cycles
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        last = deque(accumulate(chars, _Node.__getitem__, initial=first), maxlen=1)
-        emit(last[0])
-        code_of = dict(zip(created, count(3)))
-        codes = np.fromiter(map(code_of.__getitem__, emitted), dtype=np.int64, count=len(emitted))
-        del code_of, last
-        emitted.clear()
-        created.clear()
-        root.clear()
-    finally:
-        if gc_was_enabled:
-            gc.enable()
-    return codes, np.array(literal_index, dtype=np.int64), literal_chars
+    units = np.frombuffer(text.encode("utf-32-le", "surrogatepass"), dtype="<u4")
+    return lzw_parse(units)  # type: ignore[no-any-return]
 
 
 def _bit_length(values: np.ndarray) -> np.ndarray:
@@ -246,11 +195,11 @@ def _compress_values(text: str, bits: int) -> np.ndarray:
     """LZ-string ``_compress`` of ``text`` as the output characters' values (< 2**bits)."""
     text = _to_code_units(text)
     if text:
-        codes, literal_index, literal_chars = _compress_codes(text)
+        codes, literal_index, literal_units = _compress_codes(text)
     else:
         codes = np.zeros(0, dtype=np.int64)
         literal_index = np.zeros(0, dtype=np.int64)
-        literal_chars = []
+        literal_units = np.zeros(0, dtype=np.int64)
     n_out = codes.size
     # lz-string's enlargeIn counts down once per output and once more per literal; the code
     # width grows by one bit each time it reaches 0, so output k (with t outputs and
@@ -262,8 +211,8 @@ def _compress_values(text: str, bits: int) -> np.ndarray:
     values = np.empty(n_out + 1, dtype=np.uint64)
     values[:n_out] = codes
     values[n_out] = 2  # end of stream marker
-    if literal_chars:
-        ords = np.array([ord(ch) for ch in literal_chars], dtype=np.uint64)
+    if literal_units.size:
+        ords = literal_units.astype(np.uint64)
         lit_widths = widths[literal_index]
         wide = ords >= 256  # 16-bit literal: flag value 1, else 0 and 8 bits
         values[literal_index] = wide.astype(np.uint64) | (ords << lit_widths.astype(np.uint64))
