@@ -88,7 +88,8 @@ def atomic_output(out: Path, *, fsync: bool = True) -> Iterator[IO[bytes]]:
 
 
 def write_text_atomic(out: str | Path, text: str, *, encoding: str = "utf-8") -> None:
-    """Write ``text`` to ``out`` by :func:`atomic_output`: a crash leaves the old file or
-    none, never half of the new one (a calibration or a fit report read later)."""
-    with atomic_output(Path(out), fsync=False) as stream:
+    """Write ``text`` to ``out`` by :func:`atomic_output` (synced before the rename): a
+    crash leaves the old file or none, never half of the new one (a calibration or a fit
+    report read later)."""
+    with atomic_output(Path(out)) as stream:
         stream.write(text.encode(encoding))
