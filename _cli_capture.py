@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import json
 import signal
 import sys
 import time
@@ -72,6 +73,9 @@ def register(sub: Any) -> None:
         "'serve' is the web viewer on [view] bind, 127.0.0.1)",
     )
     parser.add_argument("--quiet", action="store_true", help="no status line")
+    parser.add_argument(
+        "--json", action="store_true", help="print the summary as JSON (implies --quiet)"
+    )
     add_common_args(parser)
     parser.set_defaults(handler=run)
 
@@ -194,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.kinect and not args.leap:
         raise ArmcapError("give at least one source: --kinect SRC and/or --leap SRC")
+    if args.json:
+        args.quiet = True  # stdout is the JSON document alone
     config = config_from_args(args)
     calibration = None
     if args.calibration:
@@ -253,7 +259,8 @@ def run(args: argparse.Namespace) -> int:
             if close is not None:
                 with contextlib.suppress(Exception):
                     close()
-    print(format_summary(summary))
+    if not args.json:
+        print(format_summary(summary))
     # A sensor that gave nothing (a Leap service that never answered, an empty file) is a
     # failed recording of it, even though the file of the others is complete and valid.
     silent = [s for s in summary.sensors if s.frames == 0 and not s.error]
@@ -261,13 +268,17 @@ def run(args: argparse.Namespace) -> int:
         why = s.link or "the source delivered none"
         print(f"armcap capture: error: {s.device} ({s.name}): no frames recorded ({why})",
               file=sys.stderr)  # fmt: skip
+    fused_frames = None
     if args.process and not online and not summary.errors and not silent:
-        _process_after(args, config)
+        fused_frames = _process_after(args, config)
+    if args.json:
+        print(json.dumps({**summary.to_json(), "offline_fused_frames": fused_frames}, indent=2))
     return 2 if summary.errors or silent else 0
 
 
-def _process_after(args: argparse.Namespace, config: ArmcapConfig) -> None:
-    """``--process`` of a fast replay: the offline pipeline on the finished file, in place."""
+def _process_after(args: argparse.Namespace, config: ArmcapConfig) -> int:
+    """``--process`` of a fast replay: the offline pipeline on the finished file, in place;
+    returns the number of fused frames written."""
     import os
 
     from .processing import process_file
@@ -291,7 +302,9 @@ def _process_after(args: argparse.Namespace, config: ArmcapConfig) -> None:
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
-    print(
-        f"processed {out} offline (a fast replay is not in time order across sensors): "
-        f"{result.time_ns.size} fused frames added"
-    )
+    if not args.json:
+        print(
+            f"processed {out} offline (a fast replay is not in time order across sensors): "
+            f"{result.time_ns.size} fused frames added"
+        )
+    return int(result.time_ns.size)

@@ -121,31 +121,63 @@ def _generate(args: argparse.Namespace) -> int:
         print(f"armcap ioc generate: no optimal motion: {result.message}", file=sys.stderr)
         return 1
     write_trajectory_csv(result, fns, args.out)
-    print(
-        f"wrote {args.out}: T = {result.duration_s:.3f} s, {result.iterations} iterations, "
-        f"{result.solve_time_s:.2f} s; contributions "
-        + ", ".join(f"{k} {v:.2f}" for k, v in result.contributions.items() if v > 0)
-    )
+    report: dict[str, Any] = {
+        "out": args.out,
+        "model": cfg.model,
+        "duration_s": result.duration_s,
+        "iterations": result.iterations,
+        "solve_time_s": result.solve_time_s,
+        "contributions": dict(result.contributions),
+        "files": [args.out],
+    }
+    if not args.json:
+        print(
+            f"wrote {args.out}: T = {result.duration_s:.3f} s, {result.iterations} iterations, "
+            f"{result.solve_time_s:.2f} s; contributions "
+            + ", ".join(f"{k} {v:.2f}" for k, v in result.contributions.items() if v > 0)
+        )
     if args.rapid:
-        _write_rapid(Path(args.rapid), result.t_s, result.q_rad, fns, "optimal motion")
+        rapid = Path(args.rapid)
+        _write_rapid(rapid, result.t_s, result.q_rad, fns, "optimal motion", report, args.json)
     if args.baselines:
-        _write_baselines(Path(args.baselines), cfg, fns, result, weights, args.baseline_profile)
+        profile = args.baseline_profile
+        baselines = Path(args.baselines)
+        _write_baselines(baselines, cfg, fns, result, weights, profile, report, args.json)
+    if args.json:
+        print(json.dumps(report, indent=2))
     return 0
 
 
-def _write_rapid(path: Path, t_s: Any, q_rad: Any, fns: Any, what: str) -> None:
+def _write_rapid(
+    path: Path, t_s: Any, q_rad: Any, fns: Any, what: str, report: dict[str, Any], quiet: bool
+) -> None:
     from .ioc import write_rapid_module
 
     write_rapid_module(
         path, t_s, q_rad, lower_rad=fns.lower_rad, upper_rad=fns.upper_rad, comment=what
     )
-    print(f"wrote {path}: {len(t_s)} MoveAbsJ targets ({what})")
+    report["files"].append(str(path))
+    _say(quiet, f"wrote {path}: {len(t_s)} MoveAbsJ targets ({what})")
+
+
+def _say(quiet: bool, line: str) -> None:
+    """A line of ``ioc generate``'s text output (none with ``--json``)."""
+    if not quiet:
+        print(line)
 
 
 def _write_baselines(
-    out_dir: Path, cfg: Any, fns: Any, result: Any, weights: Any, profile: str
+    out_dir: Path,
+    cfg: Any,
+    fns: Any,
+    result: Any,
+    weights: Any,
+    profile: str,
+    report: dict[str, Any],
+    quiet: bool,
 ) -> None:
-    """movej.csv, movel.csv (and .mod for the YuMi) over the optimal endpoints; a table."""
+    """movej.csv, movel.csv (and .mod for the YuMi) over the optimal endpoints; a table
+    (with ``--json``, ``report["baselines"]``: each motion's metrics)."""
     from .ioc import (
         BaselineError,
         cartesian_linear_motion,
@@ -176,10 +208,24 @@ def _write_baselines(
         if name == "optimal":
             continue
         csv = write_joint_trajectory_csv(fns, knots, out_dir / f"{name}.csv")
-        print(f"wrote {csv} ({name}, {profile} timing)")
+        report["files"].append(str(csv))
+        _say(quiet, f"wrote {csv} ({name}, {profile} timing)")
         if cfg.model == "yumi":
-            _write_rapid(out_dir / f"{name}.mod", knots.t_s, knots.q_rad, fns, f"{name} baseline")
-    print(format_comparison(metrics))
+            rapid = out_dir / f"{name}.mod"
+            _write_rapid(rapid, knots.t_s, knots.q_rad, fns, f"{name} baseline", report, quiet)
+    report["baselines"] = [
+        {
+            "name": m.name,
+            "duration_s": m.duration_s,
+            "path_length_m": m.path_length_m,
+            "peak_speed_m_s": m.peak_speed_m_s,
+            "peak_time_fraction": m.peak_time_fraction,
+            "terms": dict(m.terms),
+            "cost": m.cost,
+        }
+        for m in metrics
+    ]
+    _say(quiet, format_comparison(metrics))
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -371,13 +417,16 @@ def _batch(args: argparse.Namespace) -> int:
     for o in summary.outcomes:
         counts[o.status] = counts.get(o.status, 0) + 1
     done = ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) or "nothing new"
-    print(
-        f"{summary.model}: {summary.total} fits, {summary.skipped} done before, this run: {done} "
-        f"({summary.seconds:.1f} s)"
-    )
-    for o in summary.outcomes:
-        if o.status in ("failed", "error"):
-            print(f"  {o.key} {o.status}: {o.reason}")
+    if args.json:
+        print(json.dumps(summary.to_json(), indent=2))
+    else:
+        print(
+            f"{summary.model}: {summary.total} fits, {summary.skipped} done before, this run: "
+            f"{done} ({summary.seconds:.1f} s)"
+        )
+        for o in summary.outcomes:
+            if o.status in ("failed", "error"):
+                print(f"  {o.key} {o.status}: {o.reason}")
     if summary.interrupted:
         print(
             "interrupted: finished fits are stored; run the same command again to resume",
@@ -457,6 +506,7 @@ def register(sub: Any) -> None:
         default="minimum_jerk",
         help="timing of the baselines (default minimum_jerk: rest to rest)",
     )
+    gen.add_argument("--json", action="store_true", help="print the summary as JSON")
     gen.set_defaults(handler=_generate)
 
     fit = actions.add_parser("fit", help="fit cost weights to reference motion CSVs (jointly)")
@@ -534,6 +584,7 @@ def register(sub: Any) -> None:
     batch.add_argument("--method", choices=_METHODS, default=None)
     batch.add_argument("--retry-failed", action="store_true", help="redo fits stored as failed")
     batch.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    batch.add_argument("--json", action="store_true", help="print the summary as JSON")
     batch.set_defaults(handler=_batch)
 
     report = actions.add_parser(

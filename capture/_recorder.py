@@ -22,6 +22,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -156,6 +157,24 @@ class RecordingSummary:
     def dropped(self) -> int:
         """Frames dropped at a full writer queue, over all sensors."""
         return sum(s.dropped for s in self.sensors)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON values (NaN as None), ``sensors`` a list of their fields."""
+
+        def plain(value: Any) -> Any:
+            if isinstance(value, float) and not math.isfinite(value):
+                return None
+            return value
+
+        out: dict[str, Any] = {
+            name: plain(getattr(self, name)) for name in self.__dataclass_fields__
+        }
+        out["sensors"] = [
+            {name: plain(getattr(s, name)) for name in s.__dataclass_fields__} for s in self.sensors
+        ]
+        out["messages"] = dict(self.messages)
+        out["errors"] = list(self.errors)
+        return out
 
 
 class _SourceState:

@@ -116,6 +116,30 @@ class BatchSummary:
     def failed(self) -> int:
         return sum(o.status in ("failed", "error") for o in self.outcomes)
 
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON values (a NaN loss as None), the outcomes in completion order."""
+        return {
+            "model": self.model,
+            "total": self.total,
+            "skipped": self.skipped,
+            "interrupted": self.interrupted,
+            "seconds": self.seconds,
+            "failed": self.failed,
+            "outcomes": [
+                {
+                    "key": o.key,
+                    "segments": [list(s) for s in o.segments],
+                    "status": o.status,
+                    "reason": o.reason,
+                    "loss": o.loss if math.isfinite(o.loss) else None,
+                    "weights": dict(o.weights),
+                    "result_path": o.result_path,
+                    "seconds": o.seconds,
+                }
+                for o in self.outcomes
+            ],
+        }
+
 
 @dataclass(frozen=True, slots=True)
 class _Task:

@@ -15,7 +15,10 @@ with its Leap-flag noise (``processed-tcp``); the same without it
 (``processed-uniform``); the true one; and the true one plus white Gaussian noise of 1 mm
 RMS (3-D) per frame (``true+1mm``, uniform weights), the floor that noise alone sets: a
 slow reach leaves rest with its position growing like ``(t - t0)³``, so a millimetre of
-error hides tens of milliseconds of its start or end.
+error hides tens of milliseconds of its start or end; and the floor of the CLI's joint fit
+(``true-arm+white``): the true TCP, elbow, wrist, hand and TCP axes, each with white
+Gaussian noise of the RMS error (3-D) that its processed counterpart has in that seed,
+fitted jointly with uniform weights.
 """
 
 from __future__ import annotations
@@ -24,9 +27,10 @@ import sys
 import time
 
 import numpy as np
-from armcap.capture import generate_session
+from armcap.capture import KinectJoint, generate_session
 from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
 from armcap.processing import (
+    ARM_POINT_JOINTS,
     arm_points_in_body,
     process_session,
     segment_motions,
@@ -56,7 +60,17 @@ def processed(seed: int, duration_s: float = 30.0):
         config=ProcessingConfig(),
     )
     axes = tcp_axis_points_m(result.tcp_quat_wxyz)
-    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra, axes
+    true_state = truth.motion.evaluate(truth.kinect_t_s)
+    world2body = np.linalg.inv(true_state["body2world"])
+    side = result.arm.capitalize()
+    idx = [int(KinectJoint[name.format(side=side)]) for name in ARM_POINT_JOINTS]
+    true_points = (
+        np.einsum("nij,nkj->nki", world2body[:, :3, :3], true_state["joints_m"][:, idx])
+        + world2body[:, None, :3, 3]
+    )
+    true_axes = tcp_axis_points_m(true_state["tcp_quat_wxyz"])
+    true_arm = np.concatenate([true_points, true_axes], axis=1)
+    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra, axes, true_arm
 
 
 def errors_ms(found, truth_ns):
@@ -73,7 +87,15 @@ def errors_ms(found, truth_ns):
     return np.array(out), len(spans) - len(used)
 
 
-NAMES = ("processed", "processed-arm", "processed-tcp", "processed-uniform", "true", "true+1mm")
+NAMES = (
+    "processed",
+    "processed-arm",
+    "processed-tcp",
+    "processed-uniform",
+    "true",
+    "true+1mm",
+    "true-arm+white",
+)
 
 #: RMS (3-D) of the white noise added to the true TCP for the ``true+1mm`` row.
 WHITE_NOISE_M = 1e-3
@@ -82,8 +104,10 @@ WHITE_NOISE_M = 1e-3
 def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int]]]:
     """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra)."""
     config = DatasetConfig()
-    times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes = processed(seed)
-    rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1)))
+    times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes, true_arm = processed(
+        seed
+    )
+    rmse_mm = 1e3 * np.sqrt(np.nanmean(np.sum((tcp - true_tcp) ** 2, axis=1)))  # valid frames
     arm = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
     joint = {
         "extra_positions_m": np.concatenate([points, axes], axis=1),
@@ -91,6 +115,13 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int
     }
     rng = np.random.default_rng(seed)
     noisy_tcp = true_tcp + rng.normal(0.0, WHITE_NOISE_M / np.sqrt(3.0), true_tcp.shape)
+    # the true TCP and arm points with white noise of the processed ones' RMS error (3-D)
+    arm_m = np.concatenate([points, axes], axis=1)
+    arm_rms_m = np.sqrt(np.nanmean(np.sum((arm_m - true_arm) ** 2, axis=-1), axis=0))
+    white_tcp = true_tcp + rng.normal(0.0, rmse_mm * 1e-3 / np.sqrt(3.0), true_tcp.shape)
+    white_arm = (
+        true_arm + rng.normal(0.0, 1.0, true_arm.shape) * (arm_rms_m / np.sqrt(3.0))[None, :, None]
+    )
     runs = (
         ("processed", tcp, sigma_m, joint),
         ("processed-arm", tcp, sigma_m, arm),
@@ -98,6 +129,7 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int
         ("processed-uniform", tcp, None, {}),
         ("true", true_tcp, None, {}),
         ("true+1mm", noisy_tcp, None, {}),
+        ("true-arm+white", white_tcp, None, {"extra_positions_m": white_arm}),
     )
     rmse_of = {name: 1e3 * WHITE_NOISE_M if name == "true+1mm" else rmse_mm for name in NAMES}
     rmse_of["true"] = 0.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -111,3 +112,20 @@ def test_a_leap_that_never_answers_fails_the_capture_but_keeps_the_kinect(
     expected = "armcap capture: error: leap (ws://127.0.0.1:9/v6.json): no frames recorded"
     assert f"{expected} (never connected: connect ws://127.0.0.1:9/v6.json" in err
     assert dataset_info(out).topics["/kinect/frames"].messages >= 25  # the file is kept
+
+
+def test_capture_json_is_the_summary_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "j.mcap"
+    code = main(["capture", "--kinect", "synthetic", "--leap", "synthetic", "--out", str(out),
+                 "--duration", "2", "--json"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    summary = json.loads(captured.out)
+    assert captured.err == ""  # --json implies --quiet: no status line
+    info = dataset_info(out)
+    assert summary["messages"] == {t: info.topics[t].messages for t in info.topics}
+    assert [s["device"] for s in summary["sensors"]] == ["kinect", "leap"]
+    assert summary["sensors"][0]["hand_confidence"] is None  # NaN for the Kinect
+    assert summary["stopped_by"] == "duration" and summary["errors"] == []

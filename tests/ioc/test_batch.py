@@ -7,6 +7,7 @@ whose reach is 2.5 times too long for the arm (a segment that must fail, with it
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -271,3 +272,25 @@ def test_batch_without_segments_is_an_error(tmp_path: Path) -> None:
         run_batch(tmp_path, config=CONFIG)
     with pytest.raises(ValueError, match="workers"):
         run_batch(tmp_path, config=CONFIG, workers=0)
+
+
+@pytest.mark.slow
+def test_cli_json_summary_of_a_retried_failure(
+    sequential: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from armcap._cli import main
+
+    root = tmp_path / "root"
+    shutil.copytree(sequential, root)
+    cfg = tmp_path / "ioc.toml"
+    cfg.write_text(CONFIG_TOML)
+    code = main(["ioc", "batch", str(root), "--config", str(cfg), "--workers", "1",
+                 "--free", "hand_acceleration", "--method", "cobyla", "--retry-failed",
+                 "--no-progress", "--json"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 1  # the unreachable s3 fails again
+    summary = json.loads(captured.out)
+    assert (summary["total"], summary["skipped"], summary["failed"]) == (4, 3, 1)
+    (outcome,) = summary["outcomes"]
+    assert outcome["key"] == "s3/reach.mcap#0" and outcome["status"] == "failed"
+    assert "unreachable" in outcome["reason"] and outcome["segments"] == [["s3/reach.mcap", 0]]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +73,28 @@ def test_generate_writes_rapid_and_baselines(
     assert [row[0] for row in table] == ["optimal", "movej", "movel"]
     costs = {row[0]: float(row[-1]) for row in table}
     assert costs["optimal"] < min(costs["movej"], costs["movel"])
+
+
+def test_generate_json_lists_the_files_and_the_baselines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, rapid, base = tmp_path / "opt.csv", tmp_path / "opt.mod", tmp_path / "base"
+    args = ["ioc", "generate", "--config", _small_config(tmp_path), "--model", "yumi"]
+    args += ["--start", "0.35,-0.20,0.25,0,1,0,0", "--end", "0.30,-0.45,0.35,0,1,0,0"]
+    code = main([*args, "--out", str(out), "--rapid", str(rapid), "--baselines", str(base),
+                 "--json"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    report = json.loads(captured.out)  # stdout is the JSON document alone
+    assert report["files"] == [str(out), str(rapid)] + [
+        str(base / f"{n}.{e}") for n in ("movej", "movel") for e in ("csv", "mod")
+    ]
+    assert all(Path(f).exists() for f in report["files"])
+    costs = {b["name"]: b["cost"] for b in report["baselines"]}
+    assert costs["optimal"] < min(costs["movej"], costs["movel"])
+    optimal = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert report["duration_s"] == pytest.approx(optimal[-1, 0], abs=1e-6)
+    assert sum(report["contributions"].values()) == pytest.approx(1.0, abs=1e-6)
 
 
 def test_generate_rapid_needs_the_yumi(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
