@@ -90,7 +90,16 @@ target is not met on processed data. Noise alone sets a floor there: the true TC
 white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47 boundaries beyond 50 ms
 on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's ``true+1mm`` row), more
 than the processed TCP's 20 with its 2-3 mm error, which the joint fit of the arm points
-and axes makes up for. The history on seeds 0-15 and 16-31 (median / p90 / worst, count
+and axes makes up for. The joint fit's own floor (the benchmark's ``true-arm+white`` row,
+2026-12-13: the true TCP, elbow, wrist, hand and TCP axes, each with white noise of the RMS
+error its processed counterpart has in that seed, uniform weights): 31 beyond 50 ms
+(worst 96 ms, median 8.0 ms), so the processed errors cost no more than white noise of
+their size, and the per-frame ``sigma_m`` gains the rest. With fixed white noise on seeds
+0-47 (TCP and axes 2.5 mm, elbow 5, wrist and hand 3 mm RMS): 11 beyond 50 ms (worst 81
+ms); half of it 2 (worst 58 ms), a quarter 0 (worst 36 ms). The target needs tracking
+errors of about a quarter of today's (~0.6 mm at the TCP), not a better fit.
+
+The history on seeds 0-15 and 16-31 (median / p90 / worst, count
 beyond 50 ms; the first six rows at the former trunk process noise 0.001, the last four
 at 1e-4, ``process_noise_torso``, all before the changes of 2026-12-12's second half):
 
