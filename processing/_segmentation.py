@@ -93,8 +93,9 @@ than the processed TCP's 20 with its 2-3 mm error, which the joint fit of the ar
 and axes makes up for. The joint fit's own floor (the benchmark's ``true-arm+white`` row,
 2026-12-13: the true TCP, elbow, wrist, hand and TCP axes, each with white noise of the RMS
 error its processed counterpart has in that seed, uniform weights): 31 beyond 50 ms
-(worst 96 ms, median 8.0 ms), so the processed errors cost no more than white noise of
-their size, and the per-frame ``sigma_m`` gains the rest. With fixed white noise on seeds
+(worst 96 ms, median 8.0 ms): the processed errors cost no more than white noise of
+their size (the processed row's per-frame ``sigma_m``, which this row has not, is the
+likely reason it does better). With fixed white noise on seeds
 0-47 (TCP and axes 2.5 mm, elbow 5, wrist and hand 3 mm RMS): 11 beyond 50 ms (worst 81
 ms); half of it 2 (worst 58 ms), a quarter 0 (worst 36 ms). The target needs tracking
 errors of about a quarter of today's (~0.6 mm at the TCP), not a better fit.
