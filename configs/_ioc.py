@@ -131,8 +131,9 @@ class IocConfig:
     reference_arm_angle: Literal["model", "dataset", "none"] = "model"
     #: Seed the inner problem's end configurations with the reference's arm angle too: the
     #: start reached with the reference's arm angle on up to 3 branches of the inverse
-    #: kinematics, the end followed along the reference's path; of these and the pose-alone
-    #: seed, the one whose solution at the start weights fits best is kept (ioc/_bilevel.py,
+    #: kinematics, the end followed along the reference's path, each branch's ends alone and
+    #: its whole followed path as initial guesses; of these and the pose-alone seed, the one
+    #: whose solution at the start weights fits best is kept (ioc/_bilevel.py,
     #: end_seed_candidates). Seeded by the pose alone, YuMi fits to human reaches kept the
     #: elbow 82-118 deg RMS from the reference's arm angle. References with the model's
     #: joints (ioc generate CSVs) are seeded with those.

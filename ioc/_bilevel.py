@@ -60,7 +60,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import nlopt
 import numpy as np
@@ -311,20 +311,35 @@ class FitStart:
 _ARM_ANGLE_BRANCHES = 3
 
 
+class EndSeed(NamedTuple):
+    """One seed of the inner problem for a reference (:func:`end_seed_candidates`)."""
+
+    q_start_rad: FloatArray | None
+    q_end_rad: FloatArray | None
+    seeded: str
+    #: (s, q_rad): a whole initial joint path (:meth:`PointToPointOcp.solve`'s ``path_guess``)
+    path: tuple[FloatArray, FloatArray] | None = None
+
+
 def end_seed_candidates(
     ocp: PointToPointOcp, ref: ReferenceMotion, config: IocConfig
-) -> list[tuple[FloatArray | None, FloatArray | None, str]]:
+) -> list[EndSeed]:
     """Seeds of the inner problem's end configurations for ``ref``, and what they came from.
 
     The model's joints where the reference has them (``"model joints"``, the only
-    candidate). Else the pose alone (``(None, None, "pose")``: the OCP's inverse kinematics
-    from the natural pose), and with ``config.ik_reference_arm_angle`` and a known arm angle
-    up to :data:`_ARM_ANGLE_BRANCHES` more (``"arm angle"``): the start reached with the
-    reference's arm angle on each of its nearest distinct branches
-    (:meth:`PointToPointOcp.reach_all`), the end followed from it along the reference's
-    path, each sample's inverse kinematics (with its arm angle where the model reaches it)
-    nearest the previous sample's, so that both ends lie on one branch (an end found
-    nearest the start's alone came out on another, and the fitted path was 92 mm off).
+    candidate). Else the pose alone (``EndSeed(None, None, "pose")``: the OCP's inverse
+    kinematics from the natural pose), and with ``config.ik_reference_arm_angle`` and a
+    known arm angle two more per branch, for up to :data:`_ARM_ANGLE_BRANCHES` branches:
+    the start reached with the reference's arm angle on each of its nearest distinct
+    branches (:meth:`PointToPointOcp.reach_all`), the end followed from it along the
+    reference's path, each sample's inverse kinematics (with its arm angle where the model
+    reaches it) nearest the previous sample's, so that both ends lie on one branch (an end
+    found nearest the start's alone came out on another, and the fitted path was 92 mm
+    off); ``"arm angle"`` seeds the ends only (the initial path the minimum-jerk one
+    between them), ``"arm-angle path"`` starts the solve on that whole followed path. A
+    YuMi fit of a processed segment whose ends-only seed ended 82 deg RMS from the
+    reference's arm angle came to 3.3 deg from the path (loss 7179 -> 443): the minimum-jerk
+    path between the ends had swung the elbow into another local optimum.
 
     The pose leaves a 7-joint arm's swivel free, and the inner problem only improves it
     locally: from the natural pose a YuMi fit to a human reach kept its elbow 82 deg RMS
@@ -333,8 +348,8 @@ def end_seed_candidates(
     and keeps the one that explains the reference best.
     """
     if ref.q_start_rad is not None or ref.q_end_rad is not None:
-        return [(ref.q_start_rad, ref.q_end_rad, "model joints")]
-    out: list[tuple[FloatArray | None, FloatArray | None, str]] = [(None, None, "pose")]
+        return [EndSeed(ref.q_start_rad, ref.q_end_rad, "model joints")]
+    out = [EndSeed(None, None, "pose")]
     psi = np.asarray(ref.arm_angle_rad, dtype=np.float64)
     known = np.flatnonzero(np.isfinite(psi))
     if not config.ik_reference_arm_angle or known.size == 0:
@@ -343,6 +358,7 @@ def end_seed_candidates(
     starts = ocp.reach_all(ref.start, fns.natural_q_rad, arm_angle_rad=psi[known[0]])
     for q_start in starts[:_ARM_ANGLE_BRANCHES]:
         q = q_start
+        path = [q_start]
         for k in range(1, len(ref.s) - 1):
             target = TcpTarget(ref.tcp_positions_m[k])
             angle = float(psi[k]) if np.isfinite(psi[k]) else None
@@ -350,11 +366,14 @@ def end_seed_candidates(
             if not ok and angle is not None:  # the model cannot hold this arm angle here
                 ok, q_k, _ = ocp.inverse_kinematics(target, q)
             q = q_k if ok else q
+            path.append(q)
         ok, q_end, _ = ocp.inverse_kinematics(ref.end, q, arm_angle_rad=psi[known[-1]])
         if not ok:
             ok, q_end, _ = ocp.reach(ref.end, q)
         if ok:
-            out.append((q_start, q_end, "arm angle"))
+            out.append(EndSeed(q_start, q_end, "arm angle"))
+            path_q = np.array([*path, q_end])
+            out.append(EndSeed(q_start, q_end, "arm-angle path", (np.asarray(ref.s), path_q)))
     return out
 
 
@@ -482,7 +501,7 @@ class _Problem:
         for ref in references:
             ranked: list[tuple[float, OcpResult, str]] = []
             failed = ""
-            for q_start, q_end, seeded in end_seed_candidates(ocp, ref, config):
+            for q_start, q_end, seeded, path in end_seed_candidates(ocp, ref, config):
                 result = ocp.solve(
                     ref.start,
                     ref.end,
@@ -490,6 +509,7 @@ class _Problem:
                     duration_guess_s=ref.duration_s,
                     q_start_guess_rad=q_start,
                     q_end_guess_rad=q_end,
+                    path_guess=path,
                 )
                 if not result.converged:
                     failed = failed or result.message

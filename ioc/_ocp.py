@@ -248,6 +248,18 @@ def _min_jerk(
     return q, qd, qdd
 
 
+def _along_path(
+    s: FloatArray, q_rad: FloatArray, duration_s: float, k: int
+) -> tuple[FloatArray, FloatArray]:
+    """Knots q, qd (k, n) of the joint path ``q_rad`` at progress ``s``, at rest at both
+    ends (central differences inside)."""
+    knots_s = np.linspace(0.0, 1.0, k)
+    q = np.column_stack([np.interp(knots_s, s, q_rad[:, j]) for j in range(q_rad.shape[1])])
+    qd = np.gradient(q, duration_s / (k - 1), axis=0)
+    qd[[0, -1]] = 0.0
+    return q, qd
+
+
 def _interval_function(
     fns: ArmFunctions,
     config: IocConfig,
@@ -734,6 +746,7 @@ class PointToPointOcp:
         q_end_guess_rad: npt.ArrayLike | None = None,
         initial: OcpResult | None = None,
         duration_guess_s: float | None = None,
+        path_guess: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
     ) -> OcpResult:
         """Solve the point-to-point problem; never raises on a failed solve.
 
@@ -762,16 +775,33 @@ class PointToPointOcp:
             only (the energy slacks restart when the formulations differ).
         duration_guess_s : float, optional
             Initial guess of T (default ``config.t_guess_s``).
+        path_guess : (s, q_rad) of shapes (m,) and (m, n_joints), optional
+            A cold start's initial joint path instead of the minimum-jerk one between the end
+            configurations: ``q_rad[i]`` at progress ``s[i]`` (0 to 1, increasing), e.g. the
+            inverse kinematics along a reference motion; its first and last rows must reach
+            ``start`` and ``end`` (they are the end configurations, without IK).
 
         Returns
         -------
         result : OcpResult
         """
         ends: list[FloatArray] = []  # the IK end configurations, found once for all attempts
+        path = None
+        if path_guess is not None:
+            path_s = np.asarray(path_guess[0], dtype=np.float64)
+            path_q = np.asarray(path_guess[1], dtype=np.float64)
+            if path_q.shape != (path_s.size, self.functions.n_joints) or path_s.size < 2:
+                raise ValueError(
+                    f"path_guess: expected s (m,) and q (m, {self.functions.n_joints}), got "
+                    f"{path_s.shape} and {path_q.shape}"
+                )
+            path = (path_s, path_q)
+            ends.extend([path_q[0], path_q[-1]])
         kwargs = {
             "q_start_guess_rad": q_start_guess_rad,
             "q_end_guess_rad": q_end_guess_rad,
             "ends": ends,
+            "path": path,
         }
         first = self._solve_once(
             start, end, weights, initial=initial, duration_guess_s=duration_guess_s, **kwargs
@@ -809,6 +839,7 @@ class PointToPointOcp:
         initial: OcpResult | None = None,
         duration_guess_s: float | None,
         ends: list[FloatArray],
+        path: tuple[FloatArray, FloatArray] | None = None,
     ) -> OcpResult:
         """One IPOPT solve of :meth:`solve` (its parameters), from one initial guess.
         ``ends``: the IK end configurations of a cold start; filled here when empty."""
@@ -848,7 +879,10 @@ class PointToPointOcp:
                     )
                 ends.append(q_ik)
             t0 = self.config.t_guess_s if duration_guess_s is None else duration_guess_s
-            q, qd, _ = _min_jerk(ends[0], ends[1], t0, st.k)
+            if path is None:
+                q, qd, _ = _min_jerk(ends[0], ends[1], t0, st.k)
+            else:
+                q, qd = _along_path(path[0], path[1], t0, st.k)
             u = np.diff(qd, axis=0) / (t0 / (st.k - 1))
             w0 = st.pack(t0, q, qd, u)
         p = self.parameters(alpha, start, end)

@@ -4,9 +4,9 @@ The end poses leave a 7-joint arm's swivel free and the inner problem only impro
 locally, so the elbow stays on the side the end configurations' inverse kinematics put it.
 Seeded by the pose alone (nearest the natural pose), YuMi fits (``ioc fit``, defaults) to
 processed synthetic human reaches kept the elbow 118 and 82 deg RMS from the references' arm
-angle; seeded with it 7.5 and 82.0 deg (7.3 and 82 with the primal-dual warm start; for the
-second, seeds 1-2 deg from one of the branches tried reached 3.5 deg in a prototype: the inner
-problem's local optima are that sensitive).
+angle; with the arm angle at the ends 7.5 and 82.0 deg, and with the inner solve also started
+on the whole path followed along the reference (the second's best seed) 7.5 and 3.3 deg: the
+minimum-jerk path between the seeded ends had swung its elbow into another local optimum.
 Here: YuMi fits to two human-model motions written as a dataset.
 """
 
@@ -26,7 +26,7 @@ from armcap.ioc import (
     reference_from_segment,
     write_motion_dataset,
 )
-from armcap.ioc._bilevel import end_seed_candidates
+from armcap.ioc._bilevel import EndSeed, end_seed_candidates
 
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 
@@ -43,6 +43,10 @@ def _psi(fns, q: np.ndarray) -> float:
 
 def _wrapped(a: float) -> float:
     return float(np.angle(np.exp(1j * a)))
+
+
+def _wrapped_all(a: np.ndarray) -> np.ndarray:
+    return np.angle(np.exp(1j * a))
 
 
 @pytest.fixture(scope="module")
@@ -106,10 +110,14 @@ def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -
     cfg, fns, ocp = yumi
     ref = _reference(human_dataset, 0, cfg, fns)
     candidates = end_seed_candidates(ocp, ref, cfg)
-    assert candidates[0] == (None, None, "pose")
-    seeded = candidates[1:]
-    assert 1 <= len(seeded) <= 3 and {c[2] for c in seeded} == {"arm angle"}
-    for q0, q1, _ in seeded:
+    assert candidates[0] == EndSeed(None, None, "pose")
+    # per start branch: its ends alone, and the whole path followed along the reference
+    seeded = candidates[1::2]
+    paths = candidates[2::2]
+    assert 1 <= len(seeded) <= 3 and len(paths) == len(seeded)
+    assert {c.seeded for c in seeded} == {"arm angle"} and seeded[0].path is None
+    assert {c.seeded for c in paths} == {"arm-angle path"}
+    for (q0, q1, _, _), along in zip(seeded, paths, strict=True):
         for q, target, psi in (
             (q0, ref.start, ref.arm_angle_rad[0]),
             (q1, ref.end, ref.arm_angle_rad[-1]),
@@ -118,6 +126,15 @@ def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -
             np.testing.assert_allclose(
                 np.array(fns.tcp_pose(q)[0]).ravel(), target.position_m, atol=1e-7
             )
+        s, path_q = along.path
+        np.testing.assert_array_equal(s, ref.s)
+        np.testing.assert_array_equal(path_q[[0, -1]], [q0, q1])
+        # every sample on the reference's path, with its arm angle (these motions are the
+        # human model's, well inside the YuMi's reach)
+        p = np.array(fns.tcp_pose.map(len(s))(path_q.T)[0]).T
+        np.testing.assert_allclose(p, ref.tcp_positions_m, atol=1e-6)
+        psi_path = [_psi(fns, q) for q in path_q]
+        assert np.max(np.abs(_wrapped_all(np.array(psi_path) - ref.arm_angle_rad))) < 1e-5
     # the start branches differ; the pose alone puts the elbow elsewhere
     starts = [c[0] for c in seeded]
     assert all(
@@ -128,10 +145,10 @@ def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -
     ok, q_pose, _ = ocp.reach(ref.start, fns.natural_q_rad)
     assert ok and abs(_wrapped(_psi(fns, q_pose) - ref.arm_angle_rad[0])) > np.deg2rad(30.0)
     off = dataclasses.replace(cfg, ik_reference_arm_angle=False)
-    assert end_seed_candidates(ocp, ref, off) == [(None, None, "pose")]
+    assert end_seed_candidates(ocp, ref, off) == [EndSeed(None, None, "pose")]
     no_angle = dataclasses.replace(ref, arm_angle_rad=np.full(len(ref.s), np.nan))
-    assert end_seed_candidates(ocp, no_angle, cfg) == [(None, None, "pose")]
-    q0, q1, _ = seeded[0]
+    assert end_seed_candidates(ocp, no_angle, cfg) == [EndSeed(None, None, "pose")]
+    q0, q1 = seeded[0].q_start_rad, seeded[0].q_end_rad
     with_q = dataclasses.replace(ref, q_start_rad=q0, q_end_rad=q1)
     assert [c[2] for c in end_seed_candidates(ocp, with_q, cfg)] == ["model joints"]
 
@@ -145,7 +162,7 @@ def test_yumi_fit_to_a_human_motion_follows_its_arm_angle(yumi, human_dataset, s
         ref = _reference(human_dataset, segment, c, fns)
         fits[seeded] = fit_weights(ocp, [ref], initial=THESIS, method="bobyqa", config=c)
     good, plain = fits[True], fits[False]
-    assert good.end_seeds == ("arm angle",) and plain.end_seeds == ("pose",)
+    assert good.end_seeds[0] in ("arm angle", "arm-angle path") and plain.end_seeds == ("pose",)
     # measured: 47.8 against 127.5 deg (segment 0), 20.9 against 171.5 deg (segment 1)
     assert good.rmse["arm_angle_deg"] < 0.5 * plain.rmse["arm_angle_deg"], (good.rmse, plain.rmse)
     assert good.rmse["arm_angle_deg"] < 60.0, good.rmse
@@ -163,7 +180,8 @@ def test_branches_fit_from_each_ranked_seed_and_keep_the_best(yumi, human_datase
     n_seeds = len(end_seed_candidates(ocp, ref, c))  # the pose and the arm-angle branches
     assert n_seeds >= 2
     assert len(one.starts) == 1 and len(many.starts) == min(3, n_seeds)
-    assert {s.end_seeds for s in many.starts} == {("pose",), ("arm angle",)}
+    seeds = {s.end_seeds[0] for s in many.starts}
+    assert seeds <= {"pose", "arm angle", "arm-angle path"} and len(seeds) >= 2
     assert many.starts[0].end_seeds == one.end_seeds  # branch 0 is the single fit
     assert many.starts[0].loss == pytest.approx(one.loss, rel=1e-9)
     losses = [s.loss for s in many.starts]

@@ -177,3 +177,21 @@ def test_a_cold_solve_is_retried_from_other_durations() -> None:
         assert r.message == "Solve_Succeeded", (guess_s, r.message)
         assert r.duration_s == pytest.approx(clean.duration_s, abs=1e-3)
         assert r.objective == pytest.approx(clean.objective, rel=1e-4)
+
+
+def test_a_path_guess_starts_the_solve_on_that_path() -> None:
+    ocp, start, end = _yumi_problem()
+    fns = ocp.functions
+    cold = ocp.solve(start, end)
+    _assert_valid(cold, start, end, fns)
+    # the solution itself as the guess, sampled at other progress values than the knots
+    s = np.linspace(0.0, 1.0, 40)
+    knots_s = cold.t_s / cold.duration_s
+    path_q = np.column_stack([np.interp(s, knots_s, cold.q_rad[:, j]) for j in range(7)])
+    again = ocp.solve(start, end, path_guess=(s, path_q), duration_guess_s=cold.duration_s)
+    _assert_valid(again, start, end, fns)
+    assert again.objective == pytest.approx(cold.objective, rel=1e-5)
+    assert again.iterations < cold.iterations  # it starts next to the optimum
+    np.testing.assert_allclose(again.q_rad, cold.q_rad, atol=1e-3)
+    with pytest.raises(ValueError, match="path_guess"):
+        ocp.solve(start, end, path_guess=(s, path_q[:, :6]))
