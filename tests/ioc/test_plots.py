@@ -47,13 +47,19 @@ def test_plot_fit_writes_png(tmp_path: Path) -> None:
         plot_fit(tmp_path / "x.png", fns, [ref], [result, result])
 
 
-def test_generate_writes_rapid_and_baselines(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def _generate_with_baselines(tmp_path: Path, *extra: str) -> tuple[int, Path, Path, Path]:
+    """``ioc generate`` of a small YuMi reach with ``--rapid`` and ``--baselines``."""
     out, rapid, base = tmp_path / "opt.csv", tmp_path / "opt.mod", tmp_path / "base"
     args = ["ioc", "generate", "--config", _small_config(tmp_path), "--model", "yumi"]
     args += ["--start", "0.35,-0.20,0.25,0,1,0,0", "--end", "0.30,-0.45,0.35,0,1,0,0"]
-    code = main([*args, "--out", str(out), "--rapid", str(rapid), "--baselines", str(base)])
+    code = main([*args, "--out", str(out), "--rapid", str(rapid), "--baselines", str(base), *extra])
+    return code, out, rapid, base
+
+
+def test_generate_writes_rapid_and_baselines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, rapid, base = _generate_with_baselines(tmp_path)
     captured = capsys.readouterr()
     assert code == 0, captured.err
     assert rapid.read_text().count("MoveAbsJ") == 8
@@ -78,11 +84,7 @@ def test_generate_writes_rapid_and_baselines(
 def test_generate_json_lists_the_files_and_the_baselines(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    out, rapid, base = tmp_path / "opt.csv", tmp_path / "opt.mod", tmp_path / "base"
-    args = ["ioc", "generate", "--config", _small_config(tmp_path), "--model", "yumi"]
-    args += ["--start", "0.35,-0.20,0.25,0,1,0,0", "--end", "0.30,-0.45,0.35,0,1,0,0"]
-    code = main([*args, "--out", str(out), "--rapid", str(rapid), "--baselines", str(base),
-                 "--json"])  # fmt: skip
+    code, out, rapid, base = _generate_with_baselines(tmp_path, "--json")
     captured = capsys.readouterr()
     assert code == 0, captured.err
     report = json.loads(captured.out)  # stdout is the JSON document alone
