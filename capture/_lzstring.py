@@ -11,7 +11,7 @@ directions, with:
   dictionary a list indexed by code (about 20-30x the PyPI port);
 - compression by a compiled LZW parse (:mod:`._lzstring_kernels`: the trie as one
   open-addressing hash table from (node, code unit) to child, one probe per character),
-  the variable-width codes packed by NumPy afterwards. About 19x the PyPI port; the
+  the variable-width codes packed by NumPy afterwards: 11-19x the PyPI port on 4 MB; the
   pure-Python trie it replaced (``dict`` subclasses walked by ``itertools.accumulate``)
   was about 3x, and held ~70 MB for 4 MB of JSON.
 
