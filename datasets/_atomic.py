@@ -15,7 +15,7 @@ from typing import IO
 
 from ._errors import DatasetWriteError
 
-__all__ = ["atomic_output", "atomic_path", "new_file_mode", "write_text_atomic"]
+__all__ = ["atomic_output", "atomic_path", "make_parent", "new_file_mode", "write_text_atomic"]
 
 
 def _umask() -> int:
@@ -39,20 +39,38 @@ def new_file_mode(out: Path) -> int:
         return 0o666 & ~_umask()
 
 
+def make_parent(out: Path) -> Path:
+    """The folder of ``out``, created with its parents when missing.
+
+    Raises
+    ------
+    DatasetWriteError
+        It cannot be made, named by ``out`` (a file where a folder of the path should be
+        is said as such).
+    """
+    folder = out.parent if str(out.parent) else Path(".")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError as exc:
+        raise DatasetWriteError(
+            f"{out}: cannot write: {exc.filename} is a file, not a folder", path=str(out)
+        ) from exc
+    except OSError as exc:
+        raise DatasetWriteError(
+            f"{out}: cannot write: {exc.strerror or exc}", path=str(out)
+        ) from exc
+    return folder
+
+
 @contextlib.contextmanager
 def atomic_path(out: Path, *, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary file's path beside ``out`` (ending in ``suffix``, with the mode of
     :func:`new_file_mode`), renamed onto ``out`` when the block succeeds; removed when it
     fails. For writers that take a path; :func:`atomic_output` gives a stream. A missing
     parent folder is created."""
-    folder = out.parent if str(out.parent) else Path(".")
+    folder = make_parent(out)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
         fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=folder)
-    except FileExistsError as exc:  # a file where a folder of the path should be
-        raise DatasetWriteError(
-            f"{out}: cannot write: {exc.filename} is a file, not a folder", path=str(out)
-        ) from exc
     except OSError as exc:  # named by the target, not by a temporary name it never saw
         raise DatasetWriteError(
             f"{out}: cannot write: {exc.strerror or exc}", path=str(out)

@@ -24,6 +24,7 @@ from typing import IO, Any
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
+from ._atomic import make_parent
 from ._errors import DatasetWriteError, SchemaMismatchError
 from ._schemas import SessionInfo, file_descriptor_set
 from ._topics import (
@@ -213,9 +214,9 @@ class DatasetWriter:
 
     def open(self) -> None:
         """Open the file, write the header and the session metadata, flush, start the thread."""
+        if self._given_stream is None:
+            make_parent(self.path)
         try:
-            if self._given_stream is None:
-                self.path.parent.mkdir(parents=True, exist_ok=True)
             self._stream = self._given_stream or self.path.open("wb")
             self._mcap = Writer(
                 self._stream,

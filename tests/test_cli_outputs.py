@@ -82,3 +82,17 @@ def test_an_output_below_a_file_is_one_line_naming_the_file(tmp_path, capsys) ->
     assert (
         err.strip() == f"armcap dataset: error: {out}: cannot write: {raw} is a file, not a folder"
     )
+
+
+def test_a_recording_below_a_file_is_the_same_one_line(tmp_path, capsys) -> None:
+    blocker = tmp_path / "day"
+    blocker.write_text("not a folder")
+    out = blocker / "s01.mcap"
+    code = main(["capture", "--kinect", "synthetic", "--out", str(out), "--duration", "1",
+                 "--quiet"])  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err
+    assert (
+        err.strip()
+        == f"armcap capture: error: {out}: cannot write: {blocker} is a file, not a folder"
+    )
