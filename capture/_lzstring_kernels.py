@@ -3,9 +3,10 @@
 The trie of the pure-Python parse (a ``dict`` per node) becomes one open-addressing hash
 table from ``(parent node, code unit)`` to the child node, in flat arrays; nodes are
 numbered in the order lz-string gives them codes (node ``k`` has code ``k + 2``). One
-probe per character instead of a ``dict`` lookup through ``itertools.accumulate``: about
-20x faster, and no Python objects per dictionary entry (the pure-Python trie held ~70 MB
-for 4 MB of JSON; this holds 16 bytes per table slot, at most half of them full).
+probe per character instead of a ``dict`` lookup through ``itertools.accumulate``: 12x
+faster on 2 MB of JSON (0.73 -> 0.06 s), and no Python objects per dictionary entry (the
+pure-Python trie held ~70 MB for 4 MB of JSON; this holds 16 bytes per table slot, at most
+half of them full).
 """
 
 from __future__ import annotations
