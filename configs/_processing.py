@@ -50,12 +50,16 @@ class ProcessingConfig:
     #: Chi-square quantile (3 dof) above which a measurement is an outlier.
     outlier_chi2_probability: float = 0.999
     arm_angle_reference: Literal["human", "yumi"] = "human"
-    #: "trunk_fit": the body frame is the weighted least-squares rigid fit of the
-    #: session's upper-trunk template (SpineBase, SpineMid, SpineShoulder, Neck,
-    #: shoulders) to each frame, which keeps the definition's meaning with six joints
-    #: and a longer lever arm; "joints": straight from SpineBase, SpineMid and the
-    #: shoulders (DESIGN.md). The baselines always use "joints".
-    body_frame: Literal["trunk_fit", "joints"] = "trunk_fit"
+    #: "trunk_pose": the rigid fit of the session's upper-trunk template to each Kinect
+    #: frame's own trunk samples, its six pose coordinates (roll, pitch, yaw, shifts)
+    #: then smoothed each with its own most likely process noise (the online processor,
+    #: which cannot choose them, uses "trunk_fit"); "trunk_fit": the weighted
+    #: least-squares rigid fit of that template (SpineBase, SpineMid, SpineShoulder,
+    #: Neck, shoulders) to each frame's smoothed joints, which keeps the definition's
+    #: meaning with six joints and a longer lever arm; "joints": straight from
+    #: SpineBase, SpineMid and the shoulders (DESIGN.md). The baselines always use
+    #: "joints".
+    body_frame: Literal["trunk_pose", "trunk_fit", "joints"] = "trunk_pose"
     #: Standard deviation of a Tracked Kinect joint at the spine and at the hand tip (m);
     #: an Inferred joint's is ``kinect_inferred_factor`` times larger.
     kinect_sigma_spine_m: float = 0.005

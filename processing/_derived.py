@@ -43,6 +43,7 @@ __all__ = [
     "ArmAngleReference",
     "arm_angles_rad",
     "body2kinect_frames",
+    "fit_trunk_template",
     "invert_transforms",
     "tcp_poses_in_body",
     "trunk_body_frames",
@@ -185,8 +186,33 @@ def trunk_body_frames(
     return out
 
 
+def fit_trunk_template(
+    trunk_m: FloatArray, weights: FloatArray, template_m: FloatArray
+) -> FloatArray:
+    """The weighted Kabsch fit of the trunk template to each frame's trunk joints.
+
+    Parameters
+    ----------
+    trunk_m : ndarray of shape (n, 6, 3)
+        :data:`TRUNK_JOINTS` per frame (``kinect`` frame); NaN joints get no weight.
+    weights : ndarray of shape (6,) or (n, 6)
+        Weight of each joint (the inverse of its variance), per frame if 2-D.
+    template_m : ndarray of shape (6, 3)
+
+    Returns
+    -------
+    body2kinect : ndarray of shape (n, 4, 4)
+        NaN in the top three rows where fewer than three joints are known or they lie
+        on a line.
+    """
+    return _trunk_fit_svd(
+        np.asarray(trunk_m, float), np.asarray(weights, float), np.asarray(template_m, float)
+    )
+
+
 def _trunk_fit_svd(pts: FloatArray, w_joint: FloatArray, template: FloatArray) -> FloatArray:
-    """:func:`trunk_body_frames` by a batched SVD (the frames the compiled fit leaves)."""
+    """:func:`trunk_body_frames` by a batched SVD (the frames the compiled fit leaves);
+    ``w_joint`` (6,) or per frame (n, 6)."""
     known = np.all(np.isfinite(pts), axis=-1)
     w = np.where(known, w_joint, 0.0)
     total = w.sum(axis=1)

@@ -43,7 +43,8 @@ __all__ = ["OnlineClock", "OnlineFrame", "OnlineProcessor"]
 
 FloatArray = npt.NDArray[np.float64]
 
-#: The trunk template of the online body frame (``body_frame = "trunk_fit"``) is the
+#: The trunk template of the online body frame (``body_frame = "trunk_fit"``, and
+#: ``"trunk_pose"``, whose per-coordinate process noises need the whole session) is the
 #: median of the filtered trunk over this span of Kinect frames, taken once the causal
 #: filter has settled (``_TEMPLATE_AFTER_S`` after the first frame); before it is ready
 #: the body frame is the definition's (``"joints"``), which a rigid trunk makes equal.
@@ -292,7 +293,8 @@ class OnlineProcessor:
         return self._output(t_ns, gated)
 
     def _body_frame(self, t_ns: int, joints: FloatArray) -> FloatArray:
-        """body2kinect (1, 4, 4) of the filtered joints (1, 25, 3), per ``body_frame``."""
+        """body2kinect (1, 4, 4) of the filtered joints (1, 25, 3), per ``body_frame``
+        (``"trunk_pose"`` as ``"trunk_fit"``)."""
         if self.config.body_frame == "joints":
             return body2kinect_frames(joints)
         if self.trunk_template_m is None:

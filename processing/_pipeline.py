@@ -45,6 +45,7 @@ from ._derived import (
     body2kinect_frames,
     tcp_and_arm_angle,
     trunk_body_frames,
+    trunk_template_m,
 )
 from ._errors import MissingCalibrationError, ProcessingError
 from ._fusion import (
@@ -59,6 +60,7 @@ from ._fusion import (
 from ._inputs import kinect_input, leap_input
 from ._kalman import Measurements, SmoothResult, gate_threshold, smooth_banded, state_dim
 from ._process_noise import process_noise_candidates, trunk_process_noise
+from ._trunk_pose import TrunkPose, smooth_trunk_pose
 
 __all__ = [
     "TORSO_JOINTS",
@@ -359,6 +361,10 @@ class ProcessingSummary:
     #: The trunk's process noise the smoother ended with (raised from the config's where
     #: the trunk moved faster: ``trunk_max_gated_fraction``); NaN for the baselines.
     process_noise_torso: float = float("nan")
+    #: With ``body_frame = "trunk_pose"``: the process noise chosen for the body frame's
+    #: roll, pitch, yaw (rad²/s⁵) and its three shifts (m²/s⁵), along the session's mean
+    #: pose's axes; empty otherwise.
+    body_frame_process_noise: tuple[float, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON values."""
@@ -367,6 +373,8 @@ class ProcessingSummary:
             value = getattr(self, name)
             if isinstance(value, float) and not np.isfinite(value):
                 value = None
+            elif isinstance(value, tuple):
+                value = [v if np.isfinite(v) else None for v in value]
             out[name] = value
         return out
 
@@ -765,6 +773,7 @@ def smooth_session(aligned: AlignedSession, cfg: ProcessingConfig) -> ProcessedS
         method="smoothed",
         body_frame=cfg.body_frame,
         process_noise_torso=float(q[torso[0]]),
+        kinect_gated=k_gated,
     )
 
 
@@ -815,6 +824,35 @@ def _thesis_blend(
     return k_z, k_var, k_conf
 
 
+def _trunk_pose(
+    aligned: AlignedSession,
+    cfg: ProcessingConfig,
+    grid_ns: IntArray,
+    fitted: FloatArray,
+    template_m: FloatArray,
+    kinect_gated: BoolArray | None,
+) -> TrunkPose:
+    """The ``"trunk_pose"`` body frame on the grid from the trunk's Kinect samples, where
+    ``fitted`` (the frame of the smoothed trunk) is known."""
+    trunk = list(TRUNK_JOINTS)
+    z = np.asarray(aligned.kinect_m, float)[:, trunk]
+    var = np.asarray(aligned.kinect_var_m2, float)[:, trunk]
+    if kinect_gated is not None:
+        var = np.where(np.asarray(kinect_gated)[:, trunk], np.inf, var)
+    t0 = int(grid_ns[0])
+    return smooth_trunk_pose(
+        (grid_ns - t0) / 1e9,
+        (aligned.kinect_time_ns - t0) / 1e9,
+        z,
+        var,
+        template_m,
+        np.all(np.isfinite(fitted), axis=(1, 2)),
+        gate_probability=cfg.outlier_chi2_probability,
+        max_gap_s=cfg.max_gap_s,
+        edge_tol_s=0.5 * aligned.kinect_period_ns / 1e9,
+    )
+
+
 def derive_session(
     aligned: AlignedSession,
     cfg: ProcessingConfig,
@@ -828,19 +866,29 @@ def derive_session(
     n_gaps: int,
     n_gated: int,
     method: str,
-    body_frame: Literal["trunk_fit", "joints"] = "joints",
+    body_frame: Literal["trunk_pose", "trunk_fit", "joints"] = "joints",
     process_noise_torso: float = float("nan"),
+    kinect_gated: BoolArray | None = None,
 ) -> ProcessedSession:
     """Body frame, TCP and arm angle of joints on a grid, with flags and the summary.
 
     ``body_frame`` as in :class:`~armcap.configs.ProcessingConfig` (the smoother passes
     the config's; the unsmoothed baselines keep the definition's ``"joints"``);
-    ``process_noise_torso`` the trunk's process noise the smoother used (NaN: none).
+    ``process_noise_torso`` the trunk's process noise the smoother used (NaN: none);
+    ``kinect_gated`` (m, 25) the Kinect samples the smoother gated (``"trunk_pose"``
+    leaves them out).
     """
     arm: Literal["right", "left"] = cfg.arm
-    if body_frame == "trunk_fit":
+    pose_noise: tuple[float, ...] = ()
+    if body_frame in ("trunk_pose", "trunk_fit"):
         sigma = kinect_sigma_m(spine_m=cfg.kinect_sigma_spine_m, hand_m=cfg.kinect_sigma_hand_m)
-        body2kinect = trunk_body_frames(positions, sigma[list(TRUNK_JOINTS)])
+        template = trunk_template_m(positions)
+        body2kinect = trunk_body_frames(positions, sigma[list(TRUNK_JOINTS)], template_m=template)
+        if body_frame == "trunk_pose" and template is not None:
+            pose = _trunk_pose(aligned, cfg, grid_ns, body2kinect, template, kinect_gated)
+            if np.all(np.isfinite(pose.process_noise)):  # else too few frames: the fit's
+                body2kinect = pose.body2kinect
+                pose_noise = tuple(float(v) for v in pose.process_noise)
     else:
         body2kinect = body2kinect_frames(positions)
     tcp2body, quat, psi = tcp_and_arm_angle(
@@ -894,6 +942,7 @@ def derive_session(
         valid_body_fraction=_frac(body_ok),
         leap_hand_fraction=_frac(leap_hand),
         process_noise_torso=process_noise_torso,
+        body_frame_process_noise=pose_noise,
     )
     return ProcessedSession(
         time_ns=_frozen(np.asarray(grid_ns, np.int64)),

@@ -90,13 +90,20 @@ def test_fixed_rate_output_grid(session_factory, offset_of):
 def test_trunk_process_noise_raised_where_the_trunk_moves_faster(session_factory, offset_of):
     """A subject who sways 6 deg at 0.6 Hz (four times the default world's): at the
     default trunk process noise the smoother cannot follow and gates the trunk, the body
-    frame lags and the TCP is centimetres off; the consistency test raises it."""
+    frame of the smoothed trunk (``"trunk_fit"``) lags and the TCP is centimetres off; the
+    consistency test raises it. (The ``"trunk_pose"`` frame, from the trunk's samples,
+    does not lag: test_trunk_pose.py.)"""
     s = session_factory(20.0, 0, sway_deg=6.0, sway_hz=0.6)
     kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
     fixed = process_session(
-        s.kinect, s.leap, **kw, config=ProcessingConfig(trunk_max_gated_fraction=1.0)
+        s.kinect,
+        s.leap,
+        **kw,
+        config=ProcessingConfig(trunk_max_gated_fraction=1.0, body_frame="trunk_fit"),
     )
-    adapted = process_session(s.kinect, s.leap, **kw)
+    adapted = process_session(
+        s.kinect, s.leap, **kw, config=ProcessingConfig(body_frame="trunk_fit")
+    )
     default_q = ProcessingConfig().process_noise_torso
     assert fixed.summary.process_noise_torso == default_q
     assert adapted.summary.process_noise_torso > 100 * default_q

@@ -74,7 +74,7 @@ def test_missing_trunk_joints(session_factory):
 def test_pipeline_tcp_is_better_with_the_trunk_fit(session_factory, metrics_of, offset_of):
     s = session_factory(20.0, 1, kinect=KinectSimConfig(noise_hand_m=0.035))
     kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
-    fit = process_session(s.kinect, s.leap, **kw)
+    fit = process_session(s.kinect, s.leap, config=ProcessingConfig(body_frame="trunk_fit"), **kw)
     joints = process_session(s.kinect, s.leap, config=ProcessingConfig(body_frame="joints"), **kw)
     m_fit, m_joints = metrics_of(fit, s), metrics_of(joints, s)
     # measured: 2.91 vs 3.05 mm while the Leap sees the hand (seeds 0-3, default and this
