@@ -51,6 +51,7 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 ArmAngleReference = Literal["human", "yumi"]
 
 _MIRROR_Y = np.diag([1.0, -1.0, 1.0])
@@ -174,15 +175,23 @@ def trunk_body_frames(
     template = trunk_template_m(j) if template_m is None else np.asarray(template_m, float)
     if template is None:
         return body2kinect_frames(j)
+    w_joint = 1.0 / np.asarray(sigma_m, float) ** 2
+    return _fit(np.ascontiguousarray(j), np.asarray(TRUNK_JOINTS, np.int64), w_joint, template)
+
+
+def _fit(
+    joints_m: FloatArray, trunk: IntArray, w_joint: FloatArray, template: FloatArray
+) -> FloatArray:
+    """The compiled weighted Kabsch fit, the SVD for the frames it leaves; ``w_joint``
+    (T,) or per frame (n, T)."""
     from . import _derived_kernels as kern  # numba: imported on first use
 
-    trunk = np.asarray(TRUNK_JOINTS, np.int64)
-    w_joint = 1.0 / np.asarray(sigma_m, float) ** 2
-    out = np.empty((j.shape[0], 4, 4))
-    slow = np.empty(j.shape[0], bool)
-    jc = np.ascontiguousarray(j)
-    if kern.trunk_fit(jc, trunk, w_joint, np.ascontiguousarray(template), out, slow):
-        out[slow] = _trunk_fit_svd(jc[slow][:, trunk], w_joint, template)
+    n = joints_m.shape[0]
+    w = np.ascontiguousarray(np.broadcast_to(w_joint, (n, trunk.size)), dtype=float)
+    out = np.empty((n, 4, 4))
+    slow = np.empty(n, bool)
+    if kern.trunk_fit(joints_m, trunk, w, np.ascontiguousarray(template), out, slow):
+        out[slow] = _trunk_fit_svd(joints_m[slow][:, trunk], w[slow], template)
     return out
 
 
@@ -205,9 +214,8 @@ def fit_trunk_template(
         NaN in the top three rows where fewer than three joints are known or they lie
         on a line.
     """
-    return _trunk_fit_svd(
-        np.asarray(trunk_m, float), np.asarray(weights, float), np.asarray(template_m, float)
-    )
+    pts = np.ascontiguousarray(trunk_m, dtype=float)
+    return _fit(pts, np.arange(pts.shape[1], dtype=np.int64), weights, template_m)
 
 
 def _trunk_fit_svd(pts: FloatArray, w_joint: FloatArray, template: FloatArray) -> FloatArray:

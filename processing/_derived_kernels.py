@@ -88,7 +88,7 @@ def _polar3(a, x):
 @_jit
 def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
     """Weighted Kabsch fit of ``template`` (T, 3) onto the ``trunk`` joints (T,) of every
-    frame of ``joints_m`` (n, 25, 3), weights ``w_joint`` (T,) where the joint is finite.
+    frame of ``joints_m`` (n, J, 3), weights ``w_joint`` (n, T) where the joint is finite.
 
     Writes ``out`` (n, 4, 4) (top rows NaN with fewer than three known joints) and sets
     ``slow[f]`` for the frames left to the SVD (their ``out`` untouched); returns their
@@ -111,7 +111,7 @@ def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
             j = trunk[k]  # (indexed, not a view per joint and frame)
             if (np.isfinite(joints_m[f, j, 0]) and np.isfinite(joints_m[f, j, 1])
                     and np.isfinite(joints_m[f, j, 2])):  # fmt: skip
-                w[k] = w_joint[k]
+                w[k] = w_joint[f, k]
                 total += w[k]
                 known += 1
             else:

@@ -824,32 +824,34 @@ def _thesis_blend(
     return k_z, k_var, k_conf
 
 
+#: Kinect frames averaged into one sample of the trunk's pose before its fit (at 30 Hz,
+#: 0.1 s, in which the trunk hardly moves: its fit and smoothing cost a third).
+_TRUNK_POSE_BLOCK_FRAMES = 3
+
+
 def _trunk_pose(
     aligned: AlignedSession,
     cfg: ProcessingConfig,
     grid_ns: IntArray,
-    fitted: FloatArray,
+    positions: FloatArray,
     template_m: FloatArray,
     kinect_gated: BoolArray | None,
 ) -> TrunkPose:
     """The ``"trunk_pose"`` body frame on the grid from the trunk's Kinect samples, where
-    ``fitted`` (the frame of the smoothed trunk) is known."""
-    trunk = list(TRUNK_JOINTS)
-    z = np.asarray(aligned.kinect_m, float)[:, trunk]
-    var = np.asarray(aligned.kinect_var_m2, float)[:, trunk]
-    if kinect_gated is not None:
-        var = np.where(np.asarray(kinect_gated)[:, trunk], np.inf, var)
+    the smoothed trunk (``positions``) has at least three joints, as its fit needs."""
+    known = np.count_nonzero(np.isfinite(positions[:, list(TRUNK_JOINTS), 0]), axis=1) >= 3
     t0 = int(grid_ns[0])
     return smooth_trunk_pose(
         (grid_ns - t0) / 1e9,
         (aligned.kinect_time_ns - t0) / 1e9,
-        z,
-        var,
+        aligned.kinect_m,
+        aligned.kinect_var_m2,
         template_m,
-        np.all(np.isfinite(fitted), axis=(1, 2)),
+        known,
+        block_s=_TRUNK_POSE_BLOCK_FRAMES * aligned.kinect_period_ns / 1e9,
         gate_probability=cfg.outlier_chi2_probability,
         max_gap_s=cfg.max_gap_s,
-        edge_tol_s=0.5 * aligned.kinect_period_ns / 1e9,
+        gated=kinect_gated,
     )
 
 
@@ -883,12 +885,15 @@ def derive_session(
     if body_frame in ("trunk_pose", "trunk_fit"):
         sigma = kinect_sigma_m(spine_m=cfg.kinect_sigma_spine_m, hand_m=cfg.kinect_sigma_hand_m)
         template = trunk_template_m(positions)
-        body2kinect = trunk_body_frames(positions, sigma[list(TRUNK_JOINTS)], template_m=template)
+        body2kinect = None
         if body_frame == "trunk_pose" and template is not None:
-            pose = _trunk_pose(aligned, cfg, grid_ns, body2kinect, template, kinect_gated)
+            pose = _trunk_pose(aligned, cfg, grid_ns, positions, template, kinect_gated)
             if np.all(np.isfinite(pose.process_noise)):  # else too few frames: the fit's
                 body2kinect = pose.body2kinect
                 pose_noise = tuple(float(v) for v in pose.process_noise)
+        if body2kinect is None:
+            trunk_sigma = sigma[list(TRUNK_JOINTS)]
+            body2kinect = trunk_body_frames(positions, trunk_sigma, template_m=template)
     else:
         body2kinect = body2kinect_frames(positions)
     tcp2body, quat, psi = tcp_and_arm_angle(

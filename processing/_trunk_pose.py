@@ -36,31 +36,24 @@ session and keeps ``"trunk_fit"``'s frame of its filtered joints for this settin
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from ._derived import fit_trunk_template
-from ._kalman import Measurements, smooth_banded
+from ._derived import TRUNK_JOINTS, _median_rows, fit_trunk_template
 
 __all__ = ["PROCESS_NOISE_CANDIDATES", "TrunkPose", "smooth_trunk_pose"]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
 
 #: Process noises compared per pose coordinate (white jerk: rad²/s⁵ for the rotation,
 #: m²/s⁵ for the translation), half-decades from a pose that barely changes over minutes
 #: to a trunk that leans and turns within a second.
 PROCESS_NOISE_CANDIDATES: FloatArray = 10.0 ** np.arange(-12.0, 2.01, 0.5)
-
-#: Largest ratio of the dynamics' information over one grid step, ``20 / (q dt⁵)`` (the
-#: position term of the constant-acceleration model's inverse process covariance), to a
-#: whole-trunk frame's measurement information ``1 / r`` that a process-noise candidate
-#: may have: the banded Cholesky failed at 5e15 and 5e17 (the synthetic world's shifts
-#: and yaw at 1e-12) and solved at 5e13.
-_MAX_STIFFNESS = 1e14
 
 #: Fewest fitted frames for the smoothing; fewer: no frame at all.
 _MIN_FRAMES = 10
@@ -96,141 +89,176 @@ class TrunkPose:
 def smooth_trunk_pose(
     grid_s: FloatArray,
     sample_s: FloatArray,
-    trunk_m: FloatArray,
+    joints_m: FloatArray,
     var_m2: FloatArray,
     template_m: FloatArray,
     valid: BoolArray,
     *,
+    block_s: float,
     gate_probability: float,
     max_gap_s: float,
-    edge_tol_s: float = 0.0,
+    gated: BoolArray | None = None,
+    trunk: tuple[int, ...] = TRUNK_JOINTS,
 ) -> TrunkPose:
     """The body frame on a grid from the trunk's samples (module docstring).
 
     Parameters
     ----------
     grid_s : ndarray of shape (n,)
-        Output times, seconds, strictly increasing.
+        Output times, seconds, increasing.
     sample_s : ndarray of shape (m,)
         The Kinect frames' times on the same axis, increasing.
-    trunk_m : ndarray of shape (m, 6, 3)
-        Their samples of :data:`~armcap.processing.TRUNK_JOINTS` (``kinect`` frame); NaN
-        where not measured or gated.
-    var_m2 : ndarray of shape (m, 6)
+    joints_m : ndarray of shape (m, J, 3)
+        Their joints (``kinect`` frame); NaN where not measured.
+    var_m2 : ndarray of shape (m, J)
         Per-coordinate variance of each sample; ``inf`` where not measured.
     template_m : ndarray of shape (6, 3)
         The trunk in the body frame (:func:`~armcap.processing.trunk_template_m`).
     valid : ndarray of shape (n,), bool
-        The nodes that get a frame (e.g. where the smoothed trunk is known); the smoothing
-        does not link across the others.
+        The nodes that get a frame (e.g. where the smoothed trunk is known).
+    block_s : float
+        The samples are averaged over blocks this long before the fit (e.g. three Kinect
+        frames; the trunk moves little in them).
     gate_probability : float
-        Chi-square quantile (1 dof) beyond which a coordinate's sample is an outlier.
+        Chi-square quantile (1 dof) beyond which a coordinate's block is an outlier.
     max_gap_s : float
-        Samples further apart restart the likelihood's filter.
-    edge_tol_s : float
-        Samples this far outside the grid still count (placed on its end nodes).
+        Blocks further apart start the smoothing again.
+    gated : ndarray of shape (m, J), bool, optional
+        Samples to leave out (the joints' smoother's outliers).
+    trunk : tuple of int
+        The joints of the template's rows (default :data:`TRUNK_JOINTS`).
     """
-    grid = np.asarray(grid_s, float)
+    from . import _trunk_pose_kernels as kern  # numba: imported on first use
+
+    grid = np.ascontiguousarray(grid_s, dtype=float)
     n = grid.size
     out = np.full((n, 4, 4), np.nan)
     out[:, 3] = [0.0, 0.0, 0.0, 1.0]
     nan6 = np.full(6, np.nan)
-    z = np.asarray(trunk_m, float)
-    var = np.where(np.all(np.isfinite(z), axis=-1), np.asarray(var_m2, float), np.inf)
-    w = np.where(np.isfinite(var) & (var > 0), 1.0 / np.where(var > 0, var, 1.0), 0.0)
-    z = np.where((w > 0)[..., None], z, np.nan)
-    fitted = fit_trunk_template(z, w, np.asarray(template_m, float))
-    ok = np.all(np.isfinite(fitted[:, :3]), axis=(1, 2))
+    t_b, z_b, w_b = _blocks(sample_s, joints_m, var_m2, gated, trunk, block_s)
+    fitted = fit_trunk_template(z_b, w_b, template_m)
+    ok = np.isfinite(fitted[:, 0, 0])
     if np.count_nonzero(ok) < _MIN_FRAMES or not np.any(valid):
         return TrunkPose(out, nan6, nan6)
-    t_s = np.asarray(sample_s, float)[ok]
-    poses = fitted[ok]
-    total_w = w[ok].sum(axis=1)
-
-    coords, rot_ref, o_ref = _pose_coordinates(poses)
-    # per coordinate: the white-noise variance of a whole-trunk frame, then per frame
+    t_s = np.ascontiguousarray(t_b[ok])
+    total_w = w_b[ok].sum(axis=1)
+    coords, rot_ref, o_ref = _pose_coordinates(fitted[ok])
+    # per coordinate: the white-noise variance of a whole-trunk block, then per block
     r = (_MAD_TO_SD * _mad(np.diff(coords, 2, axis=0))) ** 2 / _SECOND_DIFFERENCE_GAIN
     r = np.maximum(r, 1e-18)
-    frame_var = r[None, :] * (np.median(total_w) / total_w)[:, None]  # (m, 6)
+    block_var = r[None, :] * (np.median(total_w) / total_w)[:, None]  # (m, 6)
 
-    # the (c, c, c) trick: the 3-D kernels score and smooth one coordinate repeated thrice
-    # (identical recursions), a squared innovation then three times the scalar one
-    gate_1 = float(chi2.ppf(gate_probability, 1))
-    z3 = np.repeat(coords[:, :, None], 3, axis=2)
-    # the banded solve's information matrix grows ill-conditioned as the process noise
-    # falls: per coordinate, only candidates whose dynamics' stiffness over a grid step
-    # stays within _MAX_STIFFNESS of the measurements' information
-    dt = float(np.median(np.diff(grid))) if n > 1 else 1.0
-    q_min = 20.0 * r / (_MAX_STIFFNESS * dt**5)
-    q = _most_likely_process_noise(
-        t_s, z3, frame_var, q_min, gate=3.0 * gate_1, max_gap_s=max_gap_s
-    )
-    links = np.repeat((valid[:-1] & valid[1:])[None], 6, axis=0)
-    res = smooth_banded(
-        grid,
-        [Measurements(t_s, z3, frame_var, np.arange(6))],
-        n_points=6,
-        model="constant_acceleration",
-        process_noise=q,
-        gate_probability=float(chi2.cdf(3.0 * gate_1, 3)),
-        edge_tol_s=edge_tol_s,
-        links=links,
-    )
-    smooth = res.x[:, :, 0, 0]  # (n, 6)
-    v = np.asarray(valid, bool) & np.all(np.isfinite(smooth), axis=1)
-    out[v, :3, :3] = rot_ref @ Rotation.from_rotvec(smooth[v, :3]).as_matrix()
-    out[v, :3, 3] = o_ref + smooth[v, 3:] @ rot_ref.T
+    gate = float(chi2.ppf(gate_probability, 1))
+    rows, restart = _likelihood_windows(t_s.size)
+    q = np.empty(6)
+    states = np.empty((6, t_s.size, 3))
+    first = np.empty(t_s.size, np.bool_)
+    for c in range(6):
+        zc = np.ascontiguousarray(coords[:, c])
+        vc = np.ascontiguousarray(block_var[:, c])
+        q[c] = _most_likely_process_noise(
+            kern, t_s[rows], zc[rows], vc[rows], restart, gate, max_gap_s
+        )
+        kern.smooth_series(t_s, zc, vc, q[c], float(max_gap_s), states[c], first)
+    smooth = np.empty((6, n))
+    # a block's time is its frames' mean: the first and last lie up to a block inside
+    kern.interpolate(t_s, states, first, grid, float(max_gap_s + block_s), smooth)
+    v = np.asarray(valid, bool) & np.all(np.isfinite(smooth), axis=0)
+    kern.poses_from_coordinates(smooth, rot_ref, o_ref, v, out)
     return TrunkPose(out, q, np.sqrt(r))
+
+
+def _blocks(
+    t_s: FloatArray,
+    joints_m: FloatArray,
+    var_m2: FloatArray,
+    gated: BoolArray | None,
+    trunk: tuple[int, ...],
+    block_s: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Inverse-variance means of the trunk's samples over consecutive blocks of
+    ``block_s``: times (b,), positions (b, 6, 3) (NaN where a joint has none) and weights
+    (b, 6) (the sum of the samples' ``1 / var``); :func:`~._trunk_pose_kernels.block_means`."""
+    from . import _trunk_pose_kernels as kern  # numba: imported on first use
+
+    z = np.ascontiguousarray(joints_m, dtype=float)
+    var = np.ascontiguousarray(var_m2, dtype=float)
+    g = np.zeros(var.shape, np.bool_) if gated is None else np.ascontiguousarray(gated)
+    m, k = var.shape[0], len(trunk)
+    t_b, z_b, w_b = np.empty(m), np.empty((m, k, 3)), np.empty((m, k))
+    t = np.ascontiguousarray(t_s, dtype=float)
+    joints = np.asarray(trunk, np.int64)
+    nb = kern.block_means(t, z, var, g, joints, float(block_s), t_b, z_b, w_b)
+    return t_b[:nb], z_b[:nb], w_b[:nb]
+
+
+#: The likelihood of a long session is taken over windows of this many blocks, evenly
+#: spread, this many at most (two minutes of 0.1 s blocks): the process noise is
+#: one number per coordinate for the whole session, and more of it hardly changes it.
+_WINDOW_BLOCKS = 100
+_MAX_WINDOWS = 12
+
+
+def _likelihood_windows(m: int) -> tuple[IntArray, BoolArray]:
+    """The blocks (k,) the likelihood is taken over and where its filter starts (k,): all
+    of a short series; for a long one, :data:`_MAX_WINDOWS` evenly spread windows of
+    :data:`_WINDOW_BLOCKS`."""
+    if m <= _WINDOW_BLOCKS * _MAX_WINDOWS:
+        return np.arange(m), np.zeros(m, np.bool_)
+    starts = np.linspace(0, m - _WINDOW_BLOCKS, _MAX_WINDOWS).astype(np.int64)
+    rows = (starts[:, None] + np.arange(_WINDOW_BLOCKS)[None, :]).ravel()
+    restart = np.zeros(rows.size, np.bool_)
+    restart[::_WINDOW_BLOCKS] = True
+    return rows, restart
+
+
+def _most_likely_process_noise(
+    kern: Any,
+    t_s: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    restart: BoolArray,
+    gate: float,
+    max_gap_s: float,
+) -> float:
+    """The most likely of :data:`PROCESS_NOISE_CANDIDATES` for one series, by a search
+    that halves its step (two decades, one, a half) around the best so far: 12
+    likelihoods instead of 29 (the likelihood is smooth and single-peaked in log q)."""
+    cand = PROCESS_NOISE_CANDIDATES
+
+    def loglik(idx: IntArray) -> FloatArray:
+        ll = np.empty(idx.size)
+        q = np.ascontiguousarray(cand[idx])
+        kern.log_likelihoods(t_s, z, var, restart, q, gate, float(max_gap_s), ll)
+        return ll
+
+    idx = np.arange(0, cand.size, 4)
+    ll = loglik(idx)
+    best, best_ll = int(idx[int(np.argmax(ll))]), float(ll.max())
+    for step in (2, 1):
+        near = np.array([best - step, best + step])
+        near = near[(near >= 0) & (near < cand.size)]
+        ll = loglik(near)
+        if ll.size and ll.max() > best_ll:
+            best, best_ll = int(near[int(np.argmax(ll))]), float(ll.max())
+    return float(cand[best])
 
 
 def _pose_coordinates(poses: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Rotation vectors and shifts (m, 6) along the chordal mean pose's axes, and that
     pose's rotation (3, 3) and origin (3,)."""
+    from . import _trunk_pose_kernels as kern  # numba: imported on first use
+
     u, _, vt = np.linalg.svd(poses[:, :3, :3].sum(axis=0))
-    rot_ref = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
-    o_ref = poses[:, :3, 3].mean(axis=0)
-    rel = np.einsum("ji,njk->nik", rot_ref, poses[:, :3, :3])
+    rot_ref = np.ascontiguousarray(u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt)
+    o_ref = np.ascontiguousarray(poses[:, :3, 3].mean(axis=0))
     coords = np.empty((poses.shape[0], 6))
-    coords[:, :3] = Rotation.from_matrix(rel).as_rotvec()
-    coords[:, 3:] = (poses[:, :3, 3] - o_ref) @ rot_ref
+    kern.pose_coordinates(np.ascontiguousarray(poses), rot_ref, o_ref, coords)
     return coords, rot_ref, o_ref
 
 
 def _mad(x: FloatArray) -> FloatArray:
-    """Median absolute deviation per column."""
-    return np.asarray(np.median(np.abs(x - np.median(x, axis=0)), axis=0), float)
-
-
-def _most_likely_process_noise(
-    t_s: FloatArray,
-    z3: FloatArray,
-    var: FloatArray,
-    q_min: FloatArray,
-    *,
-    gate: float,
-    max_gap_s: float,
-) -> FloatArray:
-    """Per coordinate (column of ``z3``), the most likely of the candidates from its
-    ``q_min`` up (``q_min`` itself where every candidate is below it)."""
-    from . import _noise_kernels as kern  # numba: imported on first use
-
-    best = np.empty(z3.shape[1])
-    t = np.ascontiguousarray(t_s, dtype=float)
-    for c in range(z3.shape[1]):
-        cand = PROCESS_NOISE_CANDIDATES[q_min[c] <= PROCESS_NOISE_CANDIDATES]
-        if cand.size == 0:
-            best[c] = q_min[c]
-            continue
-        cand = np.ascontiguousarray(cand)
-        ll = np.empty(cand.size)
-        kern.robust_log_likelihood(
-            t,
-            np.ascontiguousarray(z3[:, c : c + 1]),
-            np.ascontiguousarray(var[:, c : c + 1]),
-            cand,
-            gate,
-            max_gap_s,
-            ll,
-        )
-        best[c] = cand[int(np.argmax(ll))]
-    return best
+    """Median absolute deviation per column of a finite (k, c) array."""
+    cols = np.ascontiguousarray(x.T)
+    dev = np.abs(cols - _median_rows(cols.T)[:, None])
+    return _median_rows(np.ascontiguousarray(dev.T))

@@ -34,8 +34,8 @@ def test_trunk_pose_beats_the_fit_of_the_smoothed_trunk(
     session_factory, offset_of, metrics_of, sway
 ):
     """Measured (20 s, seeds 0-3; the default world, a trunk swaying 6 deg at 0.6 Hz and a
-    Kinect 1.2x noisier): rotation error about its mean 0.12-0.29 deg against 0.26-0.53
-    for ``"trunk_fit"``, TCP 1.5-2.9 mm against 1.9-5.0 while the Leap sees the hand; the
+    Kinect 1.2x noisier): rotation error about its mean 0.12-0.30 deg against 0.26-0.53
+    for ``"trunk_fit"``, TCP 1.5-2.8 mm against 1.9-5.0 while the Leap sees the hand; the
     arm angle and the TCP's orientation the same or better."""
     s = session_factory(20.0, 0, **sway)
     kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
@@ -67,6 +67,10 @@ def test_each_pose_coordinate_gets_its_own_process_noise(session_factory, offset
     still, swaying = noises
     assert np.all(swaying[:2] > 100 * still[:2]), (still, swaying)
     assert r.summary.to_json()["body_frame_process_noise"] == pytest.approx(list(swaying))
+
+
+#: The pipeline's settings for a 30 Hz Kinect, on (m, 6, 3) arrays of the trunk alone.
+_KW = {"block_s": 0.1, "gate_probability": 0.999, "max_gap_s": 0.25, "trunk": tuple(range(6))}
 
 
 def _trunk_track(t_s, roll_rad, yaw_rad, shift_m, rng, sigma_m=0.004):
@@ -101,9 +105,7 @@ def test_smoothed_pose_follows_a_turning_trunk_and_stops_at_gaps(grid_hz):
     var = np.where(gap[:, None], np.inf, 0.004**2 * np.ones((t.size, 6)))
     grid = np.arange(0.0, t[-1], 1 / grid_hz)
     valid = ~((grid > 3.0 + 0.25) & (grid < 5.0 - 0.25))
-    res = smooth_trunk_pose(
-        grid, t, pts, var, template, valid, gate_probability=0.999, max_gap_s=0.25
-    )
+    res = smooth_trunk_pose(grid, t, pts, var, template, valid, **_KW)
     assert np.all(np.isnan(res.body2kinect[~valid, :3]))
     np.testing.assert_array_equal(res.body2kinect[:, 3], [[0, 0, 0, 1]] * grid.size)
     b2k = res.body2kinect[valid]
@@ -120,51 +122,67 @@ def test_smoothed_pose_follows_a_turning_trunk_and_stops_at_gaps(grid_hz):
         ).magnitude()
     )
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
-    # measured: 0.21 and 0.22 deg against the per-frame fit's 1.10 deg
+    # measured: 0.21 deg on both grids against the per-frame fit's 1.09 deg
     assert rms(err_deg) < 0.3 * rms(raw_deg), (rms(err_deg), rms(raw_deg))
     org_mm = 1e3 * np.linalg.norm(b2k[:, :3, 3] - [0.1, 0.2, 2.0], axis=1)
     assert np.sqrt(np.mean(org_mm**2)) < 1.0
     assert res.process_noise.shape == (6,) and np.all(res.process_noise > 0)
-    assert set(res.process_noise) <= set(PROCESS_NOISE_CANDIDATES) | {res.process_noise.min()}
+    assert set(res.process_noise) <= set(PROCESS_NOISE_CANDIDATES)
 
 
 def test_too_few_frames_give_no_pose():
     rng = np.random.default_rng(1)
     t = np.arange(5) / 30
     template, pts, _ = _trunk_track(t, np.zeros(5), np.zeros(5), np.zeros(3), rng)
-    res = smooth_trunk_pose(
-        t, t, pts, np.full((5, 6), 1e-5), template, np.ones(5, bool),
-        gate_probability=0.999, max_gap_s=0.25,
-    )  # fmt: skip
+    res = smooth_trunk_pose(t, t, pts, np.full((5, 6), 1e-5), template, np.ones(5, bool), **_KW)
     assert np.all(np.isnan(res.body2kinect[:, :3])) and np.all(np.isnan(res.process_noise))
 
 
-def test_real_recording_trunk_pose(data_dir, tmp_path):
-    """Ges01_wavehand (a subject waving, 5 s): every frame gets a body frame, within a
-    fraction of a degree of the fit of the smoothed trunk (measured median 0.22 deg, at
-    most 1.1; origins 1.2 mm, at most 7.9), and the yaw, which turns with the wave (72 %
-    of its power at 0.5-1.5 Hz), gets a larger process noise than roll and pitch."""
-    raw = tmp_path / "real.mcap"
+def _real_kinect(data_dir, tmp_path, name):
+    raw = tmp_path / f"{name}.mcap"
     record_session(
-        [open_source(data_dir / "kinect-csv" / "Ges01_wavehand.csv", device="kinect")],
+        [open_source(data_dir / "kinect-csv" / name, device="kinect")],
         raw,
         config=CaptureConfig(fsync=False),
     )
     with DatasetReader(raw) as reader:
-        kinect = reader.read_kinect_arrays()
-    pose = process_session(kinect)
-    fit = process_session(kinect, config=ProcessingConfig(body_frame="trunk_fit"))
-    assert pose.summary.valid_body_fraction == 1.0
-    q = np.array(pose.summary.body_frame_process_noise)
-    assert q[2] > q[:2].max()
-    rel = np.einsum("nji,njk->nik", fit.body2kinect[:, :3, :3], pose.body2kinect[:, :3, :3])
-    deg = np.degrees(Rotation.from_matrix(rel).magnitude())
-    assert np.median(deg) < 0.5 and deg.max() < 2.0
-    shift_mm = 1e3 * np.linalg.norm(fit.body2kinect[:, :3, 3] - pose.body2kinect[:, :3, 3], axis=1)
-    assert np.median(shift_mm) < 3.0
-    json.dumps(pose.summary.to_json())  # plain JSON values
-    # the template is the smoothed trunk's, as for "trunk_fit"
-    assert trunk_template_m(pose.positions_m).shape == (len(TRUNK_JOINTS), 3)
+        return reader.read_kinect_arrays()
+
+
+def _angle_deg(a2k, b2k):
+    rel = np.einsum("nji,njk->nik", a2k[:, :3, :3], b2k[:, :3, :3])
+    return np.degrees(Rotation.from_matrix(rel).magnitude())
+
+
+def test_real_recordings_trunk_pose(data_dir, tmp_path):
+    """The real recordings' trunks move more than the synthetic one (process noises of
+    roll, pitch and yaw 1-100 against 3e-4-3e-3 and 1e-8), and "trunk_pose" follows them.
+    joints.csv: the subject turns 37 deg, 3 deg per frame near the end; over its last 71
+    frames the frame stays within a median 0.53 deg of each frame's own trunk fit, the
+    fit of the smoothed trunk 1.52 deg behind it (measured). Ges01_wavehand (a wave, 5
+    s): within 0.82 deg and 2.8 mm of the fit of the smoothed trunk everywhere."""
+    for name in ("joints.csv", "Ges01_wavehand.csv"):
+        kinect = _real_kinect(data_dir, tmp_path, name)
+        pose = process_session(kinect)
+        fit = process_session(kinect, config=ProcessingConfig(body_frame="trunk_fit"))
+        assert pose.summary.valid_body_fraction == 1.0
+        q = np.array(pose.summary.body_frame_process_noise)
+        assert q.shape == (6,) and q[:3].min() >= 0.1, q
+        json.dumps(pose.summary.to_json())  # plain JSON values
+        template = trunk_template_m(pose.positions_m)
+        trunk = kinect.positions_m[:, list(TRUNK_JOINTS)]
+        per_frame = fit_trunk_template(trunk, np.ones(len(TRUNK_JOINTS)), template)
+        if name == "joints.csv":
+            end = slice(300, None)
+            lag_pose = np.median(_angle_deg(per_frame[end], pose.body2kinect[end]))
+            lag_fit = np.median(_angle_deg(per_frame[end], fit.body2kinect[end]))
+            assert lag_pose < 0.5 * lag_fit, (lag_pose, lag_fit)
+        else:
+            assert _angle_deg(fit.body2kinect, pose.body2kinect).max() < 1.5
+            shift_mm = 1e3 * np.linalg.norm(
+                fit.body2kinect[:, :3, 3] - pose.body2kinect[:, :3, 3], axis=1
+            )
+            assert shift_mm.max() < 5.0
 
 
 def test_online_processor_takes_trunk_pose_as_trunk_fit(session_factory, offset_of):
@@ -179,3 +197,148 @@ def test_online_processor_takes_trunk_pose_as_trunk_fit(session_factory, offset_
             [o.body2kinect for o in (proc.process(f) for f in frames) if o is not None]
         )
     np.testing.assert_array_equal(out["trunk_pose"], out["trunk_fit"])
+
+
+# -- the compiled kernels against references ----------------------------------------------
+
+
+def _series(rng, m=400):
+    t = np.cumsum(rng.uniform(0.02, 0.05, m))
+    z = np.sin(2 * np.pi * 0.3 * t) * 0.01 + rng.normal(0.0, 1e-3, m)
+    return t, z, np.full(m, 1e-6)
+
+
+def test_smooth_series_equals_the_textbook_rts():
+    from armcap.processing import _trunk_pose_kernels as kern
+    from armcap.processing._kalman import kalman_filter, rts_smooth
+
+    t, z, var = _series(np.random.default_rng(2))
+    q = 1e-3
+    out, start = np.empty((t.size, 3)), np.empty(t.size, bool)
+    kern.smooth_series(t, z, var, q, 1.0, out, start)
+    # the reference starts from the kernel's first state: the first sample as a prior
+    z3 = np.zeros((t.size, 1, 3))
+    z3[:, 0, 0] = z
+    z3[0] = np.nan
+    x0 = np.zeros((1, 3, 3))
+    x0[0, 0, 0] = z[0]
+    kw = {"model": "constant_acceleration", "process_noise": q}
+    filtered = kalman_filter(t, z3, var[:, None], x0=x0, p0=np.diag([1e-6, 1.0, 100.0]), **kw)
+    ref, _ = rts_smooth(t, filtered, **kw)
+    np.testing.assert_allclose(out, ref[:, 0, 0, :], rtol=1e-7, atol=1e-12)
+    assert start.tolist() == [True] + [False] * (t.size - 1)
+    # a gap longer than max_gap_s starts the filter again: nothing passes across it
+    t_gap = t.copy()
+    t_gap[200:] += 2.0
+    z_gap = z.copy()
+    z_gap[200:] += 1.0  # the subject stepped aside
+    a, s_a = np.empty_like(out), np.empty_like(start)
+    kern.smooth_series(t_gap, z_gap, var, q, 1.0, a, s_a)
+    b = np.empty((200, 3))
+    kern.smooth_series(t_gap[:200], z_gap[:200], var[:200], q, 1.0, b, s_a[:200].copy())
+    np.testing.assert_array_equal(a[:200], b)
+    assert s_a[200] and np.abs(a[200:, 0] - z_gap[200:]).max() < 0.01
+
+
+def test_log_likelihoods_equal_the_point_kernel_on_a_repeated_coordinate():
+    """A point whose three coordinates are one series scores exactly three times the
+    series (its innovation has three times the squared norm, its gate is tripled)."""
+    from armcap.processing import _noise_kernels
+    from armcap.processing import _trunk_pose_kernels as kern
+    from scipy.stats import chi2
+
+    rng = np.random.default_rng(3)
+    t, z, var = _series(rng)
+    z[[50, 51, 52, 120]] += 0.05  # three gated in a row (a restart) and one alone
+    var[300:310] = np.inf  # no samples
+    q = np.asarray(PROCESS_NOISE_CANDIDATES[::4])
+    gate = float(chi2.ppf(0.999, 1))
+    ours = np.empty(q.size)
+    kern.log_likelihoods(t, z, var, np.zeros(t.size, bool), q, gate, 0.25, ours)
+    point = np.empty(q.size)
+    z3 = np.repeat(z[:, None, None], 3, axis=2)
+    _noise_kernels.robust_log_likelihood(t, z3, var[:, None], q, 3 * gate, 0.25, point)
+    np.testing.assert_allclose(point, 3 * ours, rtol=1e-12)
+    # restart: a window that starts again scores as the series cut there
+    restart = np.zeros(t.size, bool)
+    restart[200] = True
+    split = np.empty(q.size)
+    kern.log_likelihoods(t, z, var, restart, q, gate, 0.25, split)
+    head, tail = np.empty(q.size), np.empty(q.size)
+    kern.log_likelihoods(t[:200], z[:200], var[:200], restart[:200], q, gate, 0.25, head)
+    kern.log_likelihoods(t[200:], z[200:], var[200:], restart[200:], q, gate, 0.25, tail)
+    np.testing.assert_allclose(split, head + tail, rtol=1e-12)
+
+
+def test_block_means_equal_numpy():
+    from armcap.processing import _trunk_pose_kernels as kern
+
+    rng = np.random.default_rng(4)
+    m, n_j = 50, 8
+    t = np.arange(m) / 30.0 + rng.uniform(-0.005, 0.005, m)  # no frame on a block's edge
+    z = rng.normal(size=(m, n_j, 3))
+    var = rng.uniform(0.5, 2.0, (m, n_j))
+    var[3, 2] = np.inf
+    z[4, 5, 1] = np.nan
+    gated = np.zeros((m, n_j), bool)
+    gated[7, 5] = True
+    block = np.floor((t - t[0]) / 0.1).astype(int)
+    var[block == 3] = np.inf  # a whole block without samples is left out
+    joints = np.array([2, 5, 6], np.int64)
+    t_b, z_b, w_b = np.empty(m), np.empty((m, 3, 3)), np.empty((m, 3))
+    nb = kern.block_means(t, z, var, gated, joints, 0.1, t_b, z_b, w_b)
+    w = 1.0 / var[:, joints]
+    w[~np.isfinite(w) | gated[:, joints] | np.isnan(z[:, joints]).any(axis=2)] = 0.0
+    got = 0
+    for b in np.unique(block):
+        rows = (block == b) & (w.sum(axis=1) > 0)
+        if not rows.any():
+            continue
+        wb = w[rows].sum(axis=0)
+        zb = np.einsum("kj,kjc->jc", w[rows], np.nan_to_num(z[rows][:, joints])) / wb[:, None]
+        np.testing.assert_allclose(t_b[got], t[rows].mean())
+        np.testing.assert_allclose(z_b[got], zb)
+        np.testing.assert_allclose(w_b[got], wb)
+        got += 1
+    assert nb == got == np.unique(block).size - 1  # the block without samples left out
+
+
+def test_pose_coordinates_round_trip_and_rotation_vectors():
+    from armcap.processing import _trunk_pose_kernels as kern
+
+    rng = np.random.default_rng(6)
+    rot_ref = Rotation.random(random_state=1).as_matrix()
+    o_ref = np.array([0.1, -0.2, 2.0])
+    rv = rng.normal(0.0, 0.5, (200, 3))
+    rv[0] = 0.0
+    rv[1] = [1e-9, 0, 0]  # the small-angle branches
+    poses = np.repeat(np.eye(4)[None], 200, axis=0)
+    poses[:, :3, :3] = rot_ref @ Rotation.from_rotvec(rv).as_matrix()
+    poses[:, :3, 3] = o_ref + rng.normal(0.0, 0.1, (200, 3))
+    coords = np.empty((200, 6))
+    kern.pose_coordinates(poses, rot_ref, o_ref, coords)
+    np.testing.assert_allclose(coords[:, :3], rv, atol=1e-9)
+    np.testing.assert_allclose(coords[:, 3:], (poses[:, :3, 3] - o_ref) @ rot_ref, atol=1e-12)
+    back = np.full((200, 4, 4), np.nan)
+    valid = np.ones(200, bool)
+    valid[5] = False
+    kern.poses_from_coordinates(np.ascontiguousarray(coords.T), rot_ref, o_ref, valid, back)
+    np.testing.assert_allclose(back[valid, :3], poses[valid, :3], atol=1e-9)
+    assert np.all(np.isnan(back[5]))
+
+
+def test_trunk_fit_with_per_frame_weights_equals_the_svd_fit():
+    from armcap.processing._derived import _trunk_fit_svd
+
+    rng = np.random.default_rng(8)
+    template, pts, _ = _trunk_track(
+        np.arange(40) / 30.0, rng.normal(0, 0.1, 40), rng.normal(0, 0.3, 40), np.zeros(3), rng
+    )
+    w = rng.uniform(0.1, 10.0, (40, 6))
+    pts[3, :4] = np.nan  # two joints: undefined
+    got = fit_trunk_template(pts, w, template)
+    ref = _trunk_fit_svd(pts, w, template)
+    np.testing.assert_allclose(got, ref, atol=1e-12, equal_nan=True)
+    assert np.all(np.isnan(got[3, :3])) and np.all(np.isfinite(got[4:]))
+    # per-frame weights matter: the same frames with uniform weights differ
+    assert not np.allclose(got[4:], fit_trunk_template(pts, np.ones(6), template)[4:])
