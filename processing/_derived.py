@@ -9,11 +9,13 @@ Left arm: the joints are expressed in the body frame and mirrored through its xâ
 the quantities of the mirror-image right arm: the same formulas, proper rotations, and
 values directly comparable with right-arm data and models.
 
-Body frame by a rigid trunk fit (:func:`trunk_body_frames`, the pipeline's default): the
-four joints of the definition alone give a noisy frame (SpineMid is only 0.26 m above
-SpineBase, so its noise tilts z), and the TCP, expressed in that frame about 0.5 m away,
-inherits the tilt. The upper trunk (SpineBase, SpineMid, SpineShoulder, Neck, both
-shoulders) moves nearly as one rigid body, so its session template (each joint's median
+Body frame by a rigid trunk fit (:func:`trunk_body_frames`; the pipeline's default,
+``"trunk_pose"``, fits the same template to the raw samples and smooths the pose,
+:mod:`._trunk_pose`): the four joints of the definition alone give a noisy frame
+(SpineMid is only 0.26 m above SpineBase, so its noise tilts z), and the TCP, expressed
+in that frame about 0.5 m away, inherits the tilt. The upper trunk (SpineBase, SpineMid,
+SpineShoulder, Neck, both shoulders) moves nearly as one rigid body, so its session
+template (each joint's median
 position in the per-frame body frame of the definition, re-framed so that the
 definition applied to the template is the identity) is fitted to every frame by
 weighted least squares (Kabsch), each joint weighted by the inverse of its noise

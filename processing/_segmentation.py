@@ -85,14 +85,18 @@ boundaries): on the true TCP every reach and nothing else, worst boundary 6.3 ms
 processed TCP, fitted as ``armcap dataset segment`` does, every reach and nothing else
 (seed 69's reach, whose end falls inside a 0.47 s gap of the TCP, was missed until its
 end position was taken from the rest beyond the gap; now 4 and 13 ms off), median 7.5
-ms, p90 22 ms, 20 boundaries beyond 50 ms, worst 112 ms (a Kinect-only reach). The 50 ms
+ms, p90 22 ms, 20 boundaries beyond 50 ms, worst 112 ms (a Kinect-only reach); with the
+body frame ``"trunk_pose"`` (the default since 2026-12-13, its rotation error about half
+of ``"trunk_fit"``'s) median 6.4 ms, p90 19.5 ms, still 20 beyond 50 ms, worst 114 ms
+(the TCP alone, Leap-flag weights: 78 -> 55 beyond 50 ms). The 50 ms
 target is not met on processed data. Noise alone sets a floor there: the true TCP plus
 white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47 boundaries beyond 50 ms
 on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's ``true+1mm`` row), more
 than the processed TCP's 20 with its 2-3 mm error, which the joint fit of the arm points
 and axes makes up for. The joint fit's own floor (the benchmark's ``true-arm+white`` row,
 2026-12-13: the true TCP, elbow, wrist, hand and TCP axes, each with white noise of the RMS
-error its processed counterpart has in that seed, uniform weights): 31 beyond 50 ms
+error its processed counterpart has in that seed, uniform weights; with ``"trunk_fit"``):
+31 beyond 50 ms
 (worst 96 ms, median 8.0 ms): the processed errors cost no more than white noise of
 their size (the processed row's per-frame ``sigma_m``, which this row has not, is the
 likely reason it does better). With fixed white noise on seeds

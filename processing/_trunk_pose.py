@@ -9,25 +9,47 @@ but hardly turns or shifts. On the synthetic world (1.5 deg of roll and pitch sw
 its roll and pitch parts lagging the sway and its yaw part noise a smaller process noise
 would remove; the TCP inherits 2-3 mm from it.
 
-Here each Kinect frame's own trunk samples are fitted first and the pose is smoothed:
+Here the trunk's own samples are fitted first and its pose is smoothed:
 
-1. **Fit.** The weighted Kabsch fit of the session's trunk template
-   (:func:`~armcap.processing.trunk_template_m` of the smoothed joints) to each frame's
-   samples of :data:`~armcap.processing.TRUNK_JOINTS`, each weighted by the inverse of its
-   variance (an Inferred joint weighs a ninth); samples the joints' smoother gated as
-   outliers are left out.
-2. **Coordinates.** The pose as six numbers: the rotation vector of ``R_ref^T R`` (rad)
+1. **Blocks.** The Kinect samples of :data:`~armcap.processing.TRUNK_JOINTS` are averaged
+   over blocks of ``block_s`` (the pipeline: three Kinect frames, 0.1 s), each weighted
+   by the inverse of its variance (an Inferred joint weighs a ninth); samples the joints'
+   smoother gated as outliers are left out. The trunk moves little in a block (the
+   average attenuates a 1 Hz sway by 1.6 %), and the fit, the smoothing and the
+   interpolation then cost a third.
+2. **Fit.** The weighted Kabsch fit of the session's trunk template
+   (:func:`~armcap.processing.trunk_template_m` of the smoothed joints) to each block.
+3. **Coordinates.** The pose as six numbers: the rotation vector of ``R_ref^T R`` (rad)
    and the translation ``R_ref^T (o - o_ref)`` (m), both along the axes of the session's
    mean pose ``(R_ref, o_ref)`` (chordal mean): roll, pitch, yaw and the shifts of the
    subject. The rotations must stay within a half turn of the mean, which a subject the
    Kinect tracks facing it does.
-3. **Smoothing, per coordinate.** Its measurement variance is that of white noise with
-   the spread of its second differences (median absolute deviation), scaled per frame by
-   how much less weight than a whole trunk the frame's fit had; its process noise (white
-   jerk, constant acceleration) is the most likely of half-decade candidates
-   (:data:`PROCESS_NOISE_CANDIDATES`; the robust innovation likelihood of
-   :mod:`._noise_kernels`); then the banded smoother puts it on the output grid, gating
-   outliers at ``gate_probability``.
+4. **Smoothing, per coordinate.** Its measurement variance is that of white noise with
+   the spread of its second differences (median absolute deviation), scaled per block
+   by how much less weight than a whole trunk the block's fit had. Its process noise
+   (white jerk, constant acceleration) is the most likely of
+   :data:`PROCESS_NOISE_CANDIDATES` (the robust innovation likelihood of a causal
+   filter, as :mod:`._process_noise` does for the trunk's joints), found by a search
+   that halves its step (12 likelihoods), over at most two minutes of the session (12
+   windows of 10 s, evenly spread). Then the Rauch–Tung–Striebel smoother in covariance
+   form (:mod:`._trunk_pose_kernels`), and the model's quintic Hermite interpolant onto
+   the output grid.
+
+Measured (synthetic 20 s sessions, seeds 0-3, against ``"trunk_fit"``): rotation error
+about its mean 0.12-0.18 deg against 0.26-0.29 in the default world, 0.25-0.30 against
+0.49-0.53 with a 6 deg sway at 0.6 Hz, 0.18-0.23 against 0.36-0.45 with a 1.2x noisier
+Kinect; the TCP, where the Leap sees the hand, 1.5-1.9 mm against 1.9-3.1, 2.4-2.6
+against 3.7-4.6 and 2.0-2.8 against 2.7-5.0; the arm angle and the TCP's orientation
+the same or better (``tests/processing/test_trunk_pose.py``). The process noises chosen
+in the default world (seeds 0-3): roll 1e-3 and pitch 3e-4 rad²/s⁵, yaw and the shifts
+3e-8 and below (the synthetic trunk sways about SpineBase and never turns); the real recordings
+in ``tests/data/kinect-csv``: roll, pitch and yaw 1-100. On joints.csv, whose subject
+turns 37 deg (3 deg per frame near the end), the frame stays within a median 0.53 deg
+of each frame's own fit over the last 71 frames, where ``"trunk_fit"`` lags 1.52 deg.
+Segmentation (``bench_segmentation.py``, seeds 0-95, the CLI's joint fit): median 7.5 ->
+6.4 ms, p90 22.1 -> 19.7 ms, 20 boundaries beyond 50 ms before and after. Cost: 6 ms
+of CPU per 10-minute session (``bench_processing.py``'s split: derived 14 -> 20 ms,
+the whole 0.107-0.115 -> 0.114-0.120 s).
 
 The offline pipeline's default. The online processor cannot choose process noises over the
 session and keeps ``"trunk_fit"``'s frame of its filtered joints for this setting.
@@ -36,7 +58,6 @@ session and keeps ``"trunk_fit"``'s frame of its filtered joints for this settin
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -150,16 +171,26 @@ def smooth_trunk_pose(
 
     gate = float(chi2.ppf(gate_probability, 1))
     rows, restart = _likelihood_windows(t_s.size)
-    q = np.empty(6)
+    z_c = np.ascontiguousarray(coords.T)  # (6, m)
+    v_c = np.ascontiguousarray(block_var.T)
+    best = np.empty(6, np.int64)
+    kern.most_likely(
+        np.ascontiguousarray(t_s[rows]),
+        np.ascontiguousarray(z_c[:, rows]),
+        np.ascontiguousarray(v_c[:, rows]),
+        restart,
+        PROCESS_NOISE_CANDIDATES,
+        gate,
+        float(max_gap_s),
+        best,
+    )
+    if np.any(best < 0):  # no finite likelihood (cannot happen with _MIN_FRAMES blocks)
+        return TrunkPose(out, nan6, nan6)
+    q = PROCESS_NOISE_CANDIDATES[best]
     states = np.empty((6, t_s.size, 3))
     first = np.empty(t_s.size, np.bool_)
     for c in range(6):
-        zc = np.ascontiguousarray(coords[:, c])
-        vc = np.ascontiguousarray(block_var[:, c])
-        q[c] = _most_likely_process_noise(
-            kern, t_s[rows], zc[rows], vc[rows], restart, gate, max_gap_s
-        )
-        kern.smooth_series(t_s, zc, vc, q[c], float(max_gap_s), states[c], first)
+        kern.smooth_series(t_s, z_c[c], v_c[c], q[c], float(max_gap_s), states[c], first)
     smooth = np.empty((6, n))
     # a block's time is its frames' mean: the first and last lie up to a block inside
     kern.interpolate(t_s, states, first, grid, float(max_gap_s + block_s), smooth)
@@ -193,10 +224,10 @@ def _blocks(
 
 
 #: The likelihood of a long session is taken over windows of this many blocks, evenly
-#: spread, this many at most (two minutes of 0.1 s blocks): the process noise is
+#: spread, this many at most (80 s of 0.1 s blocks): the process noise is
 #: one number per coordinate for the whole session, and more of it hardly changes it.
 _WINDOW_BLOCKS = 100
-_MAX_WINDOWS = 12
+_MAX_WINDOWS = 8
 
 
 def _likelihood_windows(m: int) -> tuple[IntArray, BoolArray]:
@@ -210,38 +241,6 @@ def _likelihood_windows(m: int) -> tuple[IntArray, BoolArray]:
     restart = np.zeros(rows.size, np.bool_)
     restart[::_WINDOW_BLOCKS] = True
     return rows, restart
-
-
-def _most_likely_process_noise(
-    kern: Any,
-    t_s: FloatArray,
-    z: FloatArray,
-    var: FloatArray,
-    restart: BoolArray,
-    gate: float,
-    max_gap_s: float,
-) -> float:
-    """The most likely of :data:`PROCESS_NOISE_CANDIDATES` for one series, by a search
-    that halves its step (two decades, one, a half) around the best so far: 12
-    likelihoods instead of 29 (the likelihood is smooth and single-peaked in log q)."""
-    cand = PROCESS_NOISE_CANDIDATES
-
-    def loglik(idx: IntArray) -> FloatArray:
-        ll = np.empty(idx.size)
-        q = np.ascontiguousarray(cand[idx])
-        kern.log_likelihoods(t_s, z, var, restart, q, gate, float(max_gap_s), ll)
-        return ll
-
-    idx = np.arange(0, cand.size, 4)
-    ll = loglik(idx)
-    best, best_ll = int(idx[int(np.argmax(ll))]), float(ll.max())
-    for step in (2, 1):
-        near = np.array([best - step, best + step])
-        near = near[(near >= 0) & (near < cand.size)]
-        ll = loglik(near)
-        if ll.size and ll.max() > best_ll:
-            best, best_ll = int(near[int(np.argmax(ll))]), float(ll.max())
-    return float(cand[best])
 
 
 def _pose_coordinates(poses: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

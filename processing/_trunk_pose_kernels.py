@@ -419,3 +419,32 @@ def interpolate(t_s, states, first, grid, max_gap_s, out):  # pragma: no cover
             else:
                 dt = g - t_s[j]
                 out[c, i] = states[c, j, 0] + dt * states[c, j, 1] + 0.5 * dt * dt * states[c, j, 2]
+
+
+@njit(cache=True, nogil=True)
+def most_likely(t, z, var, restart, q, gate, max_gap_s, best):  # pragma: no cover
+    """Per series ``z[c]`` (C, m) with ``var[c]``, the index ``best[c]`` of the most
+    likely of the increasing candidates ``q`` (:func:`log_likelihoods`), by a search that
+    halves its step around the best so far: every fourth candidate, then two either side,
+    then one (12 likelihoods of 29; the likelihood is smooth and single-peaked in log q).
+    """
+    n_q = q.shape[0]
+    one = np.empty(1)
+    ll = np.empty(1)
+    for c in range(z.shape[0]):
+        b = -1
+        b_ll = -np.inf
+        for i in range(0, n_q, 4):
+            one[0] = q[i]
+            log_likelihoods(t, z[c], var[c], restart, one, gate, max_gap_s, ll)
+            if ll[0] > b_ll:
+                b, b_ll = i, ll[0]
+        for step in (2, 1):
+            centre = b
+            for i in (centre - step, centre + step):
+                if 0 <= i < n_q:
+                    one[0] = q[i]
+                    log_likelihoods(t, z[c], var[c], restart, one, gate, max_gap_s, ll)
+                    if ll[0] > b_ll:
+                        b, b_ll = i, ll[0]
+        best[c] = b

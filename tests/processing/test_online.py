@@ -100,7 +100,7 @@ def _tcp_rmse_mm(out, session, skip=90):
 def test_online_trunk_fit_body_frame_beats_the_definition(session_factory, offset_of):
     s = session_factory(20.0, 0)
     kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
-    fit, out_fit = _run(s, **kw)  # the default, as offline
+    fit, out_fit = _run(s, **kw)  # the default "trunk_pose", online the "trunk_fit" frame
     plain, out_plain = _run(s, config=ProcessingConfig(body_frame="joints"), **kw)
     assert plain.trunk_template_m is None
     template = fit.trunk_template_m

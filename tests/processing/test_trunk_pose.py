@@ -156,7 +156,7 @@ def _angle_deg(a2k, b2k):
 
 def test_real_recordings_trunk_pose(data_dir, tmp_path):
     """The real recordings' trunks move more than the synthetic one (process noises of
-    roll, pitch and yaw 1-100 against 3e-4-3e-3 and 1e-8), and "trunk_pose" follows them.
+    roll, pitch and yaw 1-100 against 1e-3, 3e-4 and 3e-8 or less), and "trunk_pose" follows them.
     joints.csv: the subject turns 37 deg, 3 deg per frame near the end; over its last 71
     frames the frame stays within a median 0.53 deg of each frame's own trunk fit, the
     fit of the smoothed trunk 1.52 deg behind it (measured). Ges01_wavehand (a wave, 5
@@ -342,3 +342,11 @@ def test_trunk_fit_with_per_frame_weights_equals_the_svd_fit():
     assert np.all(np.isnan(got[3, :3])) and np.all(np.isfinite(got[4:]))
     # per-frame weights matter: the same frames with uniform weights differ
     assert not np.allclose(got[4:], fit_trunk_template(pts, np.ones(6), template)[4:])
+
+
+def test_an_unknown_body_frame_is_a_clear_error():
+    # it used to fall through to the definition's frame without a word
+    with pytest.raises(ValueError, match=r"body_frame: expected one of \['trunk_pose'"):
+        ProcessingConfig(body_frame="trunk")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="fusion"):
+        ProcessingConfig(fusion="average")  # type: ignore[arg-type]
