@@ -1,13 +1,16 @@
-"""Compiled kernel of the trunk's process-noise estimate (numba, cached on disk).
+"""Compiled kernels of the process-noise estimates (numba, cached on disk).
 
 :func:`robust_log_likelihood` runs a causal constant-acceleration Kalman filter over the
 Kinect samples of a few points, once per candidate process noise, and sums the Gaussian
 log-likelihood of its innovations; an innovation beyond the chi-square gate counts as if
 it were at the gate and does not update the filter (the smoother gates it too); three in a
-row restart the point. The
-candidate with the largest sum explains the samples best: unfollowed motion makes a small
-process noise miss (large innovations, capped), noise larger than the Kinect model does
-not favour a larger one (its predictions, following the noise, miss more).
+row restart the point. The candidate with the largest sum explains the samples best:
+unfollowed motion makes a small process noise miss (large innovations, capped), noise
+larger than the Kinect model does not favour a larger one (its predictions, following the
+noise, miss more). :func:`scalar_log_likelihoods` is the same for one scalar series (a
+coordinate of the trunk's pose, :mod:`._trunk_pose`), :func:`most_likely` its search
+over the candidates; both filters share :func:`predict_covariance` and
+:func:`update_covariance`.
 """
 
 from __future__ import annotations
@@ -15,7 +18,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["robust_log_likelihood"]
+__all__ = [
+    "most_likely",
+    "predict_covariance",
+    "robust_log_likelihood",
+    "scalar_log_likelihoods",
+    "update_covariance",
+]
 
 #: A point whose innovations are gated this many times in a row has lost track and starts
 #: again at its next sample, as the online filter does (a filter that stays off after one
@@ -68,20 +77,9 @@ def robust_log_likelihood(t, z, var, process_noise, gate, max_gap_s, out):  # pr
                 for c in range(3):
                     x0[c] = x0[c] + dt * x1[c] + h2 * x2[c]
                     x1[c] = x1[c] + dt * x2[c]
-                a00 = p00 + 2 * dt * p01 + 2 * h2 * p02 + dt * dt * p11 + 2 * dt * h2 * p12
-                a00 += h2 * h2 * p22
-                a01 = p01 + dt * p02 + dt * p11 + (h2 + dt * dt) * p12 + dt * h2 * p22
-                a02 = p02 + dt * p12 + h2 * p22
-                a11 = p11 + 2 * dt * p12 + dt * dt * p22
-                a12 = p12 + dt * p22
-                a22 = p22
-                d3 = dt * dt * dt
-                p00 = a00 + q * d3 * dt * dt / 20.0
-                p01 = a01 + q * d3 * dt / 8.0
-                p02 = a02 + q * d3 / 6.0
-                p11 = a11 + q * d3 / 3.0
-                p12 = a12 + q * dt * dt / 2.0
-                p22 = a22 + q * dt
+                p00, p01, p02, p11, p12, p22 = predict_covariance(
+                    p00, p01, p02, p11, p12, p22, dt, q
+                )
                 s = p00 + v
                 d2 = 0.0
                 for c in range(3):
@@ -99,10 +97,115 @@ def robust_log_likelihood(t, z, var, process_noise, gate, max_gap_s, out):  # pr
                     x0[c] += k0 * r
                     x1[c] += k1 * r
                     x2[c] += k2 * r
-                p22 -= k2 * p02
-                p12 -= k1 * p02
-                p11 -= k1 * p01
-                p02 -= k0 * p02
-                p01 -= k0 * p01
-                p00 -= k0 * p00
+                p00, p01, p02, p11, p12, p22 = update_covariance(p00, p01, p02, p11, p12, p22, s)
         out[iq] = total
+
+
+@njit(cache=True, nogil=True, inline="always")
+def predict_covariance(p00, p01, p02, p11, p12, p22, dt, q):  # pragma: no cover
+    """``F P Fᵀ + q Q(dt)`` of the constant-acceleration model, P symmetric by its upper
+    triangle."""
+    h2 = 0.5 * dt * dt
+    a00 = p00 + 2 * dt * p01 + 2 * h2 * p02 + dt * dt * p11 + 2 * dt * h2 * p12
+    a00 += h2 * h2 * p22
+    a01 = p01 + dt * p02 + dt * p11 + (h2 + dt * dt) * p12 + dt * h2 * p22
+    a02 = p02 + dt * p12 + h2 * p22
+    a11 = p11 + 2 * dt * p12 + dt * dt * p22
+    a12 = p12 + dt * p22
+    d3 = dt * dt * dt
+    return (
+        a00 + q * d3 * dt * dt / 20.0,
+        a01 + q * d3 * dt / 8.0,
+        a02 + q * d3 / 6.0,
+        a11 + q * d3 / 3.0,
+        a12 + q * dt * dt / 2.0,
+        p22 + q * dt,
+    )
+
+
+@njit(cache=True, nogil=True, inline="always")
+def update_covariance(p00, p01, p02, p11, p12, p22, s):  # pragma: no cover
+    """P after a position update of innovation variance ``s`` (gain ``P[:, 0] / s``)."""
+    k0, k1, k2 = p00 / s, p01 / s, p02 / s
+    return (
+        p00 - k0 * p00,
+        p01 - k0 * p01,
+        p02 - k0 * p02,
+        p11 - k1 * p01,
+        p12 - k1 * p02,
+        p22 - k2 * p02,
+    )
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def scalar_log_likelihoods(t, z, var, restart, q, gate, max_gap_s, out):  # pragma: no cover
+    """:func:`robust_log_likelihood` of one scalar series, per candidate ``q[i]`` in
+    ``out[i]``, its filter also starting again where ``restart`` (m,) is True; ``gate``
+    the chi-square threshold of 1 dof."""
+    for iq in range(q.shape[0]):
+        total = 0.0
+        t_last = 0.0
+        started = False
+        missed = 0
+        x0 = x1 = x2 = 0.0
+        p00 = p01 = p02 = p11 = p12 = p22 = 0.0
+        for k in range(t.shape[0]):
+            v = var[k]
+            if not (v > 0.0 and v < np.inf and np.isfinite(z[k])):
+                continue
+            dt = t[k] - t_last
+            t_last = t[k]
+            if not started or restart[k] or dt > max_gap_s or missed >= _MISSED_IN_ROW:
+                x0, x1, x2 = z[k], 0.0, 0.0
+                p00, p01, p02, p11, p12, p22 = v, 0.0, 0.0, 1.0, 0.0, 100.0
+                started = True
+                missed = 0
+                continue
+            h2 = 0.5 * dt * dt
+            x0 = x0 + dt * x1 + h2 * x2
+            x1 = x1 + dt * x2
+            p00, p01, p02, p11, p12, p22 = predict_covariance(
+                p00, p01, p02, p11, p12, p22, dt, q[iq]
+            )
+            s = p00 + v
+            r = z[k] - x0
+            d2 = r * r / s
+            total += -0.5 * (np.log(s) + min(d2, gate))
+            if d2 >= gate:
+                missed += 1
+                continue
+            missed = 0
+            x0 += p00 / s * r
+            x1 += p01 / s * r
+            x2 += p02 / s * r
+            p00, p01, p02, p11, p12, p22 = update_covariance(p00, p01, p02, p11, p12, p22, s)
+        out[iq] = total
+
+
+@njit(cache=True, nogil=True)
+def most_likely(t, z, var, restart, q, gate, max_gap_s, best):  # pragma: no cover
+    """Per series ``z[c]`` (C, m) with ``var[c]``, the index ``best[c]`` of the most
+    likely of the increasing candidates ``q`` (:func:`scalar_log_likelihoods`), by a
+    search that halves its step around the best so far: every fourth candidate, then two
+    either side, then one (12 likelihoods of 29; the likelihood is smooth and
+    single-peaked in log q)."""
+    n_q = q.shape[0]
+    one = np.empty(1)
+    ll = np.empty(1)
+    for c in range(z.shape[0]):
+        b = -1
+        b_ll = -np.inf
+        for i in range(0, n_q, 4):
+            one[0] = q[i]
+            scalar_log_likelihoods(t, z[c], var[c], restart, one, gate, max_gap_s, ll)
+            if ll[0] > b_ll:
+                b, b_ll = i, ll[0]
+        for step in (2, 1):
+            centre = b
+            for i in (centre - step, centre + step):
+                if 0 <= i < n_q:
+                    one[0] = q[i]
+                    scalar_log_likelihoods(t, z[c], var[c], restart, one, gate, max_gap_s, ll)
+                    if ll[0] > b_ll:
+                        b, b_ll = i, ll[0]
+        best[c] = b

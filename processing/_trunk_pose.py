@@ -149,7 +149,8 @@ def smooth_trunk_pose(
     trunk : tuple of int
         The joints of the template's rows (default :data:`TRUNK_JOINTS`).
     """
-    from . import _trunk_pose_kernels as kern  # numba: imported on first use
+    from . import _noise_kernels as noise_kern  # numba: imported on first use
+    from . import _trunk_pose_kernels as kern
 
     grid = np.ascontiguousarray(grid_s, dtype=float)
     n = grid.size
@@ -174,7 +175,7 @@ def smooth_trunk_pose(
     z_c = np.ascontiguousarray(coords.T)  # (6, m)
     v_c = np.ascontiguousarray(block_var.T)
     best = np.empty(6, np.int64)
-    kern.most_likely(
+    noise_kern.most_likely(
         np.ascontiguousarray(t_s[rows]),
         np.ascontiguousarray(z_c[:, rows]),
         np.ascontiguousarray(v_c[:, rows]),

@@ -1,23 +1,22 @@
-"""Compiled kernels of the trunk pose's smoothing (numba, cached on disk).
+"""Compiled kernels of the trunk pose (numba, cached on disk).
 
-One scalar series under the constant-acceleration model (white jerk of spectral density
-``q``), measured in position, in covariance form:
+- :func:`block_means`: the trunk's samples averaged over blocks of a fixed duration;
+- :func:`pose_coordinates`, :func:`poses_from_coordinates`: poses to six coordinates
+  (rotation vector and shift along a reference pose's axes) and back;
+- :func:`smooth_series`: the Rauch–Tung–Striebel smoother of one scalar series under the
+  constant-acceleration model (white jerk ``q``), measured in position, in covariance
+  form: the causal filter of
+  :func:`~armcap.processing._noise_kernels.scalar_log_likelihoods` (which chooses ``q``)
+  without its gate, then the backward pass of the means; the smoothed state (position,
+  velocity, acceleration) at every sample;
+- :func:`interpolate`: those states onto other times (the model's quintic Hermite).
 
-- :func:`log_likelihoods`: the causal filter's Gaussian innovation log-likelihood, once
-  per candidate ``q``, an innovation beyond the gate counted as if at the gate and not
-  used (as :func:`~armcap.processing._noise_kernels.robust_log_likelihood` does for
-  points);
-- :func:`smooth_series`: the same filter without the gate, then the Rauch–Tung–Striebel
-  pass of the means: the smoothed state (position, velocity, acceleration) at every
-  sample.
-
-Both start the filter at the first sample and again after samples more than
-``max_gap_s`` apart; the likelihood also after three gated innovations in a row and where
-``restart`` says so. The smoothing uses every sample: a trunk that turns faster than the
-chosen process noise expects (a real subject's 3 deg per frame) had its samples gated and
-its filter restarted, and the frames between swung by up to 16 deg; the outliers were
-left out before (the joints' smoother gates the Kinect samples, and each sample here
-averages three frames of six joints). The smoothing does not pass back across a start.
+The smoothing uses every sample and starts again only after a gap: a trunk that turns
+faster than the chosen process noise expects (a real subject's 3 deg per frame) had its
+samples gated and its filter restarted, and the frames between swung by up to 16 deg; the
+outliers were left out before (the joints' smoother gates the Kinect samples, and each
+sample here averages three frames of six joints). The smoothing does not pass back across
+a start.
 
 Covariance form rather than the banded information form of :mod:`._smoother_kernels`: a
 pose coordinate that never moves is most likely under a process noise (1e-12) whose
@@ -29,84 +28,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["log_likelihoods", "smooth_series"]
-
-#: Gated innovations in a row after which the filter starts again at the next sample.
-_MISSED_IN_ROW = 3
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def log_likelihoods(t, z, var, restart, q, gate, max_gap_s, out):  # pragma: no cover
-    """``out[i]``: the capped innovation log-likelihood of the series under ``q[i]``.
-
-    ``t`` (m,) increasing seconds; ``z`` (m,) samples; ``var`` (m,) their variance (a
-    sample that is NaN or has a non-finite variance is skipped); ``restart`` (m,) bool;
-    ``gate`` the chi-square threshold (1 dof). The filter of :func:`smooth_series`, on
-    scalars (the state x0..x2, the covariance p00..p22).
-    """
-    for iq in range(q.shape[0]):
-        qi = q[iq]
-        total = 0.0
-        t_last = 0.0
-        started = False
-        missed = 0
-        x0 = x1 = x2 = 0.0
-        p00 = p01 = p02 = p11 = p12 = p22 = 0.0
-        for k in range(t.shape[0]):
-            v = var[k]
-            if not (v > 0.0 and v < np.inf and np.isfinite(z[k])):
-                continue
-            dt = t[k] - t_last
-            t_last = t[k]
-            if not started or restart[k] or dt > max_gap_s or missed >= _MISSED_IN_ROW:
-                x0, x1, x2 = z[k], 0.0, 0.0  # as _start
-                p00, p01, p02, p11, p12, p22 = v, 0.0, 0.0, 1.0, 0.0, 100.0
-                started = True
-                missed = 0
-                continue
-            h2 = 0.5 * dt * dt  # as _predict
-            x0 = x0 + dt * x1 + h2 * x2
-            x1 = x1 + dt * x2
-            a00 = p00 + 2 * dt * p01 + 2 * h2 * p02 + dt * dt * p11 + 2 * dt * h2 * p12
-            a00 += h2 * h2 * p22
-            a01 = p01 + dt * p02 + dt * p11 + (h2 + dt * dt) * p12 + dt * h2 * p22
-            a02 = p02 + dt * p12 + h2 * p22
-            a11 = p11 + 2 * dt * p12 + dt * dt * p22
-            a12 = p12 + dt * p22
-            d3 = dt * dt * dt
-            p00 = a00 + qi * d3 * dt * dt / 20.0
-            p01 = a01 + qi * d3 * dt / 8.0
-            p02 = a02 + qi * d3 / 6.0
-            p11 = a11 + qi * d3 / 3.0
-            p12 = a12 + qi * dt * dt / 2.0
-            p22 = p22 + qi * dt
-            s = p00 + v
-            r = z[k] - x0
-            d2 = r * r / s
-            total += -0.5 * (np.log(s) + min(d2, gate))
-            if d2 >= gate:
-                missed += 1
-                continue
-            missed = 0
-            k0, k1, k2 = p00 / s, p01 / s, p02 / s  # as _update
-            x0 += k0 * r
-            x1 += k1 * r
-            x2 += k2 * r
-            p22 -= k2 * p02
-            p12 -= k1 * p02
-            p11 -= k1 * p01
-            p02 -= k0 * p02
-            p01 -= k0 * p01
-            p00 -= k0 * p00
-        out[iq] = total
+__all__ = [
+    "block_means",
+    "interpolate",
+    "pose_coordinates",
+    "poses_from_coordinates",
+    "smooth_series",
+]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def smooth_series(t, z, var, q, max_gap_s, out, start):  # pragma: no cover
     """Smoothed states of the series at its samples.
 
-    Arguments as :func:`log_likelihoods` (one ``q``; no gate and no ``restart``: every
-    sample is used, the filter starts again only after a gap). Writes ``out`` (m, 3)
+    ``t`` (m,) increasing seconds; ``z`` (m,) samples; ``var`` (m,) their variance (a
+    sample that is NaN or has a non-finite variance is skipped); ``q`` the process noise;
+    samples more than ``max_gap_s`` apart start the filter again. Writes ``out`` (m, 3)
     (NaN at samples skipped) and ``start`` (m,): where the filter started. The
     forward pass keeps, per sample, its prediction and the backward gain
     ``G = P_f[j] Fᵀ P_p[k]⁻¹`` from the previous used sample ``j``; the backward pass is
@@ -419,32 +356,3 @@ def interpolate(t_s, states, first, grid, max_gap_s, out):  # pragma: no cover
             else:
                 dt = g - t_s[j]
                 out[c, i] = states[c, j, 0] + dt * states[c, j, 1] + 0.5 * dt * dt * states[c, j, 2]
-
-
-@njit(cache=True, nogil=True)
-def most_likely(t, z, var, restart, q, gate, max_gap_s, best):  # pragma: no cover
-    """Per series ``z[c]`` (C, m) with ``var[c]``, the index ``best[c]`` of the most
-    likely of the increasing candidates ``q`` (:func:`log_likelihoods`), by a search that
-    halves its step around the best so far: every fourth candidate, then two either side,
-    then one (12 likelihoods of 29; the likelihood is smooth and single-peaked in log q).
-    """
-    n_q = q.shape[0]
-    one = np.empty(1)
-    ll = np.empty(1)
-    for c in range(z.shape[0]):
-        b = -1
-        b_ll = -np.inf
-        for i in range(0, n_q, 4):
-            one[0] = q[i]
-            log_likelihoods(t, z[c], var[c], restart, one, gate, max_gap_s, ll)
-            if ll[0] > b_ll:
-                b, b_ll = i, ll[0]
-        for step in (2, 1):
-            centre = b
-            for i in (centre - step, centre + step):
-                if 0 <= i < n_q:
-                    one[0] = q[i]
-                    log_likelihoods(t, z[c], var[c], restart, one, gate, max_gap_s, ll)
-                    if ll[0] > b_ll:
-                        b, b_ll = i, ll[0]
-        best[c] = b

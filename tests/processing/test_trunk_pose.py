@@ -240,11 +240,10 @@ def test_smooth_series_equals_the_textbook_rts():
     assert s_a[200] and np.abs(a[200:, 0] - z_gap[200:]).max() < 0.01
 
 
-def test_log_likelihoods_equal_the_point_kernel_on_a_repeated_coordinate():
+def test_scalar_log_likelihoods_equal_the_point_kernel_on_a_repeated_coordinate():
     """A point whose three coordinates are one series scores exactly three times the
     series (its innovation has three times the squared norm, its gate is tripled)."""
-    from armcap.processing import _noise_kernels
-    from armcap.processing import _trunk_pose_kernels as kern
+    from armcap.processing import _noise_kernels as kern
     from scipy.stats import chi2
 
     rng = np.random.default_rng(3)
@@ -254,19 +253,19 @@ def test_log_likelihoods_equal_the_point_kernel_on_a_repeated_coordinate():
     q = np.asarray(PROCESS_NOISE_CANDIDATES[::4])
     gate = float(chi2.ppf(0.999, 1))
     ours = np.empty(q.size)
-    kern.log_likelihoods(t, z, var, np.zeros(t.size, bool), q, gate, 0.25, ours)
+    kern.scalar_log_likelihoods(t, z, var, np.zeros(t.size, bool), q, gate, 0.25, ours)
     point = np.empty(q.size)
     z3 = np.repeat(z[:, None, None], 3, axis=2)
-    _noise_kernels.robust_log_likelihood(t, z3, var[:, None], q, 3 * gate, 0.25, point)
+    kern.robust_log_likelihood(t, z3, var[:, None], q, 3 * gate, 0.25, point)
     np.testing.assert_allclose(point, 3 * ours, rtol=1e-12)
     # restart: a window that starts again scores as the series cut there
     restart = np.zeros(t.size, bool)
     restart[200] = True
     split = np.empty(q.size)
-    kern.log_likelihoods(t, z, var, restart, q, gate, 0.25, split)
+    kern.scalar_log_likelihoods(t, z, var, restart, q, gate, 0.25, split)
     head, tail = np.empty(q.size), np.empty(q.size)
-    kern.log_likelihoods(t[:200], z[:200], var[:200], restart[:200], q, gate, 0.25, head)
-    kern.log_likelihoods(t[200:], z[200:], var[200:], restart[200:], q, gate, 0.25, tail)
+    kern.scalar_log_likelihoods(t[:200], z[:200], var[:200], restart[:200], q, gate, 0.25, head)
+    kern.scalar_log_likelihoods(t[200:], z[200:], var[200:], restart[200:], q, gate, 0.25, tail)
     np.testing.assert_allclose(split, head + tail, rtol=1e-12)
 
 
@@ -350,3 +349,37 @@ def test_an_unknown_body_frame_is_a_clear_error():
         ProcessingConfig(body_frame="trunk")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="fusion"):
         ProcessingConfig(fusion="average")  # type: ignore[arg-type]
+
+
+def test_the_process_noise_search_finds_the_exhaustive_maximum():
+    """On series drawn from the model at process noises six decades apart the search (12
+    likelihoods) picks what comparing all 29 candidates picks, near the true one."""
+    from armcap.processing import _noise_kernels as kern
+
+    rng = np.random.default_rng(9)
+    t = np.arange(600) / 10.0
+    dt = 0.1
+    series, truths = [], (1e-8, 1e-4, 1.0)
+    for q_true in truths:
+        x = np.zeros(3)
+        path = []
+        for _ in t:  # the exact discretisation of white jerk
+            x = np.array([x[0] + dt * x[1] + dt * dt / 2 * x[2], x[1] + dt * x[2], x[2]])
+            cov = q_true * np.array(
+                [[dt**5 / 20, dt**4 / 8, dt**3 / 6], [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+                 [dt**3 / 6, dt**2 / 2, dt]]
+            )  # fmt: skip
+            x = x + rng.multivariate_normal(np.zeros(3), cov)
+            path.append(x[0])
+        series.append(np.array(path) + rng.normal(0.0, 1e-3, t.size))
+    z = np.ascontiguousarray(series)
+    var = np.full(z.shape, 1e-6)
+    restart = np.zeros(t.size, bool)
+    q = PROCESS_NOISE_CANDIDATES
+    best = np.empty(3, np.int64)
+    kern.most_likely(t, z, var, restart, q, 10.83, 0.25, best)
+    for c, q_true in enumerate(truths):
+        ll = np.empty(q.size)
+        kern.scalar_log_likelihoods(t, z[c], var[c], restart, q, 10.83, 0.25, ll)
+        assert best[c] == int(np.argmax(ll)), (c, best[c], int(np.argmax(ll)))
+        assert abs(np.log10(q[best[c]] / q_true)) <= 1.0 or q_true < 1e-6
