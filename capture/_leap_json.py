@@ -225,10 +225,41 @@ def parse_leap_frame(
         ) from None
 
 
-def _mm_list(values_m: FloatArray, scale: float = 1e3) -> list[float] | None:
-    if np.any(np.isnan(values_m)):
-        return None
-    return [float(f"{v * scale:.6g}") for v in values_m]
+def rows_6g(rows: FloatArray) -> list[list[float] | None]:
+    """Each row of ``rows`` (k, 3) as a list of floats to 6 significant digits (the
+    service's precision), None for a row with a NaN: one conversion per hand, not per
+    vector (the per-vector NaN test and formatting were 1.3 s of the demo's 3.3 s save)."""
+    ok = (~np.isnan(rows).any(axis=1)).tolist()
+    return [
+        [float(f"{v:.6g}") for v in row] if good else None
+        for row, good in zip(rows.tolist(), ok, strict=True)
+    ]
+
+
+#: The hand's vectors in a frame's JSON, with their scale from the record's units.
+_HAND_VECTORS = (
+    ("direction", 1.0),
+    ("palmNormal", 1.0),
+    ("palmPosition", 1e3),
+    ("palmVelocity", 1e3),
+    ("wrist", 1e3),
+    ("elbow", 1e3),
+)
+
+
+def _hand_rows(hand: LeapHand) -> FloatArray:
+    """The hand's vectors (6), fingertips (5) and finger joints (25) in the JSON's units,
+    (36, 3)."""
+    rows = np.empty((36, 3))
+    rows[0] = hand.direction
+    rows[1] = hand.palm_normal
+    rows[2] = hand.palm_position_m * 1e3
+    rows[3] = hand.palm_velocity_m_s * 1e3
+    rows[4] = hand.wrist_m * 1e3
+    rows[5] = hand.elbow_m * 1e3
+    rows[6:11] = hand.finger_tips_m * 1e3
+    rows[11:] = hand.finger_joints_m.reshape(25, 3) * 1e3
+    return rows
 
 
 def leap_frame_to_json(frame: LeapFrame) -> dict[str, Any]:
@@ -253,17 +284,10 @@ def leap_frame_to_json(frame: LeapFrame) -> dict[str, Any]:
     for hand in frame.hands:
         h: dict[str, Any] = {"id": hand.hand_id, "type": hand.side}
         h["confidence"] = float(f"{hand.confidence:.6g}")
-        for key, value, scale in (
-            ("direction", hand.direction, 1.0),
-            ("palmNormal", hand.palm_normal, 1.0),
-            ("palmPosition", hand.palm_position_m, 1e3),
-            ("palmVelocity", hand.palm_velocity_m_s, 1e3),
-            ("wrist", hand.wrist_m, 1e3),
-            ("elbow", hand.elbow_m, 1e3),
-        ):
-            listed = _mm_list(value, scale)
-            if listed is not None:
-                h[key] = listed
+        listed = rows_6g(_hand_rows(hand))
+        for (key, _), value in zip(_HAND_VECTORS, listed[:6], strict=True):
+            if value is not None:
+                h[key] = value
         for key, value in (
             ("pinchStrength", hand.pinch_strength),
             ("grabStrength", hand.grab_strength),
@@ -272,7 +296,7 @@ def leap_frame_to_json(frame: LeapFrame) -> dict[str, Any]:
                 h[key] = float(f"{value:.6g}")
         hands.append(h)
         for kind in range(5):
-            tip = _mm_list(hand.finger_tips_m[kind])
+            tip = listed[6 + kind]
             if tip is None:
                 continue
             p: dict[str, Any] = {
@@ -283,9 +307,9 @@ def leap_frame_to_json(frame: LeapFrame) -> dict[str, Any]:
                 "tipPosition": tip,
             }
             for j, key in enumerate(_JOINT_KEYS):
-                listed = _mm_list(hand.finger_joints_m[kind, j])
-                if listed is not None:
-                    p[key] = listed
+                joint = listed[11 + 5 * kind + j]
+                if joint is not None:
+                    p[key] = joint
             pointables.append(p)
     ns = frame.device_time_ns
     timestamp_us: int | float = ns // 1000 if ns % 1000 == 0 else ns / 1000

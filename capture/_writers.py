@@ -14,8 +14,8 @@ import numpy as np
 
 from ..datasets import write_text_atomic
 from ..datasets._skeleton import KINECT_N_JOINTS
-from ._frame import KinectFrame, LeapFrame
-from ._leap_json import leap_frame_to_json
+from ._frame import KinectFrame, LeapFrame, LeapHand
+from ._leap_json import leap_frame_to_json, rows_6g
 from ._leap_jsonl import HOST_TIME_KEY
 from ._lzstring import compress_to_base64
 
@@ -91,10 +91,6 @@ _IDENTITY_MOTION: dict[str, Any] = {
 }
 
 
-def _mm3(v: Any) -> list[float]:
-    return [float(f"{x:.6g}") for x in v]
-
-
 def _service_fields(frame: LeapFrame, obj: dict[str, Any], first_seen_ns: dict[int, int]) -> None:
     """Fields the Leap service sends that the record does not keep, derived from it.
 
@@ -102,43 +98,55 @@ def _service_fields(frame: LeapFrame, obj: dict[str, Any], first_seen_ns: dict[i
     the raw ones, the palm sphere sits 40 mm above the palm, finger direction and length
     come from the joints, ``timeVisible`` counts from the hand's first frame, and the
     motion factors ``r``, ``s``, ``t`` are the identity (the record has no reference
-    frame to measure them against).
+    frame to measure them against). Per hand, the fingers' quantities are computed for
+    all five at once.
     """
     obj.update(_IDENTITY_MOTION)
     by_id = {h.hand_id: h for h in frame.hands}
+    visible: dict[int, float] = {}
+    fingers: dict[int, tuple[list[list[float] | None], list[float]]] = {}
     for h in obj["hands"]:
         hand = by_id[h["id"]]
         first_seen_ns.setdefault(hand.hand_id, frame.device_time_ns)
         visible_s = (frame.device_time_ns - first_seen_ns[hand.hand_id]) / 1e9
-        h["timeVisible"] = float(f"{visible_s:.6g}")
+        h["timeVisible"] = visible[hand.hand_id] = float(f"{visible_s:.6g}")
         if "palmPosition" in h:
             h["stabilizedPalmPosition"] = h["palmPosition"]
             if "palmNormal" in h:
                 center = hand.palm_position_m - 0.04 * hand.palm_normal
-                h["sphereCenter"] = _mm3(center * 1e3)
+                h["sphereCenter"] = rows_6g((center * 1e3)[None])[0]
             h["sphereRadius"] = 60.0
         h.update(_IDENTITY_MOTION)
+        fingers[hand.hand_id] = _finger_fields(hand)
     for p in obj["pointables"]:
-        hand = by_id[p["handId"]]
         kind = p["type"]
-        joints = hand.finger_joints_m[kind]
-        tip = hand.finger_tips_m[kind]
-        distal = tip - joints[3]
-        norm = float(np.linalg.norm(distal))
-        if np.isfinite(norm) and norm > 0:
-            p["direction"] = _mm3(distal / norm)
-        chain = np.vstack([joints[1:4], tip[None]])  # mcp, pip, dip, tip
-        length = float(np.nansum(np.linalg.norm(np.diff(chain, axis=0), axis=1)))
-        p["length"] = float(f"{length * 1e3:.6g}")
+        directions, lengths = fingers[p["handId"]]
+        if directions[kind] is not None:
+            p["direction"] = directions[kind]
+        p["length"] = lengths[kind]
         p["width"] = 17.0 if kind else 19.0
         p["extended"] = True
         p["stabilizedTipPosition"] = p["tipPosition"]
         p["tipVelocity"] = [0.0, 0.0, 0.0]
         p["touchDistance"] = 1.0
         p["touchZone"] = "none"
-        p["timeVisible"] = obj["hands"][[h["id"] for h in obj["hands"]].index(p["handId"])][
-            "timeVisible"
-        ]
+        p["timeVisible"] = visible[p["handId"]]
+
+
+def _finger_fields(hand: LeapHand) -> tuple[list[list[float] | None], list[float]]:
+    """Per finger: the unit direction of the distal bone (None where it is undefined)
+    and the length (mm) of the chain mcp-pip-dip-tip, to 6 significant digits."""
+    tips = hand.finger_tips_m  # (5, 3)
+    distal = tips - hand.finger_joints_m[:, 3]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        norm = np.sqrt(np.einsum("ij,ij->i", distal, distal))
+        unit = distal / norm[:, None]
+    unit[~(np.isfinite(norm) & (norm > 0))] = np.nan
+    chain = np.concatenate([hand.finger_joints_m[:, 1:4], tips[:, None]], axis=1)  # (5, 4, 3)
+    steps = np.diff(chain, axis=1)
+    bones = np.sqrt(np.einsum("fij,fij->fi", steps, steps))
+    lengths = np.nansum(bones, axis=1) * 1e3
+    return rows_6g(unit), [float(f"{v:.6g}") for v in lengths.tolist()]
 
 
 def _frame_objects(frames: Iterable[LeapFrame]) -> Iterable[tuple[LeapFrame, dict[str, Any]]]:
