@@ -156,3 +156,34 @@ def test_synthetic_leap_saved_in_both_formats_matches_ground_truth(session, tmp_
     played = list(LeapPlaybackReader(tmp_path / "s.json").frames())
     _assert_same_leap(frames, played, rtol=1e-5, atol=1e-8)
     assert all(f.host_time_ns is None for f in played)  # the playback format has no host time
+
+
+def test_service_fields_derived_per_finger(session, tmp_path: Path):
+    """The fields the record does not keep, derived per finger: the distal bone's unit
+    direction (left out where it has no length), the mcp-pip-dip-tip length in mm, and
+    the hand's timeVisible on each of its pointables."""
+    import dataclasses
+
+    frames = [f for f in session.leap_source().frames() if f.hands][:3]
+    hand = frames[2].hands[0]
+    joints = hand.finger_joints_m.copy()
+    joints[1, 3] = hand.finger_tips_m[1]  # index: a distal bone of no length
+    frames[2] = dataclasses.replace(
+        frames[2], hands=(dataclasses.replace(hand, finger_joints_m=joints),)
+    )
+    out = tmp_path / "s.json"
+    write_leap_playback(out, frames, compress=False)
+    written = json.loads(out.read_text())["frames"]
+    last = written[2]
+    by_type = {p["type"]: p for p in last["pointables"]}
+    assert "direction" not in by_type[1]
+    for kind in (0, 2, 3, 4):
+        d = np.array(by_type[kind]["direction"])
+        distal = hand.finger_tips_m[kind] - hand.finger_joints_m[kind, 3]
+        np.testing.assert_allclose(d, distal / np.linalg.norm(distal), rtol=1e-5)
+    chain = np.vstack([joints[1, 1:4], hand.finger_tips_m[1][None]])
+    length_mm = 1e3 * np.linalg.norm(np.diff(chain, axis=0), axis=1).sum()
+    assert by_type[1]["length"] == pytest.approx(length_mm, rel=1e-5)
+    visible = (frames[2].device_time_ns - frames[0].device_time_ns) / 1e9
+    assert last["hands"][0]["timeVisible"] == pytest.approx(visible, rel=1e-5)
+    assert {p["timeVisible"] for p in last["pointables"]} == {last["hands"][0]["timeVisible"]}
