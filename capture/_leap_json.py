@@ -229,7 +229,7 @@ def rows_6g(rows: FloatArray) -> list[list[float] | None]:
     """Each row of ``rows`` (k, 3) as a list of floats to 6 significant digits (the
     service's precision), None for a row with a NaN: one conversion per hand, not per
     vector (the per-vector NaN test and formatting were 1.3 s of the demo's 3.3 s save)."""
-    ok = (~np.isnan(rows).any(axis=1)).tolist()
+    ok: list[bool] = (~np.isnan(rows).any(axis=1)).tolist()
     return [
         [float(f"{v:.6g}") for v in row] if good else None
         for row, good in zip(rows.tolist(), ok, strict=True)
@@ -285,9 +285,9 @@ def leap_frame_to_json(frame: LeapFrame) -> dict[str, Any]:
         h: dict[str, Any] = {"id": hand.hand_id, "type": hand.side}
         h["confidence"] = float(f"{hand.confidence:.6g}")
         listed = rows_6g(_hand_rows(hand))
-        for (key, _), value in zip(_HAND_VECTORS, listed[:6], strict=True):
-            if value is not None:
-                h[key] = value
+        for (key, _), vector in zip(_HAND_VECTORS, listed[:6], strict=True):
+            if vector is not None:
+                h[key] = vector
         for key, value in (
             ("pinchStrength", hand.pinch_strength),
             ("grabStrength", hand.grab_strength),
