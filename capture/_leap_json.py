@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -229,7 +229,7 @@ def rows_6g(rows: FloatArray) -> list[list[float] | None]:
     """Each row of ``rows`` (k, 3) as a list of floats to 6 significant digits (the
     service's precision), None for a row with a NaN: one conversion per hand, not per
     vector (the per-vector NaN test and formatting were 1.3 s of the demo's 3.3 s save)."""
-    ok: list[bool] = (~np.isnan(rows).any(axis=1)).tolist()
+    ok = cast("list[bool]", (~np.isnan(rows).any(axis=1)).tolist())
     return [
         [float(f"{v:.6g}") for v in row] if good else None
         for row, good in zip(rows.tolist(), ok, strict=True)
