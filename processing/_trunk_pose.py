@@ -30,8 +30,8 @@ Here the trunk's own samples are fitted first and its pose is smoothed:
    (white jerk, constant acceleration) is the most likely of
    :data:`PROCESS_NOISE_CANDIDATES` (the robust innovation likelihood of a causal
    filter, as :mod:`._process_noise` does for the trunk's joints), found by a search
-   that halves its step (12 likelihoods), over at most two minutes of the session (12
-   windows of 10 s, evenly spread). Then the Rauch–Tung–Striebel smoother in covariance
+   that halves its step (12 likelihoods), over at most 80 s of the session (8 windows of
+   10 s, evenly spread). Then the Rauch–Tung–Striebel smoother in covariance
    form (:mod:`._trunk_pose_kernels`), and the model's quintic Hermite interpolant onto
    the output grid.
 
@@ -47,9 +47,9 @@ in ``tests/data/kinect-csv``: roll, pitch and yaw 1-100. On joints.csv, whose su
 turns 37 deg (3 deg per frame near the end), the frame stays within a median 0.53 deg
 of each frame's own fit over the last 71 frames, where ``"trunk_fit"`` lags 1.52 deg.
 Segmentation (``bench_segmentation.py``, seeds 0-95, the CLI's joint fit): median 7.5 ->
-6.4 ms, p90 22.1 -> 19.7 ms, 20 boundaries beyond 50 ms before and after. Cost: 6 ms
-of CPU per 10-minute session (``bench_processing.py``'s split: derived 14 -> 20 ms,
-the whole 0.107-0.115 -> 0.114-0.120 s).
+6.4 ms, p90 22.1 -> 19.5 ms, 20 boundaries beyond 50 ms before and after (worst 112 ->
+114 ms). Cost: 5-6 ms of CPU per 10-minute session (``bench_processing.py``'s split, side
+by side: the derived quantities 14 -> 19-20 ms, the whole 0.11-0.12 s).
 
 The offline pipeline's default. The online processor cannot choose process noises over the
 session and keeps ``"trunk_fit"``'s frame of its filtered joints for this setting.
@@ -141,7 +141,8 @@ def smooth_trunk_pose(
         The samples are averaged over blocks this long before the fit (e.g. three Kinect
         frames; the trunk moves little in them).
     gate_probability : float
-        Chi-square quantile (1 dof) beyond which a coordinate's block is an outlier.
+        Chi-square quantile (1 dof) at which the process noise's likelihood caps an
+        innovation (the smoothing itself uses every block).
     max_gap_s : float
         Blocks further apart start the smoothing again.
     gated : ndarray of shape (m, J), bool, optional
