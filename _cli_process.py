@@ -156,3 +156,10 @@ def _print_summary(out: str, s: Any) -> None:
         f"outliers gated {s.outliers_gated}, dropped stamps "
         f"{sum(s.duplicates_dropped.values()) + sum(s.out_of_order_dropped.values())}"
     )
+    if len(s.body_frame_process_noise) == 6:  # body_frame = "trunk_pose"
+        q = s.body_frame_process_noise
+        print(
+            "  trunk pose process noise: roll, pitch, yaw "
+            f"{q[0]:.2g}, {q[1]:.2g}, {q[2]:.2g} rad²/s⁵; shifts "
+            f"{q[3]:.2g}, {q[4]:.2g}, {q[5]:.2g} m²/s⁵ (a still trunk: 1e-12)"
+        )

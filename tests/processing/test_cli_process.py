@@ -197,3 +197,15 @@ def test_a_cut_copy_of_a_processed_or_curated_file_recovers_its_metadata_and_cal
             whole = sum(topic.messages for topic in reader.info.topics.values())
         assert 0 < kept < whole, source
     capsys.readouterr()
+
+
+def test_process_prints_the_trunk_pose_process_noise(data_dir, tmp_path, capsys):
+    """A real subject's trunk moves: the summary says how much the body frame followed."""
+    raw = tmp_path / "real.mcap"
+    csv = data_dir / "kinect-csv" / "joints.csv"
+    record_session([open_source(csv, device="kinect")], raw, config=_FAST)
+    assert main(["process", str(raw), "--out", str(tmp_path / "out.mcap")]) == 0
+    line = [t for t in capsys.readouterr().out.splitlines() if "trunk pose" in t]
+    assert len(line) == 1 and "roll, pitch, yaw" in line[0] and "m²/s⁵" in line[0]
+    roll = float(line[0].split("roll, pitch, yaw ")[1].split(",")[0])
+    assert roll >= 0.1  # the subject turns and sways (the synthetic trunk: 1e-3)
