@@ -143,10 +143,10 @@ def test_processed_tcp_finds_every_reach_and_nothing_else(processed, seed: int) 
     assert 1.0 < 1e3 * np.sqrt(np.mean(np.sum((tcp - true_tcp) ** 2, axis=1))) < 5.0
     errors = _match(segment_motions(times, tcp, config=CONFIG), truth)
     # The TCP alone with uniform weights (the CLI fits more: tests/datasets/test_segment.py).
-    # Measured over seeds 0-95 (2496 boundaries, body frame "trunk_pose"): median 7.3 ms,
-    # 127 beyond 50 ms ("trunk_fit": 9.1 ms, 142); these 3 seeds: worst 407 ms (seed 9,
-    # the Kinect-only hand drifting after a reach; 156 ms with "trunk_fit", while its
-    # worst over 0-95 went from 1907 to 1914 ms).
+    # Measured over seeds 0-95 (2496 boundaries, body frame "trunk_pose"): median 7.2 ms,
+    # 126 beyond 50 ms ("trunk_fit": 9.1 ms, 142); these 3 seeds: worst 407 ms (seed 9,
+    # the Kinect-only hand drifting after a reach; 156 ms with "trunk_fit", while the
+    # worst over 0-95 went from 1907 to 1913 ms).
     assert np.median(errors) < 20.0
     assert errors.max() < 500.0
 
