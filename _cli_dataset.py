@@ -450,7 +450,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         SegmentRecord,
         write_segments,
     )
-    from .processing import segment_motions, tcp_axis_points_m
+    from .processing import boundary_leap_fractions, segment_motions, tcp_axis_points_m
 
     full_config = config_from_args(args)
     config = full_config.datasets
@@ -513,23 +513,43 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     records = [SegmentRecord(m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s) for m in found]
     out = write_segments(path, records, out_path)
 
-    def as_json(m: Any) -> dict[str, Any]:
-        return {**dataclasses.asdict(m), "duration_s": m.duration_s}
+    # which sensor saw the hand at each boundary (a processed file's Leap flags)
+    leap = None if sigma_m is None else sigma_m <= full_config.processing.leap_sigma_m
+    fractions = None if leap is None else boundary_leap_fractions(times, leap, found)
+
+    def as_json(m: Any, k: int | None = None) -> dict[str, Any]:
+        row = {**dataclasses.asdict(m), "duration_s": m.duration_s}
+        if fractions is not None and k is not None:
+            start_f, end_f = (None if f != f else float(f) for f in fractions[k])
+            row["start_leap_fraction"], row["end_leap_fraction"] = start_f, end_f
+        return row
 
     row = {
         "file": out.path,
         "source": source,
-        "segments": [as_json(m) for m in found],
+        "segments": [as_json(m, k) for k, m in enumerate(found)],
         "not_kept_below_noise": [as_json(m) for m in rejected],
     }
     if args.json:
         return row
     print(f"{path}: segmented from {source}")
-    for m in found:
+    kinect_only = 0
+    for k, m in enumerate(found):
+        note = ""
+        if fractions is not None:
+            ends = [n for n, f in zip(("start", "end"), fractions[k], strict=True) if not f >= 0.5]
+            kinect_only += len(ends)
+            note = f"; {' and '.join(ends)}: Kinect only" if ends else ""
         print(
             f"  {m.index:3d}  {(m.start_ns - start) / 1e9:9.3f} s .. "
             f"{(m.end_ns - start) / 1e9:9.3f} s  ({m.duration_s:.3f} s, peak "
-            f"{m.peak_speed_m_s:.3f} m/s, {100 * m.distance_m:.1f} cm)"
+            f"{m.peak_speed_m_s:.3f} m/s, {100 * m.distance_m:.1f} cm{note})"
+        )
+    if kinect_only:
+        print(
+            f"  {kinect_only} of {2 * len(found)} boundaries lie where only the Kinect saw the "
+            "hand: their timing is less certain (synthetic sessions: 8 % of such boundaries "
+            "beyond 50 ms, 0.4 % of those the Leap saw)"
         )
     if rejected:
         first = rejected[0]

@@ -232,6 +232,7 @@ __all__ = [
     "ARM_POINT_JOINTS",
     "MotionSegment",
     "arm_points_in_body",
+    "boundary_leap_fractions",
     "segment_motions",
     "tcp_axis_points_m",
     "tcp_sigma_m",
@@ -402,6 +403,56 @@ def tcp_sigma_m(
     tcp_joints = [int(KinectJoint["HandTip" + side]), int(KinectJoint["Thumb" + side])]
     leap = np.all((flags[:, tcp_joints] & np.uint8(JointFlag.LEAP)) != 0, axis=1)
     return np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
+
+
+#: Half-width of the window around a boundary that :func:`boundary_leap_fractions` looks at.
+BOUNDARY_WINDOW_S = 0.15
+
+
+def boundary_leap_fractions(
+    times_ns: IntArray,
+    leap_seen: npt.NDArray[np.bool_],
+    segments: tuple[MotionSegment, ...] | list[MotionSegment],
+    *,
+    window_s: float = BOUNDARY_WINDOW_S,
+) -> FloatArray:
+    """Which sensor tracked the hand around each segment's start and end.
+
+    A boundary where only the Kinect saw the hand rests on centimetre hand errors, and
+    its timing is less certain. Measured (``bench_segmentation.py`` seeds 0-95, the CLI's
+    fit, 2496 boundaries): the 5.3 % with less than half of their frames within 0.15 s
+    seen by the Leap have a median error of 11.3 ms, p90 43 ms and 8.3 % beyond 50 ms
+    (11 of the 20 beyond it); the others 6.2 ms, 18 ms and 0.38 %.
+
+    Parameters
+    ----------
+    times_ns : ndarray of shape (n,)
+        The frames' times.
+    leap_seen : ndarray of shape (n,), bool
+        Whether the Leap measured the hand (the TCP) in that frame.
+    segments : sequence of MotionSegment
+    window_s : float
+        Frames within this of a boundary count.
+
+    Returns
+    -------
+    fractions : ndarray of shape (k, 2)
+        Per segment, the fraction of the frames near its start and near its end that the
+        Leap saw; NaN without frames there.
+    """
+    t = np.asarray(times_ns, np.int64)
+    seen = np.asarray(leap_seen, bool)
+    if t.shape != seen.shape:
+        raise ProcessingError(f"leap_seen: expected shape {t.shape}, got {seen.shape}")
+    # cumulative counts: frames and Leap-seen frames in [b - w, b + w] for every boundary
+    cum = np.concatenate([[0], np.cumsum(seen)])
+    w = int(round(window_s * 1e9))
+    bounds = np.array([[m.start_ns, m.end_ns] for m in segments], np.int64).reshape(-1, 2)
+    lo = np.searchsorted(t, bounds - w, side="left")
+    hi = np.searchsorted(t, bounds + w, side="right")
+    count = hi - lo
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, (cum[hi] - cum[lo]) / count, np.nan)
 
 
 #: The joints of the moving arm that :func:`arm_points_in_body` gives for the joint fit:

@@ -130,7 +130,53 @@ def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
     text = capsys.readouterr().out
     assert "wrote 5 segments" in text
     assert "not kept: 1 motion(s) that moved the TCP less than 5 times" in text
+    # no Leap: every boundary says so
+    assert text.count("start and end: Kinect only") == 5
+    assert "10 of 10 boundaries lie where only the Kinect saw the hand" in text
     assert main(["dataset", "segment", str(out), "--json"]) == 0
     row = json.loads(capsys.readouterr().out)
     (dropped,) = row["not_kept_below_noise"]
     assert dropped["distance_m"] < 0.125 < min(s["distance_m"] for s in row["segments"])
+    assert {(s["start_leap_fraction"], s["end_leap_fraction"]) for s in row["segments"]} == {
+        (0.0, 0.0)
+    }
+
+
+def test_segment_says_which_sensor_saw_each_boundary(tmp_path, session, capsys) -> None:
+    """A processed file with both sensors: the Leap fraction around each boundary, and
+    a "Kinect only" note on exactly the boundaries where it is below one half."""
+    from armcap.processing import process_file
+
+    raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
+    record_session([session.kinect_source(), session.leap_source()], raw)
+    process_file(raw, out, leap2kinect=session.truth.leap2kinect, fsync=False)
+    assert main(["dataset", "segment", str(out), "--json"]) == 0
+    segments = json.loads(capsys.readouterr().out)["segments"]
+    fractions = np.array([(s["start_leap_fraction"], s["end_leap_fraction"]) for s in segments])
+    assert fractions.shape == (len(session.truth.segments_s), 2)
+    assert np.all((fractions >= 0) & (fractions <= 1)) and fractions.mean() > 0.5
+    assert main(["dataset", "segment", str(out)]) == 0
+    text = capsys.readouterr().out
+    # one note per segment, naming its ends, and a summary line if there is any
+    assert text.count("Kinect only") == int(np.count_nonzero((fractions < 0.5).any(axis=1)))
+    kinect_only = int(np.count_nonzero(fractions < 0.5))
+    summary = f"{kinect_only} of {fractions.size} boundaries lie where only the Kinect"
+    assert (summary in text) == (kinect_only > 0)
+
+
+def test_boundary_leap_fractions() -> None:
+    from armcap.processing import MotionSegment, ProcessingError, boundary_leap_fractions
+
+    t = np.arange(0, 3_000_000_000, 100_000_000, dtype=np.int64)  # 10 Hz, 0..2.9 s
+    seen = t >= 1_500_000_000
+    segs = [
+        MotionSegment(0, 500_000_000, 1_500_000_000, 1.0, 0.1),
+        MotionSegment(1, 2_000_000_000, 5_000_000_000, 1.0, 0.1),  # ends beyond the data
+    ]
+    got = boundary_leap_fractions(t, seen, segs, window_s=0.15)
+    # around 0.5 s: frames 0.4, 0.5, 0.6 unseen; around 1.5 s: 1.4 unseen, 1.5, 1.6 seen
+    np.testing.assert_allclose(got[0], [0.0, 2 / 3])
+    assert got[1, 0] == 1.0 and np.isnan(got[1, 1])
+    assert boundary_leap_fractions(t, seen, []).shape == (0, 2)
+    with pytest.raises(ProcessingError, match="leap_seen"):
+        boundary_leap_fractions(t, seen[:-1], segs)
