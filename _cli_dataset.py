@@ -518,11 +518,11 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     fractions = None if leap is None else boundary_leap_fractions(times, leap, found)
 
     def as_json(m: Any, k: int | None = None) -> dict[str, Any]:
-        row = {**dataclasses.asdict(m), "duration_s": m.duration_s}
+        entry = {**dataclasses.asdict(m), "duration_s": m.duration_s}
         if fractions is not None and k is not None:
             start_f, end_f = (None if f != f else float(f) for f in fractions[k])
-            row["start_leap_fraction"], row["end_leap_fraction"] = start_f, end_f
-        return row
+            entry["start_leap_fraction"], entry["end_leap_fraction"] = start_f, end_f
+        return entry
 
     row = {
         "file": out.path,
