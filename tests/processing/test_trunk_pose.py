@@ -92,8 +92,8 @@ def _trunk_track(t_s, roll_rad, yaw_rad, shift_m, rng, sigma_m=0.004):
 def test_smoothed_pose_follows_a_turning_trunk_and_stops_at_gaps(grid_hz):
     """A trunk that turns 30 deg in 4 s (minimum jerk) and sways in roll: the smoothed
     frame follows it within a fraction of the per-frame fit's error, on the samples' grid
-    and on a finer one (where the smallest process noises are left out: the banded solve
-    conditions them badly); nodes not ``valid`` (a 2 s gap) are NaN."""
+    and on a finer one (the model's interpolant between the 0.1 s blocks); nodes not
+    ``valid`` (a 2 s gap) are NaN."""
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 20.0, 1 / 30)
     s = np.clip((t - 8.0) / 4.0, 0.0, 1.0)
