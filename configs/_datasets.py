@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from ._choices import check_choices
+
 __all__ = ["DatasetConfig"]
 
 
@@ -64,6 +66,7 @@ class DatasetConfig:
     export_trc_units: Literal["mm", "m"] = "mm"
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.segment_stop_speed_m_s > self.segment_start_speed_m_s:
             raise ValueError(
                 "segment_stop_speed_m_s must not exceed segment_start_speed_m_s "

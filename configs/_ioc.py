@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Literal
 
+from ._choices import check_choices
+
 __all__ = ["CostWeights", "IocConfig"]
 
 
@@ -156,6 +158,7 @@ class IocConfig:
     yumi_reference_scale: float = 0.8
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.n_knots < 4:
             raise ValueError(f"n_knots: expected >= 4, got {self.n_knots}")
         if not 1 <= self.quadrature_points <= 5:

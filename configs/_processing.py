@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import functools
-import typing
 from dataclasses import dataclass
 from typing import Literal
+
+from ._choices import check_choices
 
 __all__ = ["ProcessingConfig"]
 
@@ -77,11 +77,7 @@ class ProcessingConfig:
     max_lag_s: float = 0.15
 
     def __post_init__(self) -> None:
-        for name, choices in _choices().items():
-            if getattr(self, name) not in choices:
-                raise ValueError(
-                    f"{name}: expected one of {list(choices)}, got {getattr(self, name)!r}"
-                )
+        check_choices(self)
         if self.output_rate_hz <= 0:
             raise ValueError(f"output_rate_hz: expected > 0, got {self.output_rate_hz}")
         if self.max_gap_s < 0:
@@ -114,14 +110,3 @@ class ProcessingConfig:
             )
         if not 0.0 <= self.max_lag_s <= 2.0:
             raise ValueError(f"max_lag_s: expected 0-2 s, got {self.max_lag_s}")
-
-
-@functools.cache
-def _choices() -> dict[str, tuple[object, ...]]:
-    """The allowed values of every ``Literal`` field of :class:`ProcessingConfig`."""
-    hints = typing.get_type_hints(ProcessingConfig)
-    return {
-        name: typing.get_args(hint)
-        for name, hint in hints.items()
-        if typing.get_origin(hint) is Literal
-    }

@@ -105,6 +105,22 @@ def test_configs_are_frozen() -> None:
         cfg.seed = 3  # type: ignore[misc]
 
 
+@pytest.mark.parametrize(
+    ("stage", "field", "value"),
+    [
+        ("processing", "body_frame", "trunk"),
+        ("ioc", "model", "abb"),
+        ("datasets", "export_trc_units", "cm"),
+    ],
+)
+def test_a_choice_made_in_python_is_checked_as_in_a_file(
+    stage: str, field: str, value: str
+) -> None:
+    cls = type(getattr(ArmcapConfig(), stage))
+    with pytest.raises(ValueError, match=rf"{field}: expected one of \["):
+        cls(**{field: value})
+
+
 def test_symmetric_board_is_refused_with_the_reason() -> None:
     with pytest.raises(ValueError, match="180-degree turn"):
         BoardConfig(cols=9, rows=7)
