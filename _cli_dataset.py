@@ -441,6 +441,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
 
     import numpy as np
 
+    from .configs import jsonable
     from .datasets import (
         TOPIC_FUSED_JOINTS,
         TOPIC_KINECT_FRAMES,
@@ -520,7 +521,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     def as_json(m: Any, k: int | None = None) -> dict[str, Any]:
         entry = {**dataclasses.asdict(m), "duration_s": m.duration_s}
         if fractions is not None and k is not None:
-            start_f, end_f = (None if f != f else float(f) for f in fractions[k])
+            start_f, end_f = jsonable(fractions[k].tolist())
             entry["start_leap_fraction"], entry["end_leap_fraction"] = start_f, end_f
         return entry
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -33,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ..configs import CaptureConfig
+from ..configs import CaptureConfig, jsonable
 from ..datasets import ATTACHMENT_CALIBRATION, DatasetWriteError, DatasetWriter, session_metadata
 from ._frame import KinectFrame, LeapFrame
 from ._host_clock import host_time_ns
@@ -160,21 +159,11 @@ class RecordingSummary:
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON values (NaN as None), ``sensors`` a list of their fields."""
-
-        def plain(value: Any) -> Any:
-            if isinstance(value, float) and not math.isfinite(value):
-                return None
-            return value
-
-        out: dict[str, Any] = {
-            name: plain(getattr(self, name)) for name in self.__dataclass_fields__
-        }
+        out = {name: getattr(self, name) for name in self.__dataclass_fields__}
         out["sensors"] = [
-            {name: plain(getattr(s, name)) for name in s.__dataclass_fields__} for s in self.sensors
+            {name: getattr(s, name) for name in s.__dataclass_fields__} for s in self.sensors
         ]
-        out["messages"] = dict(self.messages)
-        out["errors"] = list(self.errors)
-        return out
+        return dict(jsonable(out))
 
 
 class _SourceState:

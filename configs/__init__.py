@@ -5,6 +5,7 @@ from ._capture import CaptureConfig
 from ._datasets import DatasetConfig
 from ._errors import ArmcapError, ConfigError, RecordingFormatError, StageNotAvailableError
 from ._ioc import CostWeights, IocConfig
+from ._jsonable import jsonable
 from ._load import config_from_mapping, config_to_mapping, dumps_toml, read_toml
 from ._processing import ProcessingConfig
 from ._schema import STAGES, ArmcapConfig, default_toml_path, load_config, write_config
@@ -40,6 +41,7 @@ __all__ = [
     "config_to_mapping",
     "default_toml_path",
     "dumps_toml",
+    "jsonable",
     "load_config",
     "read_toml",
     "write_config",

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import re
 import signal
 import time
@@ -37,9 +36,8 @@ from typing import IO, Any, Literal
 
 import numpy as np
 
-from ..configs import ArmcapError, CostWeights, IocConfig
-from ..datasets import Catalog, IocFitTrajectories, Progress, write_ioc_fit
-from ..datasets._atomic import atomic_path
+from ..configs import ArmcapError, CostWeights, IocConfig, jsonable
+from ..datasets import Catalog, IocFitTrajectories, Progress, write_ioc_fit, write_text_atomic
 from ._bilevel import ReferenceMotion
 from ._features import weights_dict
 from ._reference import SegmentReferenceError, reference_from_segment
@@ -118,7 +116,7 @@ class BatchSummary:
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON values (a NaN loss as None), the outcomes in completion order."""
-        return {
+        summary = {
             "model": self.model,
             "total": self.total,
             "skipped": self.skipped,
@@ -131,7 +129,7 @@ class BatchSummary:
                     "segments": [list(s) for s in o.segments],
                     "status": o.status,
                     "reason": o.reason,
-                    "loss": o.loss if math.isfinite(o.loss) else None,
+                    "loss": o.loss,
                     "weights": dict(o.weights),
                     "result_path": o.result_path,
                     "seconds": o.seconds,
@@ -139,6 +137,7 @@ class BatchSummary:
                 for o in self.outcomes
             ],
         }
+        return dict(jsonable(summary))
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,22 +266,6 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name) or "_"
 
 
-def _atomic_write(path: Path, write: Callable[[Path], Any], suffix: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path, suffix=suffix) as tmp:
-        write(tmp)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    return value
-
-
 def _write_results(root: Path, task: _Task, payload: Mapping[str, Any], model: str) -> str:
     """Write the npz of every segment and the JSON of the fit; returns the JSON's path."""
     json_rel = f"{task.result_path}.json"
@@ -314,7 +297,7 @@ def _write_results(root: Path, task: _Task, payload: Mapping[str, Any], model: s
                 label=f"{model} fit of {label}",
                 **out["arrays"],
             )
-            _atomic_write(root / npz_rel, lambda p, f=fit: write_ioc_fit(p, f), ".npz")
+            write_ioc_fit(root / npz_rel, fit)  # atomic, its folder made
             entry["npz"] = npz_rel
         refs_out.append(entry)
     summary = {
@@ -326,8 +309,7 @@ def _write_results(root: Path, task: _Task, payload: Mapping[str, Any], model: s
         **{k: v for k, v in payload.items() if k != "references"},
         "references": refs_out,
     }
-    text = json.dumps(_jsonable(summary), indent=2, sort_keys=False)
-    _atomic_write(root / json_rel, lambda p: p.write_text(text, encoding="utf-8"), ".json")
+    write_text_atomic(root / json_rel, json.dumps(jsonable(summary), indent=2, sort_keys=False))
     return json_rel
 
 

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..capture import KINECT_N_JOINTS, KinectJoint
-from ..configs import ProcessingConfig
+from ..configs import ProcessingConfig, jsonable
 from ._alignment import (
     ClockFit,
     TimeStampReport,
@@ -367,16 +367,8 @@ class ProcessingSummary:
     body_frame_process_noise: tuple[float, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON values."""
-        out: dict[str, Any] = {}
-        for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if isinstance(value, float) and not np.isfinite(value):
-                value = None
-            elif isinstance(value, tuple):
-                value = [v if np.isfinite(v) else None for v in value]
-            out[name] = value
-        return out
+        """Plain JSON values (NaN as None)."""
+        return dict(jsonable({name: getattr(self, name) for name in self.__dataclass_fields__}))
 
 
 @dataclass(frozen=True)

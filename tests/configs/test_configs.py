@@ -132,3 +132,27 @@ def test_write_then_load_round_trips(tmp_path: Path) -> None:
     write_config(cfg, path)
     assert load_config(path) == cfg
     assert read_toml(path)["synthetic"]["seed"] == 4
+
+
+def test_jsonable_has_no_nan_at_any_depth() -> None:
+    import json
+    import math
+    from types import MappingProxyType
+
+    import numpy as np
+    from armcap.configs import jsonable
+
+    value = {
+        "a": float("nan"),
+        "b": (1.0, float("inf"), {"c": np.float64("nan"), "d": [np.int64(3), 2.5]}),
+        "e": MappingProxyType({"f": -math.inf}),
+        "g": "text",
+    }
+    got = jsonable(value)
+    assert got == {
+        "a": None,
+        "b": [1.0, None, {"c": None, "d": [3, 2.5]}],
+        "e": {"f": None},
+        "g": "text",
+    }
+    json.dumps(got, allow_nan=False)  # strict JSON
