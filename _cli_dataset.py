@@ -383,17 +383,18 @@ def _kinect_fallback(reader: Any, arm: str) -> tuple[Any, Any, str]:
 
 
 def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -> Any:
-    """TCP noise, and the arm points in the body frame with their noise, at the TCP times.
+    """TCP noise, whether the Leap saw the TCP, and the arm points in the body frame with
+    their noise, at the TCP times.
 
     From ``/fused/joints`` (flags, positions) and ``/derived/body_frame`` at the same log
-    times: ``(tcp_sigma_m, points_m, points_sigma_m)``; points are None without the body
-    frame topic, NaN on frames without both messages.
+    times: ``(tcp_sigma_m, leap_seen, points_m, points_sigma_m)``; points are None without
+    the body frame topic, NaN on frames without both messages.
     """
     import numpy as np
 
     from .capture import KINECT_N_JOINTS
     from .datasets import TOPIC_BODY_FRAME, TOPIC_FUSED_JOINTS
-    from .processing import arm_points_in_body, tcp_sigma_m
+    from .processing import arm_points_in_body, tcp_leap_seen, tcp_sigma_m
 
     n = times_ns.size
     flags = np.zeros((n, KINECT_N_JOINTS), dtype=np.uint8)
@@ -408,15 +409,16 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
             if p.size == 3 * KINECT_N_JOINTS:
                 joints[i] = p.reshape(KINECT_N_JOINTS, 3)
     sigma = tcp_sigma_m(flags, arm=arm, config=processing)
+    leap = tcp_leap_seen(flags, arm=arm)
     if TOPIC_BODY_FRAME not in reader.info.topics:
-        return sigma, None, None
+        return sigma, leap, None, None
     body = np.full((n, 4, 4), np.nan)
     for m in reader.messages(TOPIC_BODY_FRAME):
         i = row.get(int(m.log_time_ns))
         if i is not None and m.message.valid and len(m.message.body2frame) == 16:
             body[i] = np.asarray(m.message.body2frame, dtype=np.float64).reshape(4, 4)
     points, points_sigma = arm_points_in_body(joints, body, flags, arm=arm, config=processing)
-    return sigma, points, points_sigma
+    return sigma, leap, points, points_sigma
 
 
 def run_segment(args: argparse.Namespace) -> int:
@@ -455,7 +457,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
 
     full_config = config_from_args(args)
     config = full_config.datasets
-    sigma_m = None
+    sigma_m = leap = None
     joint_fit: dict[str, Any] = {}
     with DatasetReader(path) as reader:
         if TOPIC_TCP in reader.info.topics:
@@ -475,7 +477,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             source = f"{TOPIC_TCP} (TCP in the body frame)"
             if TOPIC_FUSED_JOINTS in reader.info.topics:
                 arm = reader.session.get("arm", "right")
-                sigma_m, points, points_sigma = _fused_at_tcp_times(
+                sigma_m, leap, points, points_sigma = _fused_at_tcp_times(
                     reader, times, arm, full_config.processing
                 )
                 source += ", weighted by the Leap flags of /fused/joints"
@@ -515,7 +517,6 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     out = write_segments(path, records, out_path)
 
     # which sensor saw the hand at each boundary (a processed file's Leap flags)
-    leap = None if sigma_m is None else sigma_m <= full_config.processing.leap_sigma_m
     fractions = None if leap is None else boundary_leap_fractions(times, leap, found)
 
     def as_json(m: Any, k: int | None = None) -> dict[str, Any]:

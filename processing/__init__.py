@@ -74,6 +74,7 @@ from ._segmentation import (
     boundary_leap_fractions,
     segment_motions,
     tcp_axis_points_m,
+    tcp_leap_seen,
     tcp_sigma_m,
     tcp_speed_m_s,
 )
@@ -142,6 +143,7 @@ __all__: list[str] = [
     "state_dim",
     "tcp_axis_points_m",
     "tcp_poses_in_body",
+    "tcp_leap_seen",
     "tcp_sigma_m",
     "tcp_speed_m_s",
     "transition_matrices",

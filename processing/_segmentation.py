@@ -235,6 +235,7 @@ __all__ = [
     "boundary_leap_fractions",
     "segment_motions",
     "tcp_axis_points_m",
+    "tcp_leap_seen",
     "tcp_sigma_m",
     "tcp_speed_m_s",
 ]
@@ -392,6 +393,14 @@ def tcp_sigma_m(
     ProcessingError
         ``joint_flags`` not of shape (n, 25) or ``arm`` not "right"/"left".
     """
+    leap = tcp_leap_seen(joint_flags, arm=arm)
+    return np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
+
+
+def tcp_leap_seen(joint_flags: npt.NDArray[np.uint8], *, arm: str) -> npt.NDArray[np.bool_]:
+    """Per frame, whether the Leap contributed to both HandTip and Thumb of ``arm`` (the
+    joints the TCP is made of): ``/fused/joints`` flags (n, 25) -> (n,). Raises
+    ``ProcessingError`` as :func:`tcp_sigma_m`."""
     flags = np.asarray(joint_flags)
     if flags.ndim != 2 or flags.shape[1] != KINECT_N_JOINTS:
         raise ProcessingError(
@@ -401,8 +410,7 @@ def tcp_sigma_m(
         raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
     side = "Right" if arm == "right" else "Left"
     tcp_joints = [int(KinectJoint["HandTip" + side]), int(KinectJoint["Thumb" + side])]
-    leap = np.all((flags[:, tcp_joints] & np.uint8(JointFlag.LEAP)) != 0, axis=1)
-    return np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
+    return np.all((flags[:, tcp_joints] & np.uint8(JointFlag.LEAP)) != 0, axis=1)
 
 
 #: Half-width of the window around a boundary that :func:`boundary_leap_fractions` looks at.

@@ -12,6 +12,7 @@ from armcap.processing import (
     process_session,
     segment_motions,
     tcp_axis_points_m,
+    tcp_leap_seen,
     tcp_sigma_m,
     tcp_speed_m_s,
 )
@@ -341,6 +342,7 @@ def test_tcp_sigma_follows_the_leap_flags_of_the_tcp_joints() -> None:
     np.testing.assert_array_equal(
         tcp_sigma_m(flags, arm="left", config=cfg), [kinect, kinect, kinect, leap]
     )
+    np.testing.assert_array_equal(tcp_leap_seen(flags, arm="right"), [True, False, True, False])
     with pytest.raises(ProcessingError, match=r"joint_flags: expected shape \(n, 25\)"):
         tcp_sigma_m(flags[:, :10], arm="right", config=cfg)
     with pytest.raises(ProcessingError, match="arm: expected 'right' or 'left', got 'up'"):
