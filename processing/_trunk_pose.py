@@ -76,8 +76,9 @@ IntArray = npt.NDArray[np.int64]
 #: to a trunk that leans and turns within a second.
 PROCESS_NOISE_CANDIDATES: FloatArray = 10.0 ** np.arange(-12.0, 2.01, 0.5)
 
-#: Fewest fitted frames for the smoothing; fewer: no frame at all.
-_MIN_FRAMES = 10
+#: Fewest fitted blocks for the smoothing; fewer: no frame at all (the pipeline then
+#: keeps ``"trunk_fit"``'s).
+_MIN_BLOCKS = 10
 
 #: 1.4826 * MAD estimates a Gaussian's standard deviation; the second difference of white
 #: noise of variance r has variance 6 r.
@@ -97,14 +98,10 @@ class TrunkPose:
     process_noise : ndarray of shape (6,)
         The chosen process noise of roll, pitch, yaw (rad²/s⁵) and the three shifts
         (m²/s⁵), along the mean pose's axes; NaN without a fit.
-    sigma : ndarray of shape (6,)
-        The measurement noise of each coordinate for a frame that sees the whole trunk
-        (rad, m).
     """
 
     body2kinect: FloatArray
     process_noise: FloatArray
-    sigma: FloatArray
 
 
 def smooth_trunk_pose(
@@ -161,8 +158,8 @@ def smooth_trunk_pose(
     t_b, z_b, w_b = _blocks(sample_s, joints_m, var_m2, gated, trunk, block_s)
     fitted = fit_trunk_template(z_b, w_b, template_m)
     ok = np.isfinite(fitted[:, 0, 0])
-    if np.count_nonzero(ok) < _MIN_FRAMES or not np.any(valid):
-        return TrunkPose(out, nan6, nan6)
+    if np.count_nonzero(ok) < _MIN_BLOCKS or not np.any(valid):
+        return TrunkPose(out, nan6)
     t_s = np.ascontiguousarray(t_b[ok])
     total_w = w_b[ok].sum(axis=1)
     coords, rot_ref, o_ref = _pose_coordinates(fitted[ok])
@@ -186,8 +183,8 @@ def smooth_trunk_pose(
         float(max_gap_s),
         best,
     )
-    if np.any(best < 0):  # no finite likelihood (cannot happen with _MIN_FRAMES blocks)
-        return TrunkPose(out, nan6, nan6)
+    if np.any(best < 0):  # no finite likelihood (cannot happen with _MIN_BLOCKS blocks)
+        return TrunkPose(out, nan6)
     q = PROCESS_NOISE_CANDIDATES[best]
     states = np.empty((6, t_s.size, 3))
     first = np.empty(t_s.size, np.bool_)
@@ -198,7 +195,7 @@ def smooth_trunk_pose(
     kern.interpolate(t_s, states, first, grid, float(max_gap_s + block_s), smooth)
     v = np.asarray(valid, bool) & np.all(np.isfinite(smooth), axis=0)
     kern.poses_from_coordinates(smooth, rot_ref, o_ref, v, out)
-    return TrunkPose(out, q, np.sqrt(r))
+    return TrunkPose(out, q)
 
 
 def _blocks(
