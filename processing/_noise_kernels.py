@@ -9,8 +9,18 @@ unfollowed motion makes a small process noise miss (large innovations, capped), 
 larger than the Kinect model does not favour a larger one (its predictions, following the
 noise, miss more). :func:`scalar_log_likelihoods` is the same for one scalar series (a
 coordinate of the trunk's pose, :mod:`._trunk_pose`), :func:`most_likely` its search
-over the candidates; both filters share :func:`predict_covariance` and
+over the candidates, and :func:`smooth_series` the Rauch–Tung–Striebel smoother of such a
+series under the chosen one. All three filters share :func:`predict_covariance` and
 :func:`update_covariance`.
+
+The smoother uses every sample and starts again only after a gap: a trunk that turns
+faster than the chosen process noise expects (a real subject's 3 deg per frame) had its
+samples gated and its filter restarted, and the frames between swung by up to 16 deg; the
+outliers were left out before (the joints' smoother gates the Kinect samples, and each
+sample averages three frames of six joints). It is in covariance form rather than the
+banded information form of :mod:`._smoother_kernels`: a pose coordinate that never moves
+is most likely under a process noise (1e-12) whose inverse the banded Cholesky could not
+take (not positive definite).
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ __all__ = [
     "predict_covariance",
     "robust_log_likelihood",
     "scalar_log_likelihoods",
+    "smooth_series",
     "update_covariance",
 ]
 
@@ -209,3 +220,96 @@ def most_likely(t, z, var, restart, q, gate, max_gap_s, best):  # pragma: no cov
                     if ll[0] > b_ll:
                         b, b_ll = i, ll[0]
         best[c] = b
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def smooth_series(t, z, var, q, max_gap_s, out, start):  # pragma: no cover
+    """Smoothed states of one scalar series at its samples (constant acceleration).
+
+    ``t`` (m,) increasing seconds; ``z`` (m,) samples; ``var`` (m,) their variance (a
+    sample that is NaN or has a non-finite variance is skipped); ``q`` the process noise;
+    samples more than ``max_gap_s`` apart start the filter again, as
+    :func:`scalar_log_likelihoods` starts it (no gate). Writes ``out`` (m, 3) (position,
+    velocity, acceleration; NaN at samples skipped) and ``start`` (m,): where the filter
+    started. The forward pass keeps, per sample, its prediction and the backward gain
+    ``G = P_f[j] Fᵀ P_p[k]⁻¹`` from the previous used sample ``j``; the backward pass is
+    ``x_s[j] = x_f[j] + G (x_s[k] - x_p[k])``, not across a start.
+    """
+    m = t.shape[0]
+    x_p = np.empty((m, 3))
+    gain = np.empty((m, 3, 3))
+    prev = np.full(m, -1)  # the previous used sample, if linked to it
+    a = np.empty((3, 3))
+    inv = np.empty((3, 3))
+    x0 = x1 = x2 = 0.0
+    p00 = p01 = p02 = p11 = p12 = p22 = 0.0
+    t_last = 0.0
+    last = -1
+    started = False
+    for k in range(m):
+        start[k] = False
+        out[k, 0] = out[k, 1] = out[k, 2] = np.nan
+        v = var[k]
+        if not (v > 0.0 and v < np.inf and np.isfinite(z[k])):
+            continue
+        dt = t[k] - t_last
+        if not started or dt > max_gap_s:
+            x0, x1, x2 = z[k], 0.0, 0.0  # as scalar_log_likelihoods starts
+            p00, p01, p02, p11, p12, p22 = v, 0.0, 0.0, 1.0, 0.0, 100.0
+            started = True
+            start[k] = True
+        else:
+            h2 = 0.5 * dt * dt
+            # a = P_f[j] Fᵀ, from the filtered covariance before the prediction
+            a[0, 0] = p00 + dt * p01 + h2 * p02
+            a[0, 1] = p01 + dt * p02
+            a[0, 2] = p02
+            a[1, 0] = p01 + dt * p11 + h2 * p12
+            a[1, 1] = p11 + dt * p12
+            a[1, 2] = p12
+            a[2, 0] = p02 + dt * p12 + h2 * p22
+            a[2, 1] = p12 + dt * p22
+            a[2, 2] = p22
+            x0 = x0 + dt * x1 + h2 * x2
+            x1 = x1 + dt * x2
+            p00, p01, p02, p11, p12, p22 = predict_covariance(p00, p01, p02, p11, p12, p22, dt, q)
+            x_p[k, 0], x_p[k, 1], x_p[k, 2] = x0, x1, x2
+            _symmetric_inverse3(p00, p01, p02, p11, p12, p22, inv)
+            for r in range(3):
+                for c in range(3):
+                    gain[k, r, c] = a[r, 0] * inv[0, c] + a[r, 1] * inv[1, c] + a[r, 2] * inv[2, c]
+            prev[k] = last
+            s = p00 + v
+            r0 = z[k] - x0
+            x0 += p00 / s * r0
+            x1 += p01 / s * r0
+            x2 += p02 / s * r0
+            p00, p01, p02, p11, p12, p22 = update_covariance(p00, p01, p02, p11, p12, p22, s)
+        out[k, 0], out[k, 1], out[k, 2] = x0, x1, x2  # filtered, then smoothed
+        t_last = t[k]
+        last = k
+    for k in range(m - 1, -1, -1):
+        j = prev[k]
+        if j < 0:
+            continue
+        d0 = out[k, 0] - x_p[k, 0]
+        d1 = out[k, 1] - x_p[k, 1]
+        d2 = out[k, 2] - x_p[k, 2]
+        for r in range(3):
+            out[j, r] += gain[k, r, 0] * d0 + gain[k, r, 1] * d1 + gain[k, r, 2] * d2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _symmetric_inverse3(p00, p01, p02, p11, p12, p22, out):  # pragma: no cover
+    """The inverse of the symmetric 3×3 matrix of the upper triangle p00..p22, by
+    cofactors, into ``out``."""
+    c00 = p11 * p22 - p12 * p12
+    c01 = p12 * p02 - p01 * p22
+    c02 = p01 * p12 - p11 * p02
+    det = p00 * c00 + p01 * c01 + p02 * c02
+    out[0, 0] = c00 / det
+    out[0, 1] = out[1, 0] = c01 / det
+    out[0, 2] = out[2, 0] = c02 / det
+    out[1, 1] = (p00 * p22 - p02 * p02) / det
+    out[1, 2] = out[2, 1] = (p02 * p01 - p00 * p12) / det
+    out[2, 2] = (p00 * p11 - p01 * p01) / det

@@ -32,7 +32,7 @@ Here the trunk's own samples are fitted first and its pose is smoothed:
    filter, as :mod:`._process_noise` does for the trunk's joints), found by a search
    that halves its step (12 likelihoods), over at most 80 s of the session (8 windows of
    10 s, evenly spread). Then the Rauch–Tung–Striebel smoother in covariance
-   form (:mod:`._trunk_pose_kernels`), and the model's quintic Hermite interpolant onto
+   form (:mod:`._noise_kernels`), and the model's quintic Hermite interpolant onto
    the output grid.
 
 Measured (synthetic 20 s sessions, seeds 0-3, against ``"trunk_fit"``): rotation error
@@ -189,7 +189,7 @@ def smooth_trunk_pose(
     states = np.empty((6, t_s.size, 3))
     first = np.empty(t_s.size, np.bool_)
     for c in range(6):
-        kern.smooth_series(t_s, z_c[c], v_c[c], q[c], float(max_gap_s), states[c], first)
+        noise_kern.smooth_series(t_s, z_c[c], v_c[c], q[c], float(max_gap_s), states[c], first)
     smooth = np.empty((6, n))
     # a block's time is its frames' mean: the first and last lie up to a block inside
     kern.interpolate(t_s, states, first, grid, float(max_gap_s + block_s), smooth)

@@ -209,7 +209,7 @@ def _series(rng, m=400):
 
 
 def test_smooth_series_equals_the_textbook_rts():
-    from armcap.processing import _trunk_pose_kernels as kern
+    from armcap.processing import _noise_kernels as kern
     from armcap.processing._kalman import kalman_filter, rts_smooth
 
     t, z, var = _series(np.random.default_rng(2))
