@@ -816,9 +816,6 @@ def _thesis_blend(
     return k_z, k_var, k_conf
 
 
-#: Sessions up to this many frames take the trunk template from all of them.
-_TEMPLATE_ALL_FRAMES_UP_TO = 3000
-
 #: Kinect frames averaged into one sample of the trunk's pose before its fit (at 30 Hz,
 #: 0.1 s, in which the trunk hardly moves: its fit and smoothing cost a third).
 _TRUNK_POSE_BLOCK_FRAMES = 3
@@ -879,10 +876,7 @@ def derive_session(
     pose_noise: tuple[float, ...] = ()
     if body_frame in ("trunk_pose", "trunk_fit"):
         sigma = kinect_sigma_m(spine_m=cfg.kinect_sigma_spine_m, hand_m=cfg.kinect_sigma_hand_m)
-        # a long session's template from every third frame: its medians move by microns
-        # (8 um on 10 minutes) and it takes half the time
-        long = positions.shape[0] > _TEMPLATE_ALL_FRAMES_UP_TO
-        template = trunk_template_m(positions[::3] if long else positions)
+        template = trunk_template_m(positions)
         body2kinect = None
         if body_frame == "trunk_pose" and template is not None:
             pose = _trunk_pose(aligned, cfg, grid_ns, positions, template, kinect_gated)
