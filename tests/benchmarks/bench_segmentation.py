@@ -23,7 +23,7 @@ fitted jointly with uniform weights.
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 
 import numpy as np
@@ -152,11 +152,12 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int
 
 
 def main() -> None:
-    args = sys.argv[1:]
-    jobs = 1
-    if args[:1] == ["--jobs"]:
-        jobs, args = int(args[1]), args[2:]
-    seeds = [int(a) for a in args] or list(range(16))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("seeds", nargs="*", type=int, metavar="SEED", help="default 0-15")
+    parser.add_argument("--jobs", type=int, default=1, help="processes (default 1)")
+    args = parser.parse_args()
+    jobs = args.jobs
+    seeds = args.seeds or list(range(16))
     pooled: dict[str, list[np.ndarray]] = {name: [] for name in NAMES}
     counts = {name: [0, 0] for name in NAMES}  # missed, extra
     if jobs > 1:
