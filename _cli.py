@@ -37,7 +37,7 @@ class UsageError(ArmcapError, ValueError):
     own usage errors)."""
 
 
-def _number(text: str, kind: type, what: str, ok: Callable[[float], bool]) -> Any:
+def _number(text: str, kind: Callable[[str], T], what: str, ok: Callable[[T], bool]) -> T:
     try:
         value = kind(text)
     except ValueError:

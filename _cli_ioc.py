@@ -5,13 +5,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from ._cli import add_common_args, at_least_one, config_from_args, non_negative_int
 from .configs import ArmcapError
+
+if TYPE_CHECKING:
+    from .ioc import JointTrajectory
 
 #: Upper-level methods (ioc/_bilevel.py); "lm" uses the exact loss Jacobian.
 _METHODS = ("bobyqa", "cobyla", "cobyla+bobyqa", "lm")
@@ -172,7 +177,7 @@ def _write_baselines(
     fns: Any,
     result: Any,
     weights: Any,
-    profile: str,
+    profile: Literal["minimum_jerk", "constant"],
     report: dict[str, Any],
     quiet: bool,
 ) -> None:
@@ -190,7 +195,7 @@ def _write_baselines(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     duration, q0, q1 = result.duration_s, result.q_rad[0], result.q_rad[-1]
-    makers = {
+    makers: dict[str, Callable[[npt.ArrayLike], JointTrajectory]] = {
         "optimal": lambda t: optimal_motion(result, t),
         "movej": lambda t: joint_linear_motion(q0, q1, duration, t, profile=profile),
         "movel": lambda t: cartesian_linear_motion(fns, q0, q1, duration, t, profile=profile),
@@ -254,7 +259,7 @@ def _fit(args: argparse.Namespace) -> int:
         starts=args.starts,
         branches=args.branches,
     )
-    report = {
+    report: dict[str, Any] = {
         "weights": dict(fit.weights),
         "weights_time_one": dict(fit.weights_time_one),
         "normalisation": fit.normalisation,

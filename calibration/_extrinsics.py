@@ -119,16 +119,19 @@ def mean_rotation(rotations: FloatArray, weights: FloatArray | None = None) -> F
     w = np.ones(len(rs)) if weights is None else np.asarray(weights, dtype=np.float64)
     u, _, vt = np.linalg.svd(np.einsum("i,ijk->jk", w, rs))
     d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
-    return u @ d @ vt
+    rotation: FloatArray = u @ d @ vt
+    return rotation
 
 
 def _rms(a: FloatArray) -> float:
     return float(np.sqrt(np.mean(np.sum(np.square(a), axis=-1))))
 
 
-def _pose(rvec: FloatArray, tvec: FloatArray) -> FloatArray:
+def _pose(rvec: npt.ArrayLike, tvec: npt.ArrayLike) -> FloatArray:
     r, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
-    return transform_from_rotation_origin(r, np.asarray(tvec, dtype=np.float64).ravel())
+    return transform_from_rotation_origin(
+        np.asarray(r, np.float64), np.asarray(tvec, dtype=np.float64).ravel()
+    )
 
 
 def _project(intr: CameraIntrinsics, board2optical: FloatArray, obj: FloatArray) -> FloatArray:
@@ -412,22 +415,25 @@ def calibrate_extrinsics(
         _deviation(v.candidates[c][0], leap2kinect) for v, c in zip(used, used_chosen, strict=True)
     ]
     # Reprojection of the corners under the final leap2kinect: board poses from the Leap.
-    k_err, l_err, k_depth, l_depth = [], [], [], []
+    k_errors_px: list[FloatArray] = []
+    l_errors_px: list[FloatArray] = []
+    k_depth: list[float] = []
+    l_depth: list[float] = []
     kinect2kinect_optical = np.linalg.inv(kinect_optical2kinect)
     for v, c in zip(used, used_chosen, strict=True):
         lo = v.candidates[c][1]
         ko = kinect2kinect_optical @ leap2kinect @ leap_optical2leap @ lo
-        l_err.append(_project(leap_intrinsics, lo, obj) - v.leap_px)
-        k_err.append(_project(kinect_intrinsics, ko, obj) - v.kinect_px)
-        l_depth.append(lo[2, 3])
-        k_depth.append(ko[2, 3])
-    k_rms, l_rms = _rms(np.concatenate(k_err)), _rms(np.concatenate(l_err))
-    mm = np.array([d[0] for d in deviations])
-    deg = np.array([d[1] for d in deviations])
+        l_errors_px.append(_project(leap_intrinsics, lo, obj) - v.leap_px)
+        k_errors_px.append(_project(kinect_intrinsics, ko, obj) - v.kinect_px)
+        l_depth.append(float(lo[2, 3]))
+        k_depth.append(float(ko[2, 3]))
+    k_rms, l_rms = _rms(np.concatenate(k_errors_px)), _rms(np.concatenate(l_errors_px))
+    deviation_mm = np.array([d[0] for d in deviations])
+    deviation_deg = np.array([d[1] for d in deviations])
     return CalibrationResult(
         leap2kinect=leap2kinect,
-        spread_mm=float(np.sqrt(np.mean(mm**2))),
-        spread_deg=float(np.sqrt(np.mean(deg**2))),
+        spread_mm=float(np.sqrt(np.mean(deviation_mm**2))),
+        spread_deg=float(np.sqrt(np.mean(deviation_deg**2))),
         kinect_reprojection_px=k_rms,
         leap_reprojection_px=l_rms,
         kinect_reprojection_mm=k_rms * float(np.median(k_depth)) / kinect_intrinsics.fx * 1000.0,
@@ -435,8 +441,8 @@ def calibrate_extrinsics(
         views_used=tuple(v.name for v in used),
         views_rejected=tuple(rejected),
         rejection_reasons=tuple(reasons),
-        deviation_mm=tuple(float(v) for v in mm),
-        deviation_deg=tuple(float(v) for v in deg),
+        deviation_mm=tuple(float(v) for v in deviation_mm),
+        deviation_deg=tuple(float(v) for v in deviation_deg),
         board=(cols, rows),
         square_m=float(square_m),
         kinect_intrinsics=kinect_intrinsics,

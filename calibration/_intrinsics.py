@@ -130,9 +130,8 @@ def load_images(
             out_names.append(names[i] if names is not None else Path(item).name)
         else:
             arr = np.asarray(item)
-            if arr.ndim == 3:
-                arr = cv2.cvtColor(arr, cv2.COLOR_BGR2GRAY)
-            arrays.append(np.asarray(arr, dtype=np.uint8))
+            gray = cv2.cvtColor(arr, cv2.COLOR_BGR2GRAY) if arr.ndim == 3 else arr
+            arrays.append(np.asarray(gray, dtype=np.uint8))
             out_names.append(names[i] if names is not None else f"image {i}")
     if not arrays:
         raise CalibrationError("no images given")

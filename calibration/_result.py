@@ -159,7 +159,7 @@ def _intrinsics_from(table: dict[str, Any], board: dict[str, Any], path: str) ->
             views=tuple(table.get("views", ())),
             per_view_rms_px=tuple(float(v) for v in table.get("per_view_rms_px", ())),
             failed_views=tuple(table.get("failed_views", ())),
-            std_px=tuple(table.get("std_fx_fy_cx_cy_px", (math.nan,) * 4)),  # type: ignore[arg-type]
+            std_px=tuple(table.get("std_fx_fy_cx_cy_px", (math.nan,) * 4)),
             board=(int(board.get("cols", 0)), int(board.get("rows", 0))),
             square_m=float(board.get("square_m", math.nan)),
         )

@@ -280,7 +280,8 @@ def hand_points_m(frames: FloatArray, hand_m: float) -> dict[str, FloatArray]:
         extra = local.ndim - 1
         b = basis.reshape(basis.shape[:-2] + (1,) * extra + (3, 3))
         o = wrist.reshape(wrist.shape[:-1] + (1,) * extra + (3,))
-        return np.einsum("...ij,...j->...i", b, local) + o
+        placed: FloatArray = np.einsum("...ij,...j->...i", b, local) + o
+        return placed
 
     return {
         "palm": place(HAND_POINTS["palm"]),

@@ -29,7 +29,7 @@ def nan_array(*shape: int) -> FloatArray:
 
 
 def _frozen_array(value: object, shape: tuple[int, ...], dtype: type, name: str) -> np.ndarray:
-    arr = np.array(value, dtype=dtype, copy=True)
+    arr: np.ndarray = np.array(value, dtype=dtype, copy=True)
     if arr.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
     arr.flags.writeable = False

@@ -26,7 +26,7 @@ FloatArray = npt.NDArray[np.float64]
 def _normalise(v: FloatArray, *, eps: float = 1e-9) -> FloatArray:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = v / n
+        out: FloatArray = v / n
     out[(n < eps)[..., 0]] = np.nan
     return out
 
@@ -152,10 +152,12 @@ def arm_angle_rad(
     return np.where(sine > min_sine, psi, np.nan)
 
 
-def transform_points(a2b: FloatArray, points_a: FloatArray) -> FloatArray:
+def transform_points(a2b: npt.ArrayLike, points_a: npt.ArrayLike) -> FloatArray:
     """Apply homogeneous transforms ``a2b`` (..., 4, 4) to points (..., 3)."""
     a2b = np.asarray(a2b, float)
-    return np.einsum("...ij,...j->...i", a2b[..., :3, :3], points_a) + a2b[..., :3, 3]
+    points_b: FloatArray = np.einsum("...ij,...j->...i", a2b[..., :3, :3], np.asarray(points_a))
+    points_b += a2b[..., :3, 3]
+    return points_b
 
 
 def quaternions_wxyz_from_matrices(rotations: FloatArray) -> FloatArray:

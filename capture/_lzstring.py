@@ -438,7 +438,7 @@ def compress_to_base64(text: str | None) -> str:
     if text is None:
         return ""
     values = _compress_values(text, 6)
-    out = _B64_CHARS[values].tobytes().decode("ascii")
+    out: str = _B64_CHARS[values].tobytes().decode("ascii")
     return out + "=" * (-len(out) % 4)
 
 
@@ -476,7 +476,8 @@ def compress_to_encoded_uri_component(text: str | None) -> str:
     """``LZString.compressToEncodedURIComponent``: URL-safe alphabet (``+ -``), no padding."""
     if text is None:
         return ""
-    return _URI_CHARS[_compress_values(text, 6)].tobytes().decode("ascii")
+    out: str = _URI_CHARS[_compress_values(text, 6)].tobytes().decode("ascii")
+    return out
 
 
 def decompress_from_encoded_uri_component(

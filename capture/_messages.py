@@ -29,7 +29,8 @@ __all__ = [
 
 
 def _flat(arr: np.ndarray) -> list[float]:
-    return np.asarray(arr, dtype=np.float64).ravel().tolist()  # type: ignore[no-any-return]
+    values: list[float] = np.asarray(arr, dtype=np.float64).ravel().tolist()
+    return values
 
 
 def kinect_frame_to_message(frame: KinectFrame) -> Any:

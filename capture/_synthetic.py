@@ -109,7 +109,8 @@ def _transform(rotation: FloatArray, origin: FloatArray) -> FloatArray:
 def _rot_about(axis: FloatArray, angle: float) -> FloatArray:
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    rotation: FloatArray = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    return rotation
 
 
 #: Axes of a sensor that faces the subject (kinect) or lies before it facing up with +Z

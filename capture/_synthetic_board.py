@@ -113,7 +113,8 @@ def _rotation_about(axis: FloatArray, angle_rad: float) -> FloatArray:
     axis = np.asarray(axis, dtype=np.float64)
     axis = axis / np.linalg.norm(axis)
     k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + np.sin(angle_rad) * k + (1.0 - np.cos(angle_rad)) * (k @ k)
+    rotation: FloatArray = np.eye(3) + np.sin(angle_rad) * k + (1.0 - np.cos(angle_rad)) * (k @ k)
+    return rotation
 
 
 def example_leap2kinect() -> FloatArray:
@@ -248,8 +249,8 @@ def _render(
     )
     special_px = camera.project(_apply(board2optical, special))
     for px, py in special_px[np.all(np.isfinite(special_px), axis=1)]:
-        ix, iy = int(np.floor(px + 0.5)) - x0, int(np.floor(py + 0.5)) - y0
-        same[max(iy - 1, 0) : iy + 2, max(ix - 1, 0) : ix + 2] = False
+        jx, jy = int(np.floor(px + 0.5)) - x0, int(np.floor(py + 0.5)) - y0
+        same[max(jy - 1, 0) : jy + 2, max(jx - 1, 0) : jx + 2] = False
     box = _intensity(board, lab[:-1, :-1])
     iy, ix = np.nonzero(~same)
     offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
@@ -291,7 +292,7 @@ def _faces(board2optical: FloatArray, max_angle_deg: float) -> bool:
     centre = board2optical[:3, 3]
     z_board = board2optical[:3, 2]  # points away from the printed face
     cos_angle = float(z_board @ centre / np.linalg.norm(centre))
-    return cos_angle > np.cos(np.deg2rad(max_angle_deg))
+    return cos_angle > float(np.cos(np.deg2rad(max_angle_deg)))
 
 
 def _sample_board2leap(
@@ -377,7 +378,7 @@ def render_board_views(
         raise ValueError(f"n_views: expected at least 1, got {n_views}")
     leap2kinect = np.asarray(leap2kinect, dtype=np.float64)
     kinect_optical2leap = np.linalg.inv(leap2kinect) @ np.asarray(kinect_optical2kinect)
-    kinect_camera_in_leap = kinect_optical2leap[:3, 3]
+    kinect_camera_in_leap: FloatArray = np.asarray(kinect_optical2leap[:3, 3], np.float64)
     leap2leap_optical = np.linalg.inv(np.asarray(leap_optical2leap, dtype=np.float64))
     leap2kinect_optical = np.linalg.inv(kinect_optical2leap)
     corners = board_corners_m(board.cols, board.rows, board.square_m)

@@ -81,7 +81,7 @@ def plan_reaches(config: SyntheticConfig, rng: np.random.Generator) -> ReachPlan
 
     def draw_posture() -> FloatArray:
         for _ in range(1000):
-            q = NATURAL_POSE_RAD + rng.uniform(-1.0, 1.0, 7) * spread
+            q: FloatArray = NATURAL_POSE_RAD + rng.uniform(-1.0, 1.0, 7) * spread
             if _hand_in_workspace(base2body @ dh_forward_kinematics(dh, q)):
                 return q
         raise RuntimeError("could not draw a reach target inside the workspace")  # pragma: no cover
@@ -227,7 +227,8 @@ class SubjectMotion:
         shoulder2torso[:3, 3] = self.torso_points[KinectJoint.ShoulderRight]
         frames = shoulder2torso @ dh_forward_kinematics(self.dh, np.asarray(q_rad, float))
         fingers = hand_points_m(frames, self.config.arm.hand_m)["fingers"]
-        return 0.5 * (fingers[1, 5] + fingers[0, 5])
+        tcp_m: FloatArray = 0.5 * (fingers[1, 5] + fingers[0, 5])
+        return tcp_m
 
     # -- everything at once ------------------------------------------------------------
 

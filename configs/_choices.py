@@ -7,24 +7,28 @@ through to some default branch without a word.
 
 from __future__ import annotations
 
-import functools
 import typing
-from typing import Any, Literal
+from typing import Literal
 
 __all__ = ["check_choices"]
 
 
-@functools.cache
+_CHOICES: dict[type, dict[str, tuple[object, ...]]] = {}
+
+
 def _choices(cls: type) -> dict[str, tuple[object, ...]]:
+    if cls in _CHOICES:
+        return _CHOICES[cls]
     hints = typing.get_type_hints(cls)
-    return {
+    _CHOICES[cls] = {
         name: typing.get_args(hint)
         for name, hint in hints.items()
         if typing.get_origin(hint) is Literal
     }
+    return _CHOICES[cls]
 
 
-def check_choices(config: Any) -> None:
+def check_choices(config: object) -> None:
     """Raise ``ValueError`` naming the field when a ``Literal`` field holds another value."""
     for name, choices in _choices(type(config)).items():
         value = getattr(config, name)

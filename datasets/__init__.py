@@ -4,6 +4,8 @@
 converts its frames to and from these messages.
 """
 
+from typing import TYPE_CHECKING, Any
+
 from ._atomic import write_text_atomic
 from ._catalog import CATALOG_NAME, Catalog, IocResultRow, SegmentRow, SessionRow
 from ._curate import (
@@ -158,7 +160,19 @@ __all__ = [
     "write_trc",
 ]
 
-# The Rerun view (armcap view): rerun is imported on first use of one of these names.
+# The Rerun view (armcap view): rerun is imported on first use of one of these names
+# (type checkers see them imported).
+if TYPE_CHECKING:  # "as" re-exports them for the type checker
+    from ._view import ViewContents as ViewContents
+    from ._view import check_bind as check_bind
+    from ._view import log_session as log_session
+    from ._view import log_view as log_view
+    from ._view import save_view as save_view
+    from ._view import serve_rrd as serve_rrd
+    from ._view import stop_server as stop_server
+    from ._view_blueprint import default_blueprint as default_blueprint
+    from ._view_live import LiveViewer as LiveViewer
+
 _LAZY_VIEW = {
     "LiveViewer": "._view_live",
     "ViewContents": "._view",
@@ -185,7 +199,7 @@ __all__ += [
 ]
 
 
-def __getattr__(name: str) -> object:
+def __getattr__(name: str) -> Any:
     module = _LAZY_VIEW.get(name)
     if module is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -141,7 +141,7 @@ class BulkWriter:
     def _record(self, record: Header | Metadata | Schema | Channel | Attachment | DataEnd) -> int:
         builder = RecordBuilder()
         record.write(builder)
-        data = builder.end()  # type: ignore[no-untyped-call]
+        data = builder.end()
         at = self._pos
         self._write(data)
         return at
@@ -382,7 +382,7 @@ class BulkWriter:
         summary_offset_start = summary_start + builder.count
         for off in offsets:
             off.write(builder)
-        summary = builder.end()  # type: ignore[no-untyped-call]
+        summary = builder.end()
         crc = zlib.crc32(summary)
         crc = zlib.crc32(
             struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc
@@ -394,5 +394,5 @@ class BulkWriter:
             summary_offset_start=summary_offset_start,
             summary_crc=crc,
         ).write(footer)
-        self._write(footer.end())  # type: ignore[no-untyped-call]
+        self._write(footer.end())
         self._write(MCAP_MAGIC)

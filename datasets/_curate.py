@@ -155,7 +155,7 @@ class _Copier:
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def finish(self) -> None:
-        self.writer.finish()  # type: ignore[no-untyped-call]
+        self.writer.finish()
 
 
 def _attachments(path: Path) -> list[tuple[str, str, bytes, int]]:

@@ -20,7 +20,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from io import BytesIO
-from typing import BinaryIO
+from typing import Any, BinaryIO, Literal, overload
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -42,7 +42,7 @@ __all__ = ["MCAP_MAGIC", "ScanDamage", "ScanItem", "ScanSkipped", "scan_records"
 MCAP_MAGIC = bytes((137, 77, 67, 65, 80, 48, 13, 10))
 _RECORD_PREFIX = struct.Struct("<BQ")
 
-_PARSED = {
+_PARSED: dict[int, Any] = {
     Opcode.HEADER: Header,
     Opcode.FOOTER: Footer,
     Opcode.SCHEMA: Schema,
@@ -109,11 +109,14 @@ def _parse(opcode: int, payload: bytes) -> McapRecord | None:
     cls = _PARSED.get(opcode)
     stream = ReadDataStream(BytesIO(payload))
     if cls is not None:
-        return cls.read(stream)  # type: ignore[attr-defined, no-any-return]
+        record: McapRecord = cls.read(stream)
+        return record
     if opcode == Opcode.MESSAGE:
-        return Message.read(stream, len(payload))
+        message: Message = Message.read(stream, len(payload))
+        return message
     if opcode == Opcode.CHUNK:
-        return Chunk.read(stream)
+        chunk: Chunk = Chunk.read(stream)
+        return chunk
     return None  # indexes, statistics, summary offsets: not needed by a scan
 
 
@@ -127,11 +130,14 @@ def _decompress(compression: str, data: bytes, size: int, *, partial: bool = Fal
             return zstandard.ZstdDecompressor().decompressobj().decompress(data)
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
     if compression == "lz4":
-        import lz4.frame  # type: ignore[import-not-found]
+        import lz4.frame
 
-        if partial:
-            return lz4.frame.LZ4FrameDecompressor().decompress(data)
-        return lz4.frame.decompress(data)
+        out: bytes = (
+            lz4.frame.LZ4FrameDecompressor().decompress(data)
+            if partial
+            else lz4.frame.decompress(data)
+        )
+        return out
     if compression == "":
         return data
     raise ValueError(f"unknown chunk compression {compression!r}")
@@ -192,6 +198,18 @@ def _salvage_chunk(payload: bytes) -> list[McapRecord]:
         return _records_in(data, strict=False)
     except Exception:  # damage beyond truncation: keep nothing of this chunk
         return []
+
+
+@overload
+def scan_records(
+    f: BinaryIO, *, file_size: int, skip_damaged_chunks: Literal[False] = False
+) -> Iterator[ScanItem | ScanDamage]: ...
+
+
+@overload
+def scan_records(
+    f: BinaryIO, *, file_size: int, skip_damaged_chunks: bool
+) -> Iterator[ScanItem | ScanSkipped | ScanDamage]: ...
 
 
 def scan_records(

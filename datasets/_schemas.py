@@ -189,7 +189,7 @@ def _build_file() -> descriptor_pb2.FileDescriptorProto:
         for number, (field_name, type_name, label) in enumerate(fields, start=1):
             field = msg.field.add(name=field_name, number=number, json_name=field_name)
             if type_name in _SCALARS:
-                field.type = _SCALARS[type_name]  # type: ignore[assignment]
+                field.type = _SCALARS[type_name]
             else:
                 field.type = _F.TYPE_MESSAGE
                 field.type_name = f".{ARMCAP_PACKAGE}.{type_name}"

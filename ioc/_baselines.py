@@ -223,8 +223,8 @@ def cartesian_linear_motion(
     """
     q0 = np.asarray(q_start_rad, dtype=np.float64)
     q1 = np.asarray(q_end_rad, dtype=np.float64)
-    (p0, r0), (p1, r1) = (functions.tcp_pose(q0), functions.tcp_pose(q1))
-    p0, p1 = np.array(p0).ravel(), np.array(p1).ravel()
+    (p0_dm, r0), (p1_dm, r1) = (functions.tcp_pose(q0), functions.tcp_pose(q1))
+    p0, p1 = np.array(p0_dm).ravel(), np.array(p1_dm).ravel()
     sigma = np.linspace(0.0, 1.0, path_samples)
     slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([np.array(r0), np.array(r1)])))
     rotations = slerp(sigma).as_matrix()

@@ -60,7 +60,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal, NamedTuple, cast
 
 import nlopt
 import numpy as np
@@ -214,7 +214,11 @@ class ReferenceMotion:
         """
         path = Path(path)
         try:
-            data = np.genfromtxt(path, delimiter=",", names=True, dtype=np.float64)
+            # names=True gives a structured array (numpy's stubs say float64)
+            data = cast(
+                "npt.NDArray[np.void]",
+                np.genfromtxt(path, delimiter=",", names=True, dtype=np.float64),
+            )
         except (OSError, ValueError) as exc:
             raise ReferenceFormatError(f"{path}: cannot read reference CSV: {exc}") from None
         names = data.dtype.names or ()
@@ -551,10 +555,11 @@ class _Problem:
         """Rescale onto the fixed sum (sum_fixed; the motion depends only on ratios)."""
         if not self.sum_fixed:
             return np.asarray(x, dtype=np.float64)
-        return np.asarray(x) - np.log(self.weight_sum(np.asarray(x)) / self.total)
+        shift = float(np.log(self.weight_sum(np.asarray(x)) / self.total))
+        return np.asarray(x, np.float64) - shift
 
     def to_ratios(self, x: FloatArray) -> FloatArray:
-        return np.asarray(x[:-1]) - x[-1]
+        return np.asarray(x[:-1], np.float64) - float(x[-1])
 
     def from_ratios(self, y: FloatArray) -> FloatArray:
         ref = np.log(self.total) - np.log(self.time_group + np.sum(np.exp(y)))
@@ -880,7 +885,9 @@ def fit_weights(
     tic = time.perf_counter()
     nan_rmse = {"path_mm": float("nan"), "arm_angle_deg": float("nan"), "duration_s": float("nan")}
 
-    def failed(weights: Mapping[str, float], message: str, evals: int, runs: tuple) -> IocFit:
+    def failed(
+        weights: Mapping[str, float], message: str, evals: int, runs: tuple[Any, ...]
+    ) -> IocFit:
         return IocFit(
             weights,
             False,

@@ -157,7 +157,9 @@ def _rotation(axis: npt.NDArray[np.float64], q: ca.SX) -> ca.SX:
     return ca.DM.eye(3) + s * k + (1 - c) * ca.mtimes(k, k)
 
 
-def _act_inv_motion(rot: ca.SX, trans: ca.SX, lin: ca.SX, ang: ca.SX) -> tuple[ca.SX, ca.SX]:
+def _act_inv_motion(
+    rot: ca.SX | ca.DM, trans: ca.SX | ca.DM, lin: ca.SX, ang: ca.SX
+) -> tuple[ca.SX, ca.SX]:
     """Motion (lin, ang) of the parent frame expressed in the child frame (rot, trans)."""
     rt = rot.T
     return ca.mtimes(rt, lin - ca.cross(trans, ang)), ca.mtimes(rt, ang)
@@ -236,7 +238,7 @@ class _Pass:
             f_lin = f_lin + ca.cross(v_ang, h_lin)
             f_ang = f_ang + ca.cross(v_ang, h_ang) + ca.cross(v_lin, h_lin)
             forces.append([f_lin, f_ang])
-        tau = [None] * len(joints)
+        tau: list[ca.SX] = [ca.SX(0)] * len(joints)  # each set below
         for i in reversed(range(len(joints))):
             jt = joints[i]
             f_lin, f_ang = forces[i]
@@ -248,7 +250,7 @@ class _Pass:
         return ca.vertcat(*tau)
 
     def kinetic_energy(self, joints: list[_Joint]) -> ca.SX:
-        ke = 0
+        ke = ca.SX(0)
         for i, jt in enumerate(joints):
             v_lin, v_ang = self.v[i]
             h_lin, h_ang = _inertia_times(jt, v_lin, v_ang)

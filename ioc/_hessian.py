@@ -59,6 +59,8 @@ def _sample_function(
     q, qd, u, h = y[:n], y[n : 2 * n], y[2 * n : 3 * n], y[3 * n]
     a_part: Any = 0
     b_part: Any = 0
+    a_s: ca.SX | None
+    ke: ca.SX | None
     if "energy" in terms:
         a_s, tau, ke = fns.knot_terms(q, qd, u)
         x = qd * tau
@@ -70,8 +72,10 @@ def _sample_function(
         a_s = fns.tcp_acceleration(q, qd, u) if "hand_acceleration" in terms else None
         ke = fns.kinetic_energy(q, qd) if "geodesic" in terms else None
     if "hand_acceleration" in terms:
+        assert a_s is not None
         a_part = a_part + c[0] * ca.dot(a_s, a_s)
     if "geodesic" in terms:
+        assert ke is not None
         a_part = a_part + c[1] * ke
     phi = h * a_part + b_part
     hess, grad = ca.hessian(phi, y)

@@ -79,7 +79,7 @@ HUMAN_NATURAL_Q_DEG = (120.0, 120.0, -30.0, 0.0, 0.0, 0.0, 0.0)
 """The thesis's natural initial guess, degrees."""
 
 # mass %, COM % from proximal joint, radii of gyration % (sagittal, transverse, longitudinal)
-_DE_LEVA = {
+_DE_LEVA: dict[str, dict[str, tuple[float, ...]]] = {
     "male": {
         "upper_arm": (2.71, 57.72, 28.5, 26.9, 15.8),
         "forearm": (1.62, 45.74, 27.6, 26.5, 12.1),

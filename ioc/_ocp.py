@@ -296,6 +296,8 @@ def _interval_function(
     ke: list[Any] | None = [] if "geodesic" in terms else None
     power: list[Any] = []
     sample_w: list[Any] = []
+    a_s: ca.SX | None
+    ke_s: ca.SX | None
     for tau_s, w_s in zip(nodes, gl_weights, strict=True):
         u_s = u0
         qd_s = qd0 + h * tau_s * u0
@@ -429,7 +431,7 @@ class _Structure:
         self.ubx = np.concatenate([uz.ravel(order="F"), np.full(n_s * (k - 1), np.inf)])
 
         nlp = {"x": self.w, "p": params, "f": objective, "g": ca.vertcat(*g)}
-        opts = {
+        opts: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
@@ -509,7 +511,7 @@ class _Structure:
     def warm_solver(self) -> Any:
         """Solver that starts from given primal and dual values (built on first use)."""
         if self._warm_solver is None:
-            opts = dict(self._opts)
+            opts: dict[str, Any] = dict(self._opts)
             opts.update(
                 {
                     "ipopt.warm_start_init_point": "yes",
@@ -622,7 +624,7 @@ class PointToPointOcp:
                 "f": ca.sumsqr(q - q_ref),
                 "g": ca.vertcat(*g),
             }
-            opts = {
+            opts: dict[str, Any] = {
                 "print_time": False,
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
@@ -650,7 +652,7 @@ class PointToPointOcp:
         sol = solver(x0=x0, p=p, lbx=fns.lower_rad, ubx=fns.upper_rad, lbg=lbg, ubg=ubg)
         q_sol = np.array(sol["x"]).ravel()
         p_sol, r_sol = fns.tcp_pose(q_sol)
-        err = np.linalg.norm(np.array(p_sol).ravel() - target.position_m)
+        err = float(np.linalg.norm(np.array(p_sol).ravel() - target.position_m))
         if orient:
             err = max(err, _rotation_angle(np.array(r_sol), np.asarray(target.rotation)))
         if swivel:
@@ -660,7 +662,7 @@ class PointToPointOcp:
             err = err if np.hypot(sin_p, cos_p) > 1e-6 else np.inf
         stats = solver.stats()
         ok = bool(stats["success"]) and err < 1e-6
-        return ok, q_sol, str(stats["return_status"])
+        return ok, np.asarray(q_sol, np.float64), str(stats["return_status"])
 
     def _ik_seeds(self) -> list[FloatArray]:
         """The natural pose and :data:`_IK_SEEDS` fixed pseudo-random poses within the limits."""
@@ -797,15 +799,23 @@ class PointToPointOcp:
                 )
             path = (path_s, path_q)
             ends.extend([path_q[0], path_q[-1]])
-        kwargs = {
-            "q_start_guess_rad": q_start_guess_rad,
-            "q_end_guess_rad": q_end_guess_rad,
-            "ends": ends,
-            "path": path,
-        }
-        first = self._solve_once(
-            start, end, weights, initial=initial, duration_guess_s=duration_guess_s, **kwargs
-        )
+
+        def solve_once(
+            duration_guess_s: float | None, initial: OcpResult | None = None
+        ) -> OcpResult:
+            return self._solve_once(
+                start,
+                end,
+                weights,
+                q_start_guess_rad=q_start_guess_rad,
+                q_end_guess_rad=q_end_guess_rad,
+                initial=initial,
+                duration_guess_s=duration_guess_s,
+                ends=ends,
+                path=path,
+            )
+
+        first = solve_once(duration_guess_s, initial)
         if (
             initial is not None
             or first.message in _NO_RETRY_STATUSES
@@ -815,9 +825,7 @@ class PointToPointOcp:
         t0 = self.config.t_guess_s if duration_guess_s is None else float(duration_guess_s)
         attempts = [first]
         for factor in _RETRY_DURATION_FACTORS:
-            attempts.append(
-                self._solve_once(start, end, weights, duration_guess_s=t0 * factor, **kwargs)
-            )
+            attempts.append(solve_once(t0 * factor))
             if attempts[-1].message == "Solve_Succeeded":
                 break
         converged = [r for r in attempts if r.converged]

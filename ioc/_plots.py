@@ -43,7 +43,8 @@ def _reference_speed(ref: ReferenceMotion) -> FloatArray:
     """TCP speed of a sampled reference (m/s), by central differences in time."""
     t = ref.s * ref.duration_s
     v = np.gradient(ref.tcp_positions_m, t, axis=0)
-    return np.linalg.norm(v, axis=1)
+    speed_m_s: FloatArray = np.linalg.norm(v, axis=1)
+    return speed_m_s
 
 
 def plot_fit(

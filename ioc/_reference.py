@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -86,7 +87,8 @@ def rotation_from_rpy_deg(rpy_deg: npt.ArrayLike) -> FloatArray:
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
+    rotation: FloatArray = rz @ ry @ rx
+    return rotation
 
 
 def reference_body2base(config: IocConfig) -> tuple[FloatArray, float]:
@@ -186,17 +188,15 @@ def read_segment_samples(
                     "needed: run armcap process)"
                 )
         left = reader.session.get("arm", "right") == "left"
-        window = {"start_ns": seg.start_ns, "end_ns": seg.end_ns + 1}
-        tcp = {m.message.time_ns: m.message for m in reader.messages(TOPIC_TCP, **window)}
-        body = {m.message.time_ns: m.message for m in reader.messages(TOPIC_BODY_FRAME, **window)}
-        joints = {
-            m.message.time_ns: m.message for m in reader.messages(TOPIC_FUSED_JOINTS, **window)
-        }
-        angle = {}
-        if TOPIC_ARM_ANGLE in reader.topics:
-            angle = {
-                m.message.time_ns: m.message for m in reader.messages(TOPIC_ARM_ANGLE, **window)
-            }
+
+        def by_time(topic: str) -> dict[int, Any]:
+            window = reader.messages(topic, start_ns=seg.start_ns, end_ns=seg.end_ns + 1)
+            return {m.message.time_ns: m.message for m in window}
+
+        tcp = by_time(TOPIC_TCP)
+        body = by_time(TOPIC_BODY_FRAME)
+        joints = by_time(TOPIC_FUSED_JOINTS)
+        angle = by_time(TOPIC_ARM_ANGLE) if TOPIC_ARM_ANGLE in reader.topics else {}
     times = np.array(sorted(tcp), dtype=np.int64)
     n = len(times)
     side = "Left" if left else "Right"

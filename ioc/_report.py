@@ -115,11 +115,12 @@ def batch_report(root: str | Path, *, model: str | None = None) -> BatchReport:
     with Catalog(root) as cat:
         sessions = {s.path: s for s in cat.sessions()}
         rows = cat.ioc_results(model=model)
-    fits, failures = [], []
+    fits: list[dict[str, Any]] = []
+    failures: list[dict[str, Any]] = []
     for row in rows:
         info = sessions.get(row.session)
         data = _load(root, row.result_path, cache, unreadable)
-        ref = next(
+        ref: Mapping[str, Any] = next(
             (
                 r
                 for r in data.get("references", [])
@@ -128,7 +129,7 @@ def batch_report(root: str | Path, *, model: str | None = None) -> BatchReport:
             {},
         )
         ident = data.get("identifiability")
-        fit = {
+        fit: dict[str, Any] = {
             "session": row.session,
             "segment": row.seg_index,
             "subject": info.subject if info else "",

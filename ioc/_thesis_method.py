@@ -97,7 +97,7 @@ class _Shooting:
         self.s_nodes = np.linspace(0.0, 1.0, N_NODES)
         self.simulations = 0
         # objective and constraint finite differences step to the same points: share them
-        self._cache: dict[bytes, Any] = {}
+        self._cache: dict[bytes, tuple[list[FloatArray], float, list[Any]]] = {}
         self._knot = fns.knot_terms
 
     def split(self, x: FloatArray) -> tuple[float, list[FloatArray], FloatArray]:
@@ -112,16 +112,16 @@ class _Shooting:
         return duration, states, u_nodes
 
     def integrand(self, q: FloatArray, qd: FloatArray, u: FloatArray) -> float:
-        a, tau, ke = self._knot(q, qd, u)
-        a = np.asarray(a).ravel()
+        a_dm, tau, ke = self._knot(q, qd, u)
+        a = np.asarray(a_dm).ravel()
         power = qd * np.asarray(tau).ravel()
         al = self.alpha
-        value = al[0]
+        value = float(al[0])
         value += al[1] * float(u @ u)
         value += al[3] * float(a @ a)
         value += al[4] * 2.0 * float(ke)
         value += al[5] * float(np.sum(power * np.tanh(power / self.mu)))
-        return value
+        return float(value)
 
     def rhs(self, duration: float, control: PchipInterpolator) -> Callable[[float, Any], Any]:
         n = self.n
@@ -331,8 +331,8 @@ def dense_cost(
     wt = np.tile(0.5 * w * h, pieces)
     q, qd, u = trajectory(t.ravel())
     m = len(wt)
-    a, tau, ke = functions.knot_terms.map(m)(q.T, qd.T, u.T)
-    a, tau, ke = np.asarray(a), np.asarray(tau), np.asarray(ke).ravel()
+    a_dm, tau_dm, ke_dm = functions.knot_terms.map(m)(q.T, qd.T, u.T)
+    a, tau, ke = np.asarray(a_dm), np.asarray(tau_dm), np.asarray(ke_dm).ravel()
     integrands = {
         "time": np.ones(m),
         "angle_acceleration": np.sum(u * u, axis=1),

@@ -493,13 +493,14 @@ def smooth_banded(
             # first step only the rows the last re-solve rescored (and their neighbours)
             # can change: the others are not judged again
             whole = windows is None or not p.sorted
-            idx = np.empty(p.ok.size if whole else _window_rows(p, windows), np.int64)
+            judged = no_windows if windows is None or whole else windows
+            idx = np.empty(p.ok.size if whole else _window_rows(p, judged), np.int64)
             is_new = np.empty(idx.size, bool)
             cnt = -1
             while cnt < 0:  # -1: the windows' bound was too small (never expected)
                 cnt = kern.gate_changes(
                     d2, p.ok, gated[i], threshold, p.node, p.on_node, p.points,
-                    *(no_windows if whole else windows), whole, idx, is_new,
+                    *judged, whole, idx, is_new,
                 )  # fmt: skip
                 if cnt < 0:
                     whole = True
@@ -609,7 +610,8 @@ def _place_set(
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(var) & finite_points(z) & inside[:, None]
         node = k.astype(np.int64)
-        return _Placed(np.zeros((1, 2 * d)), z, var, ok, node, pts, True, False, ok.any(axis=0))
+        seen = np.asarray(ok.any(axis=0), bool)
+        return _Placed(np.zeros((1, 2 * d)), z, var, ok, node, pts, True, False, seen)
     from . import _smoother_kernels as kern
 
     k = np.empty(t.size, np.int64)
@@ -785,7 +787,9 @@ class _System:
         else:
             kern.accumulate_at(mi, ci, *args)
 
-    def _args(self) -> tuple[FloatArray, ...]:
+    def _args(
+        self,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, IntArray]:
         return (self.qi, self.ftqf, self.ftqi, self.wl, self.p0i, self.start_id)
 
     def _off_args(self) -> tuple[npt.NDArray[np.generic], ...]:

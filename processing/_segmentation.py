@@ -410,7 +410,10 @@ def tcp_leap_seen(joint_flags: npt.NDArray[np.uint8], *, arm: str) -> npt.NDArra
         raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
     side = "Right" if arm == "right" else "Left"
     tcp_joints = [int(KinectJoint["HandTip" + side]), int(KinectJoint["Thumb" + side])]
-    return np.all((flags[:, tcp_joints] & np.uint8(JointFlag.LEAP)) != 0, axis=1)
+    seen: npt.NDArray[np.bool_] = np.all(
+        (flags[:, tcp_joints] & np.uint8(JointFlag.LEAP)) != 0, axis=1
+    )
+    return seen
 
 
 #: Half-width of the window around a boundary that :func:`boundary_leap_fractions` looks at.
@@ -995,8 +998,8 @@ def segment_motions(
     ref_m2 = noise_m2[0]
     # Weights in units of the TCP's pause noise: each point by its own (a noise-free TCP,
     # whose pauses show no noise, leaves the other points without weight).
-    ratio = np.where(noise_m2 > 0, ref_m2 / np.where(noise_m2 > 0, noise_m2, 1.0), 1.0)
-    weight = np.where(points_valid, ratio[None, :] / points_scale**2, 0.0)
+    noise_ratio = np.where(noise_m2 > 0, ref_m2 / np.where(noise_m2 > 0, noise_m2, 1.0), 1.0)
+    weight = np.where(points_valid, noise_ratio[None, :] / points_scale**2, 0.0)
     filled = np.where(points_valid[..., None], points, 0.0)
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
     huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
