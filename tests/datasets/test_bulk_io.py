@@ -7,9 +7,13 @@ messages in a processed file, and a file the plain ``mcap`` library reads with C
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import IO, Any, Literal, NoReturn
+
 import numpy as np
+import numpy.typing as npt
 import pytest
-from armcap.capture import record_session
+from armcap.capture import SyntheticSession, record_session
 from armcap.configs import CaptureConfig
 from armcap.datasets import (
     TOPIC_KINECT_FRAMES,
@@ -20,7 +24,9 @@ from armcap.datasets import (
     DatasetReader,
     DatasetWriter,
     FusedJoints,
+    KinectArrays,
     KinectFrame,
+    LeapArrays,
     LeapFrame,
     Segment,
     Tcp,
@@ -40,16 +46,25 @@ from armcap.datasets._wire import (
 from armcap.processing import process_file
 from mcap.reader import make_reader
 from mcap.records import Channel, Schema
+from mcap.summary import Summary
 from mcap_protobuf.decoder import DecoderFactory
+
+# per topic (log time, publish time, bytes), metadata, attachments, per topic (schema, metadata)
+_Contents = tuple[
+    dict[str, list[tuple[int, int, bytes]]],
+    dict[str, dict[str, str]],
+    dict[str, bytes],
+    dict[str, tuple[str, dict[str, str]]],
+]
 
 EDGE_TIMES = np.array([0, 1, 127, 128, 16_383, 16_384, -1, -(2**40), 2**62, 2**63 - 1])
 
 
-def _rows(buf, offsets):
+def _rows(buf: npt.NDArray[np.uint8], offsets: npt.NDArray[np.int64]) -> list[bytes]:
     return [bytes(buf[offsets[i] : offsets[i + 1]]) for i in range(len(offsets) - 1)]
 
 
-def test_derived_message_bytes_equal_protobuf_serialisation():
+def test_derived_message_bytes_equal_protobuf_serialisation() -> None:
     rng = np.random.default_rng(0)
     n = EDGE_TIMES.size
     pos = rng.normal(size=(n, 25, 3))
@@ -102,7 +117,7 @@ def test_derived_message_bytes_equal_protobuf_serialisation():
             )
 
 
-def test_decode_fields_reads_back_varints_and_rejects_truncation():
+def test_decode_fields_reads_back_varints_and_rejects_truncation() -> None:
     buf, offsets = assemble([varint_piece(1, EDGE_TIMES), varint_piece(7, EDGE_TIMES[::-1])], 10)
     padded = np.concatenate([buf, np.zeros(PAD_BYTES, np.uint8)])
     fields = decode_fields(padded, offsets[:-1], offsets[1:])
@@ -116,7 +131,7 @@ def test_decode_fields_reads_back_varints_and_rejects_truncation():
         fields.select(1, 2)
 
 
-def _kinect_frames(rng, n):
+def _kinect_frames(rng: np.random.Generator, n: int) -> list[Any]:
     out = []
     for i in range(n):
         msg = KinectFrame(device_time_ns=10**15 + i * 33_333_333, frame_index=i)
@@ -136,7 +151,7 @@ def _kinect_frames(rng, n):
     return out
 
 
-def _leap_frames(rng, n):
+def _leap_frames(rng: np.random.Generator, n: int) -> list[Any]:
     out = []
     for i in range(n):
         msg = LeapFrame(device_time_ns=i * 9_000_000, frame_id=i)
@@ -160,7 +175,7 @@ def _leap_frames(rng, n):
 
 
 @pytest.fixture
-def raw_file(tmp_path):
+def raw_file(tmp_path: Path) -> Path:
     rng = np.random.default_rng(7)
     path = tmp_path / "raw.mcap"
     kin, leap = _kinect_frames(rng, 120), _leap_frames(rng, 400)
@@ -173,7 +188,7 @@ def raw_file(tmp_path):
     return path
 
 
-def _assert_same(a, b):
+def _assert_same(a: KinectArrays | LeapArrays, b: KinectArrays | LeapArrays) -> None:
     for name in a.__slots__:
         x, y = getattr(a, name), getattr(b, name)
         if isinstance(x, np.ndarray):
@@ -184,10 +199,13 @@ def _assert_same(a, b):
 
 
 @pytest.mark.parametrize(("body_id", "side"), [(None, None), (9, "left"), (5, "right")])
-def test_bulk_arrays_equal_message_by_message_arrays(raw_file, body_id, side):
+def test_bulk_arrays_equal_message_by_message_arrays(
+    raw_file: Path, body_id: int | None, side: Literal["left", "right"] | None
+) -> None:
     with DatasetReader(raw_file) as reader:
         assert reader.bulk_readable and reader.info.chunk_count > 3
         kinect, leap = reader.read_raw_arrays(body_id=body_id, side=side)
+        assert leap is not None
         slow_k = kinect_arrays(
             list(reader.messages(TOPIC_KINECT_FRAMES)), body_id=body_id, path=raw_file
         )
@@ -204,7 +222,7 @@ def test_bulk_arrays_equal_message_by_message_arrays(raw_file, body_id, side):
     assert leap.present.sum() == (sum(1 for i in range(400) if i % 5 and (side != "left" or i % 2)))
 
 
-def test_unexpected_layout_falls_back_to_message_decoding(tmp_path):
+def test_unexpected_layout_falls_back_to_message_decoding(tmp_path: Path) -> None:
     path = tmp_path / "odd.mcap"
     with DatasetWriter(path, fsync=False) as w:
         for i in range(5):
@@ -218,7 +236,7 @@ def test_unexpected_layout_falls_back_to_message_decoding(tmp_path):
         reader.read_kinect_arrays()  # the old path's error, not a silently wrong array
 
 
-def test_bulk_writer_chunks_are_readable_by_mcap_with_crcs(tmp_path):
+def test_bulk_writer_chunks_are_readable_by_mcap_with_crcs(tmp_path: Path) -> None:
     path = tmp_path / "bulk.mcap"
     n = 3000
     t = np.arange(n, dtype=np.int64) * 1000 + 5
@@ -252,15 +270,16 @@ def test_bulk_writer_chunks_are_readable_by_mcap_with_crcs(tmp_path):
         ]
         summary = reader.get_summary()
     assert got == [(int(t[i]), int(t[i]) + 1, i) for i in range(n)]
+    assert summary is not None
     assert len(summary.chunk_indexes) > 5
-    with DatasetReader(path) as reader:
-        assert reader.info.topics[TOPIC_SEGMENTS].messages == n
-        window = list(reader.messages(TOPIC_SEGMENTS, start_ns=int(t[100]), end_ns=int(t[200])))
+    with DatasetReader(path) as ds_reader:
+        assert ds_reader.info.topics[TOPIC_SEGMENTS].messages == n
+        window = list(ds_reader.messages(TOPIC_SEGMENTS, start_ns=int(t[100]), end_ns=int(t[200])))
         assert [m.message.index for m in window] == list(range(100, 200))
 
 
 @pytest.fixture(scope="module")
-def synthetic_raw(tmp_path_factory):
+def synthetic_raw(tmp_path_factory: pytest.TempPathFactory) -> tuple[SyntheticSession, Path]:
     from armcap.capture import generate_session
     from armcap.configs import SyntheticConfig
 
@@ -270,7 +289,7 @@ def synthetic_raw(tmp_path_factory):
     return s, path
 
 
-def _messages(path):
+def _messages(path: Path) -> _Contents:
     with DatasetReader(path) as reader:
         return (
             {
@@ -286,10 +305,16 @@ def _messages(path):
         )
 
 
-def test_bulk_processed_file_equals_message_by_message_file(synthetic_raw, tmp_path, monkeypatch):
+def test_bulk_processed_file_equals_message_by_message_file(
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     s, raw = synthetic_raw
     fast, slow = tmp_path / "fast.mcap", tmp_path / "slow.mcap"
-    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False, "calibration_toml": "x = 1\n"}
+    kwargs: dict[str, Any] = {
+        "leap2kinect": s.truth.leap2kinect,
+        "fsync": False,
+        "calibration_toml": "x = 1\n",
+    }
     result = process_file(raw, fast, **kwargs)
     with monkeypatch.context() as m:
         m.setattr(DatasetReader, "bulk_readable", property(lambda self: False))
@@ -303,9 +328,11 @@ def test_bulk_processed_file_equals_message_by_message_file(synthetic_raw, tmp_p
     assert n == sum(len(v) for v in a[0].values())
 
 
-def test_processing_a_processed_dataset_replaces_its_derived_topics(synthetic_raw, tmp_path):
+def test_processing_a_processed_dataset_replaces_its_derived_topics(
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path
+) -> None:
     s, raw = synthetic_raw
-    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
+    kwargs: dict[str, Any] = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
     once, twice = tmp_path / "once.mcap", tmp_path / "twice.mcap"
     process_file(raw, once, **kwargs)
     process_file(once, twice, **kwargs)
@@ -314,7 +341,7 @@ def test_processing_a_processed_dataset_replaces_its_derived_topics(synthetic_ra
     assert a[0] == b[0]
 
 
-def _copy_without_summary(src, dst, *, chunk_index_only=False):
+def _copy_without_summary(src: Path, dst: Path, *, chunk_index_only: bool = False) -> None:
     from mcap.writer import IndexType, Writer
 
     with src.open("rb") as f, dst.open("wb") as out:
@@ -333,9 +360,10 @@ def _copy_without_summary(src, dst, *, chunk_index_only=False):
         with DatasetReader(src) as raw:
             for name, record in raw.metadata.items():
                 w.add_metadata(name, dict(record))
-        ids = {}
+        ids: dict[int, int] = {}
         for schema, channel, msg in reader.iter_messages(log_time_order=False):
             if channel.id not in ids:
+                assert schema is not None
                 sid = w.register_schema(schema.name, schema.encoding, schema.data)
                 ids[channel.id] = w.register_channel(
                     channel.topic, channel.message_encoding, sid, dict(channel.metadata)
@@ -346,29 +374,33 @@ def _copy_without_summary(src, dst, *, chunk_index_only=False):
 
 @pytest.mark.parametrize("chunk_index_only", [False, True])
 def test_file_without_summary_is_processed_message_by_message(
-    synthetic_raw, tmp_path, chunk_index_only
-):
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, chunk_index_only: bool
+) -> None:
     s, raw = synthetic_raw
     plain = tmp_path / "nosummary.mcap"
     _copy_without_summary(raw, plain, chunk_index_only=chunk_index_only)
     with DatasetReader(plain) as r:
         # no summary, or a summary without message indexes: no bulk path
         assert r.info.from_summary == chunk_index_only and not r.bulk_readable
-    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
+    kwargs: dict[str, Any] = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
     process_file(raw, tmp_path / "a.mcap", **kwargs)
     process_file(plain, tmp_path / "b.mcap", **kwargs)
     a, b = _messages(tmp_path / "a.mcap"), _messages(tmp_path / "b.mcap")
     assert a[0] == b[0] and a[3] == b[3]
 
 
-def test_truncated_bulk_file_is_recoverable(synthetic_raw, tmp_path):
+def test_truncated_bulk_file_is_recoverable(
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path
+) -> None:
     s, raw = synthetic_raw
     out = tmp_path / "out.mcap"
     process_file(raw, out, leap2kinect=s.truth.leap2kinect, fsync=False)
     whole = out.read_bytes()
     half = tmp_path / "half.mcap"
     with out.open("rb") as f:
-        last = max(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
+        summary = make_reader(f).get_summary()
+        assert summary is not None
+        last = max(c.chunk_start_offset for c in summary.chunk_indexes)
     half.write_bytes(whole[: last + 100])  # inside the last chunk (/derived/arm_angle)
     recover(half, tmp_path / "fixed.mcap")
     with DatasetReader(tmp_path / "fixed.mcap") as r:
@@ -380,18 +412,20 @@ def test_truncated_bulk_file_is_recoverable(synthetic_raw, tmp_path):
 
 
 def test_a_failed_bulk_write_leaves_the_previous_output_and_no_partial_file(
-    synthetic_raw, tmp_path, monkeypatch
-):
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from armcap.datasets import DatasetWriteError, _processed
 
     s, raw = synthetic_raw
     out = tmp_path / "dataset.mcap"
-    kwargs = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
+    kwargs: dict[str, Any] = {"leap2kinect": s.truth.leap2kinect, "fsync": False}
     process_file(raw, out, **kwargs)
     before = out.read_bytes()
     real_write = _processed._write
 
-    def half_then_fail(raw_reader, summary, stream, *args):
+    def half_then_fail(
+        raw_reader: DatasetReader, summary: Summary, stream: IO[bytes], *args: Any
+    ) -> NoReturn:
         real_write(raw_reader, summary, stream, *args)
         stream.truncate(stream.tell() // 2)
         raise OSError(28, "No space left on device")

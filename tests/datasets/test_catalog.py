@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
+from typing import Any
 
 import pytest
 from armcap._cli import main
@@ -14,6 +16,7 @@ from armcap.datasets import (
     DatasetError,
     DatasetWriter,
     SegmentRecord,
+    SegmentRow,
     Tcp,
     session_metadata,
     write_segments,
@@ -23,7 +26,7 @@ T0 = 10**12
 DT = 10_000_000
 
 
-def _session(path, subject, task, n_segments):
+def _session(path: Path, subject: str, task: str, n_segments: int) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with DatasetWriter(
         path, metadata=session_metadata(subject=subject, task=task), fsync=False
@@ -43,14 +46,14 @@ def _session(path, subject, task, n_segments):
     return path
 
 
-def _dump(catalog):
+def _dump(catalog: Catalog) -> tuple[list[dict[str, Any]], list[SegmentRow]]:
     return (
         [r.to_json_dict() for r in catalog.sessions()],
         catalog.segments(),
     )
 
 
-def test_rebuild_equals_incremental_and_tracks_changes(tmp_path) -> None:
+def test_rebuild_equals_incremental_and_tracks_changes(tmp_path: Path) -> None:
     _session(tmp_path / "s01" / "a.mcap", "s01", "reach", 2)
     with Catalog(tmp_path) as cat:
         assert cat.update() == {"added": 1, "updated": 0, "removed": 0, "unchanged": 0}
@@ -74,7 +77,7 @@ def test_rebuild_equals_incremental_and_tracks_changes(tmp_path) -> None:
     assert segments[-1].duration_s == pytest.approx(0.3)
 
 
-def test_deleted_and_corrupt_files(tmp_path) -> None:
+def test_deleted_and_corrupt_files(tmp_path: Path) -> None:
     a = _session(tmp_path / "a.mcap", "s01", "reach", 1)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(a.read_bytes()[:300])
@@ -88,7 +91,7 @@ def test_deleted_and_corrupt_files(tmp_path) -> None:
         assert cat.segments() == []
 
 
-def test_ioc_results_keyed_and_kept_across_rebuilds(tmp_path) -> None:
+def test_ioc_results_keyed_and_kept_across_rebuilds(tmp_path: Path) -> None:
     _session(tmp_path / "a.mcap", "s01", "reach", 2)
     with Catalog(tmp_path) as cat:
         cat.update()
@@ -106,7 +109,7 @@ def test_ioc_results_keyed_and_kept_across_rebuilds(tmp_path) -> None:
     assert (tmp_path / CATALOG_NAME).is_file()
 
 
-def test_cli_catalog_lists_and_filters(tmp_path, capsys) -> None:
+def test_cli_catalog_lists_and_filters(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _session(tmp_path / "a.mcap", "s01", "reach", 2)
     _session(tmp_path / "b.mcap", "s02", "wave", 0)
     assert main(["dataset", "catalog", str(tmp_path)]) == 0
@@ -122,7 +125,7 @@ def test_cli_catalog_lists_and_filters(tmp_path, capsys) -> None:
     assert "not a folder" in capsys.readouterr().err
 
 
-def test_quality_date_and_filters(tmp_path) -> None:
+def test_quality_date_and_filters(tmp_path: Path) -> None:
     _session(tmp_path / "a.mcap", "s01", "reach", 2)
     _session(tmp_path / "b.mcap", "s02", "wave", 0)
     dated = tmp_path / "c.mcap"
@@ -152,7 +155,7 @@ def test_quality_date_and_filters(tmp_path) -> None:
             cat.sessions(quality="bad")  # type: ignore[arg-type]
 
 
-def test_readonly_stale_and_an_older_catalog(tmp_path) -> None:
+def test_readonly_stale_and_an_older_catalog(tmp_path: Path) -> None:
     import sqlite3
 
     with pytest.raises(DatasetError, match="no catalog yet: run 'armcap dataset index"):
@@ -184,7 +187,7 @@ def test_readonly_stale_and_an_older_catalog(tmp_path) -> None:
         assert cat.get_ioc_result("a.mcap", 0, "yumi") is not None  # IOC results kept
 
 
-def test_cli_index_then_ls(tmp_path, capsys) -> None:
+def test_cli_index_then_ls(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _session(tmp_path / "s01" / "a.mcap", "s01", "reach", 2)
     _session(tmp_path / "s02" / "b.mcap", "s02", "wave", 0)
     assert main(["dataset", "ls", str(tmp_path)]) == 2
@@ -217,7 +220,9 @@ def test_cli_index_then_ls(tmp_path, capsys) -> None:
     assert "s0" not in capsys.readouterr().out.splitlines()[-1]  # only the header
 
 
-def test_a_damaged_catalog_is_one_clear_line_and_left_alone(tmp_path, capsys) -> None:
+def test_a_damaged_catalog_is_one_clear_line_and_left_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     # Before: sqlite3.DatabaseError as a traceback from ls, index and ioc batch.
     _session(tmp_path / "s01" / "a.mcap", "s01", "reach", 1)
     damaged = tmp_path / CATALOG_NAME

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+from typing import NoReturn
+
 import pytest
 from armcap._cli import main
 from armcap.datasets import (
@@ -30,7 +34,15 @@ T0 = 1_000_000_000_000
 DT = 10_000_000  # 100 Hz
 
 
-def _session(path, *, subject="s01", task="reach", n=300, t0=T0, calibration=b"[cal]\na = 1\n"):
+def _session(
+    path: Path,
+    *,
+    subject: str = "s01",
+    task: str = "reach",
+    n: int = 300,
+    t0: int = T0,
+    calibration: bytes | None = b"[cal]\na = 1\n",
+) -> Path:
     with DatasetWriter(
         path, metadata=session_metadata(subject=subject, task=task), fsync=False
     ) as w:
@@ -46,17 +58,17 @@ def _session(path, *, subject="s01", task="reach", n=300, t0=T0, calibration=b"[
     return path
 
 
-def _times(path, topic=TOPIC_TCP):
+def _times(path: Path, topic: str = TOPIC_TCP) -> list[int]:
     with DatasetReader(path) as r:
         return [m.log_time_ns for m in r.messages(topic)]
 
 
-def _raw(path, topic=TOPIC_TCP):
+def _raw(path: Path, topic: str = TOPIC_TCP) -> list[tuple[int, bytes]]:
     with DatasetReader(path) as r:
         return [(msg.log_time, bytes(msg.data)) for _, _, msg in r._raw([topic], None, None)]
 
 
-def test_trim_is_time_exact_and_carries_everything(tmp_path) -> None:
+def test_trim_is_time_exact_and_carries_everything(tmp_path: Path) -> None:
     src = _session(tmp_path / "a.mcap")
     write_segments(
         src,
@@ -82,7 +94,7 @@ def test_trim_is_time_exact_and_carries_everything(tmp_path) -> None:
     assert info.start_ns == T0 + 105 * DT // 10
 
 
-def test_trim_rejects_bad_windows(tmp_path) -> None:
+def test_trim_rejects_bad_windows(tmp_path: Path) -> None:
     src = _session(tmp_path / "a.mcap", n=10)
     with pytest.raises(ValueError, match="expected 0 <= start < end"):
         trim(src, tmp_path / "o.mcap", start_s=2.0, end_s=1.0)
@@ -92,7 +104,7 @@ def test_trim_rejects_bad_windows(tmp_path) -> None:
     assert not (tmp_path / "o.mcap").exists()
 
 
-def test_split_then_merge_gives_back_the_segment_windows(tmp_path) -> None:
+def test_split_then_merge_gives_back_the_segment_windows(tmp_path: Path) -> None:
     src = _session(tmp_path / "a.mcap")
     spans = [(T0 + 10 * DT, T0 + 50 * DT), (T0 + 120 * DT, T0 + 200 * DT)]
     write_segments(src, [SegmentRecord(i, a, b) for i, (a, b) in enumerate(spans)])
@@ -114,7 +126,7 @@ def test_split_then_merge_gives_back_the_segment_windows(tmp_path) -> None:
     assert info.attachments == (ATTACHMENT_CALIBRATION,)
 
 
-def test_merge_of_overlapping_parts_writes_each_message_once(tmp_path) -> None:
+def test_merge_of_overlapping_parts_writes_each_message_once(tmp_path: Path) -> None:
     src = _session(tmp_path / "a.mcap")
     trim(src, tmp_path / "x.mcap", start_s=0.0, end_s=2.0)
     trim(src, tmp_path / "y.mcap", start_s=1.0, end_s=3.0)
@@ -122,7 +134,7 @@ def test_merge_of_overlapping_parts_writes_each_message_once(tmp_path) -> None:
     assert _raw(tmp_path / "m.mcap") == _raw(src)
 
 
-def test_merge_conflicting_subject_is_an_error_unless_forced(tmp_path) -> None:
+def test_merge_conflicting_subject_is_an_error_unless_forced(tmp_path: Path) -> None:
     a = _session(tmp_path / "a.mcap", subject="s01")
     b = _session(tmp_path / "b.mcap", subject="s02", t0=T0 + 10**10)
     with pytest.raises(MergeConflictError, match="session key 'subject' is 's02'") as err:
@@ -135,7 +147,7 @@ def test_merge_conflicting_subject_is_an_error_unless_forced(tmp_path) -> None:
     assert info.topics[TOPIC_TCP].messages == 600
 
 
-def test_merge_conflicting_calibration_names_the_attachment(tmp_path) -> None:
+def test_merge_conflicting_calibration_names_the_attachment(tmp_path: Path) -> None:
     a = _session(tmp_path / "a.mcap")
     b = _session(tmp_path / "b.mcap", calibration=b"[cal]\na = 2\n", t0=T0 + 10**10)
     with pytest.raises(MergeConflictError, match="attachment 'calibration.toml' differs"):
@@ -143,7 +155,7 @@ def test_merge_conflicting_calibration_names_the_attachment(tmp_path) -> None:
 
 
 def test_merge_of_a_file_that_is_not_an_armcap_session_is_an_error_unless_forced(
-    tmp_path, write_foreign_mcap
+    tmp_path: Path, write_foreign_mcap: Callable[..., Path]
 ) -> None:
     a = _session(tmp_path / "a.mcap")
     # another tool's file: log times from 0
@@ -156,7 +168,9 @@ def test_merge_of_a_file_that_is_not_an_armcap_session_is_an_error_unless_forced
     assert info.topics["/foo"].messages == 1 and info.topics[TOPIC_TCP].messages == 300
 
 
-def test_cli_merge_conflict_is_one_line_exit_2(tmp_path, capsys) -> None:
+def test_cli_merge_conflict_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     a = _session(tmp_path / "a.mcap", task="reach")
     b = _session(tmp_path / "b.mcap", task="wave", t0=T0 + 10**10)
     code = main(["dataset", "merge", str(a), str(b), "--out", str(tmp_path / "m.mcap")])
@@ -166,11 +180,13 @@ def test_cli_merge_conflict_is_one_line_exit_2(tmp_path, capsys) -> None:
     assert code == 0 and "kept the first file's value for" in capsys.readouterr().out
 
 
-def test_a_failure_never_leaves_a_partial_file(tmp_path, monkeypatch) -> None:
+def test_a_failure_never_leaves_a_partial_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     src = _session(tmp_path / "a.mcap")
     before = src.read_bytes()
 
-    def boom(self, *args, **kwargs):
+    def boom(self: _curate._Copier, *args: object, **kwargs: object) -> NoReturn:
         raise OSError("disk full (injected)")
 
     monkeypatch.setattr(_curate._Copier, "finish", boom)
@@ -183,7 +199,7 @@ def test_a_failure_never_leaves_a_partial_file(tmp_path, monkeypatch) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.mcap"]  # no temporary files
 
 
-def test_write_segments_in_place_replaces_old_segments(tmp_path) -> None:
+def test_write_segments_in_place_replaces_old_segments(tmp_path: Path) -> None:
     src = _session(tmp_path / "a.mcap")
     write_segments(
         src, [SegmentRecord(5, T0 + 100 * DT, T0 + 150 * DT), SegmentRecord(9, T0, T0 + DT)]
@@ -195,7 +211,7 @@ def test_write_segments_in_place_replaces_old_segments(tmp_path) -> None:
     assert info.topics[TOPIC_SEGMENTS].messages == 1 and info.topics[TOPIC_TCP].messages == 300
 
 
-def test_cli_trim_and_split(tmp_path, capsys) -> None:
+def test_cli_trim_and_split(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     src = _session(tmp_path / "a.mcap")
     assert main(["dataset", "trim", str(src), "--start", "0.5", "--end", "1.5"]) == 0
     assert len(_times(tmp_path / "a.trim.mcap")) == 100
@@ -203,7 +219,9 @@ def test_cli_trim_and_split(tmp_path, capsys) -> None:
     assert "run 'armcap dataset segment" in capsys.readouterr().err
 
 
-def test_info_shows_segments_and_calibration(tmp_path, capsys) -> None:
+def test_info_shows_segments_and_calibration(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import json
 
     from armcap.datasets import TOPIC_CALIBRATION, Calibration
@@ -231,7 +249,7 @@ def test_info_shows_segments_and_calibration(tmp_path, capsys) -> None:
     assert data["segments"][0]["label"] == "reach"
 
 
-def test_outputs_get_the_permissions_of_a_plain_write(tmp_path) -> None:
+def test_outputs_get_the_permissions_of_a_plain_write(tmp_path: Path) -> None:
     """Written to a temporary file and renamed, an output still gets the mode a plain
     ``open`` would give (``0o666`` less the umask; a replaced file keeps its own), not
     ``mkstemp``'s ``0o600``, which would hide a shared dataset from a research group."""

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import builtins
 import csv
+from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap._cli import main
 from armcap.datasets import (
@@ -26,7 +30,7 @@ DT = 33_000_000
 N = 12
 
 
-def _file(path):
+def _file(path: Path) -> tuple[Path, npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     rng = np.random.default_rng(3)
     joints = rng.normal(size=(N, 25, 3))
     joints[4, 11] = np.nan  # HandRight missing in frame 4
@@ -55,7 +59,7 @@ def _file(path):
     return path, joints, tcp
 
 
-def test_csv_tables_round_trip(tmp_path) -> None:
+def test_csv_tables_round_trip(tmp_path: Path) -> None:
     src, joints, tcp = _file(tmp_path / "s.mcap")
     written = export_dataset(src, "csv", tmp_path / "out")
     names = sorted(p.name for p in written)
@@ -72,7 +76,7 @@ def test_csv_tables_round_trip(tmp_path) -> None:
     assert [r["valid"] for r in tcp_rows][:3] == ["1", "1", "0"]
 
 
-def test_npz_and_parquet_tables(tmp_path) -> None:
+def test_npz_and_parquet_tables(tmp_path: Path) -> None:
     src, joints, tcp = _file(tmp_path / "s.mcap")
     export_dataset(src, "npz", tmp_path)
     with np.load(tmp_path / "s.kinect_frames.npz", allow_pickle=False) as data:
@@ -84,11 +88,13 @@ def test_npz_and_parquet_tables(tmp_path) -> None:
     np.testing.assert_array_equal(table.column("position_m_x").to_numpy(), tcp[:, 0])
 
 
-def test_parquet_without_pyarrow_says_how_to_install(tmp_path, monkeypatch) -> None:
+def test_parquet_without_pyarrow_says_how_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     src, _, _ = _file(tmp_path / "s.mcap")
     real_import = builtins.__import__
 
-    def no_pyarrow(name, *args, **kwargs):
+    def no_pyarrow(name: str, *args: Any, **kwargs: Any) -> ModuleType:
         if name.startswith("pyarrow"):
             raise ImportError("No module named 'pyarrow'")
         return real_import(name, *args, **kwargs)
@@ -99,7 +105,7 @@ def test_parquet_without_pyarrow_says_how_to_install(tmp_path, monkeypatch) -> N
     assert not list((tmp_path / "p").glob("*.parquet"))
 
 
-def test_trc_layout_units_and_missing_markers(tmp_path) -> None:
+def test_trc_layout_units_and_missing_markers(tmp_path: Path) -> None:
     src, joints, _ = _file(tmp_path / "s.mcap")
     (trc,) = export_dataset(src, "trc", tmp_path)
     lines = trc.read_text().split("\n")
@@ -131,7 +137,7 @@ def test_trc_layout_units_and_missing_markers(tmp_path) -> None:
     assert float(metres[6].split("\t")[2]) == pytest.approx(joints[0, 0, 0], abs=1e-6)
 
 
-def test_thesis_txt_layout(tmp_path) -> None:
+def test_thesis_txt_layout(tmp_path: Path) -> None:
     src, _, tcp = _file(tmp_path / "s.mcap")
     assert main(["dataset", "export", str(src), "--format", "txt", "--out-dir", str(tmp_path)]) == 0
     lines = (tmp_path / "s.txt").read_text().splitlines()
@@ -146,7 +152,9 @@ def test_thesis_txt_layout(tmp_path) -> None:
     assert np.isnan(rows[5, 8]) and rows[6, 8] == pytest.approx(0.6)
 
 
-def test_cli_export_json_lists_the_files(tmp_path, capsys) -> None:
+def test_cli_export_json_lists_the_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import json
 
     src, _, _ = _file(tmp_path / "s.mcap")
@@ -158,7 +166,9 @@ def test_cli_export_json_lists_the_files(tmp_path, capsys) -> None:
     assert sorted(data["written"]) == sorted(str(p) for p in out.iterdir())
 
 
-def test_cli_export_to_a_folder_that_is_a_file_is_one_line(tmp_path, capsys) -> None:
+def test_cli_export_to_a_folder_that_is_a_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     src, _, _ = _file(tmp_path / "s.mcap")
     taken = tmp_path / "export"
     taken.write_bytes(b"")
@@ -168,7 +178,7 @@ def test_cli_export_to_a_folder_that_is_a_file_is_one_line(tmp_path, capsys) -> 
     assert f"{taken}: exists and is not a folder" in err
 
 
-def test_txt_without_tcp_and_unknown_format(tmp_path) -> None:
+def test_txt_without_tcp_and_unknown_format(tmp_path: Path) -> None:
     path = tmp_path / "k.mcap"
     with DatasetWriter(path, fsync=False) as w:
         w.write(TOPIC_KINECT_FRAMES, KinectFrame(frame_index=0), log_time_ns=1)
@@ -178,7 +188,7 @@ def test_txt_without_tcp_and_unknown_format(tmp_path) -> None:
         export_dataset(path, "xls", tmp_path)  # type: ignore[arg-type]
 
 
-def test_mat_file_has_a_struct_per_topic_and_the_metadata(tmp_path) -> None:
+def test_mat_file_has_a_struct_per_topic_and_the_metadata(tmp_path: Path) -> None:
     """Matlab's ``load`` of the .mat gives one struct of column vectors per topic; the
     values are the tables' own, NaN kept, int64 time stamps exact."""
     from armcap.datasets import DatasetReader, topic_tables

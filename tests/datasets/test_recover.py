@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import io
 import json
+from pathlib import Path
+from typing import cast
 
 import pytest
 from armcap._cli import main
@@ -23,11 +25,11 @@ from armcap.datasets import (
 )
 from armcap.datasets._scan import ScanItem, scan_records
 from mcap.reader import make_reader
-from mcap.records import Channel, Message
+from mcap.records import Channel, ChunkIndex, Message
 
 
 @pytest.fixture
-def many_chunks(tmp_path):
+def many_chunks(tmp_path: Path) -> Path:
     """A complete file with ~40 small chunks and two topics."""
     path = tmp_path / "full.mcap"
     with DatasetWriter(
@@ -40,10 +42,11 @@ def many_chunks(tmp_path):
     return path
 
 
-def _chunk_table(path):
+def _chunk_table(path: Path) -> list[tuple[int, int, int]]:
     """[(chunk start, chunk end, messages in it)] in file order, from the file's index."""
     with path.open("rb") as f:
         summary = make_reader(f).get_summary()
+    assert summary is not None
     data = path.read_bytes()
     per_chunk: dict[int, int] = {}
     for item in scan_records(io.BytesIO(data), file_size=len(data)):
@@ -59,7 +62,7 @@ def _chunk_table(path):
     ]
 
 
-def test_recover_keeps_every_message_of_intact_chunks(many_chunks, tmp_path):
+def test_recover_keeps_every_message_of_intact_chunks(many_chunks: Path, tmp_path: Path) -> None:
     data = many_chunks.read_bytes()
     table = _chunk_table(many_chunks)
     assert len(table) > 10
@@ -85,21 +88,21 @@ def test_recover_keeps_every_message_of_intact_chunks(many_chunks, tmp_path):
         assert result.messages[TOPIC_SEGMENTS] == len(got)
 
 
-def test_intact_file_recovers_completely(many_chunks, tmp_path):
+def test_intact_file_recovers_completely(many_chunks: Path, tmp_path: Path) -> None:
     result = recover(many_chunks, tmp_path / "same.mcap")
     assert result.complete and result.stopped_at is None
     info = dataset_info(many_chunks)
     assert dict(result.messages) == {t: i.messages for t, i in info.topics.items()}
 
 
-def _chunks(path):
+def _chunks(path: Path) -> list[ChunkIndex]:
     with path.open("rb") as f:
-        return sorted(
-            make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
-        )
+        summary = make_reader(f).get_summary()
+        assert summary is not None
+        return sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
 
 
-def _messages_outside(path, chunk):
+def _messages_outside(path: Path, chunk: ChunkIndex) -> list[tuple[int, bytes]]:
     """(log_time, data) of every message of ``path`` not in ``chunk``, in file order."""
     data = path.read_bytes()
     return [
@@ -112,7 +115,9 @@ def _messages_outside(path, chunk):
 
 
 @pytest.mark.parametrize("victim_index", [10, 0])
-def test_a_damaged_chunk_is_skipped_and_the_rest_kept(many_chunks, tmp_path, victim_index):
+def test_a_damaged_chunk_is_skipped_and_the_rest_kept(
+    many_chunks: Path, tmp_path: Path, victim_index: int
+) -> None:
     # Before: reading stopped at the damaged chunk, losing every later chunk and the
     # metadata written after them. Chunk 0 is the first, and defines a channel.
     data = bytearray(many_chunks.read_bytes())
@@ -133,11 +138,14 @@ def test_a_damaged_chunk_is_skipped_and_the_rest_kept(many_chunks, tmp_path, vic
     assert result.messages_total == len(kept) > 0
 
 
-def test_messages_whose_channel_was_in_a_skipped_chunk_are_counted(many_chunks, tmp_path):
+def test_messages_whose_channel_was_in_a_skipped_chunk_are_counted(
+    many_chunks: Path, tmp_path: Path
+) -> None:
     # No summary section (cut before the last chunk, as a crash leaves it) and the chunk
     # that defines the /segments channel damaged: its later messages cannot be kept.
     data = bytes(many_chunks.read_bytes())
-    items = [i for i in scan_records(io.BytesIO(data), file_size=len(data))]
+    # a complete, undamaged file: every scanned item is a ScanItem (no ScanDamage)
+    items = cast("list[ScanItem]", [i for i in scan_records(io.BytesIO(data), file_size=len(data))])
     chunks = _chunks(many_chunks)
     starts = {c.chunk_start_offset for c in chunks}
     (victim_at,) = {
@@ -163,7 +171,7 @@ def test_messages_whose_channel_was_in_a_skipped_chunk_are_counted(many_chunks, 
     assert TOPIC_SEGMENTS not in result.messages
 
 
-def test_a_chunk_whose_length_is_damaged_stops_the_scan(many_chunks, tmp_path):
+def test_a_chunk_whose_length_is_damaged_stops_the_scan(many_chunks: Path, tmp_path: Path) -> None:
     data = bytearray(many_chunks.read_bytes())
     chunks = _chunks(many_chunks)
     victim = chunks[10]
@@ -178,7 +186,7 @@ def test_a_chunk_whose_length_is_damaged_stops_the_scan(many_chunks, tmp_path):
     assert result.last_log_time_ns == chunks[9].message_end_time
 
 
-def test_recover_in_place_and_not_mcap(many_chunks, tmp_path):
+def test_recover_in_place_and_not_mcap(many_chunks: Path, tmp_path: Path) -> None:
     data = many_chunks.read_bytes()
     bad = tmp_path / "inplace.mcap"
     bad.write_bytes(data[: len(data) // 2])
@@ -191,7 +199,9 @@ def test_recover_in_place_and_not_mcap(many_chunks, tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))  # no partial output left behind
 
 
-def test_cli_info_json_and_recover(many_chunks, tmp_path, capsys):
+def test_cli_info_json_and_recover(
+    many_chunks: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["dataset", "info", str(many_chunks), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out) >= {"topics", "start_ns", "end_ns", "metadata"}
@@ -216,7 +226,7 @@ def test_cli_info_json_and_recover(many_chunks, tmp_path, capsys):
     assert dataset_info(tmp_path / "ok.mcap").message_count == rec["messages_total"]
 
 
-def test_a_chunk_cut_short_keeps_its_whole_first_messages(tmp_path):
+def test_a_chunk_cut_short_keeps_its_whole_first_messages(tmp_path: Path) -> None:
     """One 1 MB chunk (a session recorded faster than real time) cut at 60 %: the
     streaming decompressor gives its first records, byte-identical to the original's."""
     path = tmp_path / "one_chunk.mcap"
@@ -224,7 +234,9 @@ def test_a_chunk_cut_short_keeps_its_whole_first_messages(tmp_path):
         for i in range(20000):
             w.write(TOPIC_LEAP_FRAMES, LeapFrame(device_time_ns=i, frame_id=i), log_time_ns=i)
     with path.open("rb") as f:
-        (chunk,) = make_reader(f).get_summary().chunk_indexes
+        summary = make_reader(f).get_summary()
+        assert summary is not None
+        (chunk,) = summary.chunk_indexes
         original = [m.data for _, _, m in make_reader(f).iter_messages()]
     data = path.read_bytes()
     cut = chunk.chunk_start_offset + int(0.6 * chunk.chunk_length)

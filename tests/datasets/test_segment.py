@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap._cli import main
-from armcap.capture import generate_session, record_session
+from armcap.capture import SyntheticSession, generate_session, record_session
 from armcap.configs import SyntheticConfig
 from armcap.datasets import (
     TOPIC_TCP,
@@ -21,11 +23,13 @@ from armcap.datasets import (
 
 
 @pytest.fixture(scope="module")
-def session():
+def session() -> SyntheticSession:
     return generate_session(SyntheticConfig(duration_s=12.0, seed=4))
 
 
-def _tcp_file(path, session, noise_m=0.0):
+def _tcp_file(
+    path: Path, session: SyntheticSession, noise_m: float = 0.0
+) -> tuple[Path, npt.NDArray[np.int64]]:
     truth = session.truth
     t = truth.kinect_t_s
     tcp = truth.motion.evaluate(t)["tcp2body"][:, :3, 3]
@@ -39,7 +43,9 @@ def _tcp_file(path, session, noise_m=0.0):
     return path, truth.host_ns_from_true_s(truth.segments_s)
 
 
-def test_segment_in_place_matches_ground_truth(tmp_path, session, capsys) -> None:
+def test_segment_in_place_matches_ground_truth(
+    tmp_path: Path, session: SyntheticSession, capsys: pytest.CaptureFixture[str]
+) -> None:
     path, truth = _tcp_file(tmp_path / "p.mcap", session)
     assert main(["dataset", "segment", str(path)]) == 0
     out = capsys.readouterr().out
@@ -55,7 +61,9 @@ def test_segment_in_place_matches_ground_truth(tmp_path, session, capsys) -> Non
     assert len(data["segments"]) == len(truth) == len(read_segments(path))
 
 
-def test_segment_noisy_tcp_to_new_file(tmp_path, session, capsys) -> None:
+def test_segment_noisy_tcp_to_new_file(
+    tmp_path: Path, session: SyntheticSession, capsys: pytest.CaptureFixture[str]
+) -> None:
     path, truth = _tcp_file(tmp_path / "p.mcap", session, noise_m=0.003)
     before = path.read_bytes()
     out = tmp_path / "seg.mcap"
@@ -65,7 +73,9 @@ def test_segment_noisy_tcp_to_new_file(tmp_path, session, capsys) -> None:
     capsys.readouterr()
 
 
-def test_segment_processed_tcp_within_50_ms(tmp_path, session, capsys) -> None:
+def test_segment_processed_tcp_within_50_ms(
+    tmp_path: Path, session: SyntheticSession, capsys: pytest.CaptureFixture[str]
+) -> None:
     # The TCP armcap's processing produces (~3 mm error drifting slowly), not the truth.
     from armcap.processing import process_session
 
@@ -91,7 +101,9 @@ def test_segment_processed_tcp_within_50_ms(tmp_path, session, capsys) -> None:
         assert abs(seg["start_ns"] - a) < 50e6 and abs(seg["end_ns"] - b) < 50e6
 
 
-def test_raw_session_falls_back_to_kinect_hand_and_says_so(tmp_path, session, capsys) -> None:
+def test_raw_session_falls_back_to_kinect_hand_and_says_so(
+    tmp_path: Path, session: SyntheticSession, capsys: pytest.CaptureFixture[str]
+) -> None:
     raw = tmp_path / "raw.mcap"
     record_session([session.kinect_source()], raw, metadata=session_metadata(subject="syn"))
     assert main(["dataset", "segment", str(raw)]) == 0
@@ -107,7 +119,9 @@ def test_raw_session_falls_back_to_kinect_hand_and_says_so(tmp_path, session, ca
     assert dataset_info(raw).metadata["armcap.curation"]["operation"] == "segment"
 
 
-def test_segment_without_tcp_or_kinect_is_a_clear_error(tmp_path, capsys) -> None:
+def test_segment_without_tcp_or_kinect_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = tmp_path / "e.mcap"
     with DatasetWriter(path, fsync=False):
         pass
@@ -116,7 +130,7 @@ def test_segment_without_tcp_or_kinect_is_a_clear_error(tmp_path, capsys) -> Non
 
 
 def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
-    tmp_path, data_dir, capsys
+    tmp_path: Path, data_dir: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """joints.csv (real, Kinect only): a 2.4 cm wobble at 0.07 m/s is tracking error at
     the Kinect's 25 mm noise; the command keeps the five large motions and names it."""
@@ -142,7 +156,9 @@ def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
     }
 
 
-def test_segment_says_which_sensor_saw_each_boundary(tmp_path, session, capsys) -> None:
+def test_segment_says_which_sensor_saw_each_boundary(
+    tmp_path: Path, session: SyntheticSession, capsys: pytest.CaptureFixture[str]
+) -> None:
     """A processed file with both sensors: the Leap fraction around each boundary, and
     a "Kinect only" note on exactly the boundaries where it is below one half."""
     from armcap.processing import process_file

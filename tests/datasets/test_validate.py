@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Container, Mapping
+from pathlib import Path
 
 import pytest
 from armcap._cli import main
@@ -11,10 +13,12 @@ from armcap.datasets import (
     TOPIC_LEAP_FRAMES,
     TOPIC_TCP,
     DatasetWriter,
+    Issue,
     KinectFrame,
     LeapFrame,
     SegmentRecord,
     Tcp,
+    ValidationReport,
     session_metadata,
     validate_dataset,
     write_segments,
@@ -24,7 +28,15 @@ T0 = 5_000_000_000
 DT = 33_333_333
 
 
-def _tcp_file(path, *, n=200, skip=(), nan_every=0, times=None, metadata=None):
+def _tcp_file(
+    path: Path,
+    *,
+    n: int = 200,
+    skip: Container[int] = (),
+    nan_every: int = 0,
+    times: list[int] | None = None,
+    metadata: Mapping[str, str] | None = None,
+) -> Path:
     with DatasetWriter(path, metadata=metadata or session_metadata(subject="s"), fsync=False) as w:
         stamps = times or [T0 + i * DT for i in range(n) if i not in skip]
         for i, t in enumerate(stamps):
@@ -35,11 +47,11 @@ def _tcp_file(path, *, n=200, skip=(), nan_every=0, times=None, metadata=None):
     return path
 
 
-def _issues(report, check):
+def _issues(report: ValidationReport, check: str) -> list[Issue]:
     return [i for i in report.issues if i.check == check]
 
 
-def test_clean_file_is_valid_with_measured_rates(tmp_path) -> None:
+def test_clean_file_is_valid_with_measured_rates(tmp_path: Path) -> None:
     report = validate_dataset(_tcp_file(tmp_path / "a.mcap"))
     assert report.ok() and not report.corrupt
     stats = report.topics[TOPIC_TCP]
@@ -47,7 +59,9 @@ def test_clean_file_is_valid_with_measured_rates(tmp_path) -> None:
     assert stats.gaps == 0 and stats.nan_fraction == 0.0
 
 
-def test_gaps_and_nan_are_warnings_strict_fails(tmp_path, capsys) -> None:
+def test_gaps_and_nan_are_warnings_strict_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = _tcp_file(tmp_path / "a.mcap", skip=range(50, 60), nan_every=1)
     report = validate_dataset(path)
     (gap,) = _issues(report, "gaps")
@@ -59,7 +73,7 @@ def test_gaps_and_nan_are_warnings_strict_fails(tmp_path, capsys) -> None:
     capsys.readouterr()
 
 
-def test_time_going_backwards_is_an_error(tmp_path) -> None:
+def test_time_going_backwards_is_an_error(tmp_path: Path) -> None:
     times = [T0 + i * DT for i in range(50)]
     times[20], times[21] = times[21], times[20]
     report = validate_dataset(_tcp_file(tmp_path / "a.mcap", times=times))
@@ -67,14 +81,14 @@ def test_time_going_backwards_is_an_error(tmp_path) -> None:
     assert issue.level == "error" and "goes backwards 1 times" in issue.message
 
 
-def test_schema_version_mismatch_is_an_error(tmp_path) -> None:
+def test_schema_version_mismatch_is_an_error(tmp_path: Path) -> None:
     meta = session_metadata(extra={"schema_version": "99"})
     report = validate_dataset(_tcp_file(tmp_path / "a.mcap", metadata=meta))
     assert "session schema_version '99'" in _issues(report, "schema_version")[0].message
     assert not report.ok()
 
 
-def test_bad_segments_are_named(tmp_path) -> None:
+def test_bad_segments_are_named(tmp_path: Path) -> None:
     path = _tcp_file(tmp_path / "a.mcap")
     end = T0 + 199 * DT
     write_segments(
@@ -90,7 +104,7 @@ def test_bad_segments_are_named(tmp_path) -> None:
     assert any("segment 2" in m and "outside the file's time range" in m for m in messages)
 
 
-def test_two_sensors_without_calibration_warn(tmp_path) -> None:
+def test_two_sensors_without_calibration_warn(tmp_path: Path) -> None:
     path = tmp_path / "raw.mcap"
     with DatasetWriter(path, fsync=False) as w:
         for i in range(5):
@@ -100,7 +114,9 @@ def test_two_sensors_without_calibration_warn(tmp_path) -> None:
     assert "run 'armcap calibrate'" in issue.message
 
 
-def test_truncated_file_is_reported_with_recover_hint(tmp_path, capsys) -> None:
+def test_truncated_file_is_reported_with_recover_hint(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     good = _tcp_file(tmp_path / "a.mcap", n=2000)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
@@ -113,7 +129,9 @@ def test_truncated_file_is_reported_with_recover_hint(tmp_path, capsys) -> None:
     assert "Traceback" not in out.err
 
 
-def test_foreign_and_missing_files_never_raise(tmp_path, capsys, write_foreign_mcap) -> None:
+def test_foreign_and_missing_files_never_raise(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], write_foreign_mcap: Callable[..., Path]
+) -> None:
     text = tmp_path / "notes.mcap"
     text.write_text("not an mcap file\n")
     assert validate_dataset(text).corrupt
@@ -129,7 +147,7 @@ def test_foreign_and_missing_files_never_raise(tmp_path, capsys, write_foreign_m
     assert [d["corrupt"] for d in data] == [True, False]
 
 
-def test_kinect_only_sessions_need_no_calibration(tmp_path) -> None:
+def test_kinect_only_sessions_need_no_calibration(tmp_path: Path) -> None:
     """A raw or processed Kinect-only session has no leap2kinect to calibrate."""
     raw = tmp_path / "raw.mcap"
     with DatasetWriter(raw, fsync=False) as w:

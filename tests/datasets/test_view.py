@@ -12,6 +12,8 @@ import pytest
 from armcap.capture import (
     KINECT_BONES,
     KINECT_JOINT_NAMES,
+    KinectFrame,
+    LeapFrame,
     frame_to_message,
     generate_session,
 )
@@ -51,6 +53,12 @@ from rerun.chunk import RrdReader
 # -- fixtures ----------------------------------------------------------------------------
 
 
+def _host_ns(frame: KinectFrame | LeapFrame) -> int:
+    """A synthetic frame's host time (always set)."""
+    assert frame.host_time_ns is not None
+    return frame.host_time_ns
+
+
 def _write_session(
     path: Path, *, processed: bool, seed: int = 3, duration_s: float = 6.0
 ) -> dict[str, Any]:
@@ -76,9 +84,10 @@ def _write_session(
     }
     meta = session_metadata(subject="synthetic", arm="right", joint_names=KINECT_JOINT_NAMES)
     with DatasetWriter(path, metadata=meta, fsync=False) as w:
-        for frame in sorted(kinect_frames + leap_frames, key=lambda f: f.host_time_ns):
+        frames: list[KinectFrame | LeapFrame] = [*kinect_frames, *leap_frames]
+        for frame in sorted(frames, key=_host_ns):
             topic, msg = frame_to_message(frame)
-            w.write(topic, msg, log_time_ns=frame.host_time_ns)
+            w.write(topic, msg, log_time_ns=_host_ns(frame))
         if not processed:
             return out
         l2k = truth.leap2kinect
@@ -418,7 +427,7 @@ def test_kinect_only_file_shows_no_leap(tmp_path: Path) -> None:
     with DatasetWriter(path, fsync=False) as w:
         for frame in session.kinect_source().frames():
             topic, msg = frame_to_message(frame)
-            w.write(topic, msg, log_time_ns=frame.host_time_ns)
+            w.write(topic, msg, log_time_ns=_host_ns(frame))
     out, contents = save_view([path], tmp_path / "k.rrd")
     rrd = Rrd(out)
     assert rrd.rows("world/kinect/skeleton") == len(session.kinect)
@@ -447,6 +456,7 @@ def test_leap2kinect_from_the_caller_places_the_leap(raw: dict[str, Any], tmp_pa
     )
     # the hand, carried through leap2kinect, lands near the Kinect's right hand
     view = read_session_view(raw["path"], leap2kinect=raw["leap2kinect"])
+    assert view.leap is not None and view.kinect is not None
     both = view.leap.present.nonzero()[0]
     i = both[len(both) // 2]
     palm_kinect = (

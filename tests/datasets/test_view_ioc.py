@@ -176,6 +176,7 @@ def test_fit_next_to_a_session_gets_its_own_tab(tmp_path: Path) -> None:
     mcap = tmp_path / "s.mcap"
     with DatasetWriter(mcap, fsync=False) as w:
         for frame in session.kinect_source().frames():
+            assert frame.host_time_ns is not None
             w.write(*frame_to_message(frame), log_time_ns=frame.host_time_ns)
     fit = write_ioc_fit(tmp_path / "f.npz", _fit())
     out, contents = save_view([fit, mcap], tmp_path / "both.rrd")

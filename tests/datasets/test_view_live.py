@@ -13,7 +13,13 @@ import numpy as np
 import pyarrow as pa
 import pytest
 from armcap._cli import main
-from armcap.capture import frame_to_message, generate_session
+from armcap.capture import (
+    KinectFrame,
+    LeapFrame,
+    SyntheticSession,
+    frame_to_message,
+    generate_session,
+)
 from armcap.configs import SyntheticConfig
 from armcap.datasets import (
     DatasetWriter,
@@ -30,7 +36,7 @@ from rerun.chunk import RrdReader
 
 
 @pytest.fixture(scope="module")
-def session():  # type: ignore[no-untyped-def]
+def session() -> SyntheticSession:
     return generate_session(SyntheticConfig(duration_s=2.0, seed=5))
 
 
@@ -48,13 +54,19 @@ def _rows(path: Path, entity: str) -> dict[str, list[Any]]:
     return cols
 
 
+def _host_ns(frame: KinectFrame | LeapFrame) -> int:
+    """A synthetic frame's host time (always set)."""
+    assert frame.host_time_ns is not None
+    return frame.host_time_ns
+
+
 # -- LiveViewer --------------------------------------------------------------------------
 
 
-def test_live_viewer_logs_every_frame(session, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_live_viewer_logs_every_frame(session: SyntheticSession, tmp_path: Path) -> None:
     kinect = list(session.kinect_source().frames())
     leap = list(session.leap_source().frames())
-    frames = sorted(kinect + leap, key=lambda f: f.host_time_ns)
+    frames: list[KinectFrame | LeapFrame] = sorted([*kinect, *leap], key=_host_ns)
     out = tmp_path / "live.rrd"
     with LiveViewer(mode="save", save_path=out, leap2kinect=session.truth.leap2kinect) as viewer:
         for frame in frames:
@@ -75,7 +87,7 @@ def test_live_viewer_logs_every_frame(session, tmp_path: Path) -> None:  # type:
     assert min(_rows(out, "series/leap/confidence")["session_time"]) >= 0
 
 
-def test_live_viewer_from_one_thread_per_source(session: Any, tmp_path: Path) -> None:
+def test_live_viewer_from_one_thread_per_source(session: SyntheticSession, tmp_path: Path) -> None:
     import threading
 
     kinect = list(session.kinect_source().frames())
@@ -83,7 +95,7 @@ def test_live_viewer_from_one_thread_per_source(session: Any, tmp_path: Path) ->
     out = tmp_path / "threads.rrd"
     with LiveViewer(mode="save", save_path=out) as viewer:
         threads = [
-            threading.Thread(target=lambda fs=fs: [viewer.log_frame(f) for f in fs])
+            threading.Thread(target=lambda fs=fs: list(map(viewer.log_frame, fs)))
             for fs in (kinect, leap)
         ]
         for t in threads:
@@ -95,7 +107,7 @@ def test_live_viewer_from_one_thread_per_source(session: Any, tmp_path: Path) ->
     assert sorted(_rows(out, "world/kinect/leap/hand")["time"]) == [f.host_time_ns for f in leap]
 
 
-def test_live_viewer_takes_protobuf_messages(session, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_live_viewer_takes_protobuf_messages(session: SyntheticSession, tmp_path: Path) -> None:
     frames = list(session.kinect_source().frames())[:10]
     out = tmp_path / "pb.rrd"
     with LiveViewer(mode="save", save_path=out) as viewer:
@@ -132,7 +144,9 @@ def test_bind_is_loopback_unless_given_explicitly() -> None:
     assert cmd[cmd.index("--bind") + 1] == "127.0.0.1" and cmd[-1] == "x.rrd"
 
 
-def test_cli_serve_refuses_a_configured_public_bind(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_cli_serve_refuses_a_configured_public_bind(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     config = tmp_path / "c.toml"
     config.write_text('[view]\nbind = "0.0.0.0"\n', encoding="utf-8")
     fit = write_ioc_fit(tmp_path / "f.npz", _tiny_fit())
@@ -214,10 +228,13 @@ def _tiny_fit() -> IocFitTrajectories:
     )
 
 
-def test_cli_view_saves_next_to_the_input(session, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_cli_view_saves_next_to_the_input(
+    session: SyntheticSession, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     mcap = tmp_path / "s.mcap"
     with DatasetWriter(mcap, fsync=False) as w:
         for frame in session.kinect_source().frames():
+            assert frame.host_time_ns is not None
             w.write(*frame_to_message(frame), log_time_ns=frame.host_time_ns)
     assert main(["view", str(mcap)]) == 0
     out = capsys.readouterr().out
@@ -228,12 +245,13 @@ def test_cli_view_saves_next_to_the_input(session, tmp_path: Path, capsys) -> No
     assert (tmp_path / "x.rrd").is_file()
 
 
-def test_cli_view_calibration_json(session, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_cli_view_calibration_json(session: SyntheticSession, tmp_path: Path) -> None:
     import json
 
     mcap = tmp_path / "s.mcap"
     with DatasetWriter(mcap, fsync=False) as w:
         for frame in session.leap_source().frames():
+            assert frame.host_time_ns is not None
             w.write(*frame_to_message(frame), log_time_ns=frame.host_time_ns)
     truth = tmp_path / "truth.json"
     truth.write_text(json.dumps({"leap2kinect": session.truth.leap2kinect.tolist()}))
@@ -243,7 +261,9 @@ def test_cli_view_calibration_json(session, tmp_path: Path) -> None:  # type: ig
     assert main(["view", str(mcap), "--calibration", str(bad)]) == 2
 
 
-def test_cli_view_errors(tmp_path: Path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_cli_view_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     assert main(["view", str(tmp_path / "missing.mcap")]) == 2
     assert "missing.mcap: no such file" in capsys.readouterr().err
     not_mcap = tmp_path / "x.mcap"
@@ -257,7 +277,7 @@ def test_cli_view_errors(tmp_path: Path, capsys, monkeypatch) -> None:  # type: 
         assert "--spawn needs a display" in capsys.readouterr().err
 
 
-def test_cli_view_help_lists_the_sinks(capsys) -> None:  # type: ignore[no-untyped-def]
+def test_cli_view_help_lists_the_sinks(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["view", "--help"])
     assert exc.value.code == 0

@@ -86,6 +86,7 @@ def test_web_viewer_draws_the_skeleton(tmp_path: Path) -> None:
     mcap = tmp_path / "s.mcap"
     with DatasetWriter(mcap, fsync=False) as w:
         for frame in session.kinect_source().frames():
+            assert frame.host_time_ns is not None
             w.write(*frame_to_message(frame), log_time_ns=frame.host_time_ns)
     rrd, _ = save_view([mcap], tmp_path / "s.rrd")
     grpc, web, devtools = _free_port(), _free_port(), _free_port()

@@ -6,27 +6,36 @@ others go on."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap._cli import main
-from armcap.capture import generate_session, record_session
+from armcap.capture import SyntheticSession, generate_session, record_session
 from armcap.configs import CaptureConfig, SyntheticConfig
 from armcap.datasets import TOPIC_TCP, DatasetReader
 from scipy.io import loadmat
 
 NAMES = ("s01_reach.mcap", "s02_reach.mcap")
 
+# the study folder, the synthetic session behind each raw file, the calibration TOML
+_RawDir = tuple[Path, dict[str, SyntheticSession], Path]
+
 
 @pytest.fixture(scope="module")
-def raw_dir(tmp_path_factory, write_calibration_toml):
+def raw_dir(
+    tmp_path_factory: pytest.TempPathFactory,
+    write_calibration_toml: Callable[[Path, npt.NDArray[np.float64]], Path],
+) -> _RawDir:
     """Two synthetic raw sessions and a file that is not an MCAP, with their truths and
     the calibration."""
     root = tmp_path_factory.mktemp("study")
     raw = root / "raw"
     raw.mkdir()
-    sessions = {}
+    sessions: dict[str, SyntheticSession] = {}
     for seed, name in enumerate(NAMES, start=1):
         s = generate_session(SyntheticConfig(duration_s=12.0, seed=seed))
         record_session(
@@ -40,13 +49,17 @@ def raw_dir(tmp_path_factory, write_calibration_toml):
     return root, sessions, cal
 
 
-def _json(argv, capsys, status=0):
+def _json(
+    argv: Sequence[str | Path], capsys: pytest.CaptureFixture[str], status: int = 0
+) -> tuple[Any, str]:
     assert main([str(a) for a in argv]) == status
     captured = capsys.readouterr()
     return json.loads(captured.out), captured.err
 
 
-def test_raw_directory_to_segmented_validated_indexed_exported_dataset(raw_dir, capsys):
+def test_raw_directory_to_segmented_validated_indexed_exported_dataset(
+    raw_dir: _RawDir, capsys: pytest.CaptureFixture[str]
+) -> None:
     root, sessions, cal = raw_dir
     raws = sorted((root / "raw").glob("*.mcap"))
     ds = root / "dataset"
@@ -107,7 +120,9 @@ def test_raw_directory_to_segmented_validated_indexed_exported_dataset(raw_dir, 
         assert mat["derived_tcp"][0, 0]["position_m_x"].shape == (n_tcp, 1)
 
 
-def test_segment_and_export_of_several_files_go_on_past_a_bad_one(raw_dir, capsys, tmp_path):
+def test_segment_and_export_of_several_files_go_on_past_a_bad_one(
+    raw_dir: _RawDir, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     root, _, cal = raw_dir
     good = tmp_path / "good.mcap"
     assert main(["process", str(root / "raw" / NAMES[0]), "--calibration", str(cal),
@@ -127,7 +142,9 @@ def test_segment_and_export_of_several_files_go_on_past_a_bad_one(raw_dir, capsy
     assert rows[0]["written"] and "bad.mcap" in rows[1]["error"]
 
 
-def test_several_inputs_with_out_is_a_usage_error(raw_dir, tmp_path, capsys):
+def test_several_inputs_with_out_is_a_usage_error(
+    raw_dir: _RawDir, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     root, _, cal = raw_dir
     raws = [str(root / "raw" / n) for n in NAMES]
     assert main(["process", *raws, "--calibration", str(cal), "--out", str(tmp_path / "a")]) == 2
@@ -149,7 +166,9 @@ def test_several_inputs_with_out_is_a_usage_error(raw_dir, tmp_path, capsys):
     assert not (tmp_path / "c").exists()
 
 
-def test_process_out_dir_prints_a_list_even_for_one_file(raw_dir, tmp_path, capsys):
+def test_process_out_dir_prints_a_list_even_for_one_file(
+    raw_dir: _RawDir, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     root, _, cal = raw_dir
     rows, _ = _json(["process", root / "raw" / NAMES[0], "--calibration", cal, "--out-dir",
                      tmp_path / "one", "--json"], capsys)  # fmt: skip

@@ -7,8 +7,11 @@ import errno
 import io
 import threading
 import time
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any, cast
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.datasets import (
     ATTACHMENT_CALIBRATION,
@@ -38,11 +41,16 @@ from mcap.records import Header, Metadata
 from mcap.writer import IndexType, Writer
 from mcap_protobuf.decoder import DecoderFactory
 
+if TYPE_CHECKING:
+    from _typeshed import ReadableBuffer
+
 N_JOINTS = 25
 
+_Item = tuple[int, Any, npt.NDArray[np.float64]]  # log time, KinectFrame, joint positions
 
-def _kinect_messages(n: int, rng: np.random.Generator) -> list[tuple[int, object, np.ndarray]]:
-    out = []
+
+def _kinect_messages(n: int, rng: np.random.Generator) -> list[_Item]:
+    out: list[_Item] = []
     for i in range(n):
         pos = rng.normal(size=(N_JOINTS, 3))
         state = rng.integers(0, 3, N_JOINTS).astype(np.uint8)
@@ -60,7 +68,7 @@ def _kinect_messages(n: int, rng: np.random.Generator) -> list[tuple[int, object
 
 
 @pytest.fixture
-def session_file(tmp_path):
+def session_file(tmp_path: Path) -> tuple[Path, list[_Item]]:
     rng = np.random.default_rng(4)
     path = tmp_path / "s.mcap"
     items = _kinect_messages(200, rng)
@@ -72,7 +80,9 @@ def session_file(tmp_path):
     return path, items
 
 
-def test_round_trip_messages_and_arrays_equal_input_with_nan(session_file):
+def test_round_trip_messages_and_arrays_equal_input_with_nan(
+    session_file: tuple[Path, list[_Item]],
+) -> None:
     path, items = session_file
     with DatasetReader(path) as reader:
         got = list(reader.messages(TOPIC_KINECT_FRAMES))
@@ -95,7 +105,7 @@ def test_round_trip_messages_and_arrays_equal_input_with_nan(session_file):
     np.testing.assert_array_equal(arrays.n_bodies[:4], [2, 1, 1, 1])
 
 
-def test_select_other_body_and_unknown_body(session_file):
+def test_select_other_body_and_unknown_body(session_file: tuple[Path, list[_Item]]) -> None:
     path, _ = session_file
     with DatasetReader(path) as reader:
         other = reader.read_kinect_arrays(body_id=9)
@@ -108,14 +118,14 @@ def test_select_other_body_and_unknown_body(session_file):
             reader.read_leap_arrays()
 
 
-def test_time_window(session_file):
+def test_time_window(session_file: tuple[Path, list[_Item]]) -> None:
     path, items = session_file
     with DatasetReader(path) as reader:
         got = list(reader.messages(TOPIC_KINECT_FRAMES, start_ns=items[10][0], end_ns=items[20][0]))
     assert [m.message.frame_index for m in got] == list(range(10, 20))
 
 
-def test_schema_mismatch_rejected(tmp_path):
+def test_schema_mismatch_rejected(tmp_path: Path) -> None:
     with DatasetWriter(tmp_path / "m.mcap", fsync=False) as w:
         w.write(TOPIC_SEGMENTS, Segment(index=0, start_ns=0, end_ns=1), log_time_ns=0)
         with pytest.raises(SchemaMismatchError, match=r"topic '/segments' has type armcap\.v1"):
@@ -124,7 +134,7 @@ def test_schema_mismatch_rejected(tmp_path):
     assert dataset_info(tmp_path / "m.mcap").topics[TOPIC_SEGMENTS].messages == 2
 
 
-def test_metadata_written_and_flushed_first(tmp_path):
+def test_metadata_written_and_flushed_first(tmp_path: Path) -> None:
     path = tmp_path / "first.mcap"
     w = DatasetWriter(path, metadata=session_metadata(subject="s1"), fsync=False)
     w.open()
@@ -150,7 +160,7 @@ def test_metadata_written_and_flushed_first(tmp_path):
     assert info.start_ns == 7
 
 
-def test_info_from_summary(session_file):
+def test_info_from_summary(session_file: tuple[Path, list[_Item]]) -> None:
     path, items = session_file
     info = dataset_info(path)
     assert info.from_summary
@@ -164,7 +174,7 @@ def test_info_from_summary(session_file):
     assert d["topics"][TOPIC_KINECT_FRAMES]["rate_hz"] == pytest.approx(30.0, rel=1e-3)
 
 
-def test_info_without_summary_scans(tmp_path):
+def test_info_without_summary_scans(tmp_path: Path) -> None:
     path = tmp_path / "nosummary.mcap"
     with path.open("wb") as f:
         w = Writer(
@@ -192,7 +202,7 @@ def test_info_without_summary_scans(tmp_path):
         assert [m.message.index for m in reader.messages()] == [0, 1, 2, 3, 4]
 
 
-def test_missing_and_foreign_files(tmp_path):
+def test_missing_and_foreign_files(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="no such file"):
         dataset_info(tmp_path / "nope.mcap")
     foreign = tmp_path / "notes.mcap"
@@ -206,7 +216,9 @@ def test_missing_and_foreign_files(tmp_path):
         DatasetReader(empty)
 
 
-def test_truncated_file_is_a_clear_error(session_file, tmp_path):
+def test_truncated_file_is_a_clear_error(
+    session_file: tuple[Path, list[_Item]], tmp_path: Path
+) -> None:
     path, _ = session_file
     data = path.read_bytes()
     for cut in (9, 100, len(data) // 3, len(data) - 30):
@@ -220,7 +232,7 @@ def test_truncated_file_is_a_clear_error(session_file, tmp_path):
             DatasetReader(bad)
 
 
-def test_third_party_reader_decodes(session_file):
+def test_third_party_reader_decodes(session_file: tuple[Path, list[_Item]]) -> None:
     path, items = session_file
     with path.open("rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -232,7 +244,7 @@ def test_third_party_reader_decodes(session_file):
     assert len(frames[5].bodies[0].positions_m) == 75
 
 
-def test_foxglove_point_cloud_topic(tmp_path):
+def test_foxglove_point_cloud_topic(tmp_path: Path) -> None:
     from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 
     path = tmp_path / "viz.mcap"
@@ -252,12 +264,12 @@ def test_foxglove_point_cloud_topic(tmp_path):
 class _FailingStream:
     """A file that accepts ``limit`` bytes and then fails like a full disk."""
 
-    def __init__(self, path, limit: int) -> None:
+    def __init__(self, path: Path, limit: int) -> None:
         self._f = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._limit = limit
         self._written = 0
 
-    def write(self, b) -> int:
+    def write(self, b: bytes) -> int:
         if self._written + len(b) > self._limit:
             raise OSError(errno.ENOSPC, "No space left on device")
         self._written += len(b)
@@ -276,13 +288,14 @@ class _FailingStream:
         self._f.close()
 
 
-def test_full_disk_gives_clear_error_and_recoverable_file(tmp_path):
+def test_full_disk_gives_clear_error_and_recoverable_file(tmp_path: Path) -> None:
     from armcap.datasets import recover
 
     path = tmp_path / "full.mcap"
     stream = _FailingStream(path, limit=60_000)
     rng = np.random.default_rng(1)
-    w = DatasetWriter(path, stream=stream, chunk_size_bytes=4096, fsync=False)
+    # a duck-typed binary file: the writer calls only write, flush, tell and fileno
+    w = DatasetWriter(path, stream=cast("IO[bytes]", stream), chunk_size_bytes=4096, fsync=False)
     w.open()
     try:
         # The failure surfaces at the next write after the writer thread hit it, or at close.
@@ -311,12 +324,12 @@ def test_full_disk_gives_clear_error_and_recoverable_file(tmp_path):
 
 
 class _SlowStream(io.BytesIO):
-    def write(self, b) -> int:
+    def write(self, b: ReadableBuffer) -> int:
         time.sleep(0.002)
         return super().write(b)
 
 
-def test_full_queue_drops_and_counts_without_blocking(tmp_path):
+def test_full_queue_drops_and_counts_without_blocking(tmp_path: Path) -> None:
     w = DatasetWriter(
         tmp_path / "slow.mcap", stream=_SlowStream(), queue_size=4, chunk_size_bytes=64, fsync=False
     )
@@ -332,7 +345,7 @@ def test_full_queue_drops_and_counts_without_blocking(tmp_path):
     assert w.stats().messages_written == accepted + 1  # + the /session copy
 
 
-def test_many_producer_threads(tmp_path):
+def test_many_producer_threads(tmp_path: Path) -> None:
     path = tmp_path / "threads.mcap"
     with DatasetWriter(path, fsync=False) as w:
 
@@ -353,7 +366,7 @@ def test_many_producer_threads(tmp_path):
     assert info.topics[TOPIC_KINECT_FRAMES + "2"].messages == 600
 
 
-def test_foxglove_helpers_round_trip(tmp_path):
+def test_foxglove_helpers_round_trip(tmp_path: Path) -> None:
     from armcap.datasets import (
         TOPIC_TCP_POSE,
         TOPIC_TRANSFORMS,
