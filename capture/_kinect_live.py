@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import platform
 from collections.abc import Callable, Iterator
-from typing import Protocol, runtime_checkable
+from typing import Protocol, SupportsInt, runtime_checkable
 
 from ..configs import ArmcapError
 from ._frame import KinectFrame
@@ -103,7 +103,7 @@ class KinectLiveSource(Protocol):
         ...
 
 
-def kinect_relative_time_ns(relative_time_ticks: int) -> int:
+def kinect_relative_time_ns(relative_time_ticks: SupportsInt) -> int:
     """The SDK's ``RelativeTime`` (a ``TIMESPAN`` of 100 ns ticks) in nanoseconds.
 
     Examples

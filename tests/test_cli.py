@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -13,7 +14,9 @@ from armcap._cli import build_parser, main
 TOP = ["capture", "calibrate", "process", "dataset", "ioc", "view", "demo"]
 
 
-def _leaf_parsers(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
+def _leaf_parsers(
+    parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()
+) -> Iterator[tuple[tuple[str, ...], argparse.ArgumentParser]]:
     subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     if not subs:
         yield prefix, parser

@@ -8,6 +8,8 @@ Before: ``calibrate render-synthetic --views 0``, ``capture --duration 0`` (or `
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from armcap._cli import at_least_one, main, non_negative_float, positive_float
 
@@ -46,7 +48,7 @@ def test_out_of_range_numbers_are_one_argparse_line(
 
 
 def test_demo_duration_outside_the_synthetic_world_is_one_line(
-    tmp_path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--duration", "0.2", "--no-ioc"]) == 2

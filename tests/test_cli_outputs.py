@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import NoReturn
+
 import pytest
 from armcap._cli import main
-from armcap.datasets import DatasetReader, _atomic, dataset_info, write_text_atomic
+from armcap.datasets import DatasetReader, dataset_info, write_text_atomic
 
 
-def test_capture_creates_the_output_folder(tmp_path, capsys) -> None:
+def test_capture_creates_the_output_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "sessions" / "2026-12-13" / "s01.mcap"
     code = main(["capture", "--kinect", "synthetic", "--out", str(out), "--duration", "1",
                  "--quiet"])  # fmt: skip
@@ -15,7 +20,9 @@ def test_capture_creates_the_output_folder(tmp_path, capsys) -> None:
     assert dataset_info(out).topics["/kinect/frames"].messages > 20
 
 
-def test_curation_outputs_create_their_folder(tmp_path, capsys) -> None:
+def test_curation_outputs_create_their_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     raw = tmp_path / "raw.mcap"
     assert main(["capture", "--kinect", "synthetic", "--out", str(raw), "--duration", "3",
                  "--quiet"]) == 0  # fmt: skip
@@ -36,22 +43,26 @@ def test_curation_outputs_create_their_folder(tmp_path, capsys) -> None:
     assert dataset_info(merged).topics["/kinect/frames"].messages == sum(frames)
 
 
-def test_write_text_atomic_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatch) -> None:
+def test_write_text_atomic_keeps_the_old_file_when_writing_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     path = tmp_path / "new" / "calibration.toml"
     write_text_atomic(path, "a = 1\n")
     assert path.read_text() == "a = 1\n"
 
-    def boom(*args, **kwargs):
+    def boom(*args: object, **kwargs: object) -> NoReturn:
         raise OSError("disk full (injected)")
 
-    monkeypatch.setattr(_atomic.os, "replace", boom)
+    monkeypatch.setattr("armcap.datasets._atomic.os.replace", boom)
     with pytest.raises(OSError, match="disk full"):
         write_text_atomic(path, "a = 2\n")
     assert path.read_text() == "a = 1\n"
     assert [p.name for p in path.parent.iterdir()] == ["calibration.toml"]  # no temporary
 
 
-def test_calibration_toml_lands_in_a_new_folder(tmp_path, capsys) -> None:
+def test_calibration_toml_lands_in_a_new_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     raw = tmp_path / "raw.mcap"
     assert main(["capture", "--kinect", "synthetic", "--leap", "synthetic", "--out", str(raw),
                  "--duration", "20", "--quiet"]) == 0  # fmt: skip
@@ -61,7 +72,7 @@ def test_calibration_toml_lands_in_a_new_folder(tmp_path, capsys) -> None:
     assert "leap2kinect" in out.read_text()
 
 
-def test_view_save_creates_its_folder(tmp_path, capsys) -> None:
+def test_view_save_creates_its_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     raw = tmp_path / "raw.mcap"
     assert main(["capture", "--kinect", "synthetic", "--out", str(raw), "--duration", "1",
                  "--quiet"]) == 0  # fmt: skip
@@ -71,7 +82,9 @@ def test_view_save_creates_its_folder(tmp_path, capsys) -> None:
     assert [p.name for p in out.parent.iterdir()] == ["raw.rrd"]  # no temporary left
 
 
-def test_an_output_below_a_file_is_one_line_naming_the_file(tmp_path, capsys) -> None:
+def test_an_output_below_a_file_is_one_line_naming_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     raw = tmp_path / "raw.mcap"
     assert main(["capture", "--kinect", "synthetic", "--out", str(raw), "--duration", "2",
                  "--quiet"]) == 0  # fmt: skip
@@ -84,7 +97,9 @@ def test_an_output_below_a_file_is_one_line_naming_the_file(tmp_path, capsys) ->
     )
 
 
-def test_a_recording_below_a_file_is_the_same_one_line(tmp_path, capsys) -> None:
+def test_a_recording_below_a_file_is_the_same_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     blocker = tmp_path / "day"
     blocker.write_text("not a folder")
     out = blocker / "s01.mcap"

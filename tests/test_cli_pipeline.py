@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,9 +14,10 @@ from armcap.configs import SyntheticConfig
 from armcap.datasets import DatasetReader
 
 
-def _run_json(argv: list[str], capsys: pytest.CaptureFixture[str]) -> dict:
+def _run_json(argv: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
     assert main(argv) == 0
-    return json.loads(capsys.readouterr().out)
+    result: dict[str, Any] = json.loads(capsys.readouterr().out)
+    return result
 
 
 def test_capture_calibrate_skeleton_then_process(

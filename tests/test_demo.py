@@ -7,10 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from armcap._cli import main
 
 
-def test_demo_runs_every_stage_and_checks_it_against_the_truth(tmp_path: Path, capsys) -> None:
+def test_demo_runs_every_stage_and_checks_it_against_the_truth(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "demo"
     code = main(["demo", "--out", str(out), "--duration", "10", "--seed", "5", "--no-ioc"])
     assert code == 0

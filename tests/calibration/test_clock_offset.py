@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 from functools import cache
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.calibration import (
     CalibrationError,
@@ -19,13 +21,15 @@ from armcap.configs import CalibrationConfig, KinectSimConfig, LeapSimConfig, Sy
 
 
 @cache
-def _session(seed: int, duration_s: float = 60.0, **leap: float) -> SyntheticSession:
+def _session(seed: int, duration_s: float = 60.0, **leap: Any) -> SyntheticSession:
     return generate_session(
         SyntheticConfig(duration_s=duration_s, seed=seed, leap=LeapSimConfig(**leap))
     )
 
 
-def _points(session: SyntheticSession) -> tuple[np.ndarray, np.ndarray]:
+def _points(
+    session: SyntheticSession,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     kp, states = kinect_skeleton_points(session.kinect.positions_m, session.kinect.tracking_state)
     kp = np.where((states == TrackingState.Tracked)[..., None], kp, np.nan)
     lp = leap_skeleton_points(
@@ -37,11 +41,11 @@ def _points(session: SyntheticSession) -> tuple[np.ndarray, np.ndarray]:
 def _true_offset_ns(session: SyntheticSession, reference_leap_ns: int) -> float:
     """kinect_device − leap_device at the instant the Leap clock reads reference_leap_ns."""
     truth = session.truth
-    t_s = truth.true_s_from_leap_device_ns(np.array([reference_leap_ns]))[0]
+    t_s: float = truth.true_s_from_leap_device_ns(np.array([reference_leap_ns]))[0]
     return truth.kinect_clock_offset_ns + t_s * 1e9 - reference_leap_ns
 
 
-def _estimate(session: SyntheticSession, **kwargs: object) -> ClockOffset:
+def _estimate(session: SyntheticSession, **kwargs: Any) -> ClockOffset:
     kp, lp = _points(session)
     return estimate_clock_offset(
         session.kinect.device_time_ns,
@@ -49,7 +53,7 @@ def _estimate(session: SyntheticSession, **kwargs: object) -> ClockOffset:
         session.leap.device_time_ns,
         lp,
         leap_weights=session.leap.confidence,
-        **kwargs,  # type: ignore[arg-type]
+        **kwargs,
     )
 
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.calibration import (
     CalibrationError,
@@ -53,7 +55,7 @@ def _views(
     )
 
 
-def _calibrate(views: tuple[BoardView, ...], **kwargs: object) -> CalibrationResult:
+def _calibrate(views: tuple[BoardView, ...], **kwargs: Any) -> CalibrationResult:
     return calibrate_extrinsics(
         [v.kinect_image for v in views],
         [v.leap_image for v in views],
@@ -63,11 +65,11 @@ def _calibrate(views: tuple[BoardView, ...], **kwargs: object) -> CalibrationRes
         _intrinsics(leap_camera()),
         kinect_names=[f"kinect_{v.index}" for v in views],
         leap_names=[f"leap_{v.index}" for v in views],
-        **kwargs,  # type: ignore[arg-type]
+        **kwargs,
     )
 
 
-def _error(estimate: np.ndarray) -> tuple[float, float]:
+def _error(estimate: npt.NDArray[np.float64]) -> tuple[float, float]:
     mm = float(np.linalg.norm(estimate[:3, 3] - TRUTH[:3, 3]) * 1000.0)
     return mm, rotation_angle_deg(estimate[:3, :3] @ TRUTH[:3, :3].T)
 

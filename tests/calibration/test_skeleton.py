@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 from functools import cache
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.calibration import (
     CalibrationError,
@@ -24,7 +26,7 @@ from armcap.configs import LeapSimConfig, SyntheticConfig
 
 
 @cache
-def _session(seed: int, duration_s: float = 40.0, **leap: float) -> SyntheticSession:
+def _session(seed: int, duration_s: float = 40.0, **leap: Any) -> SyntheticSession:
     return generate_session(
         SyntheticConfig(duration_s=duration_s, seed=seed, leap=LeapSimConfig(**leap))
     )
@@ -42,7 +44,7 @@ def _errors(result: SkeletonCalibration, session: SyntheticSession) -> tuple[flo
     return mm, deg, (result.clock.offset_ns - true_offset) / 1e6
 
 
-def assert_rotation(t: np.ndarray) -> None:
+def assert_rotation(t: npt.NDArray[np.float64]) -> None:
     r = t[:3, :3]
     np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-9)
     assert np.linalg.det(r) == pytest.approx(1.0, abs=1e-9)
@@ -108,7 +110,7 @@ def test_robust_to_kinect_glitches() -> None:
     session = _session(1)
     rng = np.random.default_rng(7)
     pos = np.array(session.kinect.positions_m)
-    rows = rng.random(pos.shape[0]) < 0.05
+    rows = cast(npt.NDArray[np.bool_], rng.random(pos.shape[0]) < 0.05)
     hand = [
         KinectJoint.WristRight,
         KinectJoint.HandRight,
@@ -118,7 +120,8 @@ def test_robust_to_kinect_glitches() -> None:
     direction = rng.normal(size=(int(rows.sum()), 1, 3))
     direction /= np.linalg.norm(direction, axis=2, keepdims=True)
     jump = direction * rng.uniform(0.3, 0.6, (int(rows.sum()), 1, 1))
-    pos[np.ix_(rows, hand)] += jump
+    # numpy's stubs take one dtype for all of ix_'s arguments (here a mask and indices)
+    pos[np.ix_(rows, hand)] += jump  # type: ignore[arg-type]
     k, lp = session.kinect, session.leap
     result = calibrate_from_skeleton(
         k.device_time_ns,

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from armcap._cli import main
-from armcap.capture import generate_session, record_session
+from armcap.capture import KinectFrame, LeapFrame, generate_session, record_session
 from armcap.configs import SyntheticConfig, load_config
 from armcap.datasets import DatasetReader, dataset_info
 
@@ -87,9 +87,9 @@ def test_view_save_writes_a_rerun_recording(tmp_path: Path) -> None:
 def test_a_failing_hook_never_stops_the_recording(tmp_path: Path) -> None:
     cfg = dataclasses.replace(SyntheticConfig(), duration_s=3.0)
     session = generate_session(cfg)
-    calls = []
+    calls: list[int] = []
 
-    def hook(frame, log_ns):
+    def hook(frame: KinectFrame | LeapFrame, log_ns: int) -> None:
         calls.append(log_ns)
         if len(calls) % 2:
             raise RuntimeError("viewer went away")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import cast
 
 import numpy as np
 import pytest
@@ -75,9 +76,10 @@ def test_a_registered_binding_is_returned_and_is_a_frame_source() -> None:
     assert isinstance(source, FrameSource)
     frames = list(source.frames())
     assert [f.device_time_ns for f in frames] == [100_000_000, 133_333_300, 166_666_700]
-    host = [f.host_time_ns for f in frames]
+    host = cast("list[int]", [f.host_time_ns for f in frames])  # stamped by host_time_ns()
     assert host == sorted(host)
     source.close()
+    assert isinstance(source, _RecordedBinding)
     assert source.closed
 
 

@@ -165,7 +165,14 @@ def test_malformed_messages_are_skipped_and_counted(waiting: list[dict[str, Any]
     bad_field["hands"][0]["palmPosition"] = "here"
     no_id = copy.deepcopy(waiting[22])
     del no_id["id"]
-    frames = [*waiting[:20], "{not json", bad_field, no_id, "[1, 2]", *waiting[23:40]]
+    frames: list[dict[str, Any] | str] = [
+        *waiting[:20],
+        "{not json",
+        bad_field,
+        no_id,
+        "[1, 2]",
+        *waiting[23:40],
+    ]
     with (
         FakeLeapService(frames, speed=SPEED) as service,
         _fast_source(service.url) as source,
@@ -179,6 +186,7 @@ def test_malformed_messages_are_skipped_and_counted(waiting: list[dict[str, Any]
     assert stats.malformed == 4
     assert stats.frames_received == 37
     assert stats.connections == 1  # not fatal: the same connection went on
+    assert stats.last_error is not None
     assert "list" in stats.last_error or "expected a frame" in stats.last_error
 
 
@@ -194,6 +202,7 @@ def test_the_parse_error_names_the_field(waiting: list[dict[str, Any]]) -> None:
     assert [f.frame_id for f in got] == [waiting[0]["id"], waiting[2]["id"]]
     assert stats.malformed == 1
     # Message 1 is the greeting, 2 the device event, 3 the first frame.
+    assert stats.last_error is not None
     assert "connection 1, message 4: Leap frame field 'hands[0].palmPosition'" in stats.last_error
 
 

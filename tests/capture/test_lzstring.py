@@ -72,7 +72,7 @@ def recordings(data_dir: Path) -> dict[str, str]:
 @pytest.mark.parametrize("name", RECORDINGS)
 def test_real_recordings_decode_and_recompress_like_the_reference(
     recordings: dict[str, str], name: str
-):
+) -> None:
     text = recordings[name]
     decoded = decompress_from_base64(text)
     doc = json.loads(decoded)
@@ -87,14 +87,14 @@ def test_real_recordings_decode_and_recompress_like_the_reference(
     assert set(file_body[len(our_body) :]) <= {"A"} and len(file_body) - len(our_body) <= 3
 
 
-def test_real_recording_equals_the_reference_decoder(recordings: dict[str, str]):
+def test_real_recording_equals_the_reference_decoder(recordings: dict[str, str]) -> None:
     # (the reference takes seconds per file; one is enough next to the recompression check)
     text = recordings["wave.json.lz"].strip()
     assert decompress_from_base64(text) == REF.decompressFromBase64(text)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_random_strings_are_identical_to_the_reference(seed: int):
+def test_random_strings_are_identical_to_the_reference(seed: int) -> None:
     for text in _random_strings(seed, 60):
         if max(text) > "\uffff":  # the reference truncates non-BMP: compare with JS's view
             js_text = _code_units(text)
@@ -112,13 +112,13 @@ def test_random_strings_are_identical_to_the_reference(seed: int):
 
 
 @pytest.mark.parametrize("seed", [3, 4])
-def test_random_strings_round_trip(seed: int):
+def test_random_strings_round_trip(seed: int) -> None:
     for text in _random_strings(seed, 60):
         for comp, decomp in ROUND_TRIPS:
             assert decomp(comp(text)) == text, (comp.__name__, text[:50])
 
 
-def test_empty_and_none():
+def test_empty_and_none() -> None:
     assert compress_to_base64("") == REF.compressToBase64("") == "Q==="
     for ours, ref in PAIRS:
         assert ours("") == ref("")
@@ -130,7 +130,7 @@ def test_empty_and_none():
             decomp("")  # the reference returns None
 
 
-def test_non_bmp_characters_follow_javascript():
+def test_non_bmp_characters_follow_javascript() -> None:
     text = "grin \U0001f600, thumbs \U0001f44d\U0001f44d, plain \u00e9"
     # lz-string on the UTF-16 code units (what JS does); the PyPI port keeps only the
     # low 16 bits of each non-BMP character and cannot give them back
@@ -142,7 +142,7 @@ def test_non_bmp_characters_follow_javascript():
     assert len(compress(text)) == len(REF.compress(_code_units(text)))
 
 
-def test_lone_surrogates_round_trip():
+def test_lone_surrogates_round_trip() -> None:
     text = "a\ud800b\udfffc\udc00\ud800"  # none of them a high+low pair
     for ours, ref in PAIRS:
         assert ours(text) == ref(text)
@@ -150,7 +150,7 @@ def test_lone_surrogates_round_trip():
         assert decomp(comp(text)) == text
 
 
-def test_large_json_document():
+def test_large_json_document() -> None:
     rng = np.random.default_rng(7)
     frames = [
         {
@@ -170,13 +170,13 @@ def test_large_json_document():
     assert decompress_from_base64(b64) == text
 
 
-def test_repetitive_input_with_long_matches():
+def test_repetitive_input_with_long_matches() -> None:
     for text in ["a" * 20000, "abc" * 7000, "x" + "ab" * 5000 + "y" * 3000]:
         assert compress_to_base64(text) == REF.compressToBase64(text)
         assert decompress_from_base64(compress_to_base64(text)) == text
 
 
-def test_accepts_bytes_and_surrounding_whitespace():
+def test_accepts_bytes_and_surrounding_whitespace() -> None:
     b64 = compress_to_base64("hello, world")
     assert decompress_from_base64(f"  {b64}\r\n") == "hello, world"
     assert decompress_from_base64(b64.encode("ascii") + b"\n") == "hello, world"
@@ -205,13 +205,13 @@ GOOD = compress_to_base64('{"frames":[1,2,3],"metadata":{"title":"LZ test"}}' * 
         ("   ", "empty input"),
     ],
 )
-def test_corrupt_base64_is_an_error(data: str, match: str):
+def test_corrupt_base64_is_an_error(data: str, match: str) -> None:
     with pytest.raises(LZStringError, match=match) as info:
         decompress_from_base64(data)
     assert isinstance(info.value, ArmcapError) and isinstance(info.value, ValueError)
 
 
-def test_unknown_code_is_an_error():
+def test_unknown_code_is_an_error() -> None:
     # stream order: 2-bit flag 0 (8-bit literal), 'a' least significant bit first, then a
     # 3-bit code 7, which cannot exist yet (the dictionary holds codes 0-3)
     stream = "00" + "".join(str((ord("a") >> k) & 1) for k in range(8)) + "111"
@@ -223,7 +223,7 @@ def test_unknown_code_is_an_error():
     assert info.value.position == 2
 
 
-def test_corrupt_utf16_is_an_error():
+def test_corrupt_utf16_is_an_error() -> None:
     good = compress_to_utf16("hello hello hello")
     with pytest.raises(LZStringError, match="outside U\\+0020..U\\+801F"):
         decompress_from_utf16(good[:3] + "\x05" + good[4:])
@@ -231,7 +231,7 @@ def test_corrupt_utf16_is_an_error():
         decompress_from_utf16(good[:2])
 
 
-def test_random_corruption_raises_or_decodes_never_anything_else():
+def test_random_corruption_raises_or_decodes_never_anything_else() -> None:
     rng = random.Random(11)
     text = json.dumps({"k": [rng.random() for _ in range(200)]})
     good = compress_to_base64(text)

@@ -24,11 +24,12 @@ from armcap.configs import SyntheticConfig
 from armcap.datasets import TOPIC_KINECT_FRAMES, TOPIC_LEAP_FRAMES, DatasetReader, DatasetWriter
 
 
-def assert_frames_equal(a, b) -> None:
+def assert_frames_equal(a: KinectFrame | LeapFrame, b: KinectFrame | LeapFrame) -> None:
     assert type(a) is type(b)
     assert a.device_time_ns == b.device_time_ns
     assert a.host_time_ns == b.host_time_ns
     if isinstance(a, KinectFrame):
+        assert isinstance(b, KinectFrame)
         assert a.frame_index == b.frame_index
         assert len(a.bodies) == len(b.bodies)
         for x, y in zip(a.bodies, b.bodies, strict=True):
@@ -42,11 +43,12 @@ def assert_frames_equal(a, b) -> None:
             assert x.extra_joint_names == y.extra_joint_names
             np.testing.assert_array_equal(x.extra_positions_m, y.extra_positions_m)
     else:
+        assert isinstance(b, LeapFrame)
         assert a.frame_id == b.frame_id
         assert len(a.hands) == len(b.hands)
-        for x, y in zip(a.hands, b.hands, strict=True):
+        for hx, hy in zip(a.hands, b.hands, strict=True):
             for name in LeapHand.__slots__:
-                vx, vy = getattr(x, name), getattr(y, name)
+                vx, vy = getattr(hx, name), getattr(hy, name)
                 if isinstance(vx, np.ndarray):
                     np.testing.assert_array_equal(vx, vy)
                 elif isinstance(vx, float) and np.isnan(vx):
@@ -55,7 +57,7 @@ def assert_frames_equal(a, b) -> None:
                     assert vx == vy, name
 
 
-def _kinect_frame(rng, *, host):
+def _kinect_frame(rng: np.random.Generator, *, host: int | None) -> KinectFrame:
     state = rng.integers(0, 3, 25).astype(np.uint8)
     orient = rng.normal(size=(25, 4))
     orient[3] = np.nan  # the SDK's "no orientation"
@@ -73,7 +75,7 @@ def _kinect_frame(rng, *, host):
     return KinectFrame(device_time_ns=123456789012, host_time_ns=host, frame_index=7, bodies=bodies)
 
 
-def _leap_frame(rng):
+def _leap_frame(rng: np.random.Generator) -> LeapFrame:
     joints = rng.normal(size=(5, 5, 3))
     joints[:, 0] = np.nan  # v2 plain frames have no carp
     hand = LeapHand(
@@ -90,14 +92,14 @@ def _leap_frame(rng):
 
 
 @pytest.mark.parametrize("host", [None, 0, 1767225600013445423])
-def test_kinect_round_trip_keeps_nan_none_and_ids(host):
+def test_kinect_round_trip_keeps_nan_none_and_ids(host: int | None) -> None:
     frame = _kinect_frame(np.random.default_rng(2), host=host)
     back = kinect_frame_from_message(kinect_frame_to_message(frame))
     assert_frames_equal(frame, back)
     assert np.isnan(back.bodies[0].positions_m[frame.bodies[0].tracking_state == 0]).all()
 
 
-def test_leap_round_trip_keeps_nan_and_missing_host_time():
+def test_leap_round_trip_keeps_nan_and_missing_host_time() -> None:
     frame = _leap_frame(np.random.default_rng(3))
     msg = leap_frame_to_message(frame)
     assert not msg.HasField("host_time_ns")
@@ -106,7 +108,7 @@ def test_leap_round_trip_keeps_nan_and_missing_host_time():
     assert np.isnan(back.hands[0].wrist_m).all() and np.isnan(back.hands[0].pinch_strength)
 
 
-def test_empty_frames_and_dispatch():
+def test_empty_frames_and_dispatch() -> None:
     for frame in (
         KinectFrame(device_time_ns=1, host_time_ns=None, frame_index=0),
         LeapFrame(device_time_ns=2, host_time_ns=5, frame_id=9),
@@ -120,14 +122,14 @@ def test_empty_frames_and_dispatch():
         frame_from_message("/segments", msg)
 
 
-def test_bad_body_size_is_named():
+def test_bad_body_size_is_named() -> None:
     msg = kinect_frame_to_message(_kinect_frame(np.random.default_rng(0), host=None))
     del msg.bodies[1].positions_m[-3:]
     with pytest.raises(ValueError, match=r"frame 7: body 1 \(id 3\): expected 75 positions"):
         kinect_frame_from_message(msg)
 
 
-def test_synthetic_and_real_frames_survive_a_file(tmp_path):
+def test_synthetic_and_real_frames_survive_a_file(tmp_path: Path) -> None:
     session = generate_session(SyntheticConfig(duration_s=2.0, seed=3))
     frames = list(session.kinect_source().frames()) + list(session.leap_source().frames())
     data = Path(__file__).resolve().parent.parent / "data"

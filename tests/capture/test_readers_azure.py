@@ -22,13 +22,13 @@ def azure_path(data_dir: Path) -> Path:
     return data_dir / "azure" / "wave_offline_processor.json"
 
 
-def test_mapping_covers_every_kinect_joint_once():
+def test_mapping_covers_every_kinect_joint_once() -> None:
     assert sorted(AZURE_TO_KINECT_JOINTS.values()) == sorted(KINECT_JOINT_NAMES)
     assert AZURE_TO_KINECT_JOINTS["SPINE_CHEST"] == "SpineShoulder"
     assert AZURE_TO_KINECT_JOINTS["HANDTIP_RIGHT"] == "HandTipRight"
 
 
-def test_fixture_in_kinect_frame_metres(azure_path: Path, data_dir: Path):
+def test_fixture_in_kinect_frame_metres(azure_path: Path, data_dir: Path) -> None:
     reader = AzureKinectJsonReader(azure_path)
     assert reader.sdk_version == "1.1.2" and len(reader.joint_names) == 32
     assert reader.extra_joint_names == (
@@ -40,6 +40,7 @@ def test_fixture_in_kinect_frame_metres(azure_path: Path, data_dir: Path):
     # timestamp_usec * 1000; frame ids skip one value, so one gap is doubled
     doc = json.loads(azure_path.read_text())
     assert frames[0].device_time_ns == doc["frames"][0]["timestamp_usec"] * 1000
+    assert reader.report.median_gap_ns is not None
     assert reader.report.max_gap_ns == 2 * reader.report.median_gap_ns == 66_666_000
     # the fixture's joints are the real CSV's: mm in depth-camera axes -> kinect frame, m
     csv = list(KinectCsvReader(data_dir / "kinect-csv" / "Ges01_wavehand.csv").frames())
@@ -56,10 +57,13 @@ def test_fixture_in_kinect_frame_metres(azure_path: Path, data_dir: Path):
     )
     assert body.positions_m[names.index("Head"), 1] > body.positions_m[names.index("SpineBase"), 1]
     # orientations rotated by diag(-1, -1, 1) stay unit quaternions
+    assert body.orientations_wxyz is not None
     np.testing.assert_allclose(np.linalg.norm(body.orientations_wxyz, axis=1), 1.0, atol=1e-6)
 
 
-def test_missing_joint_is_not_tracked_and_bad_frames_are_skipped(azure_path: Path, tmp_path: Path):
+def test_missing_joint_is_not_tracked_and_bad_frames_are_skipped(
+    azure_path: Path, tmp_path: Path
+) -> None:
     doc = json.loads(azure_path.read_text())
     doc["frames"][1]["bodies"][0]["joint_positions"][14] = [None, None, None]  # WRIST_RIGHT
     doc["frames"][2]["bodies"][0]["joint_positions"] = doc["frames"][2]["bodies"][0][
@@ -87,7 +91,7 @@ def test_missing_joint_is_not_tracked_and_bad_frames_are_skipped(azure_path: Pat
         (b"[1, 2]", "list"),
     ],
 )
-def test_not_azure_raises(tmp_path: Path, content: bytes, found: str):
+def test_not_azure_raises(tmp_path: Path, content: bytes, found: str) -> None:
     path = tmp_path / "a.json"
     path.write_bytes(content)
     with pytest.raises(

@@ -5,17 +5,20 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pytest
-from armcap.capture import KINECT_JOINT_NAMES, KinectCsvReader, SkippedFramesWarning
+from armcap.capture import KINECT_JOINT_NAMES, KinectCsvReader, KinectFrame, SkippedFramesWarning
 from armcap.configs import RecordingFormatError
 
 
-def _read(path: Path) -> list:
+def _read(path: Path) -> list[KinectFrame]:
     with KinectCsvReader(path) as reader:
         return list(reader.frames())
 
 
-def _stack(frames: list) -> tuple[np.ndarray, np.ndarray]:
+def _stack(
+    frames: list[KinectFrame],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]:
     positions = np.array([f.bodies[0].positions_m for f in frames])
     states = np.array([f.bodies[0].tracking_state for f in frames])
     return positions, states
@@ -24,7 +27,9 @@ def _stack(frames: list) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize(
     ("name", "n_frames", "n_inferred"), [("Ges01_wavehand.csv", 154, 13), ("joints.csv", 371, 2951)]
 )
-def test_real_file_counts_and_si_values(data_dir: Path, name: str, n_frames: int, n_inferred: int):
+def test_real_file_counts_and_si_values(
+    data_dir: Path, name: str, n_frames: int, n_inferred: int
+) -> None:
     reader = KinectCsvReader(data_dir / "kinect-csv" / name)
     frames = list(reader.frames())
     assert len(frames) == n_frames == reader.report.n_frames
@@ -43,7 +48,7 @@ def test_real_file_counts_and_si_values(data_dir: Path, name: str, n_frames: int
     assert [f.frame_index for f in frames] == list(range(n_frames))
 
 
-def test_inferred_joints_can_be_implausible(data_dir: Path):
+def test_inferred_joints_can_be_implausible(data_dir: Path) -> None:
     """A real quirk: joints.csv has Inferred feet behind the sensor plane (z < 0)."""
     positions, states = _stack(_read(data_dir / "kinect-csv" / "joints.csv"))
     behind = positions[:, :, 2] < 0.3
@@ -51,7 +56,7 @@ def test_inferred_joints_can_be_implausible(data_dir: Path):
     assert np.all(states[behind] == 1)
 
 
-def test_time_stamps_rate_and_dropped_frame(data_dir: Path):
+def test_time_stamps_rate_and_dropped_frame(data_dir: Path) -> None:
     reader = KinectCsvReader(data_dir / "kinect-csv" / "Ges01_wavehand.csv")
     frames = list(reader.frames())
     first_ticks = int((data_dir / "kinect-csv" / "Ges01_wavehand.csv").read_text().split(",")[0])
@@ -59,6 +64,7 @@ def test_time_stamps_rate_and_dropped_frame(data_dir: Path):
     gaps_ms = np.diff([f.device_time_ns for f in frames]) / 1e6
     assert np.all(gaps_ms > 0)
     assert reader.report.rate_hz == pytest.approx(30.0, rel=0.02)
+    assert reader.report.max_gap_ns is not None
     assert reader.report.max_gap_ns / 1e6 == pytest.approx(67.0, abs=1.0)
     assert np.count_nonzero(gaps_ms > 50) >= 1  # the dropped frame
     assert (frames[-1].device_time_ns - frames[0].device_time_ns) / 1e9 == pytest.approx(
@@ -66,7 +72,7 @@ def test_time_stamps_rate_and_dropped_frame(data_dir: Path):
     )
 
 
-def test_crlf_copy_reads_the_same(data_dir: Path, tmp_path: Path):
+def test_crlf_copy_reads_the_same(data_dir: Path, tmp_path: Path) -> None:
     src = data_dir / "kinect-csv" / "Ges01_wavehand.csv"
     crlf = tmp_path / "crlf.csv"
     crlf.write_bytes(src.read_bytes().replace(b"\n", b"\r\n"))
@@ -75,7 +81,7 @@ def test_crlf_copy_reads_the_same(data_dir: Path, tmp_path: Path):
     np.testing.assert_array_equal(a[1], b[1])
 
 
-def test_not_tracked_joints_become_nan(data_dir: Path, tmp_path: Path):
+def test_not_tracked_joints_become_nan(data_dir: Path, tmp_path: Path) -> None:
     lines = (data_dir / "kinect-csv" / "Ges01_wavehand.csv").read_text().splitlines(keepends=True)
     fields = lines[3].split(",")
     wrist = KINECT_JOINT_NAMES.index("WristRight")
@@ -89,7 +95,9 @@ def test_not_tracked_joints_become_nan(data_dir: Path, tmp_path: Path):
     assert np.isfinite(positions[3, :wrist]).all() and np.isfinite(positions[2]).all()
 
 
-def test_truncated_and_garbage_lines_are_skipped_and_reported(data_dir: Path, tmp_path: Path):
+def test_truncated_and_garbage_lines_are_skipped_and_reported(
+    data_dir: Path, tmp_path: Path
+) -> None:
     raw = (data_dir / "kinect-csv" / "joints.csv").read_bytes()
     lines = raw.split(b"\n")[:-1]
     lines[10] = b"\xff\xfe\x00garbage\x81"
@@ -109,7 +117,7 @@ def test_truncated_and_garbage_lines_are_skipped_and_reported(data_dir: Path, tm
     assert len(list(reader.frames())) == 369
 
 
-def test_time_going_backwards_is_skipped(data_dir: Path, tmp_path: Path):
+def test_time_going_backwards_is_skipped(data_dir: Path, tmp_path: Path) -> None:
     lines = (data_dir / "kinect-csv" / "Ges01_wavehand.csv").read_text().splitlines(keepends=True)
     lines[5], lines[6] = lines[6], lines[5]
     edited = tmp_path / "swapped.csv"
@@ -130,7 +138,7 @@ def test_time_going_backwards_is_skipped(data_dir: Path, tmp_path: Path):
         (b"1,2,3,4,5,\n", "1,2,3,4,5"),
     ],
 )
-def test_wrong_format_raises(tmp_path: Path, content: bytes, found: str):
+def test_wrong_format_raises(tmp_path: Path, content: bytes, found: str) -> None:
     path = tmp_path / "bad.csv"
     path.write_bytes(content)
     with pytest.raises(RecordingFormatError, match=r"bad\.csv: not a KinectReader CSV") as info:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import copy
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import lzstring
 import numpy as np
@@ -15,12 +17,15 @@ from armcap.configs import RecordingFormatError
 DATA = Path(__file__).parent.parent / "data" / "leap-playback"
 
 
-def _plain_frames(name: str) -> list[dict]:
+def _plain_frames(name: str) -> list[dict[str, Any]]:
     text = (DATA / name).read_text().strip()
-    return json.loads(lzstring.LZString().decompressFromBase64(text))["frames"]
+    frames: list[dict[str, Any]] = json.loads(lzstring.LZString().decompressFromBase64(text))[
+        "frames"
+    ]
+    return frames
 
 
-def _ultraleap_frame() -> dict:
+def _ultraleap_frame() -> dict[str, Any]:
     """A frame shaped like the Ultraleap-era example (LeapShape getExampleFrameJSON)."""
     pointables = []
     for kind in range(5):
@@ -134,7 +139,9 @@ def test_round_trip_through_json() -> None:
         (lambda f: f.update(hands="none"), "'hands'"),
     ],
 )
-def test_malformed_frame_names_where_and_field(edit, field) -> None:
+def test_malformed_frame_names_where_and_field(
+    edit: Callable[[dict[str, Any]], object], field: str
+) -> None:
     raw = copy.deepcopy(_ultraleap_frame())
     edit(raw)
     with pytest.raises(RecordingFormatError, match=rf"^rec\.json\.lz: frame 17: .*{field}"):

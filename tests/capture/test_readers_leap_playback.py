@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import lzstring
 import numpy as np
@@ -25,17 +26,18 @@ REAL = {
 }
 
 
-def _doc(path: Path) -> dict:
-    return json.loads(decompress_from_base64(path.read_text()))
+def _doc(path: Path) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads(decompress_from_base64(path.read_text()))
+    return doc
 
 
 @pytest.mark.parametrize("name", ["wave.json.lz", "pinch-57fps.json.lz"])
-def test_fast_lz_decoder_matches_pypi_lzstring(data_dir: Path, name: str):
+def test_fast_lz_decoder_matches_pypi_lzstring(data_dir: Path, name: str) -> None:
     text = (data_dir / "leap-playback" / name).read_text()
     assert decompress_from_base64(text) == lzstring.LZString().decompressFromBase64(text.strip())
 
 
-def test_fast_lz_decoder_round_trips_and_rejects_garbage():
+def test_fast_lz_decoder_round_trips_and_rejects_garbage() -> None:
     for text in ["", "a", "héllo wörld ∑ " * 50, json.dumps({"k": list(range(300))})]:
         assert decompress_from_base64(lzstring.LZString().compressToBase64(text)) == text
     with pytest.raises(ValueError, match="outside the base64 alphabet"):
@@ -45,7 +47,7 @@ def test_fast_lz_decoder_round_trips_and_rejects_garbage():
 
 
 @pytest.mark.parametrize("name", sorted(REAL))
-def test_real_recordings(data_dir: Path, name: str):
+def test_real_recordings(data_dir: Path, name: str) -> None:
     n, version, packed, rate_hz, (c_lo, c_hi) = REAL[name]
     with LeapPlaybackReader(data_dir / "leap-playback" / name) as reader:
         frames = list(reader.frames())
@@ -76,7 +78,7 @@ def test_real_recordings(data_dir: Path, name: str):
         assert np.isnan(joints[:, :, [0, 4]]).all() and np.isfinite(joints[:, :, 1:4]).all()
 
 
-def test_metadata_is_exposed_not_trusted(data_dir: Path):
+def test_metadata_is_exposed_not_trusted(data_dir: Path) -> None:
     reader = LeapPlaybackReader(data_dir / "leap-playback" / "pinch-57fps.json.lz")
     assert reader.metadata["frameRate"] == "56"  # a string, and not the measured rate
     assert reader.measured_rate_hz == pytest.approx(57.6, abs=0.5)
@@ -84,7 +86,7 @@ def test_metadata_is_exposed_not_trusted(data_dir: Path):
         reader.metadata["frames"] = 1  # type: ignore[index]
 
 
-def test_packed_frame_matches_raw_arrays(data_dir: Path):
+def test_packed_frame_matches_raw_arrays(data_dir: Path) -> None:
     path = data_dir / "leap-playback" / "pinch-57fps.json.lz"
     raw = _doc(path)["frames"]
     obj = unpack_frame(raw[0], raw[1])
@@ -96,7 +98,7 @@ def test_packed_frame_matches_raw_arrays(data_dir: Path):
     np.testing.assert_allclose(frame.hands[0].finger_tips_m[1], np.array(raw[1][3][1][5]) / 1e3)
 
 
-def test_plain_json_reads_like_lz(data_dir: Path, tmp_path: Path):
+def test_plain_json_reads_like_lz(data_dir: Path, tmp_path: Path) -> None:
     src = data_dir / "leap-playback" / "wave.json.lz"
     plain = tmp_path / "wave.json"
     plain.write_text(json.dumps(_doc(src)))
@@ -107,7 +109,7 @@ def test_plain_json_reads_like_lz(data_dir: Path, tmp_path: Path):
     np.testing.assert_array_equal(a[50].hands[0].finger_joints_m, b[50].hands[0].finger_joints_m)
 
 
-def test_malformed_frames_are_skipped_and_reported(data_dir: Path, tmp_path: Path):
+def test_malformed_frames_are_skipped_and_reported(data_dir: Path, tmp_path: Path) -> None:
     doc = _doc(data_dir / "leap-playback" / "pinch-57fps.json.lz")
     doc["frames"][6] = [1, 2]  # frame 5 after the key structure: wrong shape
     doc["frames"][11][2][0][4] = "nowhere"  # frame 10: palmPosition is a string
@@ -131,7 +133,7 @@ def test_malformed_frames_are_skipped_and_reported(data_dir: Path, tmp_path: Pat
         (b'{"metadata": {}, "hands": []}', "keys ['hands', 'metadata']"),
     ],
 )
-def test_not_a_playback_file(tmp_path: Path, content: bytes, found: str):
+def test_not_a_playback_file(tmp_path: Path, content: bytes, found: str) -> None:
     path = tmp_path / "x.json.lz"
     path.write_bytes(content)
     with pytest.raises(RecordingFormatError, match=r"x\.json\.lz: not a leapjs-playback") as info:
@@ -139,7 +141,7 @@ def test_not_a_playback_file(tmp_path: Path, content: bytes, found: str):
     assert found in info.value.found
 
 
-def test_corrupt_lz_bytes_are_an_error(data_dir: Path, tmp_path: Path):
+def test_corrupt_lz_bytes_are_an_error(data_dir: Path, tmp_path: Path) -> None:
     text = (data_dir / "leap-playback" / "wave.json.lz").read_bytes()
     path = tmp_path / "corrupt.json.lz"
     path.write_bytes(text[:5000] + b"AAAA" + text[5004:])
@@ -155,7 +157,7 @@ def _jsonl_lines(data_dir: Path) -> list[str]:
     return lines
 
 
-def test_jsonl_reader_with_host_times(data_dir: Path, tmp_path: Path):
+def test_jsonl_reader_with_host_times(data_dir: Path, tmp_path: Path) -> None:
     path = tmp_path / "live.jsonl"
     path.write_text("\n".join(_jsonl_lines(data_dir)) + "\n")
     reader = LeapJsonlReader(path)
@@ -167,7 +169,7 @@ def test_jsonl_reader_with_host_times(data_dir: Path, tmp_path: Path):
     assert reader.report.rate_hz == pytest.approx(110.9, abs=1.0)
 
 
-def test_jsonl_damaged_lines(data_dir: Path, tmp_path: Path):
+def test_jsonl_damaged_lines(data_dir: Path, tmp_path: Path) -> None:
     lines = _jsonl_lines(data_dir)
     lines[5] = "\x00garbage"
     lines[9] = json.dumps({"hello": 1})
@@ -186,7 +188,7 @@ def test_jsonl_damaged_lines(data_dir: Path, tmp_path: Path):
     assert f"line {len(lines)}: not JSON" in problems[3]
 
 
-def test_jsonl_wrong_format(tmp_path: Path):
+def test_jsonl_wrong_format(tmp_path: Path) -> None:
     path = tmp_path / "x.jsonl"
     path.write_text('{"a": 1}\n')
     with pytest.raises(RecordingFormatError, match=r"x\.jsonl: not a Leap JSON-lines file"):

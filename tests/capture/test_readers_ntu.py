@@ -29,7 +29,9 @@ def _write(path: Path, lines: list[bytes]) -> Path:
     return path
 
 
-def test_fixture_values_times_and_body_choice(ntu_path: Path, data_dir: Path, caplog):
+def test_fixture_values_times_and_body_choice(
+    ntu_path: Path, data_dir: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     with caplog.at_level(logging.INFO, logger="armcap.capture._ntu"):
         reader = NtuSkeletonReader(ntu_path)
     assert reader.body_ids == (BODY_A, BODY_B)
@@ -49,13 +51,14 @@ def test_fixture_values_times_and_body_choice(ntu_path: Path, data_dir: Path, ca
     assert body.positions_m[:, 2].min() > 0.3 and body.positions_m[:, 2].max() < 5.0
     # W-first quaternions; all-zero ones are NaN rows
     quat = body.orientations_wxyz
+    assert quat is not None
     assert np.isnan(quat[NO_ORIENTATION]).all()
     others = np.delete(quat, NO_ORIENTATION, axis=0)
     np.testing.assert_allclose(np.linalg.norm(others, axis=1), 1.0, atol=1e-6)
     assert others[0, 0] == pytest.approx(-0.2218947)
 
 
-def test_body_by_tracking_id_and_rate(ntu_path: Path):
+def test_body_by_tracking_id_and_rate(ntu_path: Path) -> None:
     reader = NtuSkeletonReader(ntu_path, body_id=BODY_B, rate_hz=15.0)
     frames = list(reader.frames())
     assert [len(f.bodies) for f in frames] == [0] * 6 + [1] * 6
@@ -65,12 +68,12 @@ def test_body_by_tracking_id_and_rate(ntu_path: Path):
     assert NtuSkeletonReader(ntu_path, config=CaptureConfig(ntu_rate_hz=10.0)).rate_hz == 10.0
 
 
-def test_unknown_body_id_is_an_error(ntu_path: Path):
+def test_unknown_body_id_is_an_error(ntu_path: Path) -> None:
     with pytest.raises(RecordingFormatError, match=r"no body with tracking id 5; ids in the file"):
         NtuSkeletonReader(ntu_path, body_id=5)
 
 
-def test_zero_body_frame_and_not_tracked_joint(ntu_path: Path, tmp_path: Path):
+def test_zero_body_frame_and_not_tracked_joint(ntu_path: Path, tmp_path: Path) -> None:
     lines = _lines(ntu_path)
     # frame 1 (0-based lines 29..56: count, body info, "25", 25 joints) loses its body
     assert lines[29] == b"1" and lines[31] == b"25"
@@ -86,16 +89,17 @@ def test_zero_body_frame_and_not_tracked_joint(ntu_path: Path, tmp_path: Path):
     assert frames[1].device_time_ns == round(1e9 / 30)
     wrist = frames[0].bodies[0]
     assert wrist.tracking_state[10] == 0
+    assert wrist.orientations_wxyz is not None
     assert np.isnan(wrist.positions_m[10]).all() and np.isnan(wrist.orientations_wxyz[10]).all()
 
 
-def test_file_of_only_empty_frames(tmp_path: Path):
+def test_file_of_only_empty_frames(tmp_path: Path) -> None:
     reader = NtuSkeletonReader(_write(tmp_path / "empty.skeleton", [b"3", b"0", b"0", b"0"]))
     assert reader.body_id is None and "no bodies" in reader.body_choice
     assert [len(f.bodies) for f in reader.frames()] == [0, 0, 0]
 
 
-def test_malformed_frame_is_skipped_and_reader_resyncs(ntu_path: Path, tmp_path: Path):
+def test_malformed_frame_is_skipped_and_reader_resyncs(ntu_path: Path, tmp_path: Path) -> None:
     lines = _lines(ntu_path)
     lines[4 + 30] = b"0.1 0.2 nonsense"  # frame 1, joint 2: 3 tokens instead of 12
     reader = NtuSkeletonReader(_write(tmp_path / "bad_joint.skeleton", lines))
@@ -107,7 +111,7 @@ def test_malformed_frame_is_skipped_and_reader_resyncs(ntu_path: Path, tmp_path:
     assert frames[1].device_time_ns == round(2e9 / 30)
 
 
-def test_truncated_file_is_reported(ntu_path: Path, tmp_path: Path):
+def test_truncated_file_is_reported(ntu_path: Path, tmp_path: Path) -> None:
     raw = ntu_path.read_bytes()
     path = tmp_path / "truncated.skeleton"
     path.write_bytes(raw[: len(raw) - 40])  # cuts the last joint line
@@ -121,7 +125,7 @@ def test_truncated_file_is_reported(ntu_path: Path, tmp_path: Path):
 
 
 @pytest.mark.parametrize("content", [b"", b"hello\r\n", b"12\r\nabc\r\n", b"\x00\x01\x02"])
-def test_not_ntu_raises(tmp_path: Path, content: bytes):
+def test_not_ntu_raises(tmp_path: Path, content: bytes) -> None:
     path = tmp_path / "x.skeleton"
     path.write_bytes(content)
     with pytest.raises(RecordingFormatError, match=r"x\.skeleton: not an NTU RGB\+D \.skeleton"):

@@ -53,12 +53,12 @@ SOURCES: dict[str, tuple[Callable[[Path, Path], Path], type]] = {
 
 
 @pytest.fixture(params=sorted(SOURCES))
-def source(request, data_dir: Path, tmp_path: Path) -> tuple[Path, type]:
+def source(request: pytest.FixtureRequest, data_dir: Path, tmp_path: Path) -> tuple[Path, type]:
     make, cls = SOURCES[request.param]
     return make(data_dir, tmp_path), cls
 
 
-def test_open_source_picks_the_reader(source):
+def test_open_source_picks_the_reader(source: tuple[Path, type]) -> None:
     path, cls = source
     reader = open_source(path)
     assert type(reader) is cls
@@ -66,7 +66,7 @@ def test_open_source_picks_the_reader(source):
     assert reader.name == str(path)
 
 
-def test_frames_in_time_order_with_the_right_records(source):
+def test_frames_in_time_order_with_the_right_records(source: tuple[Path, type]) -> None:
     path, cls = source
     with open_source(path) as reader:
         frames = list(reader.frames())
@@ -77,7 +77,7 @@ def test_frames_in_time_order_with_the_right_records(source):
     assert all(b > a for a, b in zip(times, times[1:], strict=False))
 
 
-def test_start_and_end_filter(source):
+def test_start_and_end_filter(source: tuple[Path, type]) -> None:
     path, _ = source
     reader = open_source(path)
     frames = list(reader.frames())
@@ -91,7 +91,7 @@ def test_start_and_end_filter(source):
     assert reader.report.n_frames == len(frames)  # a filtered pass still counts everything
 
 
-def test_context_manager_closes(source):
+def test_context_manager_closes(source: tuple[Path, type]) -> None:
     path, _ = source
     with open_source(path) as reader:
         next(iter(reader.frames()))
@@ -110,7 +110,9 @@ def test_context_manager_closes(source):
         ("azure/wave_offline_processor.json", "session.jsonl", AzureKinectJsonReader),
     ],
 )
-def test_misleading_extension(data_dir: Path, tmp_path: Path, src: str, fake_name: str, cls: type):
+def test_misleading_extension(
+    data_dir: Path, tmp_path: Path, src: str, fake_name: str, cls: type
+) -> None:
     path = tmp_path / fake_name
     shutil.copy(data_dir / src, path)
     assert type(open_source(path)) is cls
@@ -120,7 +122,7 @@ def test_misleading_extension(data_dir: Path, tmp_path: Path, src: str, fake_nam
     "content",
     [b"", b"\x89PNG\r\n\x1a\n\x00\x00\x00", b"just some text\n", b'{"a": 1}', b"1,2,3\n"],
 )
-def test_unknown_content_raises(tmp_path: Path, content: bytes):
+def test_unknown_content_raises(tmp_path: Path, content: bytes) -> None:
     path = tmp_path / "mystery.csv"
     path.write_bytes(content)
     with pytest.raises(
@@ -131,7 +133,7 @@ def test_unknown_content_raises(tmp_path: Path, content: bytes):
     assert info.value.found
 
 
-def test_device_requirement(data_dir: Path):
+def test_device_requirement(data_dir: Path) -> None:
     path = data_dir / "kinect-csv" / "joints.csv"
     assert open_source(path, device="kinect").device == "kinect"
     with pytest.raises(RecordingFormatError, match="expected a leap recording, found a kinect"):
@@ -140,14 +142,14 @@ def test_device_requirement(data_dir: Path):
         open_source(path, device="camera")
 
 
-def test_config_reaches_ntu_reader(data_dir: Path):
+def test_config_reaches_ntu_reader(data_dir: Path) -> None:
     reader = open_source(
         data_dir / "ntu" / "S001C001P001R001A023.skeleton", config=CaptureConfig(ntu_rate_hz=15.0)
     )
     assert isinstance(reader, NtuSkeletonReader) and reader.rate_hz == 15.0
 
 
-def test_sniff_edge_cases(tmp_path: Path):
+def test_sniff_edge_cases(tmp_path: Path) -> None:
     assert sniff_format(b"3\r\n0\r\n0\r\n0\r\n") == "ntu"
     assert sniff_format(b'{"serviceVersion": "2.3.1", "version": 6}\n{"id": 1}') == "leap-jsonl"
     assert sniff_format(b'{\n    "bone_list": [\n') == "azure"
@@ -155,5 +157,5 @@ def test_sniff_edge_cases(tmp_path: Path):
     assert sniff_format(b"\x00\x00\x00") is None
 
 
-def test_every_reader_is_a_recording_reader():
+def test_every_reader_is_a_recording_reader() -> None:
     assert all(issubclass(cls, RecordingReader) for _, cls in SOURCES.values())

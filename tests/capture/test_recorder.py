@@ -8,12 +8,17 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
 from armcap.capture import (
     KinectFrame,
+    LeapFrame,
     LeapWebSocketSource,
+    RecorderStatus,
+    SyntheticSession,
     format_status,
     format_summary,
     frame_from_message,
@@ -31,19 +36,21 @@ from armcap.datasets import (
 
 
 @pytest.fixture(scope="module")
-def session():
+def session() -> SyntheticSession:
     return generate_session(SyntheticConfig(duration_s=6.0, seed=5))
 
 
-def _frames_equal(a, b) -> bool:
+def _frames_equal(a: KinectFrame | LeapFrame, b: KinectFrame | LeapFrame) -> bool:
     if a.device_time_ns != b.device_time_ns or a.host_time_ns != b.host_time_ns:
         return False
     if isinstance(a, KinectFrame):
+        assert isinstance(b, KinectFrame)
         return all(
             np.array_equal(x.positions_m, y.positions_m, equal_nan=True)
             and np.array_equal(x.tracking_state, y.tracking_state)
             for x, y in zip(a.bodies, b.bodies, strict=True)
         )
+    assert isinstance(b, LeapFrame)
     return all(
         np.array_equal(x.finger_joints_m, y.finger_joints_m, equal_nan=True)
         and x.confidence == y.confidence
@@ -51,7 +58,9 @@ def _frames_equal(a, b) -> bool:
     )
 
 
-def test_fast_replay_writes_every_frame_unchanged(session, tmp_path):
+def test_fast_replay_writes_every_frame_unchanged(
+    session: SyntheticSession, tmp_path: Path
+) -> None:
     out = tmp_path / "raw.mcap"
     summary = record_session(
         [session.kinect_source(), session.leap_source()],
@@ -74,7 +83,7 @@ def test_fast_replay_writes_every_frame_unchanged(session, tmp_path):
             (TOPIC_LEAP_FRAMES, session.leap_source()),
         ):
             got = list(reader.messages(topic))
-            want = list(source.frames())
+            want: list[KinectFrame | LeapFrame] = list(source.frames())
             assert len(got) == len(want)
             assert all(
                 _frames_equal(frame_from_message(topic, m.message), f)
@@ -91,7 +100,7 @@ def test_fast_replay_writes_every_frame_unchanged(session, tmp_path):
     assert "kinect" in format_summary(summary)
 
 
-def test_duration_cuts_recorded_time(session, tmp_path):
+def test_duration_cuts_recorded_time(session: SyntheticSession, tmp_path: Path) -> None:
     out = tmp_path / "short.mcap"
     summary = record_session([session.kinect_source()], out, duration_s=2.0)
     assert summary.stopped_by == "duration"
@@ -102,13 +111,15 @@ def test_duration_cuts_recorded_time(session, tmp_path):
     assert 55 <= len(arrays.times_ns) <= 61
 
 
-def test_duration_is_wall_time_with_a_live_source_that_never_connects(session, tmp_path):
+def test_duration_is_wall_time_with_a_live_source_that_never_connects(
+    session: SyntheticSession, tmp_path: Path
+) -> None:
     # Before: the Leap service not running, the recorder waited for its first frame
     # forever (--duration counted from a source's first frame) and said nothing of why.
     leap = LeapWebSocketSource(
         "ws://127.0.0.1:9/v6.json", reconnect_initial_s=0.02, reconnect_max_s=0.05
     )  # nothing listens on port 9
-    statuses = []
+    statuses: list[RecorderStatus] = []
     t0 = time.monotonic()
     try:
         summary = record_session(
@@ -135,12 +146,16 @@ class _BrokenSource:
     device = "leap"
     name = "broken"
 
-    def frames(self, *, start_ns=None, end_ns=None):
+    def frames(
+        self, *, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[LeapFrame]:
         yield from generate_session(SyntheticConfig(duration_s=1.0, seed=1)).leap_source().frames()
         raise OSError("device unplugged")
 
 
-def test_failing_source_is_reported_and_file_stays_valid(session, tmp_path):
+def test_failing_source_is_reported_and_file_stays_valid(
+    session: SyntheticSession, tmp_path: Path
+) -> None:
     out = tmp_path / "broken.mcap"
     summary = record_session([session.kinect_source(), _BrokenSource()], out)
     assert summary.stopped_by == "error"
@@ -150,10 +165,12 @@ def test_failing_source_is_reported_and_file_stays_valid(session, tmp_path):
     assert info.topics[TOPIC_LEAP_FRAMES].messages > 50
 
 
-def test_realtime_stop_event_finishes_file_and_reports_status(session, tmp_path):
+def test_realtime_stop_event_finishes_file_and_reports_status(
+    session: SyntheticSession, tmp_path: Path
+) -> None:
     out = tmp_path / "rt.mcap"
     stop = threading.Event()
-    statuses = []
+    statuses: list[RecorderStatus] = []
     timer = threading.Timer(0.8, stop.set)
     timer.start()
     summary = record_session(
@@ -180,18 +197,22 @@ class _EmptySource:
     device = "leap"
     name = "empty.json"
 
-    def frames(self, *, start_ns=None, end_ns=None):
+    def frames(
+        self, *, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[LeapFrame]:
         yield from ()
 
 
-def test_a_source_without_frames_is_named_in_the_summary(session, tmp_path):
+def test_a_source_without_frames_is_named_in_the_summary(
+    session: SyntheticSession, tmp_path: Path
+) -> None:
     summary = record_session([session.kinect_source(), _EmptySource()], tmp_path / "e.mcap")
     text = format_summary(summary)
     assert "leap (empty.json): 0 frames" in text
     assert text.count("no frames: the source delivered none") == 1  # not for the Kinect
 
 
-def test_no_sources_is_an_error(tmp_path):
+def test_no_sources_is_an_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no sources"):
         record_session([], tmp_path / "x.mcap")
 
@@ -199,7 +220,7 @@ def test_no_sources_is_an_error(tmp_path):
 # -- the CLI as a subprocess: Ctrl-C and SIGKILL --------------------------------------
 
 
-def _start_capture(tmp_path, name: str) -> tuple[subprocess.Popen[bytes], object]:
+def _start_capture(tmp_path: Path, name: str) -> tuple[subprocess.Popen[bytes], Path]:
     cfg = tmp_path / "cfg.toml"
     cfg.write_text("[synthetic]\nduration_s = 20.0\n[capture]\nfsync = false\n")
     out = tmp_path / name
@@ -224,11 +245,12 @@ def _start_capture(tmp_path, name: str) -> tuple[subprocess.Popen[bytes], object
     return proc, out
 
 
-def _wait_recording(proc, out, *, seconds: float) -> None:
+def _wait_recording(proc: subprocess.Popen[bytes], out: Path, *, seconds: float) -> None:
     """Wait until the recorder has flushed its first chunk, then ``seconds`` more."""
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
         if proc.poll() is not None:
+            assert proc.stderr is not None
             raise AssertionError(f"recorder exited early: {proc.stderr.read().decode()}")
         if out.exists() and out.stat().st_size > 20_000:
             break
@@ -239,7 +261,7 @@ def _wait_recording(proc, out, *, seconds: float) -> None:
     time.sleep(seconds)
 
 
-def test_sigint_gives_a_valid_file(tmp_path):
+def test_sigint_gives_a_valid_file(tmp_path: Path) -> None:
     proc, out = _start_capture(tmp_path, "int.mcap")
     try:
         _wait_recording(proc, out, seconds=0.5)
@@ -257,8 +279,9 @@ def test_sigint_gives_a_valid_file(tmp_path):
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
-def test_sigkill_then_recover_loses_at_most_about_a_second(tmp_path):
+def test_sigkill_then_recover_loses_at_most_about_a_second(tmp_path: Path) -> None:
     proc, out = _start_capture(tmp_path, "killed.mcap")
+    assert proc.stdout is not None and proc.stderr is not None
     try:
         _wait_recording(proc, out, seconds=1.7)
         killed_ns = time.time_ns()
@@ -273,6 +296,7 @@ def test_sigkill_then_recover_loses_at_most_about_a_second(tmp_path):
         dataset_info(out)
     result = recover(out)
     assert not result.complete
+    assert result.last_log_time_ns is not None
     assert result.messages[TOPIC_KINECT_FRAMES] >= 30  # at least a second was kept
     lost_s = (killed_ns - result.last_log_time_ns) / 1e9
     assert lost_s <= 1.5, f"lost {lost_s:.2f} s of data"

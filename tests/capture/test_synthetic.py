@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.capture import (
     FrameSource,
     KinectFrame,
     KinectJoint,
     LeapFrame,
+    SyntheticSession,
     TrackingState,
     dh_forward_kinematics,
     generate_session,
@@ -20,19 +22,22 @@ from armcap.capture._arm import HAND_POINTS
 from armcap.configs import SyntheticConfig
 
 J = KinectJoint
+FloatArray = npt.NDArray[np.float64]
 
 
 @pytest.fixture(scope="module")
-def session():
+def session() -> SyntheticSession:
     return generate_session(SyntheticConfig(duration_s=40.0, seed=3))
 
 
 @pytest.fixture(scope="module")
-def truth(session):
+def truth(session: SyntheticSession) -> dict[str, FloatArray]:
     return session.truth.kinect_truth()
 
 
-def test_bone_lengths_are_constant_in_the_ground_truth(session, truth) -> None:
+def test_bone_lengths_are_constant_in_the_ground_truth(
+    session: SyntheticSession, truth: dict[str, FloatArray]
+) -> None:
     arm = session.config.arm
     joints = truth["joints_m"]
     for a, b, length in [
@@ -53,7 +58,9 @@ def test_bone_lengths_are_constant_in_the_ground_truth(session, truth) -> None:
         assert np.ptp(d) < 1e-12, (a.name, b.name)
 
 
-def test_ground_truth_joints_follow_forward_kinematics_of_q(session, truth) -> None:
+def test_ground_truth_joints_follow_forward_kinematics_of_q(
+    session: SyntheticSession, truth: dict[str, FloatArray]
+) -> None:
     """Elbow, wrist, hand tip and thumb are the DH chain at q, on the swaying torso."""
     motion = session.truth.motion
     arm = session.config.arm
@@ -87,23 +94,29 @@ def test_ground_truth_joints_follow_forward_kinematics_of_q(session, truth) -> N
     np.testing.assert_allclose(tip, joints[:, J.HandTipRight], atol=1e-12)
 
 
-def _swivel_angle_reference(shoulder, elbow, wrist, up):
+def _swivel_angle_reference(
+    shoulder: FloatArray, elbow: FloatArray, wrist: FloatArray, up: FloatArray
+) -> FloatArray:
     """Arm angle by another construction: the signed angle, about the shoulder→wrist axis,
     from the projection of ``up`` to the projection of the elbow."""
     axis = wrist - shoulder
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
 
-    def project(v):
+    def project(v: FloatArray) -> FloatArray:
         p = v - np.sum(v * axis, axis=1, keepdims=True) * axis
-        return p / np.linalg.norm(p, axis=1, keepdims=True)
+        unit: FloatArray = p / np.linalg.norm(p, axis=1, keepdims=True)
+        return unit
 
     a, b = project(up), project(elbow - shoulder)
     angle = np.arccos(np.clip(np.sum(a * b, axis=1), -1, 1))
     sign = np.sign(np.sum(np.cross(a, b) * axis, axis=1))
-    return angle * sign
+    signed: FloatArray = angle * sign
+    return signed
 
 
-def test_ground_truth_arm_angle_matches_an_independent_construction(truth) -> None:
+def test_ground_truth_arm_angle_matches_an_independent_construction(
+    truth: dict[str, FloatArray],
+) -> None:
     j = truth["joints_m"]  # kinect frame; the body z axis expressed there:
     world_z = truth["body2world"][:, :3, 2]
     # rotate the world-frame body z into the kinect frame through the joints themselves
@@ -117,7 +130,9 @@ def test_ground_truth_arm_angle_matches_an_independent_construction(truth) -> No
     assert np.max(np.abs(diff)) < 1e-9
 
 
-def test_ground_truth_tcp_is_the_fingertip_midpoint_in_body_axes(truth) -> None:
+def test_ground_truth_tcp_is_the_fingertip_midpoint_in_body_axes(
+    truth: dict[str, FloatArray],
+) -> None:
     j = truth["joints_m"]
     tcp_kinect = 0.5 * (j[:, J.HandTipRight] + j[:, J.ThumbRight])
     # body frame from the (kinect-frame) skeleton: same construction as DESIGN.md
@@ -139,7 +154,7 @@ def test_ground_truth_tcp_is_the_fingertip_midpoint_in_body_axes(truth) -> None:
     assert np.all(np.sum(q[1:] * q[:-1], axis=1) > 0)  # sign continuous
 
 
-def test_kinect_axes_and_joint_order(session) -> None:
+def test_kinect_axes_and_joint_order(session: SyntheticSession) -> None:
     p = session.kinect.positions_m
     # the subject faces the sensor: its right side at +X, head up (+Y), in front (+Z)
     assert np.nanmean(p[:, J.ShoulderRight, 0] - p[:, J.ShoulderLeft, 0]) > 0.3
@@ -150,7 +165,7 @@ def test_kinect_axes_and_joint_order(session) -> None:
     assert p.shape[1:] == (25, 3)
 
 
-def test_units_and_clocks(session) -> None:
+def test_units_and_clocks(session: SyntheticSession) -> None:
     k, leap, gt = session.kinect, session.leap, session.truth
     assert np.all(k.device_time_ns % 100 == 0)  # 100 ns ticks
     assert np.all(leap.device_time_ns % 1000 == 0)  # µs
@@ -171,7 +186,7 @@ def test_units_and_clocks(session) -> None:
     assert np.all(np.diff(k.host_time_ns) > 0) and np.all(np.diff(leap.host_time_ns) > 0)
 
 
-def test_rates_jitter_and_dropped_frames(session) -> None:
+def test_rates_jitter_and_dropped_frames(session: SyntheticSession) -> None:
     dk = np.diff(session.kinect.device_time_ns) / 1e6
     assert 32.5 < np.median(dk) < 34.2
     assert np.std(dk[dk < 50]) > 0.5  # jitter
@@ -185,11 +200,13 @@ def test_rates_jitter_and_dropped_frames(session) -> None:
     assert counts.max() - counts.min() > 10
 
 
-def test_kinect_noise_grows_toward_the_hand(session, truth) -> None:
+def test_kinect_noise_grows_toward_the_hand(
+    session: SyntheticSession, truth: dict[str, FloatArray]
+) -> None:
     err = session.kinect.positions_m - truth["joints_m"]
     tracked = session.kinect.tracking_state == TrackingState.Tracked
 
-    def rms(j):
+    def rms(j: KinectJoint) -> float:
         e = err[tracked[:, j], j]
         return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
@@ -204,7 +221,7 @@ def test_kinect_noise_grows_toward_the_hand(session, truth) -> None:
     assert spine < 0.012
 
 
-def test_tracking_states(session) -> None:
+def test_tracking_states(session: SyntheticSession) -> None:
     state = session.kinect.tracking_state
     p = session.kinect.positions_m
     assert np.any(state == TrackingState.Inferred)
@@ -238,7 +255,7 @@ def test_leap_confidence_falls_toward_the_edge_and_the_hand_is_lost_outside() ->
     assert np.unique(ids).size == reappear + int(near.leap.present[0])
 
 
-def test_leap_points_are_in_the_leap_frame_in_metres(session) -> None:
+def test_leap_points_are_in_the_leap_frame_in_metres(session: SyntheticSession) -> None:
     leap = session.leap
     palm = leap.palm_position_m[leap.present]
     assert np.all(palm[:, 1] > 0.02) and np.all(np.linalg.norm(palm, axis=1) < 0.6)
@@ -258,7 +275,7 @@ def test_leap_points_are_in_the_leap_frame_in_metres(session) -> None:
     assert np.sqrt(np.mean(np.sum((wrist_k - wrist_true_k) ** 2, axis=1))) < 0.01
 
 
-def test_reaches_are_rest_to_rest_with_bell_shaped_speed(session) -> None:
+def test_reaches_are_rest_to_rest_with_bell_shaped_speed(session: SyntheticSession) -> None:
     seg = session.truth.segments_s
     assert seg.shape[0] >= 10
     durations = seg[:, 1] - seg[:, 0]
@@ -289,23 +306,23 @@ def test_generation_is_reproducible_from_the_seed() -> None:
 
 
 @pytest.mark.parametrize("which", ["kinect", "leap"])
-def test_synthetic_sources_are_frame_sources(session, which) -> None:
+def test_synthetic_sources_are_frame_sources(session: SyntheticSession, which: str) -> None:
     source = session.kinect_source() if which == "kinect" else session.leap_source()
     assert isinstance(source, FrameSource)
     assert source.device == which
     with source:
-        frames = list(source.frames())
+        frames: list[KinectFrame | LeapFrame] = list(source.frames())
     assert len(frames) == len(getattr(session, which))
     times = [f.device_time_ns for f in frames]
     assert times == sorted(times)
     kind = KinectFrame if which == "kinect" else LeapFrame
     assert all(isinstance(f, kind) for f in frames)
     lo, hi = times[10], times[20]
-    window = list(source.frames(start_ns=lo, end_ns=hi))
+    window: list[KinectFrame | LeapFrame] = list(source.frames(start_ns=lo, end_ns=hi))
     assert [f.device_time_ns for f in window] == times[10:20]
 
 
-def test_arrays_are_read_only(session) -> None:
+def test_arrays_are_read_only(session: SyntheticSession) -> None:
     with pytest.raises(ValueError):
         session.kinect.positions_m[0, 0, 0] = 1.0
     with pytest.raises(ValueError):

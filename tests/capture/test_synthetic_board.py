@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, TypedDict
+
 import cv2
 import numpy as np
 import pytest
@@ -17,6 +19,9 @@ from armcap.capture import (
 )
 from armcap.configs import BoardConfig, CalibrationConfig
 
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
 BOARD = BoardConfig(cols=7, rows=6, square_m=0.04)
 
 
@@ -30,7 +35,16 @@ def _optical2sensor() -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def _render(seed: int, n_views: int, **kwargs: float) -> tuple[BoardView, ...]:
+class _RenderOptions(TypedDict, total=False):
+    """The optional keyword arguments of ``render_board_views``."""
+
+    noise_std: float
+    blur_sigma_px: float
+    supersample: int
+    max_view_angle_deg: float
+
+
+def _render(seed: int, n_views: int, **kwargs: Unpack[_RenderOptions]) -> tuple[BoardView, ...]:
     kinect_optical2kinect, leap_optical2leap = _optical2sensor()
     return render_board_views(
         BOARD,

@@ -4,16 +4,19 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
-from armcap.capture import generate_session, open_source
+from armcap.capture import SyntheticSession, generate_session, open_source
 from armcap.capture._lzstring import decompress_from_base64
 from armcap.configs import SyntheticConfig
 
 
 @pytest.fixture(scope="module")
-def saved(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, dict[str, Path], Path]:
+def saved(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[SyntheticSession, dict[str, Path], Path]:
     session = generate_session(SyntheticConfig(duration_s=4.0, seed=8))
     folder = tmp_path_factory.mktemp("syn")
     paths = session.save(folder)
@@ -21,14 +24,17 @@ def saved(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, dict[str, P
     return session, paths, plain["leap"]
 
 
-def _load_playback(path: Path) -> dict:
+def _load_playback(path: Path) -> dict[str, Any]:
     text = path.read_text(encoding="utf-8")
     if not text.lstrip().startswith("{"):
         text = decompress_from_base64(text.strip())
-    return json.loads(text)
+    data: dict[str, Any] = json.loads(text)
+    return data
 
 
-def test_kinect_csv_has_the_real_layout(saved, data_dir: Path) -> None:
+def test_kinect_csv_has_the_real_layout(
+    saved: tuple[SyntheticSession, dict[str, Path], Path], data_dir: Path
+) -> None:
     _, paths, _ = saved
     real = (data_dir / "kinect-csv" / "joints.csv").read_bytes()
     ours = paths["kinect"].read_bytes()
@@ -42,7 +48,9 @@ def test_kinect_csv_has_the_real_layout(saved, data_dir: Path) -> None:
             assert {f for f in fields[4:101:4]} <= {"0", "1", "2"}
 
 
-def test_leap_playback_has_the_real_layout(saved, data_dir: Path) -> None:
+def test_leap_playback_has_the_real_layout(
+    saved: tuple[SyntheticSession, dict[str, Path], Path], data_dir: Path
+) -> None:
     _, paths, plain = saved
     real = _load_playback(data_dir / "leap-playback" / "waiting-short.json.lz")
     for ours in (_load_playback(paths["leap"]), _load_playback(plain)):
@@ -62,7 +70,9 @@ def test_leap_playback_has_the_real_layout(saved, data_dir: Path) -> None:
         assert 5000 < np.median(gaps_us) < 15000
 
 
-def test_saved_files_read_back_through_open_source(saved) -> None:
+def test_saved_files_read_back_through_open_source(
+    saved: tuple[SyntheticSession, dict[str, Path], Path],
+) -> None:
     session, paths, _ = saved
     with open_source(paths["kinect"]) as src:
         kinect = list(src.frames())

@@ -12,8 +12,10 @@ from armcap.capture import (
     KinectBody,
     KinectCsvReader,
     KinectFrame,
+    LeapFrame,
     LeapJsonlReader,
     LeapPlaybackReader,
+    SyntheticSession,
     generate_session,
     open_source,
     write_kinect_csv,
@@ -27,11 +29,13 @@ LEAP_FILES = ["waiting-short.json.lz", "wave.json.lz", "pinch-57fps.json.lz"]
 
 
 @pytest.fixture(scope="module")
-def session():
+def session() -> SyntheticSession:
     return generate_session(SyntheticConfig(duration_s=3.0, seed=4))
 
 
-def _assert_same_leap(a: list, b: list, *, rtol: float = 2e-6, atol: float = 2e-9) -> None:
+def _assert_same_leap(
+    a: list[LeapFrame], b: list[LeapFrame], *, rtol: float = 2e-6, atol: float = 2e-9
+) -> None:
     """Equal to the files' printed precision (6 significant digits of mm)."""
     assert len(a) == len(b)
     for fa, fb in zip(a, b, strict=True):
@@ -49,7 +53,7 @@ def _assert_same_leap(a: list, b: list, *, rtol: float = 2e-6, atol: float = 2e-
 
 
 @pytest.mark.parametrize("name", ["Ges01_wavehand.csv", "joints.csv"])
-def test_kinect_csv_round_trip_is_byte_identical(data_dir: Path, tmp_path: Path, name: str):
+def test_kinect_csv_round_trip_is_byte_identical(data_dir: Path, tmp_path: Path, name: str) -> None:
     src = data_dir / "kinect-csv" / name
     out = tmp_path / name
     n = write_kinect_csv(out, KinectCsvReader(src).frames())
@@ -57,7 +61,7 @@ def test_kinect_csv_round_trip_is_byte_identical(data_dir: Path, tmp_path: Path,
     assert out.read_bytes() == src.read_bytes()
 
 
-def test_kinect_csv_crlf_and_not_tracked(data_dir: Path, tmp_path: Path):
+def test_kinect_csv_crlf_and_not_tracked(data_dir: Path, tmp_path: Path) -> None:
     frames = list(KinectCsvReader(data_dir / "kinect-csv" / "Ges01_wavehand.csv").frames())
     body = frames[0].bodies[0]
     state = body.tracking_state.copy()
@@ -80,7 +84,7 @@ def test_kinect_csv_crlf_and_not_tracked(data_dir: Path, tmp_path: Path):
 
 
 @pytest.mark.parametrize("name", LEAP_FILES)
-def test_leap_playback_round_trip(data_dir: Path, tmp_path: Path, name: str):
+def test_leap_playback_round_trip(data_dir: Path, tmp_path: Path, name: str) -> None:
     original = list(LeapPlaybackReader(data_dir / "leap-playback" / name).frames())
     out = tmp_path / "out.json"
     assert write_leap_playback(out, original, compress=False, metadata={"title": "t"}) == len(
@@ -92,7 +96,7 @@ def test_leap_playback_round_trip(data_dir: Path, tmp_path: Path, name: str):
     assert reader.metadata["title"] == "t" and not reader.packed
 
 
-def test_leap_playback_compressed_has_the_real_keys(data_dir: Path, tmp_path: Path):
+def test_leap_playback_compressed_has_the_real_keys(data_dir: Path, tmp_path: Path) -> None:
     src = data_dir / "leap-playback" / "waiting-short.json.lz"
     original = list(LeapPlaybackReader(src).frames())
     out = tmp_path / "out.json.lz"
@@ -118,7 +122,7 @@ def test_leap_playback_compressed_has_the_real_keys(data_dir: Path, tmp_path: Pa
     assert [p["id"] for p in written["pointables"]] == [p["id"] for p in real["pointables"]]
 
 
-def test_packed_carp_btip_survive_the_plain_writer(data_dir: Path, tmp_path: Path):
+def test_packed_carp_btip_survive_the_plain_writer(data_dir: Path, tmp_path: Path) -> None:
     original = list(LeapPlaybackReader(data_dir / "leap-playback" / "pinch-57fps.json.lz").frames())
     out = tmp_path / "pinch.jsonl"
     write_leap_jsonl(out, original)
@@ -127,7 +131,9 @@ def test_packed_carp_btip_survive_the_plain_writer(data_dir: Path, tmp_path: Pat
     assert np.isfinite(back[0].hands[0].finger_joints_m).all()
 
 
-def test_synthetic_kinect_saved_as_csv_matches_ground_truth(session, tmp_path: Path):
+def test_synthetic_kinect_saved_as_csv_matches_ground_truth(
+    session: SyntheticSession, tmp_path: Path
+) -> None:
     stream = session.kinect
     out = tmp_path / "synthetic.csv"
     n = write_kinect_csv(out, session.kinect_source().frames())
@@ -145,7 +151,9 @@ def test_synthetic_kinect_saved_as_csv_matches_ground_truth(session, tmp_path: P
     assert np.isnan(positions[~seen]).all()
 
 
-def test_synthetic_leap_saved_in_both_formats_matches_ground_truth(session, tmp_path: Path):
+def test_synthetic_leap_saved_in_both_formats_matches_ground_truth(
+    session: SyntheticSession, tmp_path: Path
+) -> None:
     frames = list(session.leap_source().frames())
     assert any(f.hands for f in frames)
     write_leap_jsonl(tmp_path / "s.jsonl", frames)
@@ -158,7 +166,7 @@ def test_synthetic_leap_saved_in_both_formats_matches_ground_truth(session, tmp_
     assert all(f.host_time_ns is None for f in played)  # the playback format has no host time
 
 
-def test_service_fields_derived_per_finger(session, tmp_path: Path):
+def test_service_fields_derived_per_finger(session: SyntheticSession, tmp_path: Path) -> None:
     """The fields the record does not keep, derived per finger: the distal bone's unit
     direction (left out where it has no length), the mcp-pip-dip-tip length in mm, and
     the hand's timeVisible on each of its pointables."""

@@ -6,9 +6,11 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.capture import SyntheticSession, generate_session
 from armcap.configs import SyntheticConfig
+from armcap.processing import ProcessedSession
 
 
 def true_clock_offset_ns(session: SyntheticSession) -> int:
@@ -19,12 +21,12 @@ def true_clock_offset_ns(session: SyntheticSession) -> int:
     return int(round(t0_s * 1e9)) + truth.kinect_clock_offset_ns - first
 
 
-def wrap_rad(a: Any) -> Any:
+def wrap_rad(a: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Angle differences wrapped to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def metrics(result: Any, session: SyntheticSession) -> dict[str, float]:
+def metrics(result: ProcessedSession, session: SyntheticSession) -> dict[str, float]:
     """TCP position RMSE (mm, all and where the Leap sees the hand), TCP orientation
     RMS error (deg), arm angle RMSE (deg), over frames where the estimate exists."""
     kt = session.truth.kinect_truth()
@@ -36,7 +38,7 @@ def metrics(result: Any, session: SyntheticSession) -> dict[str, float]:
     psi = np.degrees(wrap_rad(result.arm_angle_rad - kt["arm_angle_rad"]))
     leap = result.leap_sees_hand
 
-    def rms(x: Any, mask: Any = None) -> float:
+    def rms(x: npt.NDArray[np.float64], mask: npt.NDArray[np.bool_] | None = None) -> float:
         x = x if mask is None else x[mask]
         x = x[np.isfinite(x)]
         return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
@@ -67,7 +69,7 @@ def session_factory() -> Callable[..., SyntheticSession]:
 
 
 @pytest.fixture(scope="session")
-def metrics_of() -> Callable[[Any, SyntheticSession], dict[str, float]]:
+def metrics_of() -> Callable[[ProcessedSession, SyntheticSession], dict[str, float]]:
     """:func:`metrics` (errors of a result against the truth)."""
     return metrics
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
+import numpy.typing as npt
 import pytest
-from armcap.capture import TrackingState
+from armcap.capture import SyntheticSession, TrackingState
 from armcap.processing import (
     check_time_stamps,
     estimate_lag_ns,
@@ -18,7 +21,9 @@ from armcap.processing import (
 )
 
 
-def test_clock_fit_recovers_drift_and_minimum_latency(session_factory):
+def test_clock_fit_recovers_drift_and_minimum_latency(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     s = session_factory(20.0, 0)
     truth = s.truth
     for stream, t_true, lat_min_ms in (
@@ -36,7 +41,10 @@ def test_clock_fit_recovers_drift_and_minimum_latency(session_factory):
     assert leap_fit.drift_ppm == pytest.approx(-truth.leap_drift_ppm, abs=5.0)
 
 
-def test_calibration_offset_pins_the_leap_to_the_kinect(session_factory, offset_of):
+def test_calibration_offset_pins_the_leap_to_the_kinect(
+    session_factory: Callable[..., SyntheticSession],
+    offset_of: Callable[[SyntheticSession], int],
+) -> None:
     s = session_factory(20.0, 0)
     truth = s.truth
     k_fit = fit_clock(s.kinect.device_time_ns, s.kinect.host_time_ns)
@@ -54,14 +62,14 @@ def test_calibration_offset_pins_the_leap_to_the_kinect(session_factory, offset_
     assert l_fit.method == "pinned"
 
 
-def test_clock_fit_without_host_times_uses_the_device_clock():
+def test_clock_fit_without_host_times_uses_the_device_clock() -> None:
     dev = np.arange(10) * 33_000_000 + 5
     fit = fit_clock(dev, None)
     assert fit.method == "device_clock"
     np.testing.assert_array_equal(fit.host_from_device(dev), dev)
 
 
-def test_time_stamp_checks_and_rates():
+def test_time_stamp_checks_and_rates() -> None:
     r = check_time_stamps(np.array([0, 10, 10, 5, 20, 20, 30]), stream="leap")
     assert r.keep.tolist() == [True, True, False, False, True, False, True]
     assert (r.n_duplicates, r.n_out_of_order, r.n_dropped) == (2, 1, 3)
@@ -69,7 +77,7 @@ def test_time_stamp_checks_and_rates():
     assert np.isnan(measure_rate_hz(np.array([5])))
 
 
-def test_resampling_interpolates_only_across_short_gaps():
+def test_resampling_interpolates_only_across_short_gaps() -> None:
     t = np.array([0, 10, 20, 30, 200, 210], dtype=np.int64) * 1_000_000
     v = np.column_stack([t / 1e9, np.zeros(6), np.zeros(6)])
     v[2] = np.nan  # a 20 ms gap between 10 and 30
@@ -80,12 +88,12 @@ def test_resampling_interpolates_only_across_short_gaps():
     assert interp.tolist() == [True, True, False, False, True, False]
 
 
-def test_lag_estimate_finds_a_known_shift():
+def test_lag_estimate_finds_a_known_shift() -> None:
     rng = np.random.default_rng(0)
     t = np.arange(0, 20e9, 33.3e6).astype(np.int64)
     t_other = np.arange(0, 20e9, 9e6).astype(np.int64)
 
-    def path(t_ns):
+    def path(t_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         s = t_ns / 1e9
         return np.column_stack([0.2 * np.sin(2.1 * s), 0.1 * np.cos(1.3 * s), 0.05 * s])
 
@@ -96,7 +104,7 @@ def test_lag_estimate_finds_a_known_shift():
     assert rms < 0.005
 
 
-def test_inverse_variance_fusion():
+def test_inverse_variance_fusion() -> None:
     pk = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [np.nan] * 3, [np.nan] * 3])
     pl = np.array([[1.0, 0.0, 0.0], [np.nan] * 3, [2.0, 2.0, 2.0], [np.nan] * 3])
     vk = np.array([4.0, 1.0, np.inf, np.inf])
@@ -110,7 +118,7 @@ def test_inverse_variance_fusion():
     assert np.isnan(fused[3]).all() and np.isinf(var[3])
 
 
-def test_thesis_blend_and_convex_hull():
+def test_thesis_blend_and_convex_hull() -> None:
     rng = np.random.default_rng(2)
     pk, pl = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
     c = rng.uniform(0, 1, 50)
@@ -126,10 +134,10 @@ def test_thesis_blend_and_convex_hull():
     with pytest.raises(ValueError, match="leap_confidence"):
         fuse_positions(pk, vk, pl, vl, method="thesis_blend")
     with pytest.raises(ValueError, match="unknown method"):
-        fuse_positions(pk, vk, pl, vl, method="average")
+        fuse_positions(pk, vk, pl, vl, method="average")  # type: ignore[arg-type]
 
 
-def test_sensor_variances():
+def test_sensor_variances() -> None:
     state = np.full((2, 25), TrackingState.Tracked, np.uint8)
     state[1, 11] = TrackingState.Inferred
     state[1, 3] = TrackingState.NotTracked

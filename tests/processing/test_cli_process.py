@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap._cli import main
-from armcap.capture import open_source, record_session
+from armcap.capture import SyntheticSession, open_source, record_session
 from armcap.configs import CaptureConfig
 from armcap.datasets import (
     TOPIC_ARM_ANGLE,
@@ -24,7 +27,11 @@ _FAST = CaptureConfig(fsync=False)
 
 
 @pytest.fixture(scope="module")
-def raw_synthetic(tmp_path_factory, session_factory, write_calibration_toml):
+def raw_synthetic(
+    tmp_path_factory: pytest.TempPathFactory,
+    session_factory: Callable[..., SyntheticSession],
+    write_calibration_toml: Callable[[Path, npt.NDArray[np.float64]], Path],
+) -> tuple[SyntheticSession, Path, Path]:
     s = session_factory(10.0, 5)
     folder = tmp_path_factory.mktemp("raw")
     raw = folder / "raw.mcap"
@@ -34,7 +41,11 @@ def raw_synthetic(tmp_path_factory, session_factory, write_calibration_toml):
     return s, raw, cal
 
 
-def test_process_synthetic_session_writes_fused_and_derived_topics(raw_synthetic, tmp_path, capsys):
+def test_process_synthetic_session_writes_fused_and_derived_topics(
+    raw_synthetic: tuple[SyntheticSession, Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     s, raw, cal = raw_synthetic
     out = tmp_path / "dataset.mcap"
     assert main(["process", str(raw), "--calibration", str(cal), "--out", str(out), "--json"]) == 0
@@ -73,7 +84,11 @@ def test_process_synthetic_session_writes_fused_and_derived_topics(raw_synthetic
     assert np.sqrt(np.nanmean(err**2)) < 0.006
 
 
-def test_process_without_calibration_names_armcap_calibrate(raw_synthetic, tmp_path, capsys):
+def test_process_without_calibration_names_armcap_calibrate(
+    raw_synthetic: tuple[SyntheticSession, Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     _, raw, _ = raw_synthetic
     out = tmp_path / "d.mcap"
     assert main(["process", str(raw), "--out", str(out)]) == 2
@@ -85,7 +100,9 @@ def test_process_without_calibration_names_armcap_calibrate(raw_synthetic, tmp_p
     assert "overwrite" in capsys.readouterr().err
 
 
-def test_process_real_kinect_recording(data_dir, tmp_path, capsys):
+def test_process_real_kinect_recording(
+    data_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     raw = tmp_path / "real.mcap"
     csv = data_dir / "kinect-csv" / "Ges01_wavehand.csv"
     leap_file = data_dir / "leap-playback" / "waiting-short.json.lz"
@@ -117,7 +134,9 @@ def test_process_real_kinect_recording(data_dir, tmp_path, capsys):
     assert "armcap calibrate" in capsys.readouterr().err
 
 
-def test_one_pass_read_in_file_order_equals_the_log_time_order(raw_synthetic):
+def test_one_pass_read_in_file_order_equals_the_log_time_order(
+    raw_synthetic: tuple[SyntheticSession, Path, Path],
+) -> None:
     """process_file reads the raw file once in file order and sorts by log time: the same
     messages, order and arrays as the reader's log-time merge."""
     from armcap.datasets import kinect_arrays, leap_arrays
@@ -149,7 +168,7 @@ def test_one_pass_read_in_file_order_equals_the_log_time_order(raw_synthetic):
     np.testing.assert_array_equal(lp.device_times_ns, l_ref.device_times_ns)
 
 
-def test_write_batch_writes_like_write(tmp_path):
+def test_write_batch_writes_like_write(tmp_path: Path) -> None:
     """DatasetWriter.write_batch (what process_file uses) gives the file write() gives."""
     from armcap.datasets import TOPIC_SEGMENTS, DatasetWriter, Segment
 
@@ -172,8 +191,10 @@ def test_write_batch_writes_like_write(tmp_path):
 
 
 def test_a_cut_copy_of_a_processed_or_curated_file_recovers_its_metadata_and_calibration(
-    raw_synthetic, tmp_path, capsys
-):
+    raw_synthetic: tuple[SyntheticSession, Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     """Metadata and the calibration are written before the messages, so that recover, which
     keeps only the records before the damage, keeps them from a file cut anywhere after."""
     _, raw, cal = raw_synthetic
@@ -199,7 +220,9 @@ def test_a_cut_copy_of_a_processed_or_curated_file_recovers_its_metadata_and_cal
     capsys.readouterr()
 
 
-def test_process_prints_the_trunk_pose_process_noise(data_dir, tmp_path, capsys):
+def test_process_prints_the_trunk_pose_process_noise(
+    data_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """A real subject's trunk moves: the summary says how much the body frame followed."""
     raw = tmp_path / "real.mcap"
     csv = data_dir / "kinect-csv" / "joints.csv"

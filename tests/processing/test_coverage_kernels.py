@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.processing._pipeline import _coverage_sweep
 
 N_J = 25
 
+BoolArray = npt.NDArray[np.bool_]
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
-def _neighbours(times_ns, use, grid_ns):
+
+def _neighbours(times_ns: IntArray, use: BoolArray, grid_ns: IntArray) -> tuple[IntArray, IntArray]:
     """numpy reference: next usable sample at/after each grid time, last one before."""
     m = times_ns.size
     idx = np.arange(m)[:, None]
@@ -26,7 +33,12 @@ def _neighbours(times_ns, use, grid_ns):
     return n_idx, p_idx
 
 
-def _reference(grid_ns, sources, tol_ns, max_gap_ns):
+def _reference(
+    grid_ns: IntArray,
+    sources: list[tuple[IntArray, BoolArray, FloatArray, IntArray]],
+    tol_ns: float,
+    max_gap_ns: float,
+) -> dict[str, Any]:
     """The pipeline's former numpy coverage (sources: (times, use, conf, joints))."""
     n = grid_ns.size
     shape = (n, N_J)
@@ -74,7 +86,9 @@ def _reference(grid_ns, sources, tol_ns, max_gap_ns):
     )
 
 
-def _session(rng, n_k=400, n_l=1500):
+def _session(
+    rng: np.random.Generator, n_k: int = 400, n_l: int = 1500
+) -> tuple[IntArray, BoolArray, FloatArray, IntArray, BoolArray, FloatArray]:
     k_t = np.cumsum(rng.integers(20_000_000, 47_000_000, n_k)) + 10**15
     k_use = rng.random((n_k, N_J)) > 0.15
     k_use[100:160, 3:9] = False  # a long gap
@@ -90,7 +104,7 @@ def _session(rng, n_k=400, n_l=1500):
 
 @pytest.mark.parametrize("with_leap", [True, False])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_coverage_sweep_equals_numpy_reference(seed, with_leap):
+def test_coverage_sweep_equals_numpy_reference(seed: int, with_leap: bool) -> None:
     rng = np.random.default_rng(seed)
     k_t, k_use, k_conf, l_t, l_use, l_conf = _session(rng)
     # a grid on the Kinect times, extending past both ends
@@ -116,7 +130,7 @@ def test_coverage_sweep_equals_numpy_reference(seed, with_leap):
         assert not np.any(got.leap_near)
 
 
-def test_coverage_sweep_without_usable_samples_is_all_missing():
+def test_coverage_sweep_without_usable_samples_is_all_missing() -> None:
     grid = np.arange(10, dtype=np.int64) * 33_000_000
     k_t = grid.copy()
     got = _coverage_sweep(
@@ -127,7 +141,7 @@ def test_coverage_sweep_without_usable_samples_is_all_missing():
     assert np.all(got.near_src == -1) and np.all(got.confidence == 0.0)
 
 
-def test_near_pairs_equal_near_per_label_with_host_sized_stamps():
+def test_near_pairs_equal_near_per_label_with_host_sized_stamps() -> None:
     from armcap.processing._pipeline import _near, _near_pairs
 
     rng = np.random.default_rng(4)

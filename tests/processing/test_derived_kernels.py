@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.capture import KinectJoint, body_frames, transform_points
 from armcap.processing import TRUNK_JOINTS, invert_transforms, trunk_body_frames
 from armcap.processing._derived import _trunk_fit_svd, body2kinect_frames, trunk_template_m
 
 
-def _skeletons(rng, n=400):
+def _skeletons(
+    rng: np.random.Generator, n: int = 400
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     template = np.array(
         [
             [0, 0, 0],
@@ -34,7 +39,7 @@ def _skeletons(rng, n=400):
     return joints, template
 
 
-def test_trunk_fit_equals_the_svd_fit():
+def test_trunk_fit_equals_the_svd_fit() -> None:
     joints, template = _skeletons(np.random.default_rng(4))
     sigma = np.array([0.01, 0.012, 0.015, 0.015, 0.011, 0.013])
     got = trunk_body_frames(joints, sigma, template_m=template)
@@ -48,7 +53,7 @@ def test_trunk_fit_equals_the_svd_fit():
     assert np.all(np.linalg.det(rot) > 0)
 
 
-def test_trunk_template_equals_numpy():
+def test_trunk_template_equals_numpy() -> None:
     joints, _ = _skeletons(np.random.default_rng(5))
     trunk = joints[:, list(TRUNK_JOINTS)]
     b2k = body2kinect_frames(joints)
@@ -56,12 +61,15 @@ def test_trunk_template_equals_numpy():
     in_body = transform_points(invert_transforms(b2k[ok])[:, None], trunk[ok])
     ref = np.median(in_body, axis=0)
     got = trunk_template_m(joints)
+    assert got is not None
     own = invert_transforms(body_frames(ref[0], ref[1], ref[2], ref[3]))
     np.testing.assert_allclose(got, transform_points(own, ref), atol=1e-12)
 
 
 @pytest.mark.parametrize(("arm", "reference"), [("right", "human"), ("left", "yumi")])
-def test_compiled_tcp_and_arm_angle_equal_the_numpy_definitions(arm, reference):
+def test_compiled_tcp_and_arm_angle_equal_the_numpy_definitions(
+    arm: Literal["right", "left"], reference: Literal["human", "yumi"]
+) -> None:
     from armcap.processing import arm_angles_rad, tcp_poses_in_body
     from armcap.processing._derived import tcp_and_arm_angle
 

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+import numpy.typing as npt
 from armcap.configs import ProcessingConfig
 from armcap.processing import leap_points_m, leap_variance_m2
 from armcap.processing._inputs import LeapInput
 from armcap.processing._pipeline import _leap_measurements
 
 
-def _rotation(rng):
+def _rotation(rng: np.random.Generator) -> npt.NDArray[np.float64]:
     q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-    return q * np.sign(np.linalg.det(q))
+    return cast(npt.NDArray[np.float64], q * np.sign(np.linalg.det(q)))
 
 
-def test_leap_measurements_equal_points_variance_and_transform():
+def test_leap_measurements_equal_points_variance_and_transform() -> None:
     rng = np.random.default_rng(11)
     n = 500
     conf = rng.uniform(-0.2, 1.2, n)  # out of [0, 1] on purpose: clipped for the variance

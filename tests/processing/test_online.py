@@ -2,32 +2,41 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import Any, cast
+
 import numpy as np
 import pytest
-from armcap.capture import KinectFrame, KinectJoint
+from armcap.capture import KinectFrame, KinectJoint, LeapFrame, SyntheticSession
 from armcap.configs import ProcessingConfig
 from armcap.processing import (
     FrameFlag,
     MissingCalibrationError,
     OnlineClock,
+    OnlineFrame,
     OnlineProcessor,
+    ProcessedSession,
     process_session,
 )
 
 
-def _merged(session):
+def _merged(session: SyntheticSession) -> list[KinectFrame | LeapFrame]:
     frames = list(session.kinect_source().frames()) + list(session.leap_source().frames())
-    frames.sort(key=lambda f: f.host_time_ns)
+    frames.sort(key=lambda f: cast(int, f.host_time_ns))  # synthetic: host times throughout
     return frames
 
 
-def _run(session, **kw):
+def _run(session: SyntheticSession, **kw: Any) -> tuple[OnlineProcessor, list[OnlineFrame]]:
     proc = OnlineProcessor(**kw)
     out = [proc.process(f) for f in _merged(session)]
     return proc, [o for o in out if o is not None]
 
 
-def test_online_tracks_the_truth_with_small_lag(session_factory, offset_of, metrics_of):
+def test_online_tracks_the_truth_with_small_lag(
+    session_factory: Callable[..., SyntheticSession],
+    offset_of: Callable[[SyntheticSession], int],
+    metrics_of: Callable[[ProcessedSession, SyntheticSession], dict[str, float]],
+) -> None:
     s = session_factory(20.0, 0)
     proc, out = _run(s, leap2kinect=s.truth.leap2kinect, clock_offset_ns=offset_of(s))
     assert len(out) == len(s.kinect)
@@ -59,12 +68,15 @@ def test_online_tracks_the_truth_with_small_lag(session_factory, offset_of, metr
     assert proc.n_kinect == len(s.kinect) and proc.n_leap == len(s.leap)
 
 
-def test_online_kinect_only_and_missing_calibration(session_factory):
+def test_online_kinect_only_and_missing_calibration(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     s = session_factory(20.0, 0)
     proc = OnlineProcessor()
     frames = list(s.kinect_source().frames())
     out = [proc.process(f) for f in frames]
     assert all(o is not None and o.frame_flags & FrameFlag.KINECT_ONLY for o in out)
+    assert out[-1] is not None
     assert np.isfinite(out[-1].arm_angle_rad)
     leap_frame = next(f for f in s.leap_source().frames() if f.hands)
     with pytest.raises(MissingCalibrationError, match="armcap calibrate"):
@@ -76,7 +88,9 @@ def test_online_kinect_only_and_missing_calibration(session_factory):
         proc.process("frame")
 
 
-def test_online_body_absent_gives_nan_after_the_gap(session_factory):
+def test_online_body_absent_gives_nan_after_the_gap(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     s = session_factory(20.0, 0)
     proc = OnlineProcessor()
     frames = list(s.kinect_source().frames())
@@ -88,16 +102,19 @@ def test_online_body_absent_gives_nan_after_the_gap(session_factory):
     assert last is not None and np.all(np.isnan(last.positions_m))
     assert last.frame_flags & FrameFlag.BODY_INVALID
     back = proc.process(frames[120])
+    assert back is not None
     assert np.isfinite(back.positions_m[0]).all()
 
 
-def _tcp_rmse_mm(out, session, skip=90):
+def _tcp_rmse_mm(out: Sequence[OnlineFrame], session: SyntheticSession, skip: int = 90) -> float:
     truth = session.truth.kinect_truth()["tcp2body"][:, :3, 3]
     tcp = np.array([o.tcp2body[:3, 3] for o in out])
-    return 1e3 * np.sqrt(np.nanmean(np.sum((tcp - truth) ** 2, axis=1)[skip:]))
+    return cast(float, 1e3 * np.sqrt(np.nanmean(np.sum((tcp - truth) ** 2, axis=1)[skip:])))
 
 
-def test_online_trunk_fit_body_frame_beats_the_definition(session_factory, offset_of):
+def test_online_trunk_fit_body_frame_beats_the_definition(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 0)
     kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
     fit, out_fit = _run(s, **kw)  # the default "trunk_pose", online the "trunk_fit" frame
@@ -118,7 +135,9 @@ def test_online_trunk_fit_body_frame_beats_the_definition(session_factory, offse
     assert _tcp_rmse_mm(out_fit, s) < _tcp_rmse_mm(out_plain, s) - 0.3
 
 
-def test_online_trunk_template_waits_for_a_whole_trunk(session_factory):
+def test_online_trunk_template_waits_for_a_whole_trunk(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     s = session_factory(20.0, 0)
     proc = OnlineProcessor()
     frames = list(s.kinect_source().frames())
@@ -128,10 +147,11 @@ def test_online_trunk_template_waits_for_a_whole_trunk(session_factory):
     for f in frames[150:300]:
         out = proc.process(f)
     assert proc.trunk_template_m is not None
+    assert out is not None
     assert np.isfinite(out.body2kinect).all()
 
 
-def test_online_clock_follows_the_lower_envelope():
+def test_online_clock_follows_the_lower_envelope() -> None:
     clock = OnlineClock(window_s=5.0)
     rng = np.random.default_rng(0)
     offset = 10**12
@@ -143,7 +163,9 @@ def test_online_clock_follows_the_lower_envelope():
     assert OnlineClock().add(5, None) == 5
 
 
-def test_online_uses_its_own_trunk_process_noise(session_factory, offset_of):
+def test_online_uses_its_own_trunk_process_noise(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     """The causal processor cannot re-estimate the trunk's process noise over the session,
     so it takes ``online_process_noise_torso``, not the offline ``process_noise_torso``."""
     s = session_factory(5.0, 0)

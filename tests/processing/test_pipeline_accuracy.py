@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from typing import Any, cast
 
 import numpy as np
 import pytest
+from armcap.capture import SyntheticSession
 from armcap.configs import KinectSimConfig, LeapSimConfig, ProcessingConfig
-from armcap.processing import FrameFlag, baseline_session, process_session
+from armcap.processing import FrameFlag, ProcessedSession, baseline_session, process_session
 
 CASES = [
     pytest.param(0, {}, id="seed0-default"),
@@ -22,8 +25,12 @@ CASES = [
 
 @pytest.mark.parametrize(("seed", "overrides"), CASES)
 def test_default_pipeline_beats_baselines_and_meets_targets(
-    session_factory, metrics_of, offset_of, seed, overrides
-):
+    session_factory: Callable[..., SyntheticSession],
+    metrics_of: Callable[[ProcessedSession, SyntheticSession], dict[str, float]],
+    offset_of: Callable[[SyntheticSession], int],
+    seed: int,
+    overrides: dict[str, KinectSimConfig | LeapSimConfig],
+) -> None:
     s = session_factory(20.0, seed, **overrides)
     offset = offset_of(s)
     l2k = s.truth.leap2kinect
@@ -47,7 +54,10 @@ def test_default_pipeline_beats_baselines_and_meets_targets(
     assert default["valid_tcp"] > 0.97
 
 
-def test_kinect_only_session_is_smoothed_and_flagged(session_factory, metrics_of):
+def test_kinect_only_session_is_smoothed_and_flagged(
+    session_factory: Callable[..., SyntheticSession],
+    metrics_of: Callable[[ProcessedSession, SyntheticSession], dict[str, float]],
+) -> None:
     s = session_factory(20.0, 0)
     smoothed = process_session(s.kinect)
     raw = baseline_session(s.kinect, method="kinect_only")
@@ -59,7 +69,11 @@ def test_kinect_only_session_is_smoothed_and_flagged(session_factory, metrics_of
         assert m_s[key] < m_r[key], key
 
 
-def test_estimated_lag_close_to_calibrated_offset(session_factory, metrics_of, offset_of):
+def test_estimated_lag_close_to_calibrated_offset(
+    session_factory: Callable[..., SyntheticSession],
+    metrics_of: Callable[[ProcessedSession, SyntheticSession], dict[str, float]],
+    offset_of: Callable[[SyntheticSession], int],
+) -> None:
     s = session_factory(20.0, 0)
     l2k = s.truth.leap2kinect
     est = process_session(s.kinect, s.leap, leap2kinect=l2k)
@@ -72,7 +86,9 @@ def test_estimated_lag_close_to_calibrated_offset(session_factory, metrics_of, o
     assert metrics_of(est, s)["tcp_leap_mm"] < 1.3 * metrics_of(cal, s)["tcp_leap_mm"]
 
 
-def test_fixed_rate_output_grid(session_factory, offset_of):
+def test_fixed_rate_output_grid(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 0)
     cfg = dataclasses.replace(ProcessingConfig(), resample="fixed", output_rate_hz=50.0)
     r = process_session(
@@ -87,14 +103,16 @@ def test_fixed_rate_output_grid(session_factory, offset_of):
     assert r.summary.valid_tcp_fraction > 0.97
 
 
-def test_trunk_process_noise_raised_where_the_trunk_moves_faster(session_factory, offset_of):
+def test_trunk_process_noise_raised_where_the_trunk_moves_faster(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     """A subject who sways 6 deg at 0.6 Hz (four times the default world's): at the
     default trunk process noise the smoother cannot follow and gates the trunk, the body
     frame of the smoothed trunk (``"trunk_fit"``) lags and the TCP is centimetres off; the
     consistency test raises it. (The ``"trunk_pose"`` frame, from the trunk's samples,
     does not lag: test_trunk_pose.py.)"""
     s = session_factory(20.0, 0, sway_deg=6.0, sway_hz=0.6)
-    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    kw: dict[str, Any] = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
     fixed = process_session(
         s.kinect,
         s.leap,
@@ -109,18 +127,20 @@ def test_trunk_process_noise_raised_where_the_trunk_moves_faster(session_factory
     assert adapted.summary.process_noise_torso > 100 * default_q
     assert adapted.summary.outliers_gated < 0.1 * fixed.summary.outliers_gated
 
-    def tcp_mm(r):
+    def tcp_mm(r: ProcessedSession) -> float:
         true = s.truth.kinect_truth()["tcp2body"][:, :3, 3]
         err = np.linalg.norm(r.tcp2body[:, :3, 3] - true, axis=1)[r.leap_sees_hand]
-        return 1e3 * np.sqrt(np.nanmean(err**2))
+        return cast(float, 1e3 * np.sqrt(np.nanmean(err**2)))
 
     assert tcp_mm(fixed) > 10.0
     assert tcp_mm(adapted) < 5.0
 
 
-def test_trunk_process_noise_kept_where_the_model_fits(session_factory, offset_of):
+def test_trunk_process_noise_kept_where_the_model_fits(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 0)
-    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    kw: dict[str, Any] = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
     adapted = process_session(s.kinect, s.leap, **kw)
     fixed = process_session(
         s.kinect, s.leap, **kw, config=ProcessingConfig(trunk_max_gated_fraction=1.0)
@@ -131,7 +151,9 @@ def test_trunk_process_noise_kept_where_the_model_fits(session_factory, offset_o
         ProcessingConfig(trunk_max_gated_fraction=0.0)
 
 
-def test_trunk_process_noise_kept_where_the_trunk_is_noisier_not_faster(session_factory, offset_of):
+def test_trunk_process_noise_kept_where_the_trunk_is_noisier_not_faster(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     """Kinect trunk noise 1.2x the model's: the test fires, but the most likely process
     noise stays near the still subject's (3e-4 against the default 1e-4 on seeds 0-2,
     where a trunk swaying 6 deg at 0.6 Hz gives 0.3): raising it toward the arms' would

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 import pytest
-from armcap.capture import KinectJoint, KinectStream, LeapStream
+from armcap.capture import KinectJoint, KinectStream, LeapStream, SyntheticSession
 from armcap.configs import ProcessingConfig
 from armcap.processing import (
     FrameFlag,
     JointFlag,
     MissingCalibrationError,
+    ProcessedSession,
     ProcessingError,
     align_session,
     arm_angles_rad,
@@ -19,8 +23,10 @@ from armcap.processing import (
     process_session,
 )
 
+_Stream = TypeVar("_Stream", KinectStream, LeapStream)
 
-def _replace(stream, keep=None, **fields):
+
+def _replace(stream: _Stream, keep: npt.NDArray[np.int64] | None = None, **fields: Any) -> _Stream:
     """A copy of a stream (frozen dataclass) with fields replaced or rows selected."""
     values = {f.name: getattr(stream, f.name) for f in dataclasses.fields(stream)}
     if keep is not None:
@@ -31,7 +37,7 @@ def _replace(stream, keep=None, **fields):
     return type(stream)(**values)
 
 
-def _process(s, offset, **kw):
+def _process(s: SyntheticSession, offset: int, **kw: Any) -> ProcessedSession:
     return process_session(
         kw.pop("kinect", s.kinect),
         kw.pop("leap", s.leap),
@@ -41,7 +47,9 @@ def _process(s, offset, **kw):
     )
 
 
-def test_both_sensors_without_calibration_names_armcap_calibrate(session_factory):
+def test_both_sensors_without_calibration_names_armcap_calibrate(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     s = session_factory(20.0, 0)
     with pytest.raises(MissingCalibrationError, match="armcap calibrate"):
         process_session(s.kinect, s.leap)
@@ -53,7 +61,9 @@ def test_both_sensors_without_calibration_names_armcap_calibrate(session_factory
         process_session(s.kinect, s.leap, leap2kinect=bad)
 
 
-def test_leap_that_never_sees_the_hand_gives_a_flagged_kinect_only_result(session_factory):
+def test_leap_that_never_sees_the_hand_gives_a_flagged_kinect_only_result(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     s = session_factory(20.0, 0)
     n = len(s.leap)
     nan3 = np.full((n, 3), np.nan)
@@ -73,7 +83,9 @@ def test_leap_that_never_sees_the_hand_gives_a_flagged_kinect_only_result(sessio
     np.testing.assert_array_equal(r.positions_m, ref.positions_m)
 
 
-def test_nan_joints_and_all_nan_stretches(session_factory, offset_of):
+def test_nan_joints_and_all_nan_stretches(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 0)
     pos = np.array(s.kinect.positions_m)
     state = np.array(s.kinect.tracking_state)
@@ -111,7 +123,9 @@ def test_nan_joints_and_all_nan_stretches(session_factory, offset_of):
     assert np.isfinite(r.positions_m[100, KinectJoint.SpineMid]).all()
 
 
-def test_aligned_variances_are_finite_exactly_where_the_points_are(session_factory, offset_of):
+def test_aligned_variances_are_finite_exactly_where_the_points_are(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     """The smoother takes a sample as usable where its variance is finite, so alignment
     must give every missing point (NaN on a Tracked Kinect joint, a NaN Leap point of a
     confident hand, an absent hand) an infinite variance."""
@@ -139,7 +153,9 @@ def test_aligned_variances_are_finite_exactly_where_the_points_are(session_facto
     np.testing.assert_array_equal(np.isfinite(var), np.all(np.isfinite(z), axis=-1))
 
 
-def test_duplicated_and_out_of_order_stamps_are_dropped_and_reported(session_factory, offset_of):
+def test_duplicated_and_out_of_order_stamps_are_dropped_and_reported(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 0)
     n = len(s.kinect)
     order = np.arange(n)
@@ -158,8 +174,8 @@ def test_duplicated_and_out_of_order_stamps_are_dropped_and_reported(session_fac
 
 
 def test_inputs_stay_writeable_and_unchanged_and_outputs_do_not_share_their_memory(
-    session_factory, offset_of
-):
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     # every frame kept: the aligned session uses the input arrays without a copy
     s = session_factory(5.0, 0)
     kin = _replace(s.kinect, positions_m=np.array(s.kinect.positions_m))
@@ -179,7 +195,11 @@ def test_inputs_stay_writeable_and_unchanged_and_outputs_do_not_share_their_memo
         assert not np.shares_memory(r.positions_m, getattr(leap, k))
 
 
-def test_clock_offsets_of_seconds(session_factory, offset_of, metrics_of):
+def test_clock_offsets_of_seconds(
+    session_factory: Callable[..., SyntheticSession],
+    offset_of: Callable[[SyntheticSession], int],
+    metrics_of: Callable[[ProcessedSession, SyntheticSession], dict[str, float]],
+) -> None:
     """Device clocks seconds apart (and a Leap clock starting elsewhere) change nothing."""
     s = session_factory(20.0, 0)
     ref = _process(s, offset_of(s))
@@ -201,14 +221,16 @@ def test_clock_offsets_of_seconds(session_factory, offset_of, metrics_of):
     np.testing.assert_allclose(r3.positions_m, alone.positions_m, atol=1e-9, equal_nan=True)
 
 
-def test_empty_kinect_stream_is_an_error(session_factory):
+def test_empty_kinect_stream_is_an_error(session_factory: Callable[..., SyntheticSession]) -> None:
     s = session_factory(20.0, 0)
     empty = _replace(s.kinect, keep=np.zeros(0, np.int64))
     with pytest.raises(ProcessingError, match="kinect stream: no frames"):
         process_session(empty)
 
 
-def test_every_derived_frame_is_a_rotation(session_factory, offset_of):
+def test_every_derived_frame_is_a_rotation(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 1)
     r = _process(s, offset_of(s))
     for name in ("body2kinect", "tcp2body"):
@@ -224,7 +246,9 @@ def test_every_derived_frame_is_a_rotation(session_factory, offset_of):
     assert np.all(np.sum(q[1:] * q[:-1], axis=1) > 0)  # sign continuous
 
 
-def test_bone_lengths_roughly_constant_after_smoothing(session_factory, offset_of):
+def test_bone_lengths_roughly_constant_after_smoothing(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 0)
     r = _process(s, offset_of(s))
     bones = [
@@ -247,7 +271,9 @@ def test_bone_lengths_roughly_constant_after_smoothing(session_factory, offset_o
     assert np.nanmedian(sm) == pytest.approx(upper, abs=0.005)
 
 
-def test_arm_angle_unchanged_by_a_global_rotation(session_factory, offset_of):
+def test_arm_angle_unchanged_by_a_global_rotation(
+    session_factory: Callable[..., SyntheticSession], offset_of: Callable[[SyntheticSession], int]
+) -> None:
     s = session_factory(20.0, 0)
     r = _process(s, offset_of(s))
     c, sn = np.cos(0.7), np.sin(0.7)
@@ -268,7 +294,9 @@ def test_arm_angle_unchanged_by_a_global_rotation(session_factory, offset_of):
     np.testing.assert_allclose(a, b, atol=1e-9, equal_nan=True)
 
 
-def test_left_arm_is_the_mirror_of_the_right(session_factory):
+def test_left_arm_is_the_mirror_of_the_right(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     """Mirroring a right-arm Kinect session (x -> -x, Left <-> Right) and processing it as a
     left arm gives the same TCP pose and arm angle (human and YuMi reference)."""
     s = session_factory(20.0, 0)
@@ -293,7 +321,9 @@ def test_left_arm_is_the_mirror_of_the_right(session_factory):
 
 
 @pytest.mark.parametrize("shape", [(5000, 3), (400, 25, 3), (50, 5, 3)])
-def test_finite_points_compiled_and_numpy_paths_agree_with_the_definition(shape) -> None:
+def test_finite_points_compiled_and_numpy_paths_agree_with_the_definition(
+    shape: tuple[int, ...],
+) -> None:
     """finite_points: large C-contiguous arrays by the compiled pass, the others by numpy;
     both equal np.all(np.isfinite(p), axis=-1) with NaN / ±inf in any one coordinate."""
     from armcap.processing._inputs import finite_points
@@ -314,7 +344,7 @@ def test_finite_points_compiled_and_numpy_paths_agree_with_the_definition(shape)
 
 @pytest.mark.parametrize("frames", [600, 20])  # the compiled pass, and numpy's
 @pytest.mark.parametrize("fix", ["none", "state", "position", "both"])
-def test_kinect_missing_joints_and_their_fixes_by_definition(frames, fix) -> None:
+def test_kinect_missing_joints_and_their_fixes_by_definition(frames: int, fix: str) -> None:
     """kinect_input's missing joints (NotTracked, or NaN/inf in any coordinate) and which
     of its two fixes they need (a state set to 0, a position set to NaN)."""
     from armcap.processing._inputs import _kinect_missing

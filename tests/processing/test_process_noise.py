@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.processing._process_noise import process_noise_candidates, trunk_process_noise
 
 GATE = 16.27  # chi-square 3 dof, 0.999
 
 
-def _white_jerk(q: float, n: int, dt: float, rng: np.random.Generator) -> np.ndarray:
+def _white_jerk(q: float, n: int, dt: float, rng: np.random.Generator) -> npt.NDArray[np.float64]:
     """(n, 3) positions of a constant-acceleration process driven by white jerk of
     spectral density q (exact discretisation)."""
     f = np.array([[1, dt, dt**2 / 2], [0, 1, dt], [0, 0, 1]])
@@ -44,7 +47,12 @@ def test_recovers_the_process_noise_of_simulated_motion() -> None:
         z += rng.normal(0.0, sigma, z.shape)
         var = np.full((n, 4), sigma**2)
         best, ll = trunk_process_noise(
-            np.arange(n) * dt, z, var, candidates, gate=GATE, max_gap_s=0.25
+            cast(npt.NDArray[np.float64], np.arange(n) * dt),
+            z,
+            var,
+            candidates,
+            gate=GATE,
+            max_gap_s=0.25,
         )
         assert abs(np.log10(best / q_true)) <= 0.5, (q_true, best)
         assert ll.shape == candidates.shape and np.all(np.isfinite(ll))
@@ -56,8 +64,8 @@ def test_noise_larger_than_the_model_is_not_taken_for_motion() -> None:
     dt, n, sigma = 1 / 30, 3000, 0.005
     z = rng.normal(0.0, 1.5 * sigma, (n, 4, 3))
     best, _ = trunk_process_noise(
-        np.arange(n) * dt, z, np.full((n, 4), sigma**2), process_noise_candidates(1e-3, 50.0),
-        gate=GATE, max_gap_s=0.25,
+        cast(npt.NDArray[np.float64], np.arange(n) * dt), z, np.full((n, 4), sigma**2),
+        process_noise_candidates(1e-3, 50.0), gate=GATE, max_gap_s=0.25,
     )  # fmt: skip
     assert best == 1e-3
 
@@ -70,6 +78,11 @@ def test_missing_samples_and_gaps_are_skipped() -> None:
     var[100:200] = np.inf  # a 3.3 s gap: the point starts again after it
     z[300:310] = np.nan
     best, ll = trunk_process_noise(
-        np.arange(n) * dt, z, var, np.array([0.01, 1.0, 100.0]), gate=GATE, max_gap_s=0.25
+        cast(npt.NDArray[np.float64], np.arange(n) * dt),
+        z,
+        var,
+        np.array([0.01, 1.0, 100.0]),
+        gate=GATE,
+        max_gap_s=0.25,
     )
     assert np.all(np.isfinite(ll)) and best == 1.0

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
-from armcap.capture import KinectJoint
+import numpy.typing as npt
+from armcap.capture import KinectJoint, SyntheticSession
 from armcap.configs import KinectSimConfig, ProcessingConfig
 from armcap.processing import (
     TRUNK_JOINTS,
+    ProcessedSession,
     body2kinect_frames,
     process_session,
     trunk_body_frames,
@@ -16,13 +21,17 @@ from armcap.processing import (
 SIGMA_M = np.array([0.005, 0.006, 0.009, 0.009, 0.0055, 0.006])
 
 
-def _angles_deg(a2k, b2k):
+def _angles_deg(
+    a2k: npt.NDArray[np.float64], b2k: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
     r = np.einsum("nji,njk->nik", a2k[:, :3, :3], b2k[:, :3, :3])
-    cos = (np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0
+    cos: npt.NDArray[np.float64] = (np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
-def test_rigid_trunk_gives_the_frame_of_the_definition(session_factory):
+def test_rigid_trunk_gives_the_frame_of_the_definition(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     truth = session_factory(20.0, 0).truth.kinect_truth()["joints_m"]
     fitted = trunk_body_frames(truth, SIGMA_M)
     np.testing.assert_allclose(fitted, body2kinect_frames(truth), atol=1e-9)
@@ -31,7 +40,9 @@ def test_rigid_trunk_gives_the_frame_of_the_definition(session_factory):
     np.testing.assert_allclose(template[0], 0.0, atol=1e-12)  # SpineBase is the origin
 
 
-def test_fit_of_noisy_joints_tilts_less_than_the_definition(session_factory):
+def test_fit_of_noisy_joints_tilts_less_than_the_definition(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
     truth = session_factory(20.0, 0).truth.kinect_truth()["joints_m"]
     rng = np.random.default_rng(3)
     noisy = truth.copy()
@@ -39,7 +50,7 @@ def test_fit_of_noisy_joints_tilts_less_than_the_definition(session_factory):
     true_b2k = body2kinect_frames(truth)
     err_def = _angles_deg(body2kinect_frames(noisy), true_b2k)
     err_fit = _angles_deg(trunk_body_frames(noisy, SIGMA_M), true_b2k)
-    rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    rms: Callable[[npt.NDArray[np.float64]], float] = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
     # measured: definition 2.4 deg, fit 1.7 deg
     assert rms(err_fit) < 0.8 * rms(err_def), (rms(err_fit), rms(err_def))
     org_fit = trunk_body_frames(noisy, SIGMA_M)[:, :3, 3] - true_b2k[:, :3, 3]
@@ -47,7 +58,7 @@ def test_fit_of_noisy_joints_tilts_less_than_the_definition(session_factory):
     assert np.sqrt(np.mean(org_fit**2)) < 0.8 * np.sqrt(np.mean(org_def**2))
 
 
-def test_missing_trunk_joints(session_factory):
+def test_missing_trunk_joints(session_factory: Callable[..., SyntheticSession]) -> None:
     truth = np.array(session_factory(20.0, 0).truth.kinect_truth()["joints_m"])
     template = trunk_template_m(truth)
     j = truth.copy()
@@ -71,9 +82,13 @@ def test_missing_trunk_joints(session_factory):
     np.testing.assert_array_equal(trunk_body_frames(j, SIGMA_M), body2kinect_frames(j))
 
 
-def test_pipeline_tcp_is_better_with_the_trunk_fit(session_factory, metrics_of, offset_of):
+def test_pipeline_tcp_is_better_with_the_trunk_fit(
+    session_factory: Callable[..., SyntheticSession],
+    metrics_of: Callable[[ProcessedSession, SyntheticSession], dict[str, float]],
+    offset_of: Callable[[SyntheticSession], int],
+) -> None:
     s = session_factory(20.0, 1, kinect=KinectSimConfig(noise_hand_m=0.035))
-    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    kw: dict[str, Any] = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
     fit = process_session(s.kinect, s.leap, config=ProcessingConfig(body_frame="trunk_fit"), **kw)
     joints = process_session(s.kinect, s.leap, config=ProcessingConfig(body_frame="joints"), **kw)
     m_fit, m_joints = metrics_of(fit, s), metrics_of(joints, s)
