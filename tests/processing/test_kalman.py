@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TypedDict
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.processing import (
     CausalKalman,
     Measurements,
+    SmoothResult,
     gate_threshold,
     kalman_filter,
     process_covariances,
@@ -18,8 +22,31 @@ from armcap.processing import (
 from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
-def _data(rng, n=150, n_pts=2, missing=0.1, with_truth=False):
+
+class _SmoothKw(TypedDict):
+    """The keywords of smooth_banded a test's solves share."""
+
+    n_points: int
+    model: str
+    process_noise: float
+
+
+class _GatedKw(TypedDict):
+    model: str
+    process_noise: float
+    gate_probability: float
+
+
+def _data(
+    rng: np.random.Generator,
+    n: int = 150,
+    n_pts: int = 2,
+    missing: float = 0.1,
+    with_truth: bool = False,
+) -> tuple[FloatArray, ...]:
     t = np.cumsum(rng.uniform(0.02, 0.05, n))
     t -= t[0]
     truth = np.stack([np.sin(t + p) for p in range(n_pts)], axis=1)[:, :, None] * [1, 0.5, -1]
@@ -31,7 +58,15 @@ def _data(rng, n=150, n_pts=2, missing=0.1, with_truth=False):
     return (t, z, var, truth) if with_truth else (t, z, var)
 
 
-def _filterpy(t, z, var, model, q, x0, p0):
+def _filterpy(
+    t: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    model: str,
+    q: float,
+    x0: FloatArray,
+    p0: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
     """filterpy KalmanFilter.batch_filter + rts_smoother, one coordinate at a time."""
     d = state_dim(model)
     dt = np.diff(t, prepend=t[0])
@@ -61,7 +96,7 @@ def _filterpy(t, z, var, model, q, x0, p0):
 @pytest.mark.parametrize(
     ("model", "q"), [("constant_acceleration", 50.0), ("constant_velocity", 2.0)]
 )
-def test_filter_rts_and_banded_smoother_equal_filterpy(model, q):
+def test_filter_rts_and_banded_smoother_equal_filterpy(model: str, q: float) -> None:
     rng = np.random.default_rng(3)
     t, z, var = _data(rng)
     d = state_dim(model)
@@ -89,14 +124,14 @@ def test_filter_rts_and_banded_smoother_equal_filterpy(model, q):
     np.testing.assert_allclose(banded.x[..., 1], ref_smooth[..., 1], rtol=0, atol=1e-7)
 
 
-def test_process_covariances_equal_filterpy():
+def test_process_covariances_equal_filterpy() -> None:
     for model, d in (("constant_velocity", 2), ("constant_acceleration", 3)):
         q = process_covariances(np.array([0.033, 0.2]), model, 7.0)
         for k, dt in enumerate((0.033, 0.2)):
             np.testing.assert_allclose(q[k], Q_continuous_white_noise(d, dt, 7.0), rtol=1e-12)
 
 
-def test_filter_is_consistent_nis_and_nees():
+def test_filter_is_consistent_nis_and_nees() -> None:
     """Data drawn from the model: NIS ~ chi2(3), NEES ~ chi2(3 * d) on average."""
     rng = np.random.default_rng(11)
     model, q, n, n_pts, r = "constant_acceleration", 20.0, 400, 30, 1e-4
@@ -122,14 +157,14 @@ def test_filter_is_consistent_nis_and_nees():
     assert np.mean(nees) == pytest.approx(3.0 * d, rel=0.05)
 
 
-def test_banded_smoother_gates_outliers():
+def test_banded_smoother_gates_outliers() -> None:
     rng = np.random.default_rng(5)
     t, z, var, truth = _data(rng, n=300, n_pts=1, missing=0.0, with_truth=True)
     z_bad = z.copy()
     bad = [40, 120, 121, 250]
     z_bad[bad, 0] += [0.2, -0.15, 0.0]
     sets = [Measurements(t, z_bad, var, np.arange(1))]
-    kw = dict(n_points=1, model="constant_acceleration", process_noise=50.0)
+    kw: _SmoothKw = dict(n_points=1, model="constant_acceleration", process_noise=50.0)
     gated = smooth_banded(t, sets, gate_probability=0.999, **kw)
     clean = smooth_banded(t, [Measurements(t, z, var, np.arange(1))], **kw)
     assert set(np.flatnonzero(gated.gated[0][:, 0])) >= set(bad)
@@ -137,7 +172,7 @@ def test_banded_smoother_gates_outliers():
     # the outliers leave no trace: the result is as good as without them
     plain = smooth_banded(t, sets, **kw)  # no gating
 
-    def rmse(x):
+    def rmse(x: FloatArray) -> float:
         return float(np.sqrt(np.mean((x[..., 0] - truth) ** 2)))
 
     assert rmse(gated.x) < 1.1 * rmse(clean.x)
@@ -145,11 +180,11 @@ def test_banded_smoother_gates_outliers():
     assert gate_threshold(0.999, 3) == pytest.approx(16.266, abs=1e-3)
 
 
-def test_off_grid_measurements_match_the_union_grid():
+def test_off_grid_measurements_match_the_union_grid() -> None:
     """Measurements between the nodes enter through the model's exact interpolant."""
     rng = np.random.default_rng(1)
     t, z, var = _data(rng, n=400, n_pts=1, missing=0.0)
-    kw = dict(n_points=1, model="constant_acceleration", process_noise=50.0)
+    kw: _SmoothKw = dict(n_points=1, model="constant_acceleration", process_noise=50.0)
     full = smooth_banded(t, [Measurements(t, z, var, np.arange(1))], **kw).x[..., 0]
     grid = t[::4]
     sub = smooth_banded(grid, [Measurements(t, z, var, np.arange(1))], **kw).x[..., 0]
@@ -161,7 +196,7 @@ def test_off_grid_measurements_match_the_union_grid():
     assert np.median(diff) < 2e-5
 
 
-def test_causal_filter_predicts_gaps_then_gives_nan_and_restarts():
+def test_causal_filter_predicts_gaps_then_gives_nan_and_restarts() -> None:
     kf = CausalKalman(2, model="constant_velocity", process_noise=1.0, max_gap_s=0.25)
     var = np.array([1e-4, 1e-4])
     for k in range(30):
@@ -183,7 +218,7 @@ def test_causal_filter_predicts_gaps_then_gives_nan_and_restarts():
     assert np.all(np.isnan(pos[1]))
 
 
-def test_causal_filter_gates_a_spike():
+def test_causal_filter_gates_a_spike() -> None:
     kf = CausalKalman(1, process_noise=50.0, gate_probability=0.999)
     for k in range(60):
         kf.predict(k / 30)
@@ -230,9 +265,9 @@ def test_kept_gain_buffer_holds_nothing_between_solves(model: str) -> None:
     rng = np.random.default_rng(11)
     small = _data(rng, n=120, n_pts=2)
     large = _data(rng, n=400, n_pts=3)
-    kw = dict(model=model, process_noise=50.0, gate_probability=0.999)
+    kw: _GatedKw = dict(model=model, process_noise=50.0, gate_probability=0.999)
 
-    def solve(data, n_pts):
+    def solve(data: tuple[FloatArray, ...], n_pts: int) -> SmoothResult:
         t, z, var = data
         return smooth_banded(t, [Measurements(t, z, var, np.arange(n_pts))], n_points=n_pts, **kw)
 
@@ -249,7 +284,9 @@ def test_kept_gain_buffer_holds_nothing_between_solves(model: str) -> None:
     assert kalman._GAINS["buf"].size == 400 * 3 * state_dim(model) ** 2
 
 
-def test_window_rounds_keep_the_windows_they_solved_already(monkeypatch) -> None:
+def test_window_rounds_keep_the_windows_they_solved_already(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """A widening round solves only the widened (or merged) windows; the others keep
     their solution: the result is bitwise that of solving every window every round."""
     import armcap.processing._kalman as kalman
@@ -263,11 +300,17 @@ def test_window_rounds_keep_the_windows_they_solved_already(monkeypatch) -> None
     z[~np.isfinite(var)] = np.nan
     z[rng.random(z.shape[:2]) < 0.01] += 0.3  # outliers
     sets = [Measurements(t, z, var, np.arange(3))]
-    kw = dict(n_points=3, model="constant_acceleration", process_noise=5000.0)
-    kept = []
+    kw: _SmoothKw = dict(n_points=3, model="constant_acceleration", process_noise=5000.0)
+    kept: list[int] = []
     real = kalman._unsolved_windows
 
-    def spy(w_lo, w_hi, offs, delta, prev):
+    def spy(
+        w_lo: IntArray,
+        w_hi: IntArray,
+        offs: IntArray,
+        delta: FloatArray,
+        prev: tuple[IntArray, IntArray, IntArray, FloatArray] | None,
+    ) -> IntArray:
         todo = real(w_lo, w_hi, offs, delta, prev)
         kept.append(w_lo.size - todo.size)
         return todo

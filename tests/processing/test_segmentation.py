@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
+
 import numpy as np
+import numpy.typing as npt
 import pytest
-from armcap.capture import KinectJoint, generate_session
+from armcap.capture import FrameSource, KinectJoint, SyntheticSession, generate_session
 from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
 from armcap.processing import (
     JointFlag,
+    MotionSegment,
+    ProcessedSession,
     arm_points_in_body,
     process_session,
     segment_motions,
@@ -19,10 +25,21 @@ from armcap.processing import (
 from armcap.processing._errors import ProcessingError
 from armcap.processing._segmentation import _rest_noise_m2
 
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+#: Times (ns), processed TCP, true boundaries (int ns) and true TCP (:func:`_processed_tcp`).
+ProcessedTcp = tuple[IntArray, FloatArray, IntArray, FloatArray]
+
 CONFIG = DatasetConfig()
 
 
-def _min_jerk_track(spans_s, *, rate_hz=30.0, duration_s=8.0, amplitude_m=0.25):
+def _min_jerk_track(
+    spans_s: Sequence[tuple[float, float]],
+    *,
+    rate_hz: float = 30.0,
+    duration_s: float = 8.0,
+    amplitude_m: float = 0.25,
+) -> tuple[IntArray, FloatArray]:
     t_ns = np.arange(0, int(duration_s * 1e9), int(1e9 / rate_hz), dtype=np.int64)
     t = t_ns / 1e9
     x = np.zeros(t.size)
@@ -32,17 +49,17 @@ def _min_jerk_track(spans_s, *, rate_hz=30.0, duration_s=8.0, amplitude_m=0.25):
     return t_ns, np.column_stack([x, 0.5 * x, np.zeros_like(x)])
 
 
-def _match(found, truth_ns):
+def _match(found: Sequence[MotionSegment], truth_ns: IntArray | FloatArray) -> FloatArray:
     """Per true segment the (start, end) errors in ms; asserts a one-to-one match."""
     assert len(found) == len(truth_ns), (len(found), len(truth_ns))
-    errors = []
+    errors: list[float] = []
     for (a, b), seg in zip(truth_ns, found, strict=True):
         assert seg.start_ns < b and seg.end_ns > a
         errors += [abs(seg.start_ns - a) / 1e6, abs(seg.end_ns - b) / 1e6]
     return np.array(errors)
 
 
-def _truth_tcp(seed: int, duration_s: float = 16.0):
+def _truth_tcp(seed: int, duration_s: float = 16.0) -> tuple[IntArray, FloatArray, IntArray]:
     session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
     truth = session.truth
     t = truth.kinect_t_s
@@ -94,7 +111,9 @@ def test_tcp_with_3mm_noise_finds_every_segment_and_nothing_else() -> None:
     assert errors.max() < 150.0
 
 
-def _processed(seed: int, duration_s: float = 30.0):
+def _processed(
+    seed: int, duration_s: float = 30.0
+) -> tuple[SyntheticSession, ProcessedSession, FloatArray]:
     """A synthetic session processed as ``armcap demo`` does (true calibration and clock
     offset): the session, the result, and the true reach boundaries on its time base."""
     session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
@@ -109,7 +128,7 @@ def _processed(seed: int, duration_s: float = 30.0):
     return session, result, truth_ns
 
 
-def _processed_tcp(seed: int, duration_s: float = 30.0):
+def _processed_tcp(seed: int, duration_s: float = 30.0) -> ProcessedTcp:
     """Times, processed TCP, true boundaries (int ns) and true TCP of :func:`_processed`."""
     session, result, truth_ns = _processed(seed, duration_s)
     truth = session.truth
@@ -123,12 +142,14 @@ def _processed_tcp(seed: int, duration_s: float = 30.0):
 
 
 @pytest.fixture(scope="module")
-def processed():
+def processed() -> dict[int, ProcessedTcp]:
     return {seed: _processed_tcp(seed) for seed in (0, 4, 5, 9, 10)}
 
 
 @pytest.mark.parametrize("seed", [4, 10])
-def test_processed_tcp_boundaries_within_50_ms(processed, seed: int) -> None:
+def test_processed_tcp_boundaries_within_50_ms(
+    processed: dict[int, ProcessedTcp], seed: int
+) -> None:
     # The issue's target, on sessions whose pauses the processing tracks to millimetres.
     times, tcp, truth, _ = processed[seed]
     errors = _match(segment_motions(times, tcp, config=CONFIG), truth)
@@ -136,7 +157,9 @@ def test_processed_tcp_boundaries_within_50_ms(processed, seed: int) -> None:
 
 
 @pytest.mark.parametrize("seed", [0, 5, 9])
-def test_processed_tcp_finds_every_reach_and_nothing_else(processed, seed: int) -> None:
+def test_processed_tcp_finds_every_reach_and_nothing_else(
+    processed: dict[int, ProcessedTcp], seed: int
+) -> None:
     # ~2-4 mm TCP error, with centimetre excursions in some pauses (seed 9: two pauses
     # where the speed never falls below the stop threshold, which joined reaches 1-2 and
     # 5-6 into one before the split); the first ~100 ms of a reach move < 1 mm.
@@ -152,7 +175,7 @@ def test_processed_tcp_finds_every_reach_and_nothing_else(processed, seed: int) 
     assert errors.max() < 500.0
 
 
-def _wobbly_pause_track(wobble_m: float):
+def _wobbly_pause_track(wobble_m: float) -> tuple[IntArray, FloatArray]:
     """Two reaches with a pause of 0.9 s in which the TCP swings like tracking error."""
     t_ns, p = _min_jerk_track([(1.0, 2.2), (3.1, 4.3)], duration_s=6.0)
     t = t_ns / 1e9
@@ -199,7 +222,9 @@ def test_reach_with_two_speed_peaks_is_one_motion() -> None:
     assert abs(found[0].start_ns - 1.0e9) < 60e6 and abs(found[0].end_ns - 2.4e9) < 60e6
 
 
-def test_processed_tcp_without_the_bend_prior_drifts_early_and_late(processed) -> None:
+def test_processed_tcp_without_the_bend_prior_drifts_early_and_late(
+    processed: dict[int, ProcessedTcp],
+) -> None:
     # The failure the prior fixes: a flexible path that barely moves at first explains
     # millimetre drift as an early start (and, mirrored, a late end).
     times, tcp, truth, _ = processed[0]
@@ -231,7 +256,7 @@ def test_rest_noise_is_measured_in_the_pauses() -> None:
     assert _rest_noise_m2(t_s, noisy, ~valid, grid_s, motions, CONFIG) == 0.0
 
 
-def _runs_above(speed, threshold):
+def _runs_above(speed: FloatArray, threshold: float) -> list[tuple[int, int]]:
     above = np.concatenate(([False], np.nan_to_num(speed) > threshold, [False]))
     edges = np.flatnonzero(np.diff(above.astype(np.int8)))
     return list(zip(edges[::2], edges[1::2] - 1, strict=True))
@@ -280,7 +305,7 @@ def test_kinect_only_excursion_in_a_pause_is_not_a_motion() -> None:
     sigma = np.where(kinect, cfg.kinect_sigma_hand_m, cfg.leap_sigma_m)
     truth = (np.array(spans) * 1e9).astype(np.int64)
     assert _match(segment_motions(t, p, config=CONFIG, sigma_m=sigma), truth).max() < 5.0
-    rejected: list = []
+    rejected: list[MotionSegment] = []
     segment_motions(t, p, config=CONFIG, sigma_m=sigma, rejected=rejected)
     assert len(rejected) == 2 and all(m.index == -1 for m in rejected)
     assert all(2.8e9 < m.start_ns < m.end_ns < 3.8e9 for m in rejected)
@@ -403,7 +428,7 @@ def test_processed_tcp_with_leap_flags_meets_50_ms_where_uniform_did_not() -> No
     assert uniform.max() > 200.0
 
 
-def _joint_fit_inputs(result):
+def _joint_fit_inputs(result: ProcessedSession) -> tuple[FloatArray, FloatArray, FloatArray]:
     """TCP sigma, extra points and their sigma as ``armcap dataset segment`` builds them."""
     cfg = ProcessingConfig()
     sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
@@ -416,7 +441,7 @@ def _joint_fit_inputs(result):
     return sigma, extra, extra_sigma
 
 
-def _segment_as_the_cli(result):
+def _segment_as_the_cli(result: ProcessedSession) -> tuple[MotionSegment, ...]:
     """segment_motions on a processed session as ``armcap dataset segment`` runs it."""
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, extra, extra_sigma = _joint_fit_inputs(result)
@@ -430,7 +455,9 @@ def _segment_as_the_cli(result):
     )
 
 
-def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsys) -> None:
+def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     # `armcap dataset segment` on a processed file reads /fused/joints' Leap flags and the
     # elbow, wrist and hand (into the body frame of /derived/body_frame) and segments
     # exactly as segment_motions does with tcp_sigma_m and arm_points_in_body.
@@ -443,7 +470,7 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(tmp_path, capsy
 
     session = generate_session(SyntheticConfig(duration_s=30.0, seed=7))
     raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
-    sources = [session.kinect_source(), session.leap_source()]
+    sources: list[FrameSource] = [session.kinect_source(), session.leap_source()]
     record_session(sources, raw, config=CaptureConfig(fsync=False))
     result = process_file(raw, out, leap2kinect=session.truth.leap2kinect, fsync=False)
     assert main(["dataset", "segment", str(out), "--json"]) == 0

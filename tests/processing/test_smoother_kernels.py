@@ -2,12 +2,38 @@
 
 from __future__ import annotations
 
+from typing import Any, TypedDict
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.processing import Measurements, ProcessingError, smooth_banded
 
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
 
-def _sines(n: int, n_pts: int, rng: np.random.Generator):
+
+class _SmoothKw(TypedDict):
+    """The keywords of smooth_banded a test's solves share."""
+
+    n_points: int
+    model: str
+    process_noise: float
+
+
+class _LinkedKw(_SmoothKw):
+    links: BoolArray
+
+
+class _GatedKw(_SmoothKw):
+    gate_probability: float
+    gate_iterations: int
+
+
+def _sines(
+    n: int, n_pts: int, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Times (30 Hz), sinusoidal truth (n, n_pts, 3), its measurements (1 cm noise) and
     their variance (n, n_pts)."""
     t = np.arange(n) / 30.0
@@ -17,7 +43,7 @@ def _sines(n: int, n_pts: int, rng: np.random.Generator):
 
 
 @pytest.mark.parametrize("model", ["constant_acceleration", "constant_velocity"])
-def test_windowed_gating_equals_a_full_solve_without_the_gated(model):
+def test_windowed_gating_equals_a_full_solve_without_the_gated(model: str) -> None:
     rng = np.random.default_rng(7)
     n, n_pts = 600, 3
     t, truth, z, var = _sines(n, n_pts, rng)
@@ -25,8 +51,11 @@ def test_windowed_gating_equals_a_full_solve_without_the_gated(model):
     t_off = t[:-1] + 0.013  # a second, off-node sensor on point 1
     z_off = truth[:-1, 1:2] + rng.normal(0, 3e-3, (n - 1, 1, 3))
     var_off = np.full((n - 1, 1), 9e-6)
-    sets = [Measurements(t, z, var, np.arange(n_pts)), Measurements(t_off, z_off, var_off, [1])]
-    kw = dict(n_points=n_pts, model=model, process_noise=50.0)
+    sets = [
+        Measurements(t, z, var, np.arange(n_pts)),
+        Measurements(t_off, z_off, var_off, np.array([1])),
+    ]
+    kw: _SmoothKw = dict(n_points=n_pts, model=model, process_noise=50.0)
     gated = smooth_banded(t, sets, gate_probability=0.999, **kw)
     assert np.count_nonzero(gated.gated[0]) >= 4
     clean_var = np.where(gated.gated[0], np.inf, var)
@@ -35,14 +64,14 @@ def test_windowed_gating_equals_a_full_solve_without_the_gated(model):
         t,
         [
             Measurements(t, z, clean_var, np.arange(n_pts)),
-            Measurements(t_off, z_off, clean_off, [1]),
+            Measurements(t_off, z_off, clean_off, np.array([1])),
         ],
         **kw,
     )
     np.testing.assert_allclose(gated.x[..., 0], full.x[..., 0], rtol=0, atol=1e-9)
 
 
-def test_one_set_between_nodes_equals_the_same_measurements_split_in_two_sets():
+def test_one_set_between_nodes_equals_the_same_measurements_split_in_two_sets() -> None:
     # one off-node set goes to the fast kernels as it is (terms summed in the solve); two
     # go through the accumulated interval terms: the same system, so the same solution
     rng = np.random.default_rng(3)
@@ -58,11 +87,16 @@ def test_one_set_between_nodes_equals_the_same_measurements_split_in_two_sets():
     z_off[::97, 0] += 0.2  # outliers for the gate
     var_off = np.full(z_off.shape[:2], 9e-6)
     kinect = Measurements(t, z, var, np.arange(n_pts))
-    kw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0)
+    kw: _SmoothKw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0)
     one = smooth_banded(
-        t, [kinect, Measurements(t_off, z_off, var_off, [1, 2])], gate_probability=0.999, **kw
+        t,
+        [kinect, Measurements(t_off, z_off, var_off, np.array([1, 2]))],
+        gate_probability=0.999,
+        **kw,
     )
-    halves = [Measurements(t_off[i::2], z_off[i::2], var_off[i::2], [1, 2]) for i in range(2)]
+    halves = [
+        Measurements(t_off[i::2], z_off[i::2], var_off[i::2], np.array([1, 2])) for i in range(2)
+    ]
     # the gating of the one-set solve, applied up front to the split sets
     gated = one.gated[1]
     halves = [
@@ -82,7 +116,7 @@ def test_one_set_between_nodes_equals_the_same_measurements_split_in_two_sets():
     np.testing.assert_allclose(one.x[:, :3], split.x[:, :3], rtol=1e-9, atol=1e-9)
 
 
-def test_prior_by_callable_equals_the_per_node_array_and_is_asked_only_at_segment_starts():
+def test_prior_by_callable_equals_the_per_node_array_and_is_asked_only_at_segment_starts() -> None:
     rng = np.random.default_rng(5)
     n, n_pts = 300, 3
     t = np.arange(n) / 30.0
@@ -92,13 +126,15 @@ def test_prior_by_callable_equals_the_per_node_array_and_is_asked_only_at_segmen
     links = np.ones((n_pts, n - 1), bool)
     links[1, 99:140] = False
     per_node = rng.normal(0, 0.5, (n, n_pts, 3, 3))
-    asked = []
+    asked: list[tuple[IntArray, IntArray]] = []
 
-    def prior(nodes, points):
+    def prior(nodes: IntArray, points: IntArray) -> FloatArray:
         asked.append((nodes.copy(), points.copy()))
         return per_node[nodes, points]
 
-    kw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0, links=links)
+    kw: _LinkedKw = dict(
+        n_points=n_pts, model="constant_acceleration", process_noise=50.0, links=links
+    )
     meas = [Measurements(t, z, var, np.arange(n_pts))]
     by_array = smooth_banded(t, meas, prior_mean=per_node, **kw)
     by_call = smooth_banded(t, meas, prior_mean=prior, **kw)
@@ -110,7 +146,7 @@ def test_prior_by_callable_equals_the_per_node_array_and_is_asked_only_at_segmen
         smooth_banded(t, meas, prior_mean=lambda k, p: np.zeros((k.size, 3)), **kw)
 
 
-def test_positions_are_the_states_first_component_c_ordered_and_nan_where_not_valid():
+def test_positions_are_the_states_first_component_c_ordered_and_nan_where_not_valid() -> None:
     rng = np.random.default_rng(2)
     n, n_pts = 200, 4
     t = np.arange(n) / 30.0
@@ -131,7 +167,7 @@ def test_positions_are_the_states_first_component_c_ordered_and_nan_where_not_va
 
 
 @pytest.mark.parametrize("order", ["sorted", "with_nan", "shuffled"])
-def test_compiled_placement_equals_searchsorted_and_clip(order):
+def test_compiled_placement_equals_searchsorted_and_clip(order: str) -> None:
     import armcap.processing._smoother_kernels as kern
     from armcap.processing._kalman import _place
 
@@ -154,7 +190,7 @@ def test_compiled_placement_equals_searchsorted_and_clip(order):
     assert 0 < np.count_nonzero(inside) < t.size
 
 
-def test_compiled_gate_changes_equal_the_numpy_rule():
+def test_compiled_gate_changes_equal_the_numpy_rule() -> None:
     import armcap.processing._smoother_kernels as kern
 
     rng = np.random.default_rng(6)
@@ -202,7 +238,9 @@ def test_compiled_gate_changes_equal_the_numpy_rule():
 
 
 @pytest.mark.parametrize("iterations", [2, 5])
-def test_gating_judges_only_near_the_last_windows_bitwise_as_judging_all(monkeypatch, iterations):
+def test_gating_judges_only_near_the_last_windows_bitwise_as_judging_all(
+    monkeypatch: pytest.MonkeyPatch, iterations: int
+) -> None:
     """After the first gating step only the measurements the windowed re-solve rescored
     (and their neighbours) are judged again: bitwise the result of judging all of them."""
     import armcap.processing._smoother_kernels as kern
@@ -216,20 +254,21 @@ def test_gating_judges_only_near_the_last_windows_bitwise_as_judging_all(monkeyp
     z_off = np.sin(t_off + 1)[:, None, None] * [1, 0.5, -1] + rng.normal(0, 3e-3, (3 * n, 1, 3))
     z_off[rng.random(3 * n) < 0.01] += 0.1
     sets = [Measurements(t, z, var, np.arange(n_pts)), Measurements(t_off, z_off,
-            np.full((3 * n, 1), 9e-6), [1])]  # fmt: skip
-    kw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0,
+            np.full((3 * n, 1), 9e-6), np.array([1]))]  # fmt: skip
+    kw: _GatedKw = dict(n_points=n_pts, model="constant_acceleration", process_noise=50.0,
               gate_probability=0.999, gate_iterations=iterations)  # fmt: skip
-    calls = []
+    calls: list[bool] = []
     real = kern.gate_changes
 
-    def spy(*args):
+    def spy(*args: Any) -> int:
         calls.append(args[10])  # whole
         return real(*args)
 
     monkeypatch.setattr(kern, "gate_changes", spy)
     windowed = smooth_banded(t, sets, **kw)
     assert False in calls  # judged in windows at least once
-    monkeypatch.setattr(kern, "gate_changes", lambda *a: real(*a[:10], True, *a[11:]))
+    # the arguments as one tuple: mypy cannot place True between two unpacked tuples
+    monkeypatch.setattr(kern, "gate_changes", lambda *a: real(*(*a[:10], True, *a[11:])))
     every = smooth_banded(t, sets, **kw)
     np.testing.assert_array_equal(windowed.x, every.x)
     for a, b in zip(windowed.gated + windowed.residual_d2, every.gated + every.residual_d2,
@@ -238,7 +277,7 @@ def test_gating_judges_only_near_the_last_windows_bitwise_as_judging_all(monkeyp
     assert np.count_nonzero(windowed.gated[0]) > 20 and np.count_nonzero(windowed.gated[1]) > 5
 
 
-def test_residuals_scored_in_the_solve_equal_the_residuals_of_the_states():
+def test_residuals_scored_in_the_solve_equal_the_residuals_of_the_states() -> None:
     from armcap.processing import hermite_weights
 
     rng = np.random.default_rng(9)
@@ -250,7 +289,10 @@ def test_residuals_scored_in_the_solve_equal_the_residuals_of_the_states():
     t_off = np.sort(rng.uniform(t[0], t[-1], 700))
     z_off = rng.normal(0, 0.1, (700, 1, 3))
     var_off = np.full((700, 1), 4e-6)
-    sets = [Measurements(t, z, var, np.arange(n_pts)), Measurements(t_off, z_off, var_off, [2])]
+    sets = [
+        Measurements(t, z, var, np.arange(n_pts)),
+        Measurements(t_off, z_off, var_off, np.array([2])),
+    ]
     res = smooth_banded(t, sets, n_points=n_pts, model="constant_acceleration", process_noise=50.0)
     on_d2, off_d2 = res.residual_d2
     want_on = np.sum((z - res.x[..., 0]) ** 2, axis=-1) / var

@@ -3,19 +3,50 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypedDict, cast
 
 import numpy as np
+import numpy.typing as npt
 import pytest
-from armcap.capture import open_source, record_session
+from armcap.capture import SyntheticSession, open_source, record_session
 from armcap.configs import CaptureConfig, ProcessingConfig
-from armcap.datasets import DatasetReader
-from armcap.processing import TRUNK_JOINTS, OnlineProcessor, process_session, trunk_template_m
+from armcap.datasets import DatasetReader, KinectArrays
+from armcap.processing import (
+    TRUNK_JOINTS,
+    OnlineProcessor,
+    ProcessedSession,
+    process_session,
+    trunk_template_m,
+)
 from armcap.processing._derived import fit_trunk_template
 from armcap.processing._trunk_pose import PROCESS_NOISE_CANDIDATES, smooth_trunk_pose
 from scipy.spatial.transform import Rotation
 
+FloatArray = npt.NDArray[np.float64]
 
-def _rotation_error_deg(result, session) -> float:
+
+class _ClockKw(TypedDict):
+    """The true calibration and clock offset of a synthetic session, as keywords."""
+
+    leap2kinect: FloatArray
+    clock_offset_ns: int
+
+
+class _TrunkPoseKw(TypedDict):
+    block_s: float
+    gate_probability: float
+    max_gap_s: float
+    trunk: tuple[int, ...]
+
+
+class _ModelKw(TypedDict):
+    model: str
+    process_noise: float
+
+
+def _rotation_error_deg(result: ProcessedSession, session: SyntheticSession) -> float:
     """RMS (3-D) of the body frame's rotation error about its mean, degrees."""
     truth = session.truth
     true_b2k = (
@@ -31,14 +62,17 @@ def _rotation_error_deg(result, session) -> float:
 
 @pytest.mark.parametrize("sway", [{}, {"sway_deg": 6.0, "sway_hz": 0.6}], ids=["still", "sway"])
 def test_trunk_pose_beats_the_fit_of_the_smoothed_trunk(
-    session_factory, offset_of, metrics_of, sway
-):
+    session_factory: Callable[..., SyntheticSession],
+    offset_of: Callable[[SyntheticSession], int],
+    metrics_of: Callable[[ProcessedSession, SyntheticSession], dict[str, float]],
+    sway: dict[str, float],
+) -> None:
     """Measured (20 s, seeds 0-3; the default world, a trunk swaying 6 deg at 0.6 Hz and a
     Kinect 1.2x noisier): rotation error about its mean 0.12-0.30 deg against 0.26-0.53
     for ``"trunk_fit"``, TCP 1.5-2.8 mm against 1.9-5.0 while the Leap sees the hand; the
     arm angle and the TCP's orientation the same or better."""
     s = session_factory(20.0, 0, **sway)
-    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    kw: _ClockKw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
     pose = process_session(s.kinect, s.leap, **kw)
     fit = process_session(s.kinect, s.leap, config=ProcessingConfig(body_frame="trunk_fit"), **kw)
     assert _rotation_error_deg(pose, s) < 0.8 * _rotation_error_deg(fit, s)
@@ -50,7 +84,10 @@ def test_trunk_pose_beats_the_fit_of_the_smoothed_trunk(
     assert pose.summary.valid_body_fraction == fit.summary.valid_body_fraction
 
 
-def test_each_pose_coordinate_gets_its_own_process_noise(session_factory, offset_of):
+def test_each_pose_coordinate_gets_its_own_process_noise(
+    session_factory: Callable[..., SyntheticSession],
+    offset_of: Callable[[SyntheticSession], int],
+) -> None:
     """The synthetic trunk rolls and pitches about SpineBase and never turns or shifts:
     the most likely process noises say so, and a faster sway raises roll and pitch."""
     noises = []
@@ -70,10 +107,22 @@ def test_each_pose_coordinate_gets_its_own_process_noise(session_factory, offset
 
 
 #: The pipeline's settings for a 30 Hz Kinect, on (m, 6, 3) arrays of the trunk alone.
-_KW = {"block_s": 0.1, "gate_probability": 0.999, "max_gap_s": 0.25, "trunk": tuple(range(6))}
+_KW: _TrunkPoseKw = {
+    "block_s": 0.1,
+    "gate_probability": 0.999,
+    "max_gap_s": 0.25,
+    "trunk": tuple(range(6)),
+}
 
 
-def _trunk_track(t_s, roll_rad, yaw_rad, shift_m, rng, sigma_m=0.004):
+def _trunk_track(
+    t_s: FloatArray,
+    roll_rad: FloatArray,
+    yaw_rad: FloatArray,
+    shift_m: FloatArray,
+    rng: np.random.Generator,
+    sigma_m: float = 0.004,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Samples (n, 6, 3) of a rigid trunk template turned by roll about x and yaw about z
     (body axes) and shifted, with white noise; and the true poses (n, 4, 4)."""
     template = np.array(
@@ -89,7 +138,7 @@ def _trunk_track(t_s, roll_rad, yaw_rad, shift_m, rng, sigma_m=0.004):
 
 
 @pytest.mark.parametrize("grid_hz", [30.0, 120.0])
-def test_smoothed_pose_follows_a_turning_trunk_and_stops_at_gaps(grid_hz):
+def test_smoothed_pose_follows_a_turning_trunk_and_stops_at_gaps(grid_hz: float) -> None:
     """A trunk that turns 30 deg in 4 s (minimum jerk) and sways in roll: the smoothed
     frame follows it within a fraction of the per-frame fit's error, on the samples' grid
     and on a finer one (the model's interpolant between the 0.1 s blocks); nodes not
@@ -121,7 +170,7 @@ def test_smoothed_pose_follows_a_turning_trunk_and_stops_at_gaps(grid_hz):
             * Rotation.from_matrix(per_frame[seen, :3, :3])
         ).magnitude()
     )
-    rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    rms: Callable[[FloatArray], float] = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
     # measured: 0.21 deg on both grids against the per-frame fit's 1.09 deg
     assert rms(err_deg) < 0.3 * rms(raw_deg), (rms(err_deg), rms(raw_deg))
     org_mm = 1e3 * np.linalg.norm(b2k[:, :3, 3] - [0.1, 0.2, 2.0], axis=1)
@@ -130,7 +179,7 @@ def test_smoothed_pose_follows_a_turning_trunk_and_stops_at_gaps(grid_hz):
     assert set(res.process_noise) <= set(PROCESS_NOISE_CANDIDATES)
 
 
-def test_too_few_frames_give_no_pose():
+def test_too_few_frames_give_no_pose() -> None:
     rng = np.random.default_rng(1)
     t = np.arange(5) / 30
     template, pts, _ = _trunk_track(t, np.zeros(5), np.zeros(5), np.zeros(3), rng)
@@ -138,7 +187,7 @@ def test_too_few_frames_give_no_pose():
     assert np.all(np.isnan(res.body2kinect[:, :3])) and np.all(np.isnan(res.process_noise))
 
 
-def _real_kinect(data_dir, tmp_path, name):
+def _real_kinect(data_dir: Path, tmp_path: Path, name: str) -> KinectArrays:
     raw = tmp_path / f"{name}.mcap"
     record_session(
         [open_source(data_dir / "kinect-csv" / name, device="kinect")],
@@ -149,12 +198,13 @@ def _real_kinect(data_dir, tmp_path, name):
         return reader.read_kinect_arrays()
 
 
-def _angle_deg(a2k, b2k):
+def _angle_deg(a2k: FloatArray, b2k: FloatArray) -> FloatArray:
     rel = np.einsum("nji,njk->nik", a2k[:, :3, :3], b2k[:, :3, :3])
-    return np.degrees(Rotation.from_matrix(rel).magnitude())
+    angle: FloatArray = np.degrees(Rotation.from_matrix(rel).magnitude())
+    return angle
 
 
-def test_real_recordings_trunk_pose(data_dir, tmp_path):
+def test_real_recordings_trunk_pose(data_dir: Path, tmp_path: Path) -> None:
     """The real recordings' trunks move more than the synthetic one (process noises of
     roll, pitch and yaw 1-100 against 1e-3, 3e-4 and 3e-8 or less), and "trunk_pose" follows them.
     joints.csv: the subject turns 37 deg, 3 deg per frame near the end; over its last 71
@@ -170,6 +220,7 @@ def test_real_recordings_trunk_pose(data_dir, tmp_path):
         assert q.shape == (6,) and q[:3].min() >= 0.1, q
         json.dumps(pose.summary.to_json())  # plain JSON values
         template = trunk_template_m(pose.positions_m)
+        assert template is not None
         trunk = kinect.positions_m[:, list(TRUNK_JOINTS)]
         per_frame = fit_trunk_template(trunk, np.ones(len(TRUNK_JOINTS)), template)
         if name == "joints.csv":
@@ -185,11 +236,14 @@ def test_real_recordings_trunk_pose(data_dir, tmp_path):
             assert shift_mm.max() < 5.0
 
 
-def test_online_processor_takes_trunk_pose_as_trunk_fit(session_factory, offset_of):
+def test_online_processor_takes_trunk_pose_as_trunk_fit(
+    session_factory: Callable[..., SyntheticSession],
+    offset_of: Callable[[SyntheticSession], int],
+) -> None:
     s = session_factory(20.0, 0)
     frames = list(s.kinect_source().frames()) + list(s.leap_source().frames())
-    frames.sort(key=lambda f: f.host_time_ns)
-    kw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
+    frames.sort(key=lambda f: cast(int, f.host_time_ns))  # synthetic frames: all stamped
+    kw: _ClockKw = {"leap2kinect": s.truth.leap2kinect, "clock_offset_ns": offset_of(s)}
     out = {}
     for body_frame in ("trunk_pose", "trunk_fit"):
         proc = OnlineProcessor(config=ProcessingConfig(body_frame=body_frame), **kw)
@@ -202,13 +256,13 @@ def test_online_processor_takes_trunk_pose_as_trunk_fit(session_factory, offset_
 # -- the compiled kernels against references ----------------------------------------------
 
 
-def _series(rng, m=400):
+def _series(rng: np.random.Generator, m: int = 400) -> tuple[FloatArray, FloatArray, FloatArray]:
     t = np.cumsum(rng.uniform(0.02, 0.05, m))
     z = np.sin(2 * np.pi * 0.3 * t) * 0.01 + rng.normal(0.0, 1e-3, m)
     return t, z, np.full(m, 1e-6)
 
 
-def test_smooth_series_equals_the_textbook_rts():
+def test_smooth_series_equals_the_textbook_rts() -> None:
     from armcap.processing import _noise_kernels as kern
     from armcap.processing._kalman import kalman_filter, rts_smooth
 
@@ -222,7 +276,7 @@ def test_smooth_series_equals_the_textbook_rts():
     z3[0] = np.nan
     x0 = np.zeros((1, 3, 3))
     x0[0, 0, 0] = z[0]
-    kw = {"model": "constant_acceleration", "process_noise": q}
+    kw: _ModelKw = {"model": "constant_acceleration", "process_noise": q}
     filtered = kalman_filter(t, z3, var[:, None], x0=x0, p0=np.diag([1e-6, 1.0, 100.0]), **kw)
     ref, _ = rts_smooth(t, filtered, **kw)
     np.testing.assert_allclose(out, ref[:, 0, 0, :], rtol=1e-7, atol=1e-12)
@@ -240,7 +294,7 @@ def test_smooth_series_equals_the_textbook_rts():
     assert s_a[200] and np.abs(a[200:, 0] - z_gap[200:]).max() < 0.01
 
 
-def test_scalar_log_likelihoods_equal_the_point_kernel_on_a_repeated_coordinate():
+def test_scalar_log_likelihoods_equal_the_point_kernel_on_a_repeated_coordinate() -> None:
     """A point whose three coordinates are one series scores exactly three times the
     series (its innovation has three times the squared norm, its gate is tripled)."""
     from armcap.processing import _noise_kernels as kern
@@ -269,7 +323,7 @@ def test_scalar_log_likelihoods_equal_the_point_kernel_on_a_repeated_coordinate(
     np.testing.assert_allclose(split, head + tail, rtol=1e-12)
 
 
-def test_block_means_equal_numpy():
+def test_block_means_equal_numpy() -> None:
     from armcap.processing import _trunk_pose_kernels as kern
 
     rng = np.random.default_rng(4)
@@ -302,7 +356,7 @@ def test_block_means_equal_numpy():
     assert nb == got == np.unique(block).size - 1  # the block without samples left out
 
 
-def test_pose_coordinates_round_trip_and_rotation_vectors():
+def test_pose_coordinates_round_trip_and_rotation_vectors() -> None:
     from armcap.processing import _trunk_pose_kernels as kern
 
     rng = np.random.default_rng(6)
@@ -326,7 +380,7 @@ def test_pose_coordinates_round_trip_and_rotation_vectors():
     assert np.all(np.isnan(back[5]))
 
 
-def test_trunk_fit_with_per_frame_weights_equals_the_svd_fit():
+def test_trunk_fit_with_per_frame_weights_equals_the_svd_fit() -> None:
     from armcap.processing._derived import _trunk_fit_svd
 
     rng = np.random.default_rng(8)
@@ -343,7 +397,7 @@ def test_trunk_fit_with_per_frame_weights_equals_the_svd_fit():
     assert not np.allclose(got[4:], fit_trunk_template(pts, np.ones(6), template)[4:])
 
 
-def test_an_unknown_body_frame_is_a_clear_error():
+def test_an_unknown_body_frame_is_a_clear_error() -> None:
     # it used to fall through to the definition's frame without a word
     with pytest.raises(ValueError, match=r"body_frame: expected one of \['trunk_pose'"):
         ProcessingConfig(body_frame="trunk")  # type: ignore[arg-type]
@@ -351,7 +405,7 @@ def test_an_unknown_body_frame_is_a_clear_error():
         ProcessingConfig(fusion="average")  # type: ignore[arg-type]
 
 
-def test_the_process_noise_search_finds_the_exhaustive_maximum():
+def test_the_process_noise_search_finds_the_exhaustive_maximum() -> None:
     """On series drawn from the model at process noises six decades apart the search (12
     likelihoods) picks what comparing all 29 candidates picks, near the true one."""
     from armcap.processing import _noise_kernels as kern
