@@ -17,15 +17,20 @@ the previous one: the Leap's).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 __all__ = ["coverage_sweep", "next_usable"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
 
 _jit = njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
-def next_usable(times_ns, use, grid_ns, out):
+def next_usable(times_ns: IntArray, use: BoolArray, grid_ns: IntArray, out: IntArray) -> None:
     """``out[g, c]``: the first row at or after grid time g (``times_ns >= grid_ns[g]``)
     whose ``use[row, c]`` is set; -1 where none. ``times_ns`` and ``grid_ns`` increasing."""
     m, n_c = use.shape
@@ -46,9 +51,26 @@ def next_usable(times_ns, use, grid_ns, out):
 
 
 @_jit
-def coverage_sweep(grid_ns, k_t, k_use, k_conf, l_t, l_use, l_conf, l_joint, tol_ns,
-                   max_gap_ns, k_next, l_next, measured, bridged, confidence, leap_near,
-                   near_src, near_idx):  # fmt: skip
+def coverage_sweep(
+    grid_ns: IntArray,
+    k_t: IntArray,
+    k_use: BoolArray,
+    k_conf: FloatArray,
+    l_t: IntArray,
+    l_use: BoolArray,
+    l_conf: FloatArray,
+    l_joint: IntArray,
+    tol_ns: float,
+    max_gap_ns: float,
+    k_next: IntArray,
+    l_next: IntArray,
+    measured: BoolArray,
+    bridged: BoolArray,
+    confidence: FloatArray,
+    leap_near: BoolArray,
+    near_src: npt.NDArray[np.int8],
+    near_idx: IntArray,
+) -> int:
     """Coverage of every (node, joint); returns the number of bridged runs.
 
     Parameters

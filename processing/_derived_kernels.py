@@ -12,6 +12,7 @@ returned to the caller, which solves them by the SVD as before.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 __all__ = ["tcp_and_arm_angle", "trunk_fit"]
@@ -23,9 +24,14 @@ _inline = njit(cache=True, nogil=True, error_model="numpy", inline="always", fas
 #: Frames whose lower bound on σ₁/σ₀ is below this go to the SVD (its flat test is 1e-6).
 _CLEAR_RATIO = 1e-4
 
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+Vector3 = tuple[float, float, float]
+
 
 @_inline
-def _polar3(a, x):
+def _polar3(a: FloatArray, x: FloatArray) -> bool:
     """Orthogonal polar factor of the 3×3 ``a`` (det > 0) into ``x``; False if no
     convergence."""
     for i in range(3):
@@ -86,7 +92,14 @@ def _polar3(a, x):
 
 
 @_jit
-def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
+def trunk_fit(
+    joints_m: FloatArray,
+    trunk: IntArray,
+    w_joint: FloatArray,
+    template: FloatArray,
+    out: FloatArray,
+    slow: BoolArray,
+) -> int:
     """Weighted Kabsch fit of ``template`` (T, 3) onto the ``trunk`` joints (T,) of every
     frame of ``joints_m`` (n, J, 3), weights ``w_joint`` (n, T) where the joint is finite.
 
@@ -180,7 +193,7 @@ def trunk_fit(joints_m, trunk, w_joint, template, out, slow):
 
 
 @_inline
-def _unit(v0, v1, v2):
+def _unit(v0: float, v1: float, v2: float) -> Vector3:
     """v / |v|, NaN below 1e-9 (as the capture geometry's ``_normalise``)."""
     nrm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     if nrm < 1e-9 or not np.isfinite(nrm):
@@ -189,7 +202,7 @@ def _unit(v0, v1, v2):
 
 
 @_jit
-def trunk_in_body(joints_m, trunk, out):
+def trunk_in_body(joints_m: FloatArray, trunk: IntArray, out: FloatArray) -> int:
     """The ``trunk`` joints (T,) of every frame that sees them all and has a body frame
     (SpineBase, SpineMid, ShoulderLeft, ShoulderRight = ``trunk[:4]``), expressed in that
     frame: rows ``out[:count]`` (count, T, 3) in frame order; returns the count."""
@@ -225,7 +238,7 @@ def trunk_in_body(joints_m, trunk, out):
 
 
 @_inline
-def _unit_eps(v0, v1, v2, eps):
+def _unit_eps(v0: float, v1: float, v2: float, eps: float) -> Vector3:
     """v / |v| (NaN if |v| < eps), as capture's ``_normalise``."""
     nrm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     if nrm < eps:
@@ -234,12 +247,22 @@ def _unit_eps(v0, v1, v2, eps):
 
 
 @_inline
-def _cross3(a0, a1, a2, b0, b1, b2):
+def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> Vector3:
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @_jit
-def tcp_and_arm_angle(joints, b2k, idx, mirror, ref, min_sine, tcp_out, quat_out, psi_out):
+def tcp_and_arm_angle(
+    joints: FloatArray,
+    b2k: FloatArray,
+    idx: IntArray,
+    mirror: bool,
+    ref: FloatArray,
+    min_sine: float,
+    tcp_out: FloatArray,
+    quat_out: FloatArray,
+    psi_out: FloatArray,
+) -> None:
     """Per frame: the arm joints ``idx`` (Shoulder, Elbow, Wrist, Hand, HandTip, Thumb) moved
     into the body frame ((p − t) R; y negated if ``mirror``), the TCP frame of capture's
     ``tcp_frames`` (all NaN if any entry is not finite) into ``tcp_out`` (n, 4, 4), its
@@ -303,7 +326,7 @@ def tcp_and_arm_angle(joints, b2k, idx, mirror, ref, min_sine, tcp_out, quat_out
 
 
 @_inline
-def _quaternion(m):
+def _quaternion(m: FloatArray) -> tuple[float, float, float, float]:
     """capture's ``quaternions_wxyz_from_matrices`` of the rotation in ``m`` (w >= 0)."""
     r00, r01, r02 = m[0, 0], m[0, 1], m[0, 2]
     r10, r11, r12 = m[1, 0], m[1, 1], m[1, 2]
@@ -335,7 +358,7 @@ def _quaternion(m):
 
 
 @_inline
-def _arm_angle(pts, ref, min_sine, eps):
+def _arm_angle(pts: FloatArray, ref: FloatArray, min_sine: float, eps: float) -> float:
     """capture's ``arm_angle_rad`` of shoulder, elbow, wrist (rows 0–2 of ``pts``)."""
     w0, w1, w2 = _unit_eps(pts[2, 0] - pts[0, 0], pts[2, 1] - pts[0, 1], pts[2, 2] - pts[0, 2], eps)
     e0, e1, e2 = pts[1, 0] - pts[0, 0], pts[1, 1] - pts[0, 1], pts[1, 2] - pts[0, 2]

@@ -10,22 +10,28 @@ compile cold, ~0.25 s of CPU).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 __all__ = ["finite_points_into", "kinect_missing_into"]
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
 
 _jit = njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
-def finite_points_into(points, out):
+def finite_points_into(points: FloatArray, out: BoolArray) -> None:
     """``out[i]`` (m,) = all three coordinates of ``points[i]`` (m, 3) finite."""
     for i in range(out.size):
         out[i] = np.isfinite(points[i, 0]) & np.isfinite(points[i, 1]) & np.isfinite(points[i, 2])
 
 
 @_jit
-def kinect_missing_into(positions, state, missing):
+def kinect_missing_into(
+    positions: FloatArray, state: npt.NDArray[np.uint8], missing: BoolArray
+) -> int:
     """``missing[i, j]`` (n, 25) = joint j of frame i NotTracked (state 0) or not finite in
     one of its coordinates (``positions`` (n, 25, 3)). Returns 1 if a joint is missing
     though its state is not 0, plus 2 if a missing joint has a finite x coordinate (the

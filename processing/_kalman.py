@@ -783,16 +783,16 @@ class _System:
         args = (p.node, p.w, p.on_node, p.z, p.var, p.points, sign, self.nd_prec, self.nd_rz,
                 self.slot, self.iv_m, self.iv_rz)  # fmt: skip
         if ci is None:
-            kern.accumulate(mi, *args)
+            kern.accumulate(mi.astype(bool, copy=False), *args)
         else:
-            kern.accumulate_at(mi, ci, *args)
+            kern.accumulate_at(mi.astype(np.int64, copy=False), ci, *args)
 
     def _args(
         self,
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, IntArray]:
         return (self.qi, self.ftqf, self.ftqi, self.wl, self.p0i, self.start_id)
 
-    def _off_args(self) -> tuple[npt.NDArray[np.generic], ...]:
+    def _off_args(self) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, BoolArray]:
         """The set between nodes as the fast kernels take it (dummies if there is none)."""
         if self.off is None:
             z, var = _readonly(np.zeros((1, 1, 3))), _readonly(np.ones((1, 1)))
@@ -826,7 +826,9 @@ class _System:
             lo, w, z, var, act = self._off_args()
             none_i, none_f = np.zeros(0, np.int64), np.zeros((0, 1))
             if on is None or on_d2 is None:
-                on_args: tuple[npt.NDArray[np.generic], ...] = (
+                on_args: tuple[
+                    IntArray, FloatArray, FloatArray, BoolArray, IntArray, FloatArray
+                ] = (
                     none_i,
                     _readonly(np.zeros((0, 1, 3))),
                     _readonly(none_f),
@@ -838,15 +840,17 @@ class _System:
                 on_lo = np.searchsorted(on.node, np.arange(self.n + 1)).astype(np.int64)
                 on_args = (on_lo, on.z, on.var, on.ok, on.points, on_d2)
             off_pts = self.off.points if self.off is not None else none_i
+            # one tuple: mypy mis-maps a second *tuple after positional arguments
             bad = kern.chain_solve3(
-                x, g, np.zeros((4, 24, n_p)), np.zeros((3, 3, n_p)), *dyn, wl, self.p0i,
+                x, g, np.zeros((4, 24, n_p)), np.zeros((3, 3, n_p)), *(*dyn, wl, self.p0i,
                 self.st_lo, self.st_p, self.prior_r, self.nd_prec, self.nd_rz, self.slot,
                 lo, w, z, var, act, np.flatnonzero(self.slot >= 0), solved,
                 np.flatnonzero(~solved), off_pts, none_f if off_d2 is None else off_d2,
-                *on_args,
+                *on_args),
             )  # fmt: skip
         else:
-            bad = kern.chain_solve(x, g, scratch, *dyn, wl, *args, self.iv_m, self.iv_rz)
+            # one tuple: mypy mis-maps a second *tuple after a positional argument
+            bad = kern.chain_solve(x, g, scratch, *(*dyn, wl, *args), self.iv_m, self.iv_rz)
         _GAINS["buf"] = g_buf
         if bad >= 0:
             raise np.linalg.LinAlgError(

@@ -12,16 +12,33 @@ rotation sums its three products left to right, as a scalar ``matmul`` does).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 __all__ = ["leap_measurements"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 _jit = njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 
 
 @_jit
-def leap_measurements(rows, confidence, elbow, wrist, palm, tips, leap2kinect, factor,
-                      sigma_m, best_range_m, points_out, var_out, conf_out):  # fmt: skip
+def leap_measurements(
+    rows: IntArray,
+    confidence: FloatArray,
+    elbow: FloatArray,
+    wrist: FloatArray,
+    palm: FloatArray,
+    tips: FloatArray,
+    leap2kinect: FloatArray,
+    factor: FloatArray,
+    sigma_m: float,
+    best_range_m: float,
+    points_out: FloatArray,
+    var_out: FloatArray,
+    conf_out: FloatArray,
+) -> None:
     """Fill ``points_out`` (m, 5, 3, ``kinect`` frame), ``var_out`` (m, 5, m², inf where
     absent or NaN) and ``conf_out`` (m,) from the Leap frames ``rows`` (m,).
 

@@ -26,6 +26,7 @@ take (not positive definite).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 __all__ = [
@@ -42,9 +43,23 @@ __all__ = [
 #: jump would otherwise pay the capped term for every sample that follows).
 _MISSED_IN_ROW = 3
 
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+#: A symmetric 3×3 matrix by its upper triangle (p00, p01, p02, p11, p12, p22).
+Symmetric3 = tuple[float, float, float, float, float, float]
+
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def robust_log_likelihood(t, z, var, process_noise, gate, max_gap_s, out):  # pragma: no cover
+def robust_log_likelihood(  # pragma: no cover
+    t: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    process_noise: FloatArray,
+    gate: float,
+    max_gap_s: float,
+    out: FloatArray,
+) -> None:
     """Sum over points, samples and candidates of the capped innovation log-likelihood.
 
     ``t`` (n,) seconds; ``z`` (n, P, 3) positions; ``var`` (n, P) per-coordinate variance,
@@ -113,7 +128,9 @@ def robust_log_likelihood(t, z, var, process_noise, gate, max_gap_s, out):  # pr
 
 
 @njit(cache=True, nogil=True, inline="always")
-def predict_covariance(p00, p01, p02, p11, p12, p22, dt, q):  # pragma: no cover
+def predict_covariance(  # pragma: no cover
+    p00: float, p01: float, p02: float, p11: float, p12: float, p22: float, dt: float, q: float
+) -> Symmetric3:
     """``F P Fᵀ + q Q(dt)`` of the constant-acceleration model, P symmetric by its upper
     triangle."""
     h2 = 0.5 * dt * dt
@@ -135,7 +152,9 @@ def predict_covariance(p00, p01, p02, p11, p12, p22, dt, q):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, inline="always")
-def update_covariance(p00, p01, p02, p11, p12, p22, s):  # pragma: no cover
+def update_covariance(  # pragma: no cover
+    p00: float, p01: float, p02: float, p11: float, p12: float, p22: float, s: float
+) -> Symmetric3:
     """P after a position update of innovation variance ``s`` (gain ``P[:, 0] / s``)."""
     k0, k1, k2 = p00 / s, p01 / s, p02 / s
     return (
@@ -149,7 +168,16 @@ def update_covariance(p00, p01, p02, p11, p12, p22, s):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def scalar_log_likelihoods(t, z, var, restart, q, gate, max_gap_s, out):  # pragma: no cover
+def scalar_log_likelihoods(  # pragma: no cover
+    t: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    restart: BoolArray,
+    q: FloatArray,
+    gate: float,
+    max_gap_s: float,
+    out: FloatArray,
+) -> None:
     """:func:`robust_log_likelihood` of one scalar series, per candidate ``q[i]`` in
     ``out[i]``, its filter also starting again where ``restart`` (m,) is True; ``gate``
     the chi-square threshold of 1 dof."""
@@ -194,7 +222,16 @@ def scalar_log_likelihoods(t, z, var, restart, q, gate, max_gap_s, out):  # prag
 
 
 @njit(cache=True, nogil=True)
-def most_likely(t, z, var, restart, q, gate, max_gap_s, best):  # pragma: no cover
+def most_likely(  # pragma: no cover
+    t: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    restart: BoolArray,
+    q: FloatArray,
+    gate: float,
+    max_gap_s: float,
+    best: IntArray,
+) -> None:
     """Per series ``z[c]`` (C, m) with ``var[c]``, the index ``best[c]`` of the most
     likely of the increasing candidates ``q`` (:func:`scalar_log_likelihoods`), by a
     search that halves its step around the best so far: every fourth candidate, then two
@@ -223,7 +260,15 @@ def most_likely(t, z, var, restart, q, gate, max_gap_s, best):  # pragma: no cov
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def smooth_series(t, z, var, q, max_gap_s, out, start):  # pragma: no cover
+def smooth_series(  # pragma: no cover
+    t: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    q: float,
+    max_gap_s: float,
+    out: FloatArray,
+    start: BoolArray,
+) -> None:
     """Smoothed states of one scalar series at its samples (constant acceleration).
 
     ``t`` (m,) increasing seconds; ``z`` (m,) samples; ``var`` (m,) their variance (a
@@ -300,7 +345,9 @@ def smooth_series(t, z, var, q, max_gap_s, out, start):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _symmetric_inverse3(p00, p01, p02, p11, p12, p22, out):  # pragma: no cover
+def _symmetric_inverse3(  # pragma: no cover
+    p00: float, p01: float, p02: float, p11: float, p12: float, p22: float, out: FloatArray
+) -> None:
     """The inverse of the symmetric 3×3 matrix of the upper triangle p00..p22, by
     cofactors, into ``out``."""
     c00 = p11 * p22 - p12 * p12

@@ -71,8 +71,14 @@ spot, the back substitution's loads of G and z, stayed where it was).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
 from numba import njit
+
+if TYPE_CHECKING:
+    from numba.core.decorators import _JITWrapper  # what njit(**options) returns (stubs only)
 
 #: No reference counting: the kernels allocate nothing (scratch comes from the caller), and
 #: numba's inlining would otherwise incref/decref every array argument of a helper at
@@ -80,8 +86,17 @@ from numba import njit
 #: ``fastmath={"contract"}``: multiply-adds fused, nothing else (no reassociation, IEEE
 #: NaN and inf kept).
 _OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
-_jit = njit(**_OPTIONS, _nrt=False)
-_inline = njit(**_OPTIONS, _nrt=False, inline="always")
+# ``_nrt`` is numba's private option, missing from its type stubs: hence the ignores
+_jit: _JITWrapper = njit(**_OPTIONS, _nrt=False)  # type: ignore[call-overload]
+_inline: _JITWrapper = njit(**_OPTIONS, _nrt=False, inline="always")  # type: ignore[call-overload]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+#: Values the unrolled d = 3 kernels pass as tuples (entries of 3×3 blocks, sums of terms).
+Floats = tuple[float, ...]
+Floats6 = tuple[float, float, float, float, float, float]
+Floats9 = tuple[float, float, float, float, float, float, float, float, float]
 
 __all__ = [
     "accumulate",
@@ -105,8 +120,29 @@ __all__ = [
 
 
 @_inline
-def _assemble(k, p, j, n, d, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
-              slot, iv_m, iv_rz, s_out, b_out, r_out, with_rhs):  # fmt: skip
+def _assemble(
+    k: int,
+    p: int,
+    j: int,
+    n: int,
+    d: int,
+    qi: FloatArray,
+    ftqf: FloatArray,
+    ftqi: FloatArray,
+    wl: FloatArray,
+    p0i: FloatArray,
+    start_id: IntArray,
+    prior_r: FloatArray,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    iv_m: FloatArray,
+    iv_rz: FloatArray,
+    s_out: FloatArray,
+    b_out: FloatArray,
+    r_out: FloatArray,
+    with_rhs: bool,
+) -> None:
     """Write block (k, k) (upper), (k, k + 1) and, if ``with_rhs``, the right-hand side of
     point p into column j of the scratch arrays."""
     for i in range(d):
@@ -165,7 +201,20 @@ def _assemble(k, p, j, n, d, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec
 
 
 @_inline
-def _eliminate(nj, d, has_prev, has_next, s, b, b_prev, r, g_prev, z_prev, g_out, z_out):
+def _eliminate(
+    nj: int,
+    d: int,
+    has_prev: bool,
+    has_next: bool,
+    s: FloatArray,
+    b: FloatArray,
+    b_prev: FloatArray,
+    r: FloatArray,
+    g_prev: FloatArray,
+    z_prev: FloatArray,
+    g_out: FloatArray,
+    z_out: FloatArray,
+) -> bool:
     """One forward step of the block Thomas recursion for columns 0..nj-1.
 
     Ŝ = S − B_prevᵀ G_prev, r̂ = r − B_prevᵀ z_prev; then G = Ŝ⁻¹ B, z = Ŝ⁻¹ r̂ (Cholesky of
@@ -229,8 +278,23 @@ def _eliminate(nj, d, has_prev, has_next, s, b, b_prev, r, g_prev, z_prev, g_out
 
 
 @_jit
-def chain_solve(x, g, scratch, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_prec, nd_rz,
-                slot, iv_m, iv_rz):  # fmt: skip
+def chain_solve(
+    x: FloatArray,
+    g: FloatArray,
+    scratch: FloatArray,
+    qi: FloatArray,
+    ftqf: FloatArray,
+    ftqi: FloatArray,
+    wl: FloatArray,
+    p0i: FloatArray,
+    start_id: IntArray,
+    prior_r: FloatArray,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    iv_m: FloatArray,
+    iv_rz: FloatArray,
+) -> int:
     """Solve the whole system into ``x`` (n, d, 3, P); ``g`` (n, d, d, P) and ``scratch``
     (4, d, max(d, 3), P) are scratch.
 
@@ -259,8 +323,25 @@ def chain_solve(x, g, scratch, qi, ftqf, ftqi, wl, p0i, start_id, prior_r, nd_pr
 
 
 @_jit
-def window_solve(w_point, w_lo, w_hi, offs, r, z_all, g_all, scratch, qi, ftqf, ftqi, wl,
-                 p0i, start_id, nd_prec, slot, iv_m):  # fmt: skip
+def window_solve(
+    w_point: IntArray,
+    w_lo: IntArray,
+    w_hi: IntArray,
+    offs: IntArray,
+    r: FloatArray,
+    z_all: FloatArray,
+    g_all: FloatArray,
+    scratch: FloatArray,
+    qi: FloatArray,
+    ftqf: FloatArray,
+    ftqi: FloatArray,
+    wl: FloatArray,
+    p0i: FloatArray,
+    start_id: IntArray,
+    nd_prec: FloatArray,
+    slot: IntArray,
+    iv_m: FloatArray,
+) -> int:
     """Solve the system restricted to windows of nodes, the states outside held fixed.
 
     Window i covers nodes ``w_lo[i] .. w_hi[i]`` of point ``w_point[i]``; its right-hand
@@ -305,7 +386,9 @@ def window_solve(w_point, w_lo, w_hi, offs, r, z_all, g_all, scratch, qi, ftqf, 
 
 
 @_inline
-def _dyn3(k, n, qi, ftqf, ftqi):
+def _dyn3(
+    k: int, n: int, qi: FloatArray, ftqf: FloatArray, ftqi: FloatArray
+) -> tuple[Floats6, Floats6, Floats9]:
     """The dynamics of unit process noise around node k: Q⁻¹ of the interval before it
     (6, upper), FᵀQ⁻¹F (6, upper) and FᵀQ⁻¹ (9) of the interval after it; zeros where
     there is no such interval. Loaded once per node, shared by all points."""
@@ -324,7 +407,9 @@ def _dyn3(k, n, qi, ftqf, ftqi):
 
 
 @_inline
-def _between_top3(k, col, lo, w, z, var, act):
+def _between_top3(
+    k: int, col: int, lo: IntArray, w: FloatArray, z: FloatArray, var: FloatArray, act: BoolArray
+) -> Floats:
     """Sums over the measurements of column ``col`` in interval k (rows ``lo[k] ..
     lo[k + 1] - 1``, ``act`` the ones in use) of their terms on node k: w_a w_b / σ² for
     a, b < 3 (upper, 6), a < 3 <= b (9), and w_a z_c / σ² for a < 3 (9, ``[a][c]``): the
@@ -333,7 +418,9 @@ def _between_top3(k, col, lo, w, z, var, act):
 
 
 @_inline
-def _between_bottom3(k, col, lo, w, z, var, act):
+def _between_bottom3(
+    k: int, col: int, lo: IntArray, w: FloatArray, z: FloatArray, var: FloatArray, act: BoolArray
+) -> Floats:
     """As :func:`_between_top3` for the terms on node k of interval k - 1: w_a w_b / σ²
     for a, b >= 3 (upper, 6) and w_a z_c / σ² for a >= 3 (9), the last 15 values of
     :func:`_between_both3` of interval k - 1."""
@@ -341,7 +428,9 @@ def _between_bottom3(k, col, lo, w, z, var, act):
 
 
 @_inline
-def _between_both3(k, col, lo, w, z, var, act):
+def _between_both3(
+    k: int, col: int, lo: IntArray, w: FloatArray, z: FloatArray, var: FloatArray, act: BoolArray
+) -> Floats:
     """The terms of the measurements of column ``col`` in interval k (rows ``lo[k] ..
     lo[k + 1] - 1``, ``act`` the ones in use), in one pass over them: on node k, w_a w_b / σ²
     for a, b < 3 (upper, 6), a < 3 <= b (9) and w_a z_c / σ² for a < 3 (9, ``[a][c]``);
@@ -405,8 +494,24 @@ def _between_both3(k, col, lo, w, z, var, act):
 
 
 @_inline
-def _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz, slot, lo, w, z, var,
-             act):  # fmt: skip
+def _system3(
+    dyn: tuple[Floats6, Floats6, Floats9],
+    k: int,
+    p: int,
+    n: int,
+    wl: FloatArray,
+    p0i: FloatArray,
+    start_id: IntArray,
+    prior_r: FloatArray,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    lo: IntArray,
+    w: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    act: BoolArray,
+) -> tuple[Floats, Floats9]:
     """Upper diagonal block (6), the block to node k + 1 (9) and the right-hand side (9,
     coordinate-major) of point p at node k.
 
@@ -496,7 +601,7 @@ def _system3(dyn, k, p, n, wl, p0i, start_id, prior_r, nd_prec, nd_rz, slot, lo,
 
 
 @_inline
-def _chol_solve3(u, v0, v1, v2):
+def _chol_solve3(u: Floats6, v0: float, v1: float, v2: float) -> tuple[float, float, float]:
     """Ŝ x = v with Ŝ = UᵀU, u = (1/u00, u01, u02, 1/u11, u12, 1/u22)."""
     y0 = v0 * u[0]
     y1 = (v1 - u[1] * y0) * u[3]
@@ -508,7 +613,20 @@ def _chol_solve3(u, v0, v1, v2):
 
 
 @_inline
-def _eliminate3(blk, rhs, has_prev, has_next, bp, gp, zp, ip, g, z, io, p):
+def _eliminate3(
+    blk: Floats,
+    rhs: Floats9,
+    has_prev: bool,
+    has_next: bool,
+    bp: FloatArray,
+    gp: FloatArray,
+    zp: FloatArray,
+    ip: int,
+    g: FloatArray,
+    z: FloatArray,
+    io: int,
+    p: int,
+) -> bool:
     """One block Thomas step for point column p: Ŝ = S − B_prevᵀ G_prev, r̂ = r −
     B_prevᵀ z_prev; G = Ŝ⁻¹ B into ``g[io, :, :, p]``, z = Ŝ⁻¹ r̂ into ``z[io, :, :, p]``.
 
@@ -578,7 +696,7 @@ def _eliminate3(blk, rhs, has_prev, has_next, bp, gp, zp, ip, g, z, io, p):
 
 
 @_inline
-def _back3(x, g, k, p):
+def _back3(x: FloatArray, g: FloatArray, k: int, p: int) -> None:
     """x_k −= G_k x_{k+1} for point column p (all three coordinates)."""
     g00, g01, g02 = g[k, 0, 0, p], g[k, 0, 1, p], g[k, 0, 2, p]
     g10, g11, g12 = g[k, 1, 0, p], g[k, 1, 1, p], g[k, 1, 2, p]
@@ -591,9 +709,39 @@ def _back3(x, g, k, p):
 
 
 @_jit
-def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd_prec, nd_rz,
-                 slot, lo, w, z, var, act, between, solved, unsolved, off_pts, off_d2,
-                 on_lo, on_z, on_var, on_ok, on_pts, on_d2):  # fmt: skip
+def chain_solve3(
+    x: FloatArray,
+    g: FloatArray,
+    sc: FloatArray,
+    zz: FloatArray,
+    qi: FloatArray,
+    ftqf: FloatArray,
+    ftqi: FloatArray,
+    wl: FloatArray,
+    p0i: FloatArray,
+    st_lo: IntArray,
+    st_p: IntArray,
+    prior_r: FloatArray,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    lo: IntArray,
+    w: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    act: BoolArray,
+    between: IntArray,
+    solved: BoolArray,
+    unsolved: IntArray,
+    off_pts: IntArray,
+    off_d2: FloatArray,
+    on_lo: IntArray,
+    on_z: FloatArray,
+    on_var: FloatArray,
+    on_ok: BoolArray,
+    on_pts: IntArray,
+    on_d2: FloatArray,
+) -> int:
     """:func:`chain_solve` for d = 3, unrolled, every node's steps as loops over all P points
     that the compiler vectorises (the points in ``solved`` (P,) bool must have positive
     pivots; the columns ``unsolved`` of ``x`` are set to NaN).
@@ -746,7 +894,18 @@ def chain_solve3(x, g, sc, zz, qi, ftqf, ftqi, wl, p0i, st_lo, st_p, prior_r, nd
 
 
 @_inline
-def _score_between3(xk, xn, m_lo, m_hi, w, z, var, act, off_pts, off_d2):
+def _score_between3(
+    xk: FloatArray,
+    xn: FloatArray,
+    m_lo: int,
+    m_hi: int,
+    w: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    act: BoolArray,
+    off_pts: IntArray,
+    off_d2: FloatArray,
+) -> None:
     """:func:`residual_d2` of the rows ``m_lo .. m_hi - 1`` in use of the set between
     nodes k (states ``xk``) and k + 1 (``xn``): per column, its point's 18 states are
     loaded once for all the interval's rows; the same arithmetic as :func:`_predict_one`."""
@@ -785,7 +944,16 @@ def _score_between3(xk, xn, m_lo, m_hi, w, z, var, act, off_pts, off_d2):
 
 
 @_inline
-def _score_on(x, k, on_lo, on_z, on_var, on_ok, on_pts, on_d2):
+def _score_on(
+    x: FloatArray,
+    k: int,
+    on_lo: IntArray,
+    on_z: FloatArray,
+    on_var: FloatArray,
+    on_ok: BoolArray,
+    on_pts: IntArray,
+    on_d2: FloatArray,
+) -> None:
     """:func:`residual_d2` of the on-node rows at node k (none if ``on_lo`` is empty)."""
     if on_lo.size == 0:
         return
@@ -802,7 +970,7 @@ def _score_on(x, k, on_lo, on_z, on_var, on_ok, on_pts, on_d2):
 
 
 @_inline
-def _nan_columns(xk, cols):
+def _nan_columns(xk: FloatArray, cols: IntArray) -> None:
     """``xk[:, :, cols] = NaN`` for one node's states (d, 3, P)."""
     for j in range(cols.size):
         for i in range(xk.shape[0]):
@@ -811,8 +979,31 @@ def _nan_columns(xk, cols):
 
 
 @_jit
-def window_solve3(w_point, w_lo, w_hi, offs, r, z_all, g_all, bb, qi, ftqf, ftqi, wl, p0i,
-                  start_id, prior_r, nd_prec, nd_rz, slot, lo, w, z, var, act):  # fmt: skip
+def window_solve3(
+    w_point: IntArray,
+    w_lo: IntArray,
+    w_hi: IntArray,
+    offs: IntArray,
+    r: FloatArray,
+    z_all: FloatArray,
+    g_all: FloatArray,
+    bb: FloatArray,
+    qi: FloatArray,
+    ftqf: FloatArray,
+    ftqi: FloatArray,
+    wl: FloatArray,
+    p0i: FloatArray,
+    start_id: IntArray,
+    prior_r: FloatArray,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    lo: IntArray,
+    w: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    act: BoolArray,
+) -> int:
     """:func:`window_solve` for d = 3, unrolled; ``bb`` (2, 3, 3, 1) is scratch; the
     measurements between nodes as in :func:`chain_solve3` (the system's own right-hand
     side is not used: the windows solve for ``r``)."""
@@ -841,8 +1032,22 @@ def window_solve3(w_point, w_lo, w_hi, offs, r, z_all, g_all, bb, qi, ftqf, ftqi
 
 
 @_inline
-def _accumulate_one(k, m, col, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, iv_m,
-                    iv_rz):  # fmt: skip
+def _accumulate_one(
+    k: int,
+    m: int,
+    col: int,
+    w: FloatArray,
+    on_node: bool,
+    z: FloatArray,
+    var: FloatArray,
+    pts: IntArray,
+    sign: float,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    iv_m: FloatArray,
+    iv_rz: FloatArray,
+) -> None:
     """:func:`accumulate` of the one measurement (row ``m``, column ``col``) at node k."""
     p = pts[col]
     prec = sign / var[m, col]
@@ -862,7 +1067,21 @@ def _accumulate_one(k, m, col, w, on_node, z, var, pts, sign, nd_prec, nd_rz, sl
 
 
 @_jit
-def accumulate(sel, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, iv_m, iv_rz):
+def accumulate(
+    sel: BoolArray,
+    node: IntArray,
+    w: FloatArray,
+    on_node: bool,
+    z: FloatArray,
+    var: FloatArray,
+    pts: IntArray,
+    sign: float,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    iv_m: FloatArray,
+    iv_rz: FloatArray,
+) -> None:
     """Add (sign 1) or remove (−1) the measurements ``sel`` (m, kp) of one set.
 
     On the nodes they add 1/σ² and z/σ² to ``nd_prec``/``nd_rz``; between two nodes
@@ -877,9 +1096,12 @@ def accumulate(sel, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, i
 
 
 @_inline
-def _predict_one(x, m, p, k, w, on_node, c):
+def _predict_one(
+    x: FloatArray, m: int, p: int, k: int, w: FloatArray, on_node: bool, c: int
+) -> float:
     if on_node:
-        return x[k, 0, c, p]
+        at_node: float = x[k, 0, c, p]
+        return at_node
     d = x.shape[1]
     v = 0.0
     for a in range(d):
@@ -888,18 +1110,29 @@ def _predict_one(x, m, p, k, w, on_node, c):
 
 
 @_inline
-def _d2_one(x, m, col, p, k, w, on_node, z, var):
+def _d2_one(
+    x: FloatArray,
+    m: int,
+    col: int,
+    p: int,
+    k: int,
+    w: FloatArray,
+    on_node: bool,
+    z: FloatArray,
+    var: FloatArray,
+) -> float:
     """Squared residual over variance, summed over the coordinates, of measurement (m,
     col) of point p at node k (:func:`_predict_one`)."""
     acc = 0.0
     for c in range(3):
         r = z[m, col, c] - _predict_one(x, m, p, k, w, on_node, c)
         acc += r * r
-    return acc / var[m, col]
+    d2: float = acc / var[m, col]
+    return d2
 
 
 @_inline
-def _first_row(node, lo):
+def _first_row(node: IntArray, lo: int) -> int:
     """The first row whose node is >= ``lo`` (``node`` non-decreasing; its size if none)."""
     a, b = 0, node.size
     while a < b:
@@ -912,7 +1145,16 @@ def _first_row(node, lo):
 
 
 @_jit
-def predict(x, mi, ci, node, w, on_node, pts, out):
+def predict(
+    x: FloatArray,
+    mi: IntArray,
+    ci: IntArray,
+    node: IntArray,
+    w: FloatArray,
+    on_node: bool,
+    pts: IntArray,
+    out: FloatArray,
+) -> None:
     """Predicted positions ``out`` (cnt, 3) of the measurements (mi, ci) from states x."""
     for e in range(mi.size):
         m = mi[e]
@@ -921,7 +1163,17 @@ def predict(x, mi, ci, node, w, on_node, pts, out):
 
 
 @_jit
-def residual_d2(x, sel, node, w, on_node, z, var, pts, out):
+def residual_d2(
+    x: FloatArray,
+    sel: BoolArray,
+    node: IntArray,
+    w: FloatArray,
+    on_node: bool,
+    z: FloatArray,
+    var: FloatArray,
+    pts: IntArray,
+    out: FloatArray,
+) -> None:
     """Squared residual over variance summed over coordinates, ``out[sel]`` (m, kp)."""
     for m in range(sel.shape[0]):
         k = node[m]
@@ -933,7 +1185,14 @@ def residual_d2(x, sel, node, w, on_node, z, var, pts, out):
 
 
 @_jit
-def prior_rhs(p0i, starts_p, mean_k, mean_p, mean, out):
+def prior_rhs(
+    p0i: FloatArray,
+    starts_p: IntArray,
+    mean_k: IntArray,
+    mean_p: IntArray,
+    mean: FloatArray,
+    out: FloatArray,
+) -> None:
     """Prior information times prior mean ``out`` (s, d, 3) at the segment starts: row i
     is a start of point ``starts_p[i]``, its mean ``mean[mean_k[i], mean_p[i]]`` (3, d)."""
     d = out.shape[1]
@@ -948,7 +1207,18 @@ def prior_rhs(p0i, starts_p, mean_k, mean_p, mean, out):
 
 
 @_jit
-def residual_d2_near(x, ok, touched, node, w, on_node, z, var, pts, out):
+def residual_d2_near(
+    x: FloatArray,
+    ok: BoolArray,
+    touched: BoolArray,
+    node: IntArray,
+    w: FloatArray,
+    on_node: bool,
+    z: FloatArray,
+    var: FloatArray,
+    pts: IntArray,
+    out: FloatArray,
+) -> None:
     """:func:`residual_d2` of the ``ok`` measurements whose nodes (k, and k + 1 between
     nodes) are ``touched`` (n, P); the others of ``out`` are kept."""
     for m in range(ok.shape[0]):
@@ -963,7 +1233,7 @@ def residual_d2_near(x, ok, touched, node, w, on_node, z, var, pts, out):
 
 
 @_jit
-def positions_where(x, valid, out):
+def positions_where(x: FloatArray, valid: BoolArray, out: FloatArray) -> None:
     """``out[k, p] = x[k, p, :, 0]`` where ``valid[k, p]``, else NaN; ``x`` (n, P, 3, d) any
     layout (the solution's transposed view), ``out`` (n, P, 3) C order."""
     for k in range(x.shape[0]):
@@ -977,14 +1247,16 @@ def positions_where(x, valid, out):
 
 
 @_inline
-def _d2_free(d2, gated, m, c):
+def _d2_free(d2: FloatArray, gated: BoolArray, m: int, c: int) -> float:
     """d2 of a measurement for the local-maximum test: −inf if gated or not finite."""
     v = d2[m, c]
     return v if np.isfinite(v) and not gated[m, c] else -np.inf
 
 
 @_inline
-def _gate_one(d2, ok, gated, threshold, m, c, n_m):
+def _gate_one(
+    d2: FloatArray, ok: BoolArray, gated: BoolArray, threshold: float, m: int, c: int, n_m: int
+) -> int:
     """The gating rule for one measurement: 1 new (gate it: usable, ungated, over the
     threshold and a local maximum in time of the ungated d2), -1 back (gated, no longer
     over it), 0 no change; the gated flags as they were before the step."""
@@ -1002,8 +1274,21 @@ def _gate_one(d2, ok, gated, threshold, m, c, n_m):
 
 
 @_jit
-def gate_changes(d2, ok, gated, threshold, node, on_node, pts, w_point, w_lo, w_hi, whole,
-                 out_idx, out_new):  # fmt: skip
+def gate_changes(
+    d2: FloatArray,
+    ok: BoolArray,
+    gated: BoolArray,
+    threshold: float,
+    node: IntArray,
+    on_node: bool,
+    pts: IntArray,
+    w_point: IntArray,
+    w_lo: IntArray,
+    w_hi: IntArray,
+    whole: bool,
+    out_idx: IntArray,
+    out_new: BoolArray,
+) -> int:
     """One gating step as a list of its changes (:func:`_gate_one`): flat indices
     ``m * kp + c`` into ``out_idx`` and whether each is new (else back) into ``out_new``
     (``gated`` is not changed; every measurement is judged with the flags as they were).
@@ -1049,8 +1334,22 @@ def gate_changes(d2, ok, gated, threshold, node, on_node, pts, w_point, w_lo, w_
 
 
 @_jit
-def accumulate_at(mi, ci, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, slot, iv_m,
-                  iv_rz):  # fmt: skip
+def accumulate_at(
+    mi: IntArray,
+    ci: IntArray,
+    node: IntArray,
+    w: FloatArray,
+    on_node: bool,
+    z: FloatArray,
+    var: FloatArray,
+    pts: IntArray,
+    sign: float,
+    nd_prec: FloatArray,
+    nd_rz: FloatArray,
+    slot: IntArray,
+    iv_m: FloatArray,
+    iv_rz: FloatArray,
+) -> None:
     """:func:`accumulate` of the measurements (``mi``, ``ci``) in this order (row-major:
     the same sums as the mask)."""
     for e in range(mi.size):
@@ -1060,7 +1359,15 @@ def accumulate_at(mi, ci, node, w, on_node, z, var, pts, sign, nd_prec, nd_rz, s
 
 
 @_jit
-def add_windows(y, delta, touched, w_point, w_lo, w_hi, offs):
+def add_windows(
+    y: FloatArray,
+    delta: FloatArray,
+    touched: BoolArray,
+    w_point: IntArray,
+    w_lo: IntArray,
+    w_hi: IntArray,
+    offs: IntArray,
+) -> None:
     """Add the window solutions ``delta`` (rows offs[i] + node - w_lo[i], d, 3) to the
     states ``y`` (n, d, 3, P) of their points and mark the nodes in ``touched`` (n, P)."""
     d = y.shape[1]
@@ -1075,7 +1382,17 @@ def add_windows(y, delta, touched, w_point, w_lo, w_hi, offs):
 
 
 @_jit
-def place(t, grid, tol, z, var, k_out, s_out, ok_out, any_out):
+def place(
+    t: FloatArray,
+    grid: FloatArray,
+    tol: float,
+    z: FloatArray,
+    var: FloatArray,
+    k_out: IntArray,
+    s_out: FloatArray,
+    ok_out: BoolArray,
+    any_out: BoolArray,
+) -> bool:
     """Interval ``k_out`` and fraction ``s_out`` of every time ``t`` (m,) on ``grid`` (n >= 2)
     as :func:`~armcap.processing._kalman._place`, and ``ok_out`` (m, kp): variance and all
     three coordinates of ``z`` (m, kp, 3) finite and the time on the grid (within
@@ -1125,7 +1442,9 @@ def place(t, grid, tol, z, var, k_out, s_out, ok_out, any_out):
 
 
 @_jit
-def inverse_process_into(h, coef, qi, ftqf, ftqi):
+def inverse_process_into(
+    h: FloatArray, coef: FloatArray, qi: FloatArray, ftqf: FloatArray, ftqi: FloatArray
+) -> None:
     """Q⁻¹, FᵀQ⁻¹F, FᵀQ⁻¹ of unit process noise over each step ``h[k]``: entry (i, j) of
     table t is ``coef[t, i, j] / h**(2d - 1 - i - j)`` (closed form)."""
     d = qi.shape[1]
@@ -1142,7 +1461,7 @@ def inverse_process_into(h, coef, qi, ftqf, ftqi):
 
 
 @_jit
-def hermite_into(s, k, grid, out):
+def hermite_into(s: FloatArray, k: IntArray, grid: FloatArray, out: FloatArray) -> None:
     """:func:`~armcap.processing.hermite_weights` of fractions ``s`` (m,) of the steps
     ``grid[k + 1] - grid[k]`` into ``out`` (m, 2d), the same arithmetic."""
     d2 = out.shape[1]
@@ -1169,7 +1488,20 @@ def hermite_into(s, k, grid, out):
 
 
 @_jit
-def residual_d2_windows(x, ok, node, w, on_node, z, var, pts, w_point, w_lo, w_hi, out):
+def residual_d2_windows(
+    x: FloatArray,
+    ok: BoolArray,
+    node: IntArray,
+    w: FloatArray,
+    on_node: bool,
+    z: FloatArray,
+    var: FloatArray,
+    pts: IntArray,
+    w_point: IntArray,
+    w_lo: IntArray,
+    w_hi: IntArray,
+    out: FloatArray,
+) -> None:
     """:func:`residual_d2_near` for ``touched`` given as windows (point, first and last
     node; disjoint per point), visiting only their rows: ``node`` (m,) non-decreasing."""
     n_m = node.size

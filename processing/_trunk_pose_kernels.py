@@ -12,13 +12,20 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 __all__ = ["block_means", "interpolate", "pose_coordinates", "poses_from_coordinates"]
 
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
 
 @njit(cache=True, nogil=True)
-def pose_coordinates(poses, rot_ref, o_ref, out):  # pragma: no cover
+def pose_coordinates(  # pragma: no cover
+    poses: FloatArray, rot_ref: FloatArray, o_ref: FloatArray, out: FloatArray
+) -> None:
     """The pose coordinates ``out`` (k, 6) of ``poses`` (k, 4, 4) along the axes of
     ``(rot_ref, o_ref)``: the rotation vector of ``rot_refᵀ R`` (angles below π) and
     ``rot_refᵀ (o - o_ref)``."""
@@ -46,7 +53,9 @@ def pose_coordinates(poses, rot_ref, o_ref, out):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
-def poses_from_coordinates(coords, rot_ref, o_ref, valid, out):  # pragma: no cover
+def poses_from_coordinates(  # pragma: no cover
+    coords: FloatArray, rot_ref: FloatArray, o_ref: FloatArray, valid: BoolArray, out: FloatArray
+) -> None:
     """The inverse of :func:`pose_coordinates`: ``out`` (n, 4, 4) from ``coords`` (6, n)
     where ``valid`` (n,) (Rodrigues' formula); the other rows are left as they are."""
     r = np.empty((3, 3))
@@ -83,7 +92,17 @@ def poses_from_coordinates(coords, rot_ref, o_ref, valid, out):  # pragma: no co
 
 
 @njit(cache=True, nogil=True)
-def block_means(t, z, var, gated, joints, block_s, t_b, z_b, w_b):  # pragma: no cover
+def block_means(  # pragma: no cover
+    t: FloatArray,
+    z: FloatArray,
+    var: FloatArray,
+    gated: BoolArray,
+    joints: IntArray,
+    block_s: float,
+    t_b: FloatArray,
+    z_b: FloatArray,
+    w_b: FloatArray,
+) -> int:
     """Inverse-variance means of samples over consecutive blocks of ``block_s`` seconds.
 
     ``t`` (m,) increasing; ``z`` (m, J, 3); ``var`` (m, J); ``gated`` (m, J) bool (a
@@ -142,7 +161,9 @@ def block_means(t, z, var, gated, joints, block_s, t_b, z_b, w_b):  # pragma: no
 
 
 @njit(cache=True, nogil=True)
-def _close_block(b, frames, t_b, z_b, w_b):  # pragma: no cover
+def _close_block(  # pragma: no cover
+    b: int, frames: int, t_b: FloatArray, z_b: FloatArray, w_b: FloatArray
+) -> None:
     t_b[b] /= frames
     for j in range(w_b.shape[1]):
         for c in range(3):
@@ -150,7 +171,14 @@ def _close_block(b, frames, t_b, z_b, w_b):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
-def interpolate(t_s, states, first, grid, max_gap_s, out):  # pragma: no cover
+def interpolate(  # pragma: no cover
+    t_s: FloatArray,
+    states: FloatArray,
+    first: BoolArray,
+    grid: FloatArray,
+    max_gap_s: float,
+    out: FloatArray,
+) -> None:
     """Positions ``out`` (C, n) at ``grid`` (n,) from smoothed states ``states`` (C, m, 3)
     at ``t_s`` (m,): the model's quintic Hermite interpolant between two samples the
     smoothing linked (``first[k+1]`` False), the Taylor expansion of the nearest sample up
