@@ -16,10 +16,20 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal, TypedDict
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from armcap.ioc import OcpResult
+
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
+
+
+class _FitOptions(TypedDict):
+    free: tuple[str, ...]
+    initial: dict[str, float]
+    method: Literal["bobyqa", "cobyla", "cobyla+bobyqa", "lm"]
 
 
 def _noop(x: int) -> int:
@@ -35,7 +45,7 @@ def _make_root(root: Path, n_fits: int, knots: int) -> None:
     ocp = prepare_ocp(fns, config=cfg)
     rng = np.random.default_rng(7)
     q0 = fns.natural_q_rad
-    results = []
+    results: list[OcpResult] = []
     while len(results) < n_fits:
         dq = np.deg2rad(rng.uniform([-25, -5, -15, 15, -10, 0, 0], [5, 25, 15, 45, 10, 0, 0]))
         r = ocp.solve(TcpTarget.from_joints(fns, q0), TcpTarget.from_joints(fns, q0 + dq), THESIS)
@@ -66,7 +76,7 @@ def main() -> None:
         fit_max_evals=30,
         fit_xtol_log=1e-2,
     )
-    fit = {
+    fit: _FitOptions = {
         "free": ("hand_acceleration",),
         "initial": dict(THESIS, hand_acceleration=0.52 * 1.3),
         "method": "cobyla",
@@ -75,11 +85,13 @@ def main() -> None:
         source = Path(tmp) / "source"
         _make_root(source, args.fits, args.knots)
 
-        def timed(name: str, **kwargs: object) -> tuple[float, dict[str, float]]:
+        def timed(
+            name: str, *, workers: int = 1, scheduler: str | None = None
+        ) -> tuple[float, dict[str, float]]:
             root = Path(tmp) / name
             shutil.copytree(source, root)
             tic = time.perf_counter()
-            summary = run_batch(root, config=cfg, **fit, **kwargs)  # type: ignore[arg-type]
+            summary = run_batch(root, config=cfg, workers=workers, scheduler=scheduler, **fit)
             wall = time.perf_counter() - tic
             weights = {o.key: o.weights["hand_acceleration"] for o in summary.outcomes}
             assert len(summary.outcomes) == args.fits and summary.failed == 0
@@ -96,7 +108,7 @@ def main() -> None:
         from distributed import Client, LocalCluster
 
         tic = time.perf_counter()
-        with LocalCluster(
+        with LocalCluster(  # type: ignore[no-untyped-call]  # distributed: untyped __init__
             processes=True,
             n_workers=2,
             threads_per_worker=1,
@@ -105,7 +117,7 @@ def main() -> None:
         ) as cluster:
             start_s = time.perf_counter() - tic
             dask, wd = timed("Dask LocalCluster (2)", scheduler=cluster.scheduler_address)
-            with Client(cluster.scheduler_address) as client:
+            with Client(cluster.scheduler_address) as client:  # type: ignore[no-untyped-call]
                 client.submit(_noop, 0, pure=False).result()
                 tic = time.perf_counter()
                 n = 200

@@ -13,11 +13,17 @@ from armcap.calibration import (
     optical2sensor_from_config,
     rotation_angle_deg,
 )
-from armcap.capture import example_leap2kinect, kinect_ir_camera, leap_camera, render_board_views
+from armcap.capture import (
+    PinholeCamera,
+    example_leap2kinect,
+    kinect_ir_camera,
+    leap_camera,
+    render_board_views,
+)
 from armcap.configs import BoardConfig, CalibrationConfig
 
 
-def _intr(cam):  # type: ignore[no-untyped-def]
+def _intr(cam: PinholeCamera) -> CameraIntrinsics:
     return CameraIntrinsics(cam.name, cam.camera_matrix, cam.dist_coeffs, cam.image_size, 0.0)
 
 

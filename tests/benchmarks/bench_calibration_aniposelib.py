@@ -47,9 +47,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 CAMERAS = ("kinect", "leap")
 #: (Gaussian noise std in grey levels, blur sigma in px), as in bench_calibration.py.
@@ -220,7 +221,7 @@ def _leap2kinect_from_aniposelib(
     return kinect_optical2kinect @ leap_optical2kinect_optical @ np.linalg.inv(leap_optical2leap)
 
 
-def _simulate(n_setups: int, n_views: int) -> tuple[list[dict[str, Any]], Any]:
+def _simulate(n_setups: int, n_views: int) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Render, detect and run our calibration on every (noise level, setup)."""
     from armcap.calibration import (
         CameraIntrinsics,
@@ -295,9 +296,16 @@ def _simulate(n_setups: int, n_views: int) -> tuple[list[dict[str, Any]], Any]:
                     f"noise {noise}, setup {seed}: calibrate_extrinsics saw the board in "
                     f"{n_views - no_board} views, detect_corners in {len(both)}"
                 )
+            # ``both`` holds the views where both detections are arrays
             px_err = np.concatenate(
-                [dets[i][0] - views[i].kinect_corners_px for i in both]
-                + [dets[i][1] - views[i].leap_corners_px for i in both]
+                [
+                    cast("npt.NDArray[np.float64]", dets[i][0]) - views[i].kinect_corners_px
+                    for i in both
+                ]
+                + [
+                    cast("npt.NDArray[np.float64]", dets[i][1]) - views[i].leap_corners_px
+                    for i in both
+                ]
             )
             cases.append(
                 {
@@ -341,7 +349,8 @@ def _run_aniposelib(
             arrays[f"c{i}_{name}_ids"] = np.tile(np.arange(n_corners), (len(corners), 1))
     with tempfile.TemporaryDirectory(prefix="armcap-bench-aniposelib-") as tmp:
         in_path, out_path = Path(tmp) / "rows.npz", Path(tmp) / "result.json"
-        np.savez(in_path, **arrays)
+        # numpy's stub types **kwds against allow_pickle (bool) too
+        np.savez(in_path, **arrays)  # type: ignore[arg-type]
         env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
         r = subprocess.run(
             [str(python), str(Path(__file__).resolve()), "--worker", str(in_path), str(out_path)],

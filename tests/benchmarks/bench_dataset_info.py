@@ -24,6 +24,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from armcap.capture import generate_session, record_session
 from armcap.configs import CaptureConfig, SyntheticConfig
@@ -64,7 +65,7 @@ def write_large(folder: Path, target_mb: float) -> tuple[Path, float, int]:
     return out, time.perf_counter() - t0, repeats
 
 
-def time_info(path: Path) -> tuple[float, float, dict]:
+def time_info(path: Path) -> tuple[float, float, dict[str, Any]]:
     """(CPU s, wall s, json dict) of the library call."""
     c0, w0 = time.process_time(), time.perf_counter()
     info = dataset_info(path)

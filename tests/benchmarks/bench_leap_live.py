@@ -57,6 +57,7 @@ def _run(frames: list[dict[str, Any]], *, realtime: bool, speed: float) -> dict[
             if frame is None:
                 raise SystemExit(f"only {i} of {n} frames arrived; {source.stats()}")
             yield_ns[i] = host_time_ns()
+            assert frame.host_time_ns is not None  # the live source stamps every frame
             arrival_ns[i] = frame.host_time_ns
         elapsed_s = time.perf_counter() - t0
         service.wait_done(10.0)  # the last send stamp is stored just after its send

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 
 import lzstring
 import numpy as np
@@ -65,7 +66,7 @@ def synthetic_leap_json(n_bytes: int, seed: int = 0) -> str:
     return json.dumps(doc, separators=(",", ":"))
 
 
-def best_of(fn, arg, repeat: int) -> tuple[float, str]:
+def best_of(fn: Callable[[str], str], arg: str, repeat: int) -> tuple[float, str]:
     best = float("inf")
     out = ""
     for _ in range(repeat):

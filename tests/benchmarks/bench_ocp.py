@@ -29,6 +29,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 
 import statistics  # noqa: E402
 import time  # noqa: E402
+from typing import TYPE_CHECKING, Literal, TypedDict  # noqa: E402
 
 import numpy as np  # noqa: E402
 from armcap.configs import CostWeights, IocConfig  # noqa: E402
@@ -42,34 +43,45 @@ from armcap.ioc import (  # noqa: E402
 )
 from bench_thesis_method import compare  # noqa: E402
 
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, OcpResult, PointToPointOcp
+
 DOWN = np.diag([1.0, -1.0, -1.0])
 START = TcpTarget(np.array([0.35, -0.20, 0.25]), DOWN)
 END = TcpTarget(np.array([0.30, -0.45, 0.35]), DOWN)
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 
 
-def exact_cost(result: object) -> float:
+class _ConfigOptions(TypedDict, total=False):
+    structured_hessian: bool
+    casadi_compile: bool
+    casadi_compile_level: int
+    ipopt_tol: float
+
+
+def exact_cost(result: OcpResult) -> float:
     w = CostWeights()
-    return sum(getattr(w, n) * result.terms[n] for n in COST_TERMS)  # type: ignore[attr-defined]
+    cost: float = sum(getattr(w, n) * result.terms[n] for n in COST_TERMS)
+    return cost
 
 
-def cold(ocp: object, repeat: int) -> tuple[float, float, object, dict[str, float]]:
+def cold(ocp: PointToPointOcp, repeat: int) -> tuple[float, float, OcpResult, dict[str, float]]:
     """Median CPU and wall s of cold solves (solver built beforehand), last result, stats."""
     cpu, wall = [], []
     for _ in range(repeat):
         tic, tic_wall = time.process_time(), time.perf_counter()
-        r = ocp.solve(START, END)  # type: ignore[attr-defined]
+        r = ocp.solve(START, END)
         cpu.append(time.process_time() - tic)
         wall.append(time.perf_counter() - tic_wall)
-    stats = ocp._structure(True, True).solver.stats()  # type: ignore[attr-defined]  # noqa: SLF001
+    stats = ocp._structure(True, True).solver.stats()  # noqa: SLF001
     return statistics.median(cpu), statistics.median(wall), r, stats
 
 
-def built(cfg: IocConfig, fns: object) -> tuple[object, float]:
+def built(cfg: IocConfig, fns: ArmFunctions) -> tuple[PointToPointOcp, float]:
     """Prepared OCP with its solver built; CPU s of the build including the C compiler's
     (a child process: 0 when the compiled library is already cached)."""
     tic, children = time.process_time(), os.times()
-    ocp = prepare_ocp(fns, config=cfg)  # type: ignore[arg-type]
+    ocp = prepare_ocp(fns, config=cfg)
     ocp._structure(True, True)  # noqa: SLF001 - build the solver (and compile) outside timing
     after = os.times()
     compiler = (after.children_user - children.children_user) + (
@@ -78,21 +90,21 @@ def built(cfg: IocConfig, fns: object) -> tuple[object, float]:
     return ocp, time.process_time() - tic + compiler
 
 
-def section_solve(args: argparse.Namespace, fns: object) -> tuple[object, float]:
+def section_solve(args: argparse.Namespace, fns: ArmFunctions) -> tuple[PointToPointOcp, float]:
     print(f"== 1. one cold lower-level solve (YuMi, {args.knots - 1} intervals) ==")
-    variants = [
+    variants: list[tuple[str, _ConfigOptions]] = [
         ("casadi Hessian (start)", {"structured_hessian": False, "casadi_compile": False}),
         ("structured, casadi VM", {"casadi_compile": False}),
         ("compiled -O0 (default)", {}),
         ("compiled -O1", {"casadi_compile_level": 1}),
     ]
-    rows = {}
+    rows: dict[str, tuple[float, OcpResult, PointToPointOcp]] = {}
     for label, extra in variants:
-        cfg = IocConfig(model="yumi", n_knots=args.knots, **extra)  # type: ignore[arg-type]
+        cfg = IocConfig(model="yumi", n_knots=args.knots, **extra)
         ocp, build_s = built(cfg, fns)
         cpu, wall, r, st = cold(ocp, args.repeat)
         rows[label] = (cpu, r, ocp)
-        nnz = ocp._structure(True, True).solver.get_function("nlp_hess_l").sparsity_out(0).nnz()  # type: ignore[attr-defined]  # noqa: SLF001, E501
+        nnz = ocp._structure(True, True).solver.get_function("nlp_hess_l").sparsity_out(0).nnz()  # noqa: SLF001, E501
         share = {
             key: st.get(f"t_proc_nlp_{key}", 0.0) / max(cpu, 1e-12)
             for key in ("hess_l", "jac_g", "grad_f")
@@ -113,23 +125,24 @@ def section_solve(args: argparse.Namespace, fns: object) -> tuple[object, float]
         f"without a C compiler (casadi VM) {rows['structured, casadi VM'][0]:.3f} s "
         f"{'MET' if rows['structured, casadi VM'][0] <= 0.3 else 'NOT MET'}"
     )
-    for label, extra in (
+    others: tuple[tuple[str, _ConfigOptions], ...] = (
         ("tol 1e-4 (constr 1e-6)", {"ipopt_tol": 1e-4}),
         ("limited-memory Hessian", {}),
-    ):
-        cfg = IocConfig(model="yumi", n_knots=args.knots, **extra)  # type: ignore[arg-type]
+    )
+    for label, extra in others:
+        cfg = IocConfig(model="yumi", n_knots=args.knots, **extra)
         ocp, _ = built(cfg, fns)
-        st = ocp._structure(True, True)  # noqa: SLF001
+        structure = ocp._structure(True, True)  # noqa: SLF001
         if label.startswith("limited"):
             import casadi as ca
 
             opts = {
                 k: v
-                for k, v in st._opts.items()
+                for k, v in structure._opts.items()
                 if k != "hess_lag"  # noqa: SLF001
             }
             opts.update({"ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 300})
-            st.solver = ca.nlpsol("lbfgs", "ipopt", st._nlp, opts)  # noqa: SLF001
+            structure.solver = ca.nlpsol("lbfgs", "ipopt", structure._nlp, opts)  # noqa: SLF001
         cpu, _, r, _ = cold(ocp, 1)
         print(
             f"{label:24s}: {cpu:.3f} s CPU, {r.iterations} iterations, converged {r.converged}, "
@@ -138,14 +151,14 @@ def section_solve(args: argparse.Namespace, fns: object) -> tuple[object, float]
     warm_cpu = []
     for _ in range(args.repeat):
         tic = time.process_time()
-        w = best_ocp.solve(START, END, initial=best_r)  # type: ignore[attr-defined]
+        w = best_ocp.solve(START, END, initial=best_r)
         warm_cpu.append(time.process_time() - tic)
     print(
         f"warm (same weights)     : median {statistics.median(warm_cpu):.3f} s CPU, "
         f"{w.iterations} iterations"
     )
     tic = time.process_time()
-    w = best_ocp.solve(START, END, dict(THESIS, hand_acceleration=0.6), initial=best_r)  # type: ignore[attr-defined]
+    w = best_ocp.solve(START, END, dict(THESIS, hand_acceleration=0.6), initial=best_r)
     print(
         f"warm (weights changed)  : {time.process_time() - tic:.3f} s CPU, {w.iterations} "
         "iterations"
@@ -153,7 +166,7 @@ def section_solve(args: argparse.Namespace, fns: object) -> tuple[object, float]
     return best_ocp, best_cpu
 
 
-def section_slack_tanh(args: argparse.Namespace, fns: object, ocp: object) -> None:
+def section_slack_tanh(args: argparse.Namespace, fns: ArmFunctions, ocp: PointToPointOcp) -> None:
     print("== 2. slack against tanh energy, several starts ==")
     cfg_tanh = IocConfig(
         model="yumi",
@@ -161,11 +174,10 @@ def section_slack_tanh(args: argparse.Namespace, fns: object, ocp: object) -> No
         energy_abs="tanh",
         ipopt_max_iter=args.tanh_max_iter,
     )
-    ocp_tanh = prepare_ocp(fns, config=cfg_tanh)  # type: ignore[arg-type]
+    ocp_tanh = prepare_ocp(fns, config=cfg_tanh)
     rng = np.random.default_rng(0)
-    seeds = [fns.natural_q_rad] + [  # type: ignore[attr-defined]
-        fns.natural_q_rad + rng.normal(scale=0.2, size=7)  # type: ignore[attr-defined]
-        for _ in range(2)
+    seeds = [fns.natural_q_rad] + [
+        fns.natural_q_rad + rng.normal(scale=0.2, size=7) for _ in range(2)
     ]
     print("start (T guess, seed) | slack: conv iters CPU cost | tanh: conv iters CPU cost")
     for t_guess in (0.6, 1.0, 2.0):
@@ -173,7 +185,7 @@ def section_slack_tanh(args: argparse.Namespace, fns: object, ocp: object) -> No
             row = []
             for problem in (ocp, ocp_tanh):
                 tic = time.process_time()
-                r = problem.solve(  # type: ignore[attr-defined]
+                r = problem.solve(
                     START,
                     END,
                     q_start_guess_rad=seed,
@@ -185,7 +197,7 @@ def section_slack_tanh(args: argparse.Namespace, fns: object, ocp: object) -> No
                     f"{exact_cost(r):.6f}"
                 )
             print(f"T0={t_guess:.1f} seed {i} | " + " | ".join(row))
-    slack = ocp.solve(START, END)  # type: ignore[attr-defined]
+    slack = ocp.solve(START, END)
     tanh_warm = ocp_tanh.solve(START, END, initial=slack)
     print(
         f"tanh warm-started from slack: converged {tanh_warm.converged}, "
@@ -194,19 +206,20 @@ def section_slack_tanh(args: argparse.Namespace, fns: object, ocp: object) -> No
     )
 
 
-def section_bilevel(args: argparse.Namespace, fns: object, ocp: object) -> None:
+def section_bilevel(args: argparse.Namespace, fns: ArmFunctions, ocp: PointToPointOcp) -> None:
     print("== 4. bilevel fit, three free weights, one motion, with identifiability ==")
-    truth = ocp.solve(START, END, THESIS)  # type: ignore[attr-defined]
-    ref = ReferenceMotion.from_result(truth, fns)  # type: ignore[arg-type]
+    truth = ocp.solve(START, END, THESIS)
+    ref = ReferenceMotion.from_result(truth, fns)
     guess = {"time": 1.0, "energy": 0.02 * 1.3, "geodesic": 0.97 * 0.8, "hand_acceleration": 0.65}
     print(f"truth {THESIS}, start {guess}")
     for method in args.methods:
-        cpus = {}
+        cpus: dict[str, float] = {}
         # the inner solves' warm start: the default, then IPOPT's primal-dual warm start
-        for warm in ("primal", "primal-dual"):
-            config = dataclasses.replace(ocp.config, fit_warm_start=warm)  # type: ignore[attr-defined]
+        warm_starts: tuple[Literal["primal", "primal-dual"], ...] = ("primal", "primal-dual")
+        for warm in warm_starts:
+            config = dataclasses.replace(ocp.config, fit_warm_start=warm)
             tic, tic_wall = time.process_time(), time.perf_counter()
-            fit = fit_weights(ocp, [ref], initial=guess, method=method, config=config)  # type: ignore[arg-type]
+            fit = fit_weights(ocp, [ref], initial=guess, method=method, config=config)
             cpus[warm] = cpu = time.process_time() - tic
             err = max(abs(fit.weights[k] / v - 1) for k, v in THESIS.items())
             print(

@@ -25,10 +25,17 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
-from armcap.capture import generate_session, record_session
+import numpy.typing as npt
+from armcap.capture import (
+    KinectFrame,
+    LeapFrame,
+    SyntheticSession,
+    generate_session,
+    record_session,
+)
 from armcap.configs import (
     CaptureConfig,
     KinectSimConfig,
@@ -39,19 +46,20 @@ from armcap.configs import (
 from armcap.datasets import DatasetReader
 from armcap.processing import (
     OnlineProcessor,
+    ProcessedSession,
     baseline_session,
     process_file,
     process_session,
 )
 
 
-def clock_offset_ns(s: Any) -> int:
+def clock_offset_ns(s: SyntheticSession) -> int:
     first = int(s.leap.device_time_ns[0])
     t0 = float(s.truth.true_s_from_leap_device_ns(np.array([first]))[0])
     return int(round(t0 * 1e9)) + s.truth.kinect_clock_offset_ns - first
 
 
-def errors(result: Any, s: Any) -> dict[str, float]:
+def errors(result: ProcessedSession, s: SyntheticSession) -> dict[str, float]:
     kt = s.truth.kinect_truth()
     pos = np.linalg.norm(result.tcp_position_m - kt["tcp2body"][:, :3, 3], axis=1)
     r, rt = result.tcp2body[:, :3, :3], kt["tcp2body"][:, :3, :3]
@@ -71,7 +79,12 @@ def errors(result: Any, s: Any) -> dict[str, float]:
     }
 
 
-SESSIONS = {
+class _SessionOverrides(TypedDict, total=False):
+    kinect: KinectSimConfig
+    leap: LeapSimConfig
+
+
+SESSIONS: dict[str, _SessionOverrides] = {
     "default world": {},
     "noisy Kinect": {"kinect": KinectSimConfig(noise_hand_m=0.035, noise_spine_m=0.006)},
     "noisy Leap, dropouts": {"leap": LeapSimConfig(noise_m=0.0025, dropout_rate_hz=0.5)},
@@ -80,7 +93,7 @@ SESSIONS = {
 METHODS = ("kinect only", "thesis blend", "kinect smoothed", "thesis + smoother", "default")
 
 
-def run_methods(s: Any) -> dict[str, dict[str, float]]:
+def run_methods(s: SyntheticSession) -> dict[str, dict[str, float]]:
     l2k, off = s.truth.leap2kinect, clock_offset_ns(s)
     thesis_cfg = ProcessingConfig(fusion="thesis_blend")
     results = {
@@ -148,10 +161,16 @@ def accuracy(seeds: list[int], duration_s: float) -> bool:
     return bool(ok)
 
 
+def _host_time_ns(frame: KinectFrame | LeapFrame) -> int:
+    """Arrival time of a synthetic frame (every one has it), ns."""
+    assert frame.host_time_ns is not None
+    return frame.host_time_ns
+
+
 def online_lag(duration_s: float) -> None:
     s = generate_session(SyntheticConfig(duration_s=duration_s, seed=0))
     frames = list(s.kinect_source().frames()) + list(s.leap_source().frames())
-    frames.sort(key=lambda f: f.host_time_ns)
+    frames.sort(key=_host_time_ns)
     proc = OnlineProcessor(leap2kinect=s.truth.leap2kinect, clock_offset_ns=clock_offset_ns(s))
     lat, out = [], []
     for f in frames:
@@ -191,7 +210,9 @@ def online_lag(duration_s: float) -> None:
     )
 
 
-def offline_split(s: Any, l2k: Any, off: int, repeats: int = 5) -> dict[str, float]:
+def offline_split(
+    s: SyntheticSession, l2k: npt.NDArray[np.float64], off: int, repeats: int = 5
+) -> dict[str, float]:
     """CPU seconds per stage of process_session (the run with the least total): time
     alignment, coverage (2 passes), smoother (fusion, gating), derived quantities, rest."""
     import armcap.processing._pipeline as pipeline
@@ -343,7 +364,7 @@ def _pose2sim_python() -> Path | None:
     return None
 
 
-def _pose2sim_input(s: Any) -> Any:
+def _pose2sim_input(s: SyntheticSession) -> npt.NDArray[np.float64]:
     """The Kinect joints (frames x 25 x 3), NotTracked filled by linear interpolation:
     Pose2Sim takes exact zeros (and NaN) as missing, so neither may occur."""
     pos = np.array(s.kinect.positions_m)
@@ -393,7 +414,9 @@ def _run_pose2sim(py: Path, pos: Any, settings: Any) -> tuple[list[float], Any] 
         return cpus, np.load(dst)
 
 
-def _run_ours(s: Any, pos: Any, q: Any, repeats: int = 3) -> tuple[float, Any]:
+def _run_ours(
+    s: SyntheticSession, pos: npt.NDArray[np.float64], q: Any, repeats: int = 3
+) -> tuple[float, npt.NDArray[np.float64]]:
     from armcap.processing import Measurements, smooth_banded
 
     t_s = (s.kinect.device_time_ns - s.kinect.device_time_ns[0]) / 1e9
@@ -412,7 +435,7 @@ def _run_ours(s: Any, pos: Any, q: Any, repeats: int = 3) -> tuple[float, Any]:
     return min(cpus), ours
 
 
-def compare_pose2sim(s: Any, _result: Any) -> None:
+def compare_pose2sim(s: SyntheticSession, _result: ProcessedSession) -> None:
     """Pose2Sim's ``kalman_filter`` (filterpy KalmanFilter + rts_smoother per joint)
     against :func:`~armcap.processing.smooth_banded` on the same array.
 
@@ -436,7 +459,7 @@ def compare_pose2sim(s: Any, _result: Any) -> None:
     if py is None:
         return
 
-    def rmse(x: Any, sess: Any) -> float:
+    def rmse(x: npt.NDArray[np.float64], sess: SyntheticSession) -> float:
         truth = sess.truth.kinect_truth()["joints_m"]
         # where the Kinect measured the joint (not at filled-in NotTracked samples)
         ok = np.isfinite(truth).all(axis=-1) & np.isfinite(sess.kinect.positions_m).all(axis=-1)

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from armcap.capture import (
     LeapPlaybackReader,
@@ -23,6 +25,8 @@ from armcap.configs import SyntheticConfig
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 
+_Frame = TypeVar("_Frame")
+
 
 def _rate(path: Path, repeat: int = 3) -> tuple[int, float]:
     best = float("inf")
@@ -35,7 +39,7 @@ def _rate(path: Path, repeat: int = 3) -> tuple[int, float]:
     return n, n / best
 
 
-def _write_rate(label: str, write, frames: list) -> None:
+def _write_rate(label: str, write: Callable[[list[_Frame]], object], frames: list[_Frame]) -> None:
     t0 = time.perf_counter()
     write(frames)
     dt = time.perf_counter() - t0

@@ -23,8 +23,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 from armcap.configs import IocConfig
 from armcap.ioc import (
     ReferenceMotion,
@@ -36,6 +38,9 @@ from armcap.ioc import (
 )
 from scipy.ndimage import gaussian_filter1d
 
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, IocFit
+
 DOWN = np.diag([1.0, -1.0, -1.0])
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 START = {"time": 1.0, "energy": 0.02, "geodesic": 1.0, "hand_acceleration": 0.7}
@@ -46,13 +51,16 @@ MOTIONS = (
 )
 
 
-def noise(rng: np.random.Generator, shape: tuple[int, ...], rms: float, smooth: bool) -> np.ndarray:
+def noise(
+    rng: np.random.Generator, shape: tuple[int, ...], rms: float, smooth: bool
+) -> npt.NDArray[np.float64]:
     """Zero-mean Gaussian noise of the given RMS (over the whole array), white or smooth."""
-    e = rng.standard_normal(shape)
+    e: npt.NDArray[np.float64] = rng.standard_normal(shape)
     if smooth:
         e = gaussian_filter1d(e, sigma=0.1 * shape[0] / 2.0, axis=0, mode="nearest")
     e -= e.mean(axis=0)
-    return e * rms / np.sqrt(np.mean(e**2))
+    scaled: npt.NDArray[np.float64] = e * rms / np.sqrt(np.mean(e**2))
+    return scaled
 
 
 def noisy(
@@ -68,10 +76,10 @@ def noisy(
     )
 
 
-def clean_rmse_mm(fns: object, fit: object, clean: list[ReferenceMotion]) -> float:
+def clean_rmse_mm(fns: ArmFunctions, fit: IocFit, clean: list[ReferenceMotion]) -> float:
     sq = []
-    for result, ref in zip(fit.results, clean, strict=True):  # type: ignore[attr-defined]
-        _, p, _ = sample_trajectory(result, fns, ref.s)  # type: ignore[arg-type]
+    for result, ref in zip(fit.results, clean, strict=True):
+        _, p, _ = sample_trajectory(result, fns, ref.s)
         sq.append(np.sum((1e3 * (p - ref.tcp_positions_m)) ** 2, axis=1))
     return float(np.sqrt(np.mean(np.concatenate(sq))))
 

@@ -25,12 +25,16 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Iterable, Sequence
+from typing import TypedDict
 
 import numpy as np
+import numpy.typing as npt
 from armcap.capture import KinectJoint, generate_session
 from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
 from armcap.processing import (
     ARM_POINT_JOINTS,
+    MotionSegment,
     arm_points_in_body,
     process_session,
     segment_motions,
@@ -38,8 +42,26 @@ from armcap.processing import (
     tcp_sigma_m,
 )
 
+FloatArray = npt.NDArray[np.float64]
 
-def processed(seed: int, duration_s: float = 30.0):
+
+class _Extra(TypedDict, total=False):
+    extra_positions_m: FloatArray
+    extra_sigma_m: FloatArray
+
+
+def processed(
+    seed: int, duration_s: float = 30.0
+) -> tuple[
+    npt.NDArray[np.int64],
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    tuple[FloatArray, FloatArray],
+    FloatArray,
+    FloatArray,
+]:
     session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
     truth = session.truth
     first = int(session.leap.device_time_ns[0])
@@ -73,10 +95,11 @@ def processed(seed: int, duration_s: float = 30.0):
     return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra, axes, true_arm
 
 
-def errors_ms(found, truth_ns):
+def errors_ms(found: Sequence[MotionSegment], truth_ns: FloatArray) -> tuple[FloatArray, int]:
     """Per true reach (start, end) error of the first overlapping segment; NaN if missed."""
     spans = [(s.start_ns, s.end_ns) for s in found]
-    out, used = [], set()
+    out: list[tuple[float, float]] = []
+    used: set[int] = set()
     for a, b in truth_ns:
         hits = [i for i, (x, y) in enumerate(spans) if x < b and y > a]
         if not hits:
@@ -101,15 +124,15 @@ NAMES = (
 WHITE_NOISE_M = 1e-3
 
 
-def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int]]]:
+def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[FloatArray, int, int]]]:
     """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra)."""
     config = DatasetConfig()
     times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes, true_arm = processed(
         seed
     )
     rmse_mm = 1e3 * np.sqrt(np.nanmean(np.sum((tcp - true_tcp) ** 2, axis=1)))  # valid frames
-    arm = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
-    joint = {
+    arm: _Extra = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
+    joint: _Extra = {
         "extra_positions_m": np.concatenate([points, axes], axis=1),
         "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
     }
@@ -122,7 +145,7 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int
     white_arm = (
         true_arm + rng.normal(0.0, 1.0, true_arm.shape) * (arm_rms_m / np.sqrt(3.0))[None, :, None]
     )
-    runs = (
+    runs: tuple[tuple[str, FloatArray, FloatArray | None, _Extra], ...] = (
         ("processed", tcp, sigma_m, joint),
         ("processed-arm", tcp, sigma_m, arm),
         ("processed-tcp", tcp, sigma_m, {}),
@@ -133,7 +156,8 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[np.ndarray, int, int
     )
     rmse_of = {name: 1e3 * WHITE_NOISE_M if name == "true+1mm" else rmse_mm for name in NAMES}
     rmse_of["true"] = 0.0
-    lines, out = [], {}
+    lines: list[str] = []
+    out: dict[str, tuple[FloatArray, int, int]] = {}
     for name, positions, sigma, kwargs in runs:
         t0 = time.process_time()
         found = segment_motions(times, positions, config=config, sigma_m=sigma, **kwargs)
@@ -160,6 +184,7 @@ def main() -> None:
     seeds = args.seeds or list(range(16))
     pooled: dict[str, list[np.ndarray]] = {name: [] for name in NAMES}
     counts = {name: [0, 0] for name in NAMES}  # missed, extra
+    results: Iterable[tuple[list[str], dict[str, tuple[FloatArray, int, int]]]]
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 

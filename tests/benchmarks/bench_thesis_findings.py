@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 from armcap.configs import IocConfig
 from armcap.ioc import (
     TcpTarget,
@@ -32,6 +34,9 @@ from armcap.ioc import (
     prepare_ocp,
     tcp_speed_profile,
 )
+
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, OcpResult, PointToPointOcp
 
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 DOWN = np.diag([1.0, -1.0, -1.0])
@@ -51,15 +56,17 @@ REACHES = {
 FACTORS = np.array([0.25, 0.5, 1.0, 2.0, 4.0])
 
 
-def _targets(model: str, pair: tuple) -> tuple[TcpTarget, TcpTarget]:
+def _targets(
+    model: str, pair: tuple[tuple[float, float, float], tuple[float, float, float]]
+) -> tuple[TcpTarget, TcpTarget]:
     rot = DOWN if model == "yumi" else None
     return TcpTarget(np.array(pair[0]), rot), TcpTarget(np.array(pair[1]), rot)
 
 
-def speed_shape(fns: object, result: object, n: int = 401) -> dict[str, float]:
+def speed_shape(fns: ArmFunctions, result: OcpResult, n: int = 401) -> dict[str, float]:
     """Peak position, skewness and number of local maxima of the TCP speed over t / T."""
     s = np.linspace(0.0, 1.0, n)
-    _, v = tcp_speed_profile(fns, optimal_motion(result, s * result.duration_s))  # type: ignore[arg-type, attr-defined]
+    _, v = tcp_speed_profile(fns, optimal_motion(result, s * result.duration_s))
     w = v / np.trapezoid(v, s)
     mu = np.trapezoid(s * w, s)
     sd = np.sqrt(np.trapezoid((s - mu) ** 2 * w, s))
@@ -80,13 +87,20 @@ def speed_shape(fns: object, result: object, n: int = 401) -> dict[str, float]:
     }
 
 
-def sweep(ocp: object, start: TcpTarget, end: TcpTarget, name: str, values: np.ndarray) -> list:
-    out, prev = [], None
+def sweep(
+    ocp: PointToPointOcp,
+    start: TcpTarget,
+    end: TcpTarget,
+    name: str,
+    values: npt.NDArray[np.float64],
+) -> list[OcpResult]:
+    out: list[OcpResult] = []
+    prev: OcpResult | None = None
     for value in values:
         w = dict(THESIS, **{name: float(value)})
-        r = ocp.solve(start, end, w, initial=prev)  # type: ignore[attr-defined]
+        r = ocp.solve(start, end, w, initial=prev)
         if not r.converged:
-            r = ocp.solve(start, end, w)  # type: ignore[attr-defined]
+            r = ocp.solve(start, end, w)
         out.append(r)
         prev = r if r.converged else prev
     return out

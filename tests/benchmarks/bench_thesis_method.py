@@ -17,6 +17,7 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 
 import time  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
 
 import numpy as np  # noqa: E402
 from armcap.configs import IocConfig  # noqa: E402
@@ -27,27 +28,30 @@ from armcap.ioc._thesis_method import (  # noqa: E402
     solve_thesis_method,
 )
 
+if TYPE_CHECKING:
+    from armcap.ioc import PointToPointOcp
+
 DOWN = np.diag([1.0, -1.0, -1.0])
 START = TcpTarget(np.array([0.35, -0.20, 0.25]), DOWN)
 END = TcpTarget(np.array([0.30, -0.45, 0.35]), DOWN)
 
 
-def compare(ocp: object, *, max_iter: int, repeat: int = 3) -> dict[str, float]:
+def compare(ocp: PointToPointOcp, *, max_iter: int, repeat: int = 3) -> dict[str, float]:
     """Solve START -> END both ways; print and return CPU times, costs and the speed ratio."""
-    fns = ocp.functions  # type: ignore[attr-defined]
-    cfg = ocp.config  # type: ignore[attr-defined]
+    fns = ocp.functions
+    cfg = ocp.config
     alpha = {n: getattr(cfg.weights, n) / getattr(cfg.scales, n) for n in COST_TERMS}
     ours_cpu = []
     for _ in range(repeat):
         tic = time.process_time()
-        ours = ocp.solve(START, END)  # type: ignore[attr-defined]
+        ours = ocp.solve(START, END)
         ours_cpu.append(time.process_time() - tic)
     ours_s = float(np.median(ours_cpu))
     ours_cost = dense_cost(
         fns, ocp_trajectory(ours), ours.duration_s, alpha, breaks=len(ours.t_s) - 1
     )
-    _, q0, _ = ocp.inverse_kinematics(START, fns.natural_q_rad)  # type: ignore[attr-defined]
-    _, q1, _ = ocp.inverse_kinematics(END, fns.natural_q_rad)  # type: ignore[attr-defined]
+    _, q0, _ = ocp.inverse_kinematics(START, fns.natural_q_rad)
+    _, q1, _ = ocp.inverse_kinematics(END, fns.natural_q_rad)
     thesis = solve_thesis_method(
         fns,
         START,

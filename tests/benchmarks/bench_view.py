@@ -20,7 +20,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from armcap.capture import KINECT_JOINT_NAMES, frame_to_message, generate_session
+from armcap.capture import (
+    KINECT_JOINT_NAMES,
+    KinectFrame,
+    LeapFrame,
+    frame_to_message,
+    generate_session,
+)
 from armcap.configs import SyntheticConfig
 from armcap.datasets import (
     TOPIC_ARM_ANGLE,
@@ -40,20 +46,27 @@ from armcap.datasets import (
 from armcap.datasets._view import log_session, new_recording
 
 
+def _host_time_ns(frame: KinectFrame | LeapFrame) -> int:
+    """Arrival time of a synthetic frame (every one has it), ns."""
+    assert frame.host_time_ns is not None
+    return frame.host_time_ns
+
+
 def write_session(path: Path, minutes: float, *, processed: bool) -> tuple[int, int]:
     session = generate_session(SyntheticConfig(duration_s=60.0 * minutes, seed=0))
     kinect = list(session.kinect_source().frames())
     leap = list(session.leap_source().frames())
     meta = session_metadata(subject="bench", joint_names=KINECT_JOINT_NAMES)
     with DatasetWriter(path, metadata=meta, fsync=False, queue_size=1 << 16) as w:
-        for frame in sorted(kinect + leap, key=lambda f: f.host_time_ns):
-            w.write(*frame_to_message(frame), log_time_ns=frame.host_time_ns)
+        frames: list[KinectFrame | LeapFrame] = kinect + leap
+        for frame in sorted(frames, key=_host_time_ns):
+            w.write(*frame_to_message(frame), log_time_ns=_host_time_ns(frame))
         if processed:
             truth = session.truth
             kt = truth.kinect_truth()
             body2kinect = np.linalg.inv(truth.kinect2world) @ kt["body2world"]
             for i, frame in enumerate(kinect):
-                t = int(frame.host_time_ns)
+                t = int(_host_time_ns(frame))
                 w.write(
                     TOPIC_FUSED_JOINTS,
                     FusedJoints(

@@ -13,8 +13,11 @@ Here: YuMi fits to two human-model motions written as a dataset.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal, cast
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.capture import arm_angle_rad
 from armcap.configs import IocConfig
@@ -28,10 +31,13 @@ from armcap.ioc import (
 )
 from armcap.ioc._bilevel import EndSeed, end_seed_candidates
 
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, OcpResult, PointToPointOcp, ReferenceMotion
+
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 
 
-def _psi(fns, q: np.ndarray) -> float:
+def _psi(fns: ArmFunctions, q: npt.NDArray[np.float64]) -> float:
     joints = np.array(fns.joint_positions(q))
     i_s, i_e, i_w = fns.arm_angle_joints
     return float(
@@ -45,19 +51,20 @@ def _wrapped(a: float) -> float:
     return float(np.angle(np.exp(1j * a)))
 
 
-def _wrapped_all(a: np.ndarray) -> np.ndarray:
-    return np.angle(np.exp(1j * a))
+def _wrapped_all(a: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    wrapped: npt.NDArray[np.float64] = np.angle(np.exp(1j * a))
+    return wrapped
 
 
 @pytest.fixture(scope="module")
-def yumi():
+def yumi() -> tuple[IocConfig, ArmFunctions, PointToPointOcp]:
     cfg = IocConfig(model="yumi", n_knots=12, fit_max_evals=40)
     fns = arm_model_functions(cfg)
     return cfg, fns, prepare_ocp(fns, config=cfg)
 
 
 @pytest.mark.parametrize("model", ["yumi", "human"])
-def test_inverse_kinematics_holds_the_arm_angle(model: str) -> None:
+def test_inverse_kinematics_holds_the_arm_angle(model: Literal["human", "yumi"]) -> None:
     cfg = IocConfig(model=model)
     fns = arm_model_functions(cfg)
     ocp = prepare_ocp(fns, config=cfg)
@@ -76,7 +83,9 @@ def test_inverse_kinematics_holds_the_arm_angle(model: str) -> None:
         assert np.all(q >= fns.lower_rad - 1e-9) and np.all(q <= fns.upper_rad + 1e-9)
 
 
-def test_an_unreachable_pose_with_an_arm_angle_is_not_reported_reached(yumi) -> None:
+def test_an_unreachable_pose_with_an_arm_angle_is_not_reported_reached(
+    yumi: tuple[IocConfig, ArmFunctions, PointToPointOcp],
+) -> None:
     cfg, fns, ocp = yumi
     far = TcpTarget(np.array([1.5, -0.3, 0.4]))  # the YuMi reaches about 0.56 m
     assert ocp.reach_all(far, fns.natural_q_rad, arm_angle_rad=0.5) == []
@@ -85,13 +94,13 @@ def test_an_unreachable_pose_with_an_arm_angle_is_not_reported_reached(yumi) -> 
 
 
 @pytest.fixture(scope="module")
-def human_dataset(tmp_path_factory: pytest.TempPathFactory):
+def human_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Two human-model reaches (known weights) as a processed dataset."""
     cfg = IocConfig(model="human", n_knots=12)
     fns = arm_model_functions(cfg)
     ocp = prepare_ocp(fns, config=cfg)
     q0 = fns.natural_q_rad
-    motions = []
+    motions: list[OcpResult] = []
     for dq_deg in ([-20.0, 20.0, 10.0, 30.0, 0, 0, 0], [15.0, -10.0, -20.0, -25.0, 0, 0, 0]):
         end = TcpTarget.from_joints(fns, q0 + np.deg2rad(dq_deg))
         result = ocp.solve(TcpTarget.from_joints(fns, q0), end, THESIS)
@@ -100,13 +109,15 @@ def human_dataset(tmp_path_factory: pytest.TempPathFactory):
     return write_motion_dataset(tmp_path_factory.mktemp("human") / "h.mcap", motions, fns, cfg)
 
 
-def _reference(path, segment: int, cfg: IocConfig, fns):
+def _reference(path: Path, segment: int, cfg: IocConfig, fns: ArmFunctions) -> ReferenceMotion:
     return reference_from_segment(
         path, segment, config=cfg, arm_angle_reference=fns.arm_angle_reference
     )
 
 
-def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -> None:
+def test_end_seed_candidates_hold_the_reference_arm_angle(
+    yumi: tuple[IocConfig, ArmFunctions, PointToPointOcp], human_dataset: Path
+) -> None:
     cfg, fns, ocp = yumi
     ref = _reference(human_dataset, 0, cfg, fns)
     candidates = end_seed_candidates(ocp, ref, cfg)
@@ -118,6 +129,7 @@ def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -
     assert {c.seeded for c in seeded} == {"arm angle"} and seeded[0].path is None
     assert {c.seeded for c in paths} == {"arm-angle path"}
     for (q0, q1, _, _), along in zip(seeded, paths, strict=True):
+        assert q0 is not None and q1 is not None
         for q, target, psi in (
             (q0, ref.start, ref.arm_angle_rad[0]),
             (q1, ref.end, ref.arm_angle_rad[-1]),
@@ -126,6 +138,7 @@ def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -
             np.testing.assert_allclose(
                 np.array(fns.tcp_pose(q)[0]).ravel(), target.position_m, atol=1e-7
             )
+        assert along.path is not None
         s, path_q = along.path
         np.testing.assert_array_equal(s, ref.s)
         np.testing.assert_array_equal(path_q[[0, -1]], [q0, q1])
@@ -136,7 +149,8 @@ def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -
         psi_path = [_psi(fns, q) for q in path_q]
         assert np.max(np.abs(_wrapped_all(np.array(psi_path) - ref.arm_angle_rad))) < 1e-5
     # the start branches differ; the pose alone puts the elbow elsewhere
-    starts = [c[0] for c in seeded]
+    # every seeded start is an array (asserted in the loop above)
+    starts = [cast("npt.NDArray[np.float64]", c[0]) for c in seeded]
     assert all(
         np.max(np.abs(a - b)) > np.deg2rad(10.0)
         for i, a in enumerate(starts)
@@ -154,7 +168,9 @@ def test_end_seed_candidates_hold_the_reference_arm_angle(yumi, human_dataset) -
 
 
 @pytest.mark.parametrize("segment", [0, 1])
-def test_yumi_fit_to_a_human_motion_follows_its_arm_angle(yumi, human_dataset, segment) -> None:
+def test_yumi_fit_to_a_human_motion_follows_its_arm_angle(
+    yumi: tuple[IocConfig, ArmFunctions, PointToPointOcp], human_dataset: Path, segment: int
+) -> None:
     cfg, fns, ocp = yumi
     fits = {}
     for seeded in (True, False):
@@ -169,7 +185,9 @@ def test_yumi_fit_to_a_human_motion_follows_its_arm_angle(yumi, human_dataset, s
     assert good.rmse["path_mm"] < 10.0, good.rmse
 
 
-def test_branches_fit_from_each_ranked_seed_and_keep_the_best(yumi, human_dataset) -> None:
+def test_branches_fit_from_each_ranked_seed_and_keep_the_best(
+    yumi: tuple[IocConfig, ArmFunctions, PointToPointOcp], human_dataset: Path
+) -> None:
     cfg, fns, ocp = yumi
     c = dataclasses.replace(cfg, fit_max_evals=6)
     ref = _reference(human_dataset, 0, c, fns)

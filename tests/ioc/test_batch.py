@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Literal, TypedDict
 
 import numpy as np
 import pytest
@@ -42,7 +43,15 @@ CONFIG = IocConfig(
     fit_max_evals=14,
     fit_xtol_log=2e-2,
 )
-FIT = {"free": ("hand_acceleration",), "initial": START, "method": "cobyla"}
+
+
+class _FitOptions(TypedDict):
+    free: tuple[str, ...]
+    initial: dict[str, float]
+    method: Literal["bobyqa", "cobyla", "cobyla+bobyqa", "lm"]
+
+
+FIT: _FitOptions = {"free": ("hand_acceleration",), "initial": START, "method": "cobyla"}
 CONFIG_TOML = """[ioc]
 model = "human"
 n_knots = 10
@@ -88,8 +97,8 @@ def _copy(source: Path, dest: Path) -> Path:
     return dest
 
 
-def _weights(summary_or_root: object) -> dict[str, float]:
-    with Catalog(summary_or_root) as cat:  # type: ignore[arg-type]
+def _weights(summary_or_root: Path) -> dict[str, float]:
+    with Catalog(summary_or_root) as cat:
         return {
             f"{r.session}#{r.seg_index}": r.weights["hand_acceleration"]
             for r in cat.ioc_results(model="human")
@@ -100,7 +109,7 @@ def _weights(summary_or_root: object) -> dict[str, float]:
 @pytest.fixture(scope="module")
 def sequential(source: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = _copy(source, tmp_path_factory.mktemp("sequential"))
-    summary = run_batch(root, config=CONFIG, workers=1, **FIT)  # type: ignore[arg-type]
+    summary = run_batch(root, config=CONFIG, workers=1, **FIT)
     assert summary.total == 4 and summary.skipped == 0 and not summary.interrupted
     return root
 
@@ -143,7 +152,7 @@ def test_sequential_batch_recovers_weights_and_fills_the_catalog(sequential: Pat
 @pytest.mark.slow
 def test_second_run_skips_everything(sequential: Path) -> None:
     before = {p: p.stat().st_mtime_ns for p in (sequential / "ioc").rglob("*.json")}
-    summary = run_batch(sequential, config=CONFIG, workers=1, **FIT)  # type: ignore[arg-type]
+    summary = run_batch(sequential, config=CONFIG, workers=1, **FIT)
     assert summary.outcomes == () and summary.skipped == summary.total == 4
     assert {p: p.stat().st_mtime_ns for p in (sequential / "ioc").rglob("*.json")} == before
 
@@ -153,7 +162,7 @@ def test_two_local_workers_give_the_sequential_results(
     source: Path, sequential: Path, tmp_path: Path
 ) -> None:
     root = _copy(source, tmp_path)
-    summary = run_batch(root, config=CONFIG, workers=2, **FIT)  # type: ignore[arg-type]
+    summary = run_batch(root, config=CONFIG, workers=2, **FIT)
     assert len(summary.outcomes) == 4 and summary.failed == 1
     assert _weights(root) == pytest.approx(_weights(sequential), rel=1e-6)
 
@@ -175,7 +184,7 @@ def test_dask_local_cluster_gives_the_sequential_results(
             root,
             config=CONFIG,
             scheduler=cluster.scheduler_address,
-            **FIT,  # type: ignore[arg-type]
+            **FIT,
         )
     assert len(summary.outcomes) == 4 and summary.failed == 1
     failed = [o for o in summary.outcomes if o.status == "failed"]
@@ -249,7 +258,7 @@ def test_interrupted_batch_resumes_without_redoing_finished_fits(
     assert not list(root.rglob(".*.tmp"))
     mtimes = {r[3]: (root / r[3]).stat().st_mtime_ns for r in finished}
 
-    summary = run_batch(root, config=CONFIG, workers=1, **FIT)  # type: ignore[arg-type]
+    summary = run_batch(root, config=CONFIG, workers=1, **FIT)
     assert summary.skipped == len(finished)
     redone = {o.key for o in summary.outcomes}
     assert redone.isdisjoint({f"{s}#{i}" for s, i, _, _ in finished})

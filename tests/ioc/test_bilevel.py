@@ -36,6 +36,7 @@ def test_recovers_hand_acceleration_weight_from_csv_reference(tmp_path: Path) ->
     assert tuple(header) == TRAJECTORY_COLUMNS
     ref = ReferenceMotion.from_csv(csv)
     assert ref.duration_s == pytest.approx(truth.duration_s, rel=1e-6)
+    assert ref.start_rotation is not None
     np.testing.assert_allclose(ref.start_rotation, DOWN, atol=1e-6)
 
     guess = dict(THESIS, hand_acceleration=0.52 * 1.6)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
 import pytest
@@ -18,6 +19,9 @@ from armcap.ioc import (
     write_trajectory_csv,
 )
 
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, OcpResult, PointToPointOcp
+
 DOWN = np.diag([1.0, -1.0, -1.0])
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 GUESS = dict(THESIS, hand_acceleration=0.52 * 1.6)
@@ -25,8 +29,16 @@ START = TcpTarget(np.array([0.35, -0.20, 0.25]), DOWN)
 END = TcpTarget(np.array([0.30, -0.45, 0.35]), DOWN)
 
 
+class _FitOptions(TypedDict):
+    free: tuple[str, ...]
+    initial: dict[str, float]
+    method: Literal["bobyqa", "cobyla", "cobyla+bobyqa", "lm"]
+    config: IocConfig
+    starts: int
+
+
 @pytest.fixture(scope="module")
-def problem() -> tuple[object, object, ReferenceMotion]:
+def problem() -> tuple[PointToPointOcp, ArmFunctions, ReferenceMotion]:
     cfg = IocConfig(model="yumi", n_knots=8, fit_max_evals=30)
     fns = arm_model_functions(cfg)
     ocp = prepare_ocp(fns, config=cfg)
@@ -35,7 +47,9 @@ def problem() -> tuple[object, object, ReferenceMotion]:
     return ocp, fns, ReferenceMotion.from_result(truth, fns, n_samples=30)
 
 
-def test_sum_fixed_bobyqa_keeps_the_sum_and_recovers_the_ratios(problem: tuple) -> None:
+def test_sum_fixed_bobyqa_keeps_the_sum_and_recovers_the_ratios(
+    problem: tuple[PointToPointOcp, ArmFunctions, ReferenceMotion],
+) -> None:
     ocp, _, ref = problem
     fit = fit_weights(
         ocp,
@@ -59,7 +73,9 @@ def test_sum_fixed_bobyqa_keeps_the_sum_and_recovers_the_ratios(problem: tuple) 
     assert fit.rmse["path_mm"] < 1.0
 
 
-def test_sum_fixed_cobyla_uses_the_equality_constraint(problem: tuple) -> None:
+def test_sum_fixed_cobyla_uses_the_equality_constraint(
+    problem: tuple[PointToPointOcp, ArmFunctions, ReferenceMotion],
+) -> None:
     ocp, _, ref = problem
     cfg = IocConfig(model="yumi", n_knots=8, fit_max_evals=12)
     fit = fit_weights(
@@ -78,11 +94,15 @@ def test_sum_fixed_cobyla_uses_the_equality_constraint(problem: tuple) -> None:
     assert abs(fit.weights_time_one["hand_acceleration"] - 0.52) < 0.25
 
 
-def test_multi_start_keeps_the_best_start_and_is_deterministic(problem: tuple) -> None:
+def test_multi_start_keeps_the_best_start_and_is_deterministic(
+    problem: tuple[PointToPointOcp, ArmFunctions, ReferenceMotion],
+) -> None:
     ocp, _, ref = problem
     cfg = IocConfig(model="yumi", n_knots=8, fit_max_evals=10)
-    kwargs = dict(free=("hand_acceleration",), initial=GUESS, method="cobyla", config=cfg, starts=3)
-    fit = fit_weights(ocp, [ref], identifiability=False, **kwargs)  # type: ignore[arg-type]
+    kwargs: _FitOptions = dict(
+        free=("hand_acceleration",), initial=GUESS, method="cobyla", config=cfg, starts=3
+    )
+    fit = fit_weights(ocp, [ref], identifiability=False, **kwargs)
     assert len(fit.starts) == 3
     assert {k: fit.starts[0].initial[k] for k in GUESS} == pytest.approx(GUESS)
     for start in fit.starts[1:]:
@@ -96,12 +116,12 @@ def test_multi_start_keeps_the_best_start_and_is_deterministic(problem: tuple) -
     assert fit.evaluations == sum(s.evaluations for s in fit.starts)
     assert fit.message.startswith("best of 3 starts (")
     assert "within 5% of its weight ratios" in fit.message
-    again = fit_weights(ocp, [ref], identifiability=False, **kwargs)  # type: ignore[arg-type]
+    again = fit_weights(ocp, [ref], identifiability=False, **kwargs)
     assert [s.loss for s in again.starts] == losses
     assert dict(again.weights) == dict(fit.weights)
 
 
-def test_option_errors(problem: tuple) -> None:
+def test_option_errors(problem: tuple[PointToPointOcp, ArmFunctions, ReferenceMotion]) -> None:
     ocp, _, ref = problem
     with pytest.raises(ValueError, match="normalisation"):
         fit_weights(ocp, [ref], normalisation="last_fixed")  # type: ignore[arg-type]
@@ -114,7 +134,9 @@ def test_option_errors(problem: tuple) -> None:
 
 
 def test_cli_fit_normalisation_and_starts(
-    problem: tuple, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    problem: tuple[PointToPointOcp, ArmFunctions, ReferenceMotion],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     ocp, fns, _ = problem
     csv = write_trajectory_csv(ocp.solve(START, END, THESIS), fns, tmp_path / "r.csv", n_samples=30)
@@ -135,7 +157,9 @@ def test_cli_fit_normalisation_and_starts(
     assert sum(out["weights"].values()) == pytest.approx(sum(GUESS.values()), rel=1e-9)
 
 
-def test_both_warm_starts_fit_the_truth_and_primal_drops_the_duals(problem: tuple) -> None:
+def test_both_warm_starts_fit_the_truth_and_primal_drops_the_duals(
+    problem: tuple[PointToPointOcp, ArmFunctions, ReferenceMotion],
+) -> None:
     ocp, _, ref = problem
     base = IocConfig(model="yumi", n_knots=8, fit_max_evals=30)
     fits, solves = {}, {}
@@ -144,13 +168,13 @@ def test_both_warm_starts_fit_the_truth_and_primal_drops_the_duals(problem: tupl
         cfg = IocConfig(model="yumi", n_knots=8, fit_max_evals=30, fit_warm_start=warm)
         seen: list[bool] = []
 
-        def spy(*args, _seen=seen, **kwargs):
+        def spy(*args: Any, _seen: list[bool] = seen, **kwargs: Any) -> OcpResult:
             initial = kwargs.get("initial")
             if initial is not None:
                 _seen.append(initial.dual_x.size > 0)
             return original(*args, **kwargs)
 
-        ocp.solve = spy
+        ocp.solve = spy  # type: ignore[method-assign]
         try:
             fits[warm] = fit_weights(
                 ocp, [ref], free=("hand_acceleration",), initial=GUESS, method="bobyqa",

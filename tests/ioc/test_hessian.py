@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -19,9 +21,13 @@ from armcap.ioc import COST_TERMS, arm_model_functions, prepare_ocp
     ],
 )
 def test_structured_derivatives_match_casadi(
-    model: str, energy_abs: str, all_terms: bool, orientation: tuple[bool, bool], compile_c: bool
+    model: Literal["human", "yumi"],
+    energy_abs: Literal["slack", "tanh"],
+    all_terms: bool,
+    orientation: tuple[bool, bool],
+    compile_c: bool,
 ) -> None:
-    cfg = IocConfig(model=model, n_knots=5, energy_abs=energy_abs, casadi_compile=compile_c)  # type: ignore[arg-type]
+    cfg = IocConfig(model=model, n_knots=5, energy_abs=energy_abs, casadi_compile=compile_c)
     ocp = prepare_ocp(arm_model_functions(cfg), config=cfg, terms=COST_TERMS if all_terms else None)
     st = ocp._structure(*orientation)  # noqa: SLF001 - the internal NLP is what is checked
     assert st.hess_lag is not None

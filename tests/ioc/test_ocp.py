@@ -2,23 +2,36 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Literal, TypedDict
+
 import numpy as np
 import pytest
 from armcap.configs import CostWeights, IocConfig
 from armcap.ioc import COST_TERMS, TcpTarget, arm_model_functions, prepare_ocp
 
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, OcpResult, PointToPointOcp
+    from typing_extensions import Unpack
+
 DOWN = np.diag([1.0, -1.0, -1.0])  # YuMi TCP z pointing down
 
 
-def _yumi_problem(**config: object) -> tuple[object, TcpTarget, TcpTarget]:
-    cfg = IocConfig(model="yumi", n_knots=15, **config)  # type: ignore[arg-type]
+class _ConfigOptions(TypedDict, total=False):
+    energy_abs: Literal["slack", "tanh"]
+    ipopt_max_iter: int
+
+
+def _yumi_problem(
+    **config: Unpack[_ConfigOptions],
+) -> tuple[PointToPointOcp, TcpTarget, TcpTarget]:
+    cfg = IocConfig(model="yumi", n_knots=15, **config)
     ocp = prepare_ocp(arm_model_functions(cfg), config=cfg)
     start = TcpTarget(np.array([0.35, -0.20, 0.25]), DOWN)
     end = TcpTarget(np.array([0.30, -0.45, 0.35]), DOWN)
     return ocp, start, end
 
 
-def _assert_valid(result: object, start: TcpTarget, end: TcpTarget, fns: object) -> None:
+def _assert_valid(result: OcpResult, start: TcpTarget, end: TcpTarget, fns: ArmFunctions) -> None:
     r = result
     assert r.converged, r.message
     assert r.start_error_m < 1e-4 and r.end_error_m < 1e-4
@@ -37,7 +50,7 @@ def _assert_valid(result: object, start: TcpTarget, end: TcpTarget, fns: object)
     assert r.iterations > 0 and r.solve_time_s > 0.0
 
 
-def _dense_hand_acceleration(result: object, fns: object, m: int = 30) -> float:
+def _dense_hand_acceleration(result: OcpResult, fns: ArmFunctions, m: int = 30) -> float:
     """Integral of |a_tcp|^2 by dense sampling of the piecewise-quadratic joint trajectory."""
     r = result
     h = r.duration_s / (len(r.t_s) - 1)
@@ -146,7 +159,7 @@ _FAR_START_DEG = [-51.37, -32.63, 0.70, -26.30, 72.64, 44.38, -34.51]
 _FAR_END_DEG = [-46.88, -32.63, 12.14, -29.52, 102.46, 42.63, -26.97]
 
 
-def _far_reach() -> tuple[object, object, TcpTarget, TcpTarget]:
+def _far_reach() -> tuple[PointToPointOcp, ArmFunctions, TcpTarget, TcpTarget]:
     cfg = IocConfig(model="yumi")
     fns = arm_model_functions(cfg)
     start = TcpTarget.from_joints(fns, np.deg2rad(_FAR_START_DEG))

@@ -8,10 +8,16 @@ keep each inner solve short; the two fits take about 10 and 25 s of CPU.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pytest
 from armcap.configs import IocConfig
 from armcap.ioc import ReferenceMotion, TcpTarget, arm_model_functions, fit_weights, prepare_ocp
+
+if TYPE_CHECKING:
+    from armcap.ioc import PointToPointOcp
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # YuMi TCP z pointing down
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
@@ -25,11 +31,11 @@ MOTIONS = (
 
 
 @pytest.fixture(scope="module")
-def problem() -> tuple[object, list[ReferenceMotion]]:
+def problem() -> tuple[PointToPointOcp, list[ReferenceMotion]]:
     cfg = IocConfig(model="yumi", n_knots=10, fit_max_evals=150)
     fns = arm_model_functions(cfg)
     ocp = prepare_ocp(fns, config=cfg)
-    refs = []
+    refs: list[ReferenceMotion] = []
     for i, (a, b) in enumerate(MOTIONS):
         truth = ocp.solve(TcpTarget(np.array(a), DOWN), TcpTarget(np.array(b), DOWN), THESIS)
         assert truth.converged, truth.message
@@ -37,12 +43,14 @@ def problem() -> tuple[object, list[ReferenceMotion]]:
     return ocp, refs
 
 
-def _ratios(weights: object) -> dict[str, float]:
-    return {n: weights[n] / weights["time"] / THESIS[n] for n in FREE}  # type: ignore[index]
+def _ratios(weights: Mapping[str, float]) -> dict[str, float]:
+    return {n: weights[n] / weights["time"] / THESIS[n] for n in FREE}
 
 
 @pytest.mark.slow
-def test_joint_fit_of_two_motions_recovers_the_thesis_weights(problem: tuple) -> None:
+def test_joint_fit_of_two_motions_recovers_the_thesis_weights(
+    problem: tuple[PointToPointOcp, list[ReferenceMotion]],
+) -> None:
     ocp, refs = problem
     fit = fit_weights(ocp, refs, free=FREE, initial=START, method="bobyqa")
     assert fit.converged, fit.message
@@ -59,7 +67,9 @@ def test_joint_fit_of_two_motions_recovers_the_thesis_weights(problem: tuple) ->
 
 
 @pytest.mark.slow
-def test_one_motion_matches_and_names_the_undetermined_direction(problem: tuple) -> None:
+def test_one_motion_matches_and_names_the_undetermined_direction(
+    problem: tuple[PointToPointOcp, list[ReferenceMotion]],
+) -> None:
     ocp, refs = problem
     fit = fit_weights(ocp, [refs[1]], free=FREE, initial=START, method="bobyqa")
     assert fit.converged, fit.message

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import pytest
@@ -29,11 +30,14 @@ from armcap.ioc import (
     write_motion_dataset,
 )
 
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, OcpResult
+
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 
 
 @pytest.fixture(scope="module")
-def human_motion() -> tuple[IocConfig, object, object]:
+def human_motion() -> tuple[IocConfig, ArmFunctions, OcpResult]:
     cfg = IocConfig(model="human", n_knots=8, human_reference_orientation=True)
     fns = arm_model_functions(cfg)
     ocp = prepare_ocp(fns, config=cfg)
@@ -61,7 +65,9 @@ def test_body2base_per_model() -> None:
 
 @pytest.mark.parametrize("model", ["human", "yumi"])
 def test_hand_off_is_exact_on_known_transform(
-    tmp_path: Path, human_motion: tuple, model: str
+    tmp_path: Path,
+    human_motion: tuple[IocConfig, ArmFunctions, OcpResult],
+    model: Literal["human", "yumi"],
 ) -> None:
     """Model motion -> dataset (body frame, kinect frame) -> reference: the same motion."""
     cfg, fns, result = human_motion
@@ -87,6 +93,7 @@ def test_hand_off_is_exact_on_known_transform(
         # the data's model is the human arm itself: the base frame comes back exactly
         np.testing.assert_allclose(ref.tcp_positions_m, p_model, atol=1e-9)
         np.testing.assert_allclose(ref.arm_angle_rad, psi, atol=1e-9)
+        assert ref.end_rotation is not None
         np.testing.assert_allclose(ref.end_rotation, result.tcp_rotations[-1], atol=1e-9)
     else:
         # the human motion, written through the YuMi's body2base, comes back in its base frame
@@ -95,10 +102,13 @@ def test_hand_off_is_exact_on_known_transform(
             ref.tcp_positions_m, p_model, atol=1e-9
         )  # writer and reader use the same map
         assert scale == 0.8 and not np.allclose(body2base[:3, :3], np.eye(3))
+    assert ref.start_rotation is not None
     np.testing.assert_allclose(ref.start_rotation @ ref.start_rotation.T, np.eye(3), atol=1e-9)
 
 
-def test_reference_resampled_matches_truth(tmp_path: Path, human_motion: tuple) -> None:
+def test_reference_resampled_matches_truth(
+    tmp_path: Path, human_motion: tuple[IocConfig, ArmFunctions, OcpResult]
+) -> None:
     cfg, fns, result = human_motion
     path = write_motion_dataset(tmp_path / "m.mcap", [result], fns, cfg, rate_hz=60.0)
     ref = reference_from_segment(path, 0, config=cfg)
@@ -108,7 +118,9 @@ def test_reference_resampled_matches_truth(tmp_path: Path, human_motion: tuple) 
     assert np.nanmax(np.abs(ref.arm_angle_rad - truth.arm_angle_rad)) < 2e-3
 
 
-def test_left_arm_is_mirrored(tmp_path: Path, human_motion: tuple) -> None:
+def test_left_arm_is_mirrored(
+    tmp_path: Path, human_motion: tuple[IocConfig, ArmFunctions, OcpResult]
+) -> None:
     cfg, fns, result = human_motion
     right = write_motion_dataset(tmp_path / "r.mcap", [result], fns, cfg)
     ref_r = reference_from_segment(right, 0, config=cfg)
@@ -149,10 +161,13 @@ def test_left_arm_is_mirrored(tmp_path: Path, human_motion: tuple) -> None:
     ref_l = reference_from_segment(left, 0, config=cfg)
     np.testing.assert_allclose(ref_l.tcp_positions_m, ref_r.tcp_positions_m, atol=1e-9)
     np.testing.assert_allclose(ref_l.arm_angle_rad, ref_r.arm_angle_rad, atol=1e-9)
+    assert ref_l.end_rotation is not None and ref_r.end_rotation is not None
     np.testing.assert_allclose(ref_l.end_rotation, ref_r.end_rotation, atol=1e-9)
 
 
-def test_segment_errors(tmp_path: Path, human_motion: tuple) -> None:
+def test_segment_errors(
+    tmp_path: Path, human_motion: tuple[IocConfig, ArmFunctions, OcpResult]
+) -> None:
     cfg, fns, result = human_motion
     path = write_motion_dataset(tmp_path / "m.mcap", [result], fns, cfg)
     with pytest.raises(

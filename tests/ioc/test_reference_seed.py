@@ -33,6 +33,7 @@ def test_csv_reference_carries_the_end_joint_angles_and_the_fit_starts(tmp_path:
     path = tmp_path / "reach.csv"
     write_trajectory_csv(truth, fns, path)
     ref = ReferenceMotion.from_csv(path)
+    assert ref.q_start_rad is not None and ref.q_end_rad is not None
     np.testing.assert_allclose(ref.q_start_rad, truth.q_rad[0], atol=1e-8)
     np.testing.assert_allclose(ref.q_end_rad, truth.q_rad[-1], atol=1e-8)
     assert ref.start_rotation is not None  # the full pose is a target now

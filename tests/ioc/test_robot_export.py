@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from armcap.configs import IocConfig
 from armcap.ioc import (
@@ -28,6 +31,9 @@ from armcap.ioc import (
     write_rapid_module,
 )
 
+if TYPE_CHECKING:
+    from armcap.ioc import ArmFunctions, JointTrajectory, OcpResult
+
 DOWN = np.diag([1.0, -1.0, -1.0])
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 _TARGET = re.compile(r"CONST jointtarget (\w+) := \[\[([^\]]*)\],\[([^\]]*)\]\];")
@@ -35,7 +41,7 @@ _MOVE = re.compile(r"MoveAbsJ (\w+), (v\d+)(?: \\T:=([0-9.]+))?, (\w+), (\w+);")
 
 
 @pytest.fixture(scope="module")
-def solved() -> tuple[object, object, object]:
+def solved() -> tuple[IocConfig, ArmFunctions, OcpResult]:
     cfg = IocConfig(model="yumi", n_knots=10)
     fns = arm_model_functions(cfg)
     ocp = prepare_ocp(fns, config=cfg)
@@ -46,8 +52,10 @@ def solved() -> tuple[object, object, object]:
     return cfg, fns, result
 
 
-def _parse_rapid(text: str) -> tuple[dict[str, np.ndarray], list[tuple[str, ...]]]:
-    targets = {}
+def _parse_rapid(
+    text: str,
+) -> tuple[dict[str, npt.NDArray[np.float64]], list[tuple[str, ...]]]:
+    targets: dict[str, npt.NDArray[np.float64]] = {}
     for name, rob, ext in _TARGET.findall(text):
         targets[name] = np.array([float(v) for v in rob.split(",") + ext.split(",")])
     return targets, _MOVE.findall(text)
@@ -63,7 +71,9 @@ def test_jointtarget_fields_follow_abb_axes() -> None:
         jointtargets_deg(np.zeros((3, 6)))
 
 
-def test_rapid_module_replays_the_optimal_knots(solved: tuple, tmp_path: Path) -> None:
+def test_rapid_module_replays_the_optimal_knots(
+    solved: tuple[IocConfig, ArmFunctions, OcpResult], tmp_path: Path
+) -> None:
     cfg, fns, result = solved
     path = write_rapid_module(
         tmp_path / "reach.mod",
@@ -107,7 +117,9 @@ def test_rapid_module_errors() -> None:
         rapid_module(t, q, zone="z-1")
 
 
-def test_baselines_share_endpoints_and_follow_their_geometry(solved: tuple) -> None:
+def test_baselines_share_endpoints_and_follow_their_geometry(
+    solved: tuple[IocConfig, ArmFunctions, OcpResult],
+) -> None:
     cfg, fns, result = solved
     q0, q1, duration = result.q_rad[0], result.q_rad[-1], result.duration_s
     t = np.linspace(0.0, duration, 41)
@@ -134,7 +146,9 @@ def test_baselines_share_endpoints_and_follow_their_geometry(solved: tuple) -> N
         joint_linear_motion(q0, q1, duration, t, profile="trapezoid")  # type: ignore[arg-type]
 
 
-def test_cost_terms_of_the_optimum_equal_the_solver_and_beat_the_baselines(solved: tuple) -> None:
+def test_cost_terms_of_the_optimum_equal_the_solver_and_beat_the_baselines(
+    solved: tuple[IocConfig, ArmFunctions, OcpResult],
+) -> None:
     cfg, fns, result = solved
     knots = optimal_motion(result, result.t_s)
     terms = trajectory_cost_terms(fns, knots, quadrature_points=cfg.quadrature_points)
@@ -142,7 +156,7 @@ def test_cost_terms_of_the_optimum_equal_the_solver_and_beat_the_baselines(solve
         assert terms[name] == pytest.approx(value, rel=1e-6, abs=1e-9), name
     q0, q1, duration = result.q_rad[0], result.q_rad[-1], result.duration_s
     dense = np.linspace(0.0, duration, 201)
-    makers = {
+    makers: dict[str, Callable[[npt.NDArray[np.float64]], JointTrajectory]] = {
         "optimal": lambda t: optimal_motion(result, t),
         "movej": lambda t: joint_linear_motion(q0, q1, duration, t),
         "movel": lambda t: cartesian_linear_motion(fns, q0, q1, duration, t),
@@ -163,7 +177,9 @@ def test_cost_terms_of_the_optimum_equal_the_solver_and_beat_the_baselines(solve
     assert len(table.splitlines()) == 4 and "movel" in table
 
 
-def test_baseline_csv_reads_back_as_a_reference(solved: tuple, tmp_path: Path) -> None:
+def test_baseline_csv_reads_back_as_a_reference(
+    solved: tuple[IocConfig, ArmFunctions, OcpResult], tmp_path: Path
+) -> None:
     cfg, fns, result = solved
     movel = cartesian_linear_motion(
         fns, result.q_rad[0], result.q_rad[-1], 1.0, result.t_s / result.duration_s
@@ -173,5 +189,6 @@ def test_baseline_csv_reads_back_as_a_reference(solved: tuple, tmp_path: Path) -
     ref = ReferenceMotion.from_csv(path)
     assert ref.duration_s == pytest.approx(1.0)
     np.testing.assert_allclose(ref.tcp_positions_m[-1], result.tcp_positions_m[-1], atol=1e-7)
+    assert ref.end_rotation is not None
     np.testing.assert_allclose(ref.end_rotation, result.tcp_rotations[-1], atol=1e-6)
     assert np.all(np.isfinite(ref.arm_angle_rad))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import pytest
@@ -17,6 +18,9 @@ from armcap.ioc import (
 )
 from armcap.ioc._sensitivity import log_weight_jacobian, residual_function
 
+if TYPE_CHECKING:
+    from armcap.ioc import PointToPointOcp
+
 DOWN = np.diag([1.0, -1.0, -1.0])
 THESIS = {"time": 1.0, "energy": 0.02, "geodesic": 0.97, "hand_acceleration": 0.52}
 FAR = {"time": 1.0, "energy": 0.02 * 1.3, "geodesic": 0.97 * 0.8, "hand_acceleration": 0.65}
@@ -26,7 +30,7 @@ FREE = ("energy", "geodesic", "hand_acceleration")
 
 
 @pytest.fixture(scope="module")
-def problem() -> tuple[object, ReferenceMotion]:
+def problem() -> tuple[PointToPointOcp, ReferenceMotion]:
     cfg = IocConfig(model="yumi", n_knots=10, ipopt_tol=1e-10)
     ocp = prepare_ocp(arm_model_functions(cfg), config=cfg)
     truth = ocp.solve(START, END, THESIS)
@@ -34,7 +38,9 @@ def problem() -> tuple[object, ReferenceMotion]:
     return ocp, ReferenceMotion.from_result(truth, ocp.functions, n_samples=40)
 
 
-def test_residual_jacobian_matches_central_differences_of_solves(problem: tuple) -> None:
+def test_residual_jacobian_matches_central_differences_of_solves(
+    problem: tuple[PointToPointOcp, ReferenceMotion],
+) -> None:
     ocp, ref = problem
     cfg = ocp.config
     at = ocp.solve(START, END, FAR)
@@ -62,7 +68,8 @@ def test_residual_jacobian_matches_central_differences_of_solves(problem: tuple)
 
 @pytest.mark.parametrize("normalisation", ["first_fixed", "sum_fixed"])
 def test_lm_recovers_three_weights_in_fewer_evaluations_than_bobyqa(
-    problem: tuple, normalisation: str
+    problem: tuple[PointToPointOcp, ReferenceMotion],
+    normalisation: Literal["first_fixed", "sum_fixed"],
 ) -> None:
     ocp, ref = problem
     fits = {
@@ -72,7 +79,7 @@ def test_lm_recovers_three_weights_in_fewer_evaluations_than_bobyqa(
             free=FREE,
             initial=FAR,
             method=method,
-            normalisation=normalisation,  # type: ignore[arg-type]
+            normalisation=normalisation,
         )
         for method in ("lm", "bobyqa")
     }
@@ -105,7 +112,9 @@ def test_lm_recovers_three_weights_in_fewer_evaluations_than_bobyqa(
     assert lm.identifiability.determined == bobyqa.identifiability.determined
 
 
-def test_an_unknown_upper_level_method_is_a_clear_error(problem: tuple) -> None:
+def test_an_unknown_upper_level_method_is_a_clear_error(
+    problem: tuple[PointToPointOcp, ReferenceMotion],
+) -> None:
     ocp, ref = problem
     with pytest.raises(ValueError, match="method: expected one of"):
         fit_weights(ocp, [ref], method="newton")  # type: ignore[arg-type]
