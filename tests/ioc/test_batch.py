@@ -212,6 +212,12 @@ def test_interrupted_batch_resumes_without_redoing_finished_fits(
     source: Path, sequential: Path, tmp_path: Path
 ) -> None:
     root = _copy(source, tmp_path / "root")
+    # two more copies of s1's two reaches: 8 fits, so that several are still to come when
+    # the first one lands and the interrupt cannot arrive after the last (a loaded machine)
+    for extra in ("s4", "s5"):
+        (root / extra).mkdir()
+        shutil.copy2(root / "s1" / "reach.mcap", root / extra / "reach.mcap")
+    n_fits = 8
     cfg = tmp_path / "ioc.toml"
     cfg.write_text(CONFIG_TOML)
     cmd = [
@@ -252,7 +258,7 @@ def test_interrupted_batch_resumes_without_redoing_finished_fits(
     assert proc.returncode == 130, (out, err)
     assert "run the same command again to resume" in err
     finished = _rows(root)
-    assert 1 <= len(finished) < 4
+    assert 1 <= len(finished) < n_fits
     for *_, result_path in finished:
         assert (root / result_path).is_file()  # every catalogued fit has its files
     assert not list(root.rglob(".*.tmp"))
@@ -263,8 +269,11 @@ def test_interrupted_batch_resumes_without_redoing_finished_fits(
     redone = {o.key for o in summary.outcomes}
     assert redone.isdisjoint({f"{s}#{i}" for s, i, _, _ in finished})
     assert {r[3]: (root / r[3]).stat().st_mtime_ns for r in finished} == mtimes
-    assert len(_rows(root)) == 4
-    assert _weights(root) == pytest.approx(_weights(sequential), rel=1e-6)
+    assert len(_rows(root)) == n_fits
+    weights, expected = _weights(root), _weights(sequential)
+    for extra in ("s4", "s5"):  # the copies' fits are s1's
+        expected.update({k.replace("s1", extra, 1): v for k, v in expected.items() if "s1" in k})
+    assert weights == pytest.approx(expected, rel=1e-6)
 
 
 def test_exception_while_fitting_is_a_failed_result() -> None:
