@@ -161,7 +161,7 @@ def _compress_codes(text: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     from ._lzstring_kernels import lzw_parse  # numba: imported when first compressing
 
     units = np.frombuffer(text.encode("utf-32-le", "surrogatepass"), dtype="<u4")
-    return lzw_parse(units)  # type: ignore[no-any-return]
+    return lzw_parse(units)
 
 
 def _bit_length(values: np.ndarray) -> np.ndarray:

@@ -12,9 +12,12 @@ half of them full).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 __all__ = ["lzw_parse"]
+
+IntArray = npt.NDArray[np.int64]
 
 _jit = njit(cache=True, nogil=True, error_model="numpy")
 
@@ -29,7 +32,7 @@ def _slot(key: np.int64, mask: np.int64) -> np.int64:
 
 
 @_jit
-def _find(table, key, mask):  # type: ignore[no-untyped-def]
+def _find(table: IntArray, key: np.int64, mask: np.int64) -> np.int64:
     """The slot of ``key``, or the empty slot where it would go (linear probing)."""
     i = _slot(key, mask)
     while table[i, 0] != -1 and table[i, 0] != key:
@@ -38,7 +41,7 @@ def _find(table, key, mask):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _grown(table):  # type: ignore[no-untyped-def]
+def _grown(table: IntArray) -> IntArray:
     """The table at twice the size, every entry re-inserted."""
     cap = 2 * table.shape[0]
     mask = np.int64(cap - 1)
@@ -52,7 +55,7 @@ def _grown(table):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def lzw_parse(units):  # type: ignore[no-untyped-def]
+def lzw_parse(units: npt.NDArray[np.uint32]) -> tuple[IntArray, IntArray, IntArray]:
     """The LZW parse of ``units`` (uint32 code units below 2**16, at least one) in
     lz-string's order.
 
