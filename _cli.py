@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
@@ -204,7 +205,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     handler: Handler = args.handler
     try:
-        return handler(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_printer(f"armcap {args.command}")
+            return handler(args)
     except StageNotAvailableError as exc:
         print(f"armcap {args.command}: {exc}", file=sys.stderr)
         return 3
@@ -222,6 +225,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # the machine said no (a folder that is a file, permissions, ...)
         print(f"armcap {args.command}: error: {_os_error_text(exc)}", file=sys.stderr)
         return 2
+
+
+def _warning_printer(prefix: str) -> Callable[..., None]:
+    """``warnings.showwarning`` for the CLI: one line, ``<prefix>: warning: <message>``.
+
+    armcap's warnings name their file, frame and field themselves; Python's default
+    format would add the library's source path and line instead. Other libraries'
+    warnings keep their category's name.
+    """
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: Any = None,
+        line: str | None = None,
+    ) -> None:
+        ours = category.__module__.split(".")[0] == "armcap"
+        kind = "" if ours else f"{category.__name__}: "
+        print(f"{prefix}: warning: {kind}{message}", file=sys.stderr if file is None else file)
+
+    return show
 
 
 def _os_error_text(exc: OSError) -> str:

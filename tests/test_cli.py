@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -62,6 +63,27 @@ def test_bad_config_is_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFixt
     assert code == 2
     assert "bad.toml" in err and "unknown key 'synthetic.duration'" in err
     assert "Traceback" not in err
+
+
+def test_a_warning_is_one_line_naming_the_file_and_line(
+    data_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: Python's format, "<the library's source path>:295: SkippedFramesWarning:
+    # ..." and then that source line ("  for frame in frames:").
+    lines = (data_dir / "kinect-csv" / "Ges01_wavehand.csv").read_text().splitlines()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join([*lines[:40], "1,2,3", *lines[40:80]]) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")  # pytest makes warnings errors
+        code = main(["capture", "--kinect", str(bad), "--out", str(tmp_path / "raw.mcap")])
+    err_lines = capsys.readouterr().err.splitlines()
+    assert code == 0
+    warned = [line for line in err_lines if "warning" in line]
+    assert len(warned) == 1, err_lines
+    assert warned[0].startswith(f"armcap capture: warning: {bad}: skipped 1 malformed record")
+    assert "line 41" in warned[0]
+    assert not any(line.startswith(" ") and "frame" in line for line in err_lines)
+    assert "_recorder.py" not in "\n".join(err_lines)
 
 
 @pytest.mark.parametrize(
