@@ -513,7 +513,12 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     found = segment_motions(
         times, positions, config=config, sigma_m=sigma_m, rejected=rejected, **joint_fit
     )
-    records = [SegmentRecord(m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s) for m in found]
+    records = [
+        SegmentRecord(
+            m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s, m.start_sigma_s, m.end_sigma_s
+        )
+        for m in found
+    ]
     out = write_segments(path, records, out_path)
 
     # which sensor saw the hand at each boundary (a processed file's Leap flags)
@@ -522,9 +527,12 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     def as_json(m: Any, k: int | None = None) -> dict[str, Any]:
         entry = {**dataclasses.asdict(m), "duration_s": m.duration_s}
         if fractions is not None and k is not None:
-            start_f, end_f = jsonable(fractions[k].tolist())
+            start_f, end_f = fractions[k].tolist()
             entry["start_leap_fraction"], entry["end_leap_fraction"] = start_f, end_f
-        return entry
+        return dict(jsonable(entry))
+
+    def plus_minus(sigma_s: float) -> str:
+        return f" ±{1e3 * sigma_s:.0f} ms" if np.isfinite(sigma_s) else ""
 
     row = {
         "file": out.path,
@@ -543,9 +551,9 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             kinect_only += len(ends)
             note = f"; {' and '.join(ends)}: Kinect only" if ends else ""
         print(
-            f"  {m.index:3d}  {(m.start_ns - start) / 1e9:9.3f} s .. "
-            f"{(m.end_ns - start) / 1e9:9.3f} s  ({m.duration_s:.3f} s, peak "
-            f"{m.peak_speed_m_s:.3f} m/s, {100 * m.distance_m:.1f} cm{note})"
+            f"  {m.index:3d}  {(m.start_ns - start) / 1e9:9.3f} s{plus_minus(m.start_sigma_s)} .. "
+            f"{(m.end_ns - start) / 1e9:9.3f} s{plus_minus(m.end_sigma_s)}  ({m.duration_s:.3f} s, "
+            f"peak {m.peak_speed_m_s:.3f} m/s, {100 * m.distance_m:.1f} cm{note})"
         )
     if kinect_only:
         print(

@@ -13,7 +13,9 @@ Each output gains an ``armcap.curation`` metadata record saying what was done.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
+import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +29,7 @@ from ._atomic import atomic_output as _atomic_output
 from ._errors import DatasetError
 from ._info import DatasetInfo, check_dataset_path
 from ._reader import DatasetReader
-from ._schemas import Segment
+from ._schemas import Segment, segment_sigma_s
 from ._topics import METADATA_SESSION, PROFILE, TOPIC_CALIBRATION, TOPIC_SEGMENTS, TOPIC_SESSION
 
 __all__ = [
@@ -78,6 +80,9 @@ class SegmentRecord:
         On the file's ``log_time`` base.
     label : str
     peak_speed_m_s : float
+    start_sigma_s, end_sigma_s : float
+        Standard errors of the start and end (seconds, from the segmentation's fit);
+        NaN where not known.
     """
 
     index: int
@@ -85,6 +90,8 @@ class SegmentRecord:
     end_ns: int
     label: str = ""
     peak_speed_m_s: float = float("nan")
+    start_sigma_s: float = float("nan")
+    end_sigma_s: float = float("nan")
 
 
 # -- writing ----------------------------------------------------------------------------
@@ -169,12 +176,18 @@ def _attachments(path: Path) -> list[tuple[str, str, bytes, int]]:
 
 
 def _segment_message(seg: SegmentRecord) -> bytes:
+    sigmas = {
+        name: value
+        for name, value in (("start_sigma_s", seg.start_sigma_s), ("end_sigma_s", seg.end_sigma_s))
+        if math.isfinite(value)
+    }
     msg = Segment(
         index=seg.index,
         start_ns=seg.start_ns,
         end_ns=seg.end_ns,
         label=seg.label,
         peak_speed_m_s=seg.peak_speed_m_s,
+        **sigmas,
     )
     return bytes(msg.SerializeToString())
 
@@ -230,6 +243,8 @@ def read_segments(path: str | Path) -> tuple[SegmentRecord, ...]:
                 int(m.message.end_ns),
                 str(m.message.label),
                 float(m.message.peak_speed_m_s),
+                segment_sigma_s(m.message, "start_sigma_s"),
+                segment_sigma_s(m.message, "end_sigma_s"),
             )
             for m in reader.messages(TOPIC_SEGMENTS)
         ]
@@ -279,10 +294,7 @@ def _copy_window(
                     if (start_ns is None or s.start_ns >= start_ns)
                     and (end_ns is None or s.end_ns <= end_ns)
                 ]
-                segments = [
-                    SegmentRecord(i, s.start_ns, s.end_ns, s.label, s.peak_speed_m_s)
-                    for i, s in enumerate(segments)
-                ]
+                segments = [dataclasses.replace(s, index=i) for i, s in enumerate(segments)]
             _write_segments(copier, str(src), segments)
             copier.finish()
     return dataset_info(out)
@@ -380,7 +392,7 @@ def split(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
             out,
             start_ns=seg.start_ns,
             end_ns=seg.end_ns,
-            segments=[SegmentRecord(0, seg.start_ns, seg.end_ns, seg.label, seg.peak_speed_m_s)],
+            segments=[dataclasses.replace(seg, index=0)],
             curation={
                 "operation": "split",
                 "source": src.name,
@@ -400,10 +412,7 @@ def write_segments(
     """Replace the ``/segments`` records of a file (in place unless ``out`` is given)."""
     src = check_dataset_path(path)
     ordered = sorted(segments, key=lambda s: s.start_ns)
-    renumbered = [
-        SegmentRecord(i, s.start_ns, s.end_ns, s.label, s.peak_speed_m_s)
-        for i, s in enumerate(ordered)
-    ]
+    renumbered = [dataclasses.replace(s, index=i) for i, s in enumerate(ordered)]
     return _copy_window(
         src,
         Path(out) if out is not None else src,
@@ -570,10 +579,7 @@ def merge(paths: Sequence[str | Path], out: str | Path, *, force: bool = False) 
             _write_segments(
                 copier,
                 str(out_path),
-                [
-                    SegmentRecord(i, s.start_ns, s.end_ns, s.label, s.peak_speed_m_s)
-                    for i, s in enumerate(unique)
-                ],
+                [dataclasses.replace(s, index=i) for i, s in enumerate(unique)],
             )
             copier.finish()
     finally:

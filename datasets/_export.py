@@ -20,6 +20,7 @@ import numpy as np
 from ._atomic import atomic_output as _atomic_output
 from ._errors import DatasetError
 from ._reader import DatasetReader
+from ._schemas import segment_sigma_s
 from ._skeleton import KINECT_JOINT_NAMES, LEAP_FINGER_NAMES
 from ._topics import (
     METADATA_SESSION,
@@ -138,6 +139,8 @@ def _segment_row(m: Any) -> dict[str, Any]:
         "end_ns": m.end_ns,
         "label": m.label,
         "peak_speed_m_s": m.peak_speed_m_s,
+        "start_sigma_s": segment_sigma_s(m, "start_sigma_s"),
+        "end_sigma_s": segment_sigma_s(m, "end_sigma_s"),
     }
 
 

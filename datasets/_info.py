@@ -11,8 +11,10 @@ from typing import Any
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 
+from ..configs import jsonable
 from ._errors import CorruptDatasetError, DatasetError
 from ._scan import ScanDamage, scan_records
+from ._schemas import segment_sigma_s
 from ._topics import METADATA_SESSION
 
 __all__ = [
@@ -332,6 +334,10 @@ def dataset_details(info: DatasetInfo) -> dict[str, Any]:
                         "duration_s": (msg.end_ns - msg.start_ns) / 1e9,
                         "label": str(msg.label),
                         "peak_speed_m_s": None if peak != peak else peak,
+                        **{
+                            name: jsonable(segment_sigma_s(msg, name))
+                            for name in ("start_sigma_s", "end_sigma_s")
+                        },
                     }
                 )
             elif out["calibration"] is None:

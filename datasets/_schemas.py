@@ -26,7 +26,9 @@ Messages (package ``armcap.v1``):
 - ``Tcp``: ``time_ns``, ``position_m`` (3,) and ``quat_wxyz`` (4,) in the body frame,
   ``valid``.
 - ``ArmAngle``: ``time_ns``, ``arm_angle_rad``, ``valid``, ``reference`` ("human"/"yumi").
-- ``Segment``: ``index``, ``start_ns``, ``end_ns``, ``label``, ``peak_speed_m_s``.
+- ``Segment``: ``index``, ``start_ns``, ``end_ns``, ``label``, ``peak_speed_m_s`` and
+  optional ``start_sigma_s``, ``end_sigma_s`` (the boundaries' standard errors, seconds;
+  absent where not known, e.g. in files written before 2026-12-13).
 - ``Calibration``: ``leap2kinect`` (4, 4), ``clock_offset_ns`` (leap device clock +
   offset = kinect device clock), ``rms_error_m``, ``toml``.
 - ``SessionInfo``: ``entries`` (key/value strings), a copy of the session metadata.
@@ -50,6 +52,7 @@ __all__ = [
     "LeapHand",
     "Segment",
     "SessionInfo",
+    "segment_sigma_s",
     "Tcp",
     "file_descriptor_set",
 ]
@@ -164,6 +167,8 @@ _MESSAGES: tuple[tuple[str, tuple[tuple[str, str, str], ...]], ...] = (
             ("end_ns", "int64", ""),
             ("label", "string", ""),
             ("peak_speed_m_s", "double", ""),
+            ("start_sigma_s", "double", "optional"),
+            ("end_sigma_s", "double", "optional"),
         ),
     ),
     (
@@ -249,3 +254,8 @@ def file_descriptor_set(message_class: Any) -> descriptor_pb2.FileDescriptorSet:
 
     add(message_class.DESCRIPTOR.file)
     return fds
+
+
+def segment_sigma_s(msg: Any, field: str) -> float:
+    """A ``Segment`` message's optional standard error ``field`` (s); NaN if absent."""
+    return float(getattr(msg, field)) if msg.HasField(field) else float("nan")

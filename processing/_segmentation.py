@@ -1,6 +1,6 @@
 """Point-to-point (rest-to-rest) motion segmentation from the TCP speed.
 
-Three steps, all over whole-session arrays:
+Three steps, all over whole-session arrays, and the boundaries' standard errors:
 
 1. **Speed.** The positions are put on a uniform grid at the median frame period (gaps up
    to ``segment_max_gap_s`` interpolated, longer ones left NaN) and differentiated with a
@@ -67,6 +67,16 @@ Three steps, all over whole-session arrays:
    only estimates, stays ~5 mm off where only the Kinect saw the arm while hand and wrist
    go centimetres off, and keeps its weight there). The points' errors are treated as
    independent.
+
+4. **Standard errors.** Each refined start and end gets one (``MotionSegment.start_sigma_s``,
+   ``end_sigma_s``): the covariance of ``(t0, t1)`` is ``2 σ² H⁻¹``, with ``H`` the Hessian
+   of the fit's final cost (central differences; the path solved for at every ``(t0, t1)``,
+   so this is the profile likelihood's curvature, the bend prior included) and ``σ²`` the
+   TCP's pause noise per coordinate times the frames that count as one sample
+   (``segment_noise_correlation_s``). Measured on seeds 0-95 (2496 boundaries, the CLI's
+   fit): median 9.7 ms; the errors over their standard errors have median |z| 0.67 (a
+   normal's), |z| > 2 for 6.7 % (4.6) and > 3 for 1.2 % (0.27): right in the bulk, heavier
+   tails. The model's own error is not in it (noise-free data: 0).
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
@@ -258,6 +268,10 @@ class MotionSegment:
         Largest smoothed TCP speed inside the motion.
     distance_m : float
         Straight-line TCP displacement from start to end.
+    start_sigma_s, end_sigma_s : float
+        Standard errors of ``start_ns`` and ``end_ns`` (seconds) from the refinement's
+        fit (the noise's part; step 4 of the module docstring); NaN where it was not
+        refined.
     """
 
     index: int
@@ -265,6 +279,8 @@ class MotionSegment:
     end_ns: int
     peak_speed_m_s: float
     distance_m: float
+    start_sigma_s: float = float("nan")
+    end_sigma_s: float = float("nan")
 
     @property
     def duration_s(self) -> float:
@@ -832,8 +848,10 @@ def _refine(
     huber_m: FloatArray,
     weight: FloatArray,
     scale: FloatArray,
-) -> tuple[float, float]:
-    """Start and end of the best-fitting rest-to-rest model near ``(start_s, end_s)``.
+    variance_m2: float,
+) -> tuple[float, float, float, float]:
+    """Start and end of the best-fitting rest-to-rest model near ``(start_s, end_s)``,
+    and their standard errors.
 
     ``p_m`` (n, k, 3) holds ``k`` points of the arm (NaN-free; entries of weight 0 are
     ignored), fitted jointly: one ``(t0, t1)``, a path per point. Robust: iteratively
@@ -862,7 +880,43 @@ def _refine(
         limit = huber_m[None, :] * scale
         weights = weight * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
         window_s = min(window_s, 4 * dt_s)  # later passes stay near the first answer
-    return b0, b1
+    sd0, sd1 = _boundary_errors(t_s, p_m, b0, b1, dt_s, bend_weight, weights, variance_m2)
+    return b0, b1, sd0, sd1
+
+
+def _boundary_errors(
+    t_s: FloatArray,
+    p_m: FloatArray,
+    b0: float,
+    b1: float,
+    dt_s: float,
+    bend_weight: FloatArray,
+    weights: FloatArray,
+    variance_m2: float,
+) -> tuple[float, float]:
+    """Standard errors (s) of the fitted start and end from the curvature of the fit's
+    cost there (the path solved for at every ``(t0, t1)``: the profile likelihood).
+
+    The cost is the weighted residual sum of squares in units of a per-coordinate noise
+    variance ``variance_m2`` (weight 1), so the covariance of ``(t0, t1)`` is
+    ``2 variance_m2 H⁻¹`` with ``H`` the cost's Hessian (central differences, step a
+    quarter frame). NaN where the cost is not convex there.
+    """
+    h = dt_s / 4.0
+    d0 = np.array([-1, 0, 1, -1, 1, -1, 0, 1, 0], float) * h
+    d1 = np.array([-1, -1, -1, 1, 1, 0, 0, 0, 1], float) * h
+    # (-,-) (0,-) (+,-) (-,+) (+,+) (-,0) (0,0) (+,0) (0,+)
+    c = _fit(t_s, p_m, b0 + d0, b1 + d1, bend_weight, weights)[0]
+    mm, zm, pm, mp, pp, m0, z0, p0, zp = c
+    h00 = (p0 - 2 * z0 + m0) / h**2
+    h11 = (zp - 2 * z0 + zm) / h**2
+    h01 = (pp - pm - mp + mm) / (4 * h**2)
+    det = h00 * h11 - h01**2
+    if not (h00 > 0 and h11 > 0 and det > 0):
+        return float("nan"), float("nan")
+    var0 = 2.0 * variance_m2 * h11 / det
+    var1 = 2.0 * variance_m2 * h00 / det
+    return float(np.sqrt(var0)), float(np.sqrt(var1))
 
 
 def segment_motions(
@@ -1004,7 +1058,8 @@ def segment_motions(
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
     huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
     paths = _point_speeds(times, points, speed, config)
-    kept: list[tuple[float, float, float, float, float]] = []  # start_s, end_s, peak, lo, hi
+    # start_s, end_s, peak, lo, hi, and the boundaries' standard errors
+    kept: list[tuple[float, float, float, float, float, float, float]] = []
     for i, (a, b) in enumerate(merged):
         peak = float(np.nanmax(speed[a : b + 1]))
         # The first guess: where a minimum-jerk motion with this peak speed, at this
@@ -1026,7 +1081,7 @@ def segment_motions(
             sel = points_valid.any(axis=1) & (t_all_s >= lo) & (t_all_s <= hi)
             path_m = np.maximum(np.nansum(paths[a : b + 1], axis=0) * grid_dt_s, 1e-3)
             bend_weight = ref_m2 * correlated / (config.segment_bend_prior * path_m) ** 2
-            start_s, end_s = _refine(
+            start_s, end_s, sd0, sd1 = _refine(
                 t_all_s[sel],
                 filled[sel],
                 start_s,
@@ -1037,17 +1092,20 @@ def segment_motions(
                 huber_m=huber_m,
                 weight=weight[sel],
                 scale=points_scale[sel],
+                variance_m2=ref_m2 * correlated,
             )
+        else:
+            sd0 = sd1 = float("nan")
         prev_end = kept[-1][1] if kept else 0.0
         start_s = max(start_s, prev_end, lo, 0.0)
         end_s = min(end_s, hi, float(t_all_s[-1]))
         pause_s = config.segment_min_pause_s
         if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
             continue
-        kept.append((start_s, end_s, peak, lo, hi))
+        kept.append((start_s, end_s, peak, lo, hi, sd0, sd1))
 
     out: list[MotionSegment] = []
-    for start_s, end_s, peak, lo, hi in kept:
+    for start_s, end_s, peak, lo, hi, sd0, sd1 in kept:
         if end_s - start_s < config.segment_min_duration_s:
             continue
         start_ns = int(times[0] + round(start_s * 1e9))
@@ -1069,7 +1127,7 @@ def segment_motions(
                     if rejected is not None:
                         rejected.append(MotionSegment(-1, start_ns, end_ns, peak, distance))
                     continue
-        out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance))
+        out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance, sd0, sd1))
     return tuple(out)
 
 

@@ -18,7 +18,8 @@ slow reach leaves rest with its position growing like ``(t - t0)³``, so a milli
 error hides tens of milliseconds of its start or end; and the floor of the CLI's joint fit
 (``true-arm+white``): the true TCP, elbow, wrist, hand and TCP axes, each with white
 Gaussian noise of the RMS error (3-D) that its processed counterpart has in that seed,
-fitted jointly with uniform weights.
+fitted jointly with uniform weights. Last, how the ``processed`` row's boundary errors
+compare with their standard errors (``MotionSegment.start_sigma_s``, ``end_sigma_s``).
 """
 
 from __future__ import annotations
@@ -95,19 +96,26 @@ def processed(
     return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra, axes, true_arm
 
 
-def errors_ms(found: Sequence[MotionSegment], truth_ns: FloatArray) -> tuple[FloatArray, int]:
-    """Per true reach (start, end) error of the first overlapping segment; NaN if missed."""
+def errors_ms(
+    found: Sequence[MotionSegment], truth_ns: FloatArray
+) -> tuple[FloatArray, int, FloatArray]:
+    """Per true reach (start, end) error of the first overlapping segment and its standard
+    errors (ms; NaN if missed), and the count of segments that overlap no reach."""
     spans = [(s.start_ns, s.end_ns) for s in found]
     out: list[tuple[float, float]] = []
+    sigma: list[tuple[float, float]] = []
     used: set[int] = set()
     for a, b in truth_ns:
         hits = [i for i, (x, y) in enumerate(spans) if x < b and y > a]
         if not hits:
             out.append((np.nan, np.nan))
+            sigma.append((np.nan, np.nan))
             continue
         used.add(hits[0])
         out.append(((spans[hits[0]][0] - a) / 1e6, (spans[hits[0]][1] - b) / 1e6))
-    return np.array(out), len(spans) - len(used)
+        seg = found[hits[0]]
+        sigma.append((1e3 * seg.start_sigma_s, 1e3 * seg.end_sigma_s))
+    return np.array(out), len(spans) - len(used), np.array(sigma)
 
 
 NAMES = (
@@ -124,8 +132,11 @@ NAMES = (
 WHITE_NOISE_M = 1e-3
 
 
-def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[FloatArray, int, int]]]:
-    """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra)."""
+def run_seed(
+    seed: int,
+) -> tuple[list[str], dict[str, tuple[FloatArray, int, int]], FloatArray]:
+    """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra);
+    and the ``processed`` row's errors over their standard errors."""
     config = DatasetConfig()
     times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes, true_arm = processed(
         seed
@@ -157,14 +168,17 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[FloatArray, int, int
     rmse_of = {name: 1e3 * WHITE_NOISE_M if name == "true+1mm" else rmse_mm for name in NAMES}
     rmse_of["true"] = 0.0
     lines: list[str] = []
+    z: FloatArray = np.zeros(0)
     out: dict[str, tuple[FloatArray, int, int]] = {}
     for name, positions, sigma, kwargs in runs:
         t0 = time.process_time()
         found = segment_motions(times, positions, config=config, sigma_m=sigma, **kwargs)
         elapsed = time.process_time() - t0
-        err, extra = errors_ms(found, truth_ns)
+        err, extra, sigma_ms = errors_ms(found, truth_ns)
         missed = int(np.isnan(err[:, 0]).sum())
         out[name] = (np.abs(err).ravel(), missed, extra)
+        if name == "processed":
+            z = (err / sigma_ms).ravel()
         worst = np.nanmax(np.abs(err), axis=1)
         lines.append(
             f"seed {seed} {name:17s} TCP RMSE {rmse_of[name]:.1f} mm: "
@@ -172,7 +186,7 @@ def run_seed(seed: int) -> tuple[list[str], dict[str, tuple[FloatArray, int, int
             f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) "
             f"{np.round(worst).astype(int).tolist()}"
         )
-    return lines, out
+    return lines, out, z
 
 
 def main() -> None:
@@ -184,7 +198,7 @@ def main() -> None:
     seeds = args.seeds or list(range(16))
     pooled: dict[str, list[np.ndarray]] = {name: [] for name in NAMES}
     counts = {name: [0, 0] for name in NAMES}  # missed, extra
-    results: Iterable[tuple[list[str], dict[str, tuple[FloatArray, int, int]]]]
+    results: Iterable[tuple[list[str], dict[str, tuple[FloatArray, int, int]], FloatArray]]
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -192,7 +206,9 @@ def main() -> None:
             results = list(pool.map(run_seed, seeds))
     else:
         results = map(run_seed, seeds)
-    for lines, out in results:
+    zs: list[FloatArray] = []
+    for lines, out, z in results:
+        zs.append(z)
         print("\n".join(lines), flush=True)
         for name, (err, missed, extra) in out.items():
             pooled[name].append(err)
@@ -211,6 +227,13 @@ def main() -> None:
             f"median {np.nanmedian(a):.1f} ms, p90 {np.nanpercentile(a, 90):.1f}, "
             f"worst {np.nanmax(a):.1f}, over 50 ms {over}: target {'MET' if met else 'NOT MET'}"
         )
+    abs_z = np.abs(np.concatenate(zs))
+    abs_z = abs_z[np.isfinite(abs_z)]
+    print(
+        f"processed standard errors: |error / standard error| median {np.median(abs_z):.2f} "
+        f"(normal 0.67), > 2 {100 * np.mean(abs_z > 2):.1f} % (4.6), "
+        f"> 3 {100 * np.mean(abs_z > 3):.2f} % (0.27)"
+    )
 
 
 if __name__ == "__main__":

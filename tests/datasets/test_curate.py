@@ -211,6 +211,34 @@ def test_write_segments_in_place_replaces_old_segments(tmp_path: Path) -> None:
     assert info.topics[TOPIC_SEGMENTS].messages == 1 and info.topics[TOPIC_TCP].messages == 300
 
 
+def test_boundary_standard_errors_survive_every_curation_step(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+    import math
+
+    src = _session(tmp_path / "a.mcap")
+    write_segments(
+        src,
+        [
+            SegmentRecord(0, T0 + 10 * DT, T0 + 50 * DT, "", 0.2, 0.012, 0.034),
+            SegmentRecord(1, T0 + 120 * DT, T0 + 200 * DT),  # not known: absent, NaN
+        ],
+    )
+    first, second = read_segments(src)
+    assert (first.start_sigma_s, first.end_sigma_s) == (0.012, 0.034)  # exact round trip
+    assert math.isnan(second.start_sigma_s) and math.isnan(second.end_sigma_s)
+    trimmed = read_segments(trim(src, tmp_path / "t.mcap", start_s=0.0, end_s=1.0).path)
+    assert [(s.start_sigma_s, s.end_sigma_s) for s in trimmed] == [(0.012, 0.034)]
+    parts = split(src, tmp_path / "parts")
+    assert read_segments(parts[0])[0].end_sigma_s == 0.034
+    merged = read_segments(merge(parts, tmp_path / "m.mcap").path)
+    assert merged[0].start_sigma_s == 0.012 and math.isnan(merged[1].end_sigma_s)
+    assert main(["dataset", "info", str(src), "--json"]) == 0
+    shown = json.loads(capsys.readouterr().out)["segments"]
+    assert [(s["start_sigma_s"], s["end_sigma_s"]) for s in shown] == [(0.012, 0.034), (None, None)]
+
+
 def test_cli_trim_and_split(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     src = _session(tmp_path / "a.mcap")
     assert main(["dataset", "trim", str(src), "--start", "0.5", "--end", "1.5"]) == 0

@@ -99,6 +99,13 @@ def test_segment_processed_tcp_within_50_ms(
     assert len(found) == len(expected)
     for seg, (a, b) in zip(found, expected, strict=True):
         assert abs(seg["start_ns"] - a) < 50e6 and abs(seg["end_ns"] - b) < 50e6
+        # each boundary's standard error, and it is stored with the segment
+        assert 0.001 < seg["start_sigma_s"] < 0.05 and 0.001 < seg["end_sigma_s"] < 0.05
+    stored = read_segments(path)
+    assert [s.end_sigma_s for s in stored] == [seg["end_sigma_s"] for seg in found]
+    assert main(["dataset", "segment", str(path)]) == 0
+    listing = capsys.readouterr().out
+    assert listing.count(" ms .. ") == len(found)  # "3.009 s ±9 ms .. 3.992 s ±12 ms"
 
 
 def test_raw_session_falls_back_to_kinect_hand_and_says_so(

@@ -537,6 +537,63 @@ def test_joint_fit_on_true_arm_points_stays_exact() -> None:
     assert _match(found, truth.host_ns_from_true_s(truth.segments_s)).max() < 5.0
 
 
+def _signed_errors_s(found: Sequence[MotionSegment], truth_ns: FloatArray) -> FloatArray:
+    """(start, end) errors in seconds, signed, per true segment (one-to-one)."""
+    assert len(found) == len(truth_ns)
+    return np.array([[(s.start_ns - a) / 1e9, (s.end_ns - b) / 1e9] for s, (a, b) in zip(
+        found, truth_ns, strict=True)])  # fmt: skip
+
+
+def test_boundary_standard_errors_match_the_errors_against_ground_truth() -> None:
+    # The standard error of each refined start and end (the curvature of the fit's cost,
+    # the pauses' noise, frames correlated over segment_noise_correlation_s) against the
+    # boundaries' true errors, on processed sessions fitted as the CLI fits. Measured on
+    # seeds 0-95 (2496 boundaries): median |z| 0.67 (0.67 for a normal), |z| > 2 6.7 %
+    # (4.6), |z| > 3 1.2 % (0.27): the tails are heavier than normal. These seeds: 0.61,
+    # 4.4 %, 1.3 % (2 of 158).
+    z: list[FloatArray] = []
+    sigma_ms: list[FloatArray] = []
+    for seed in range(6):
+        _, result, truth_ns = _processed(seed)
+        found = _segment_as_the_cli(result)
+        sigma_s = np.array([[s.start_sigma_s, s.end_sigma_s] for s in found])
+        z.append((_signed_errors_s(found, truth_ns) / sigma_s).ravel())
+        sigma_ms.append(1e3 * sigma_s.ravel())
+    abs_z, sigmas = np.abs(np.concatenate(z)), np.concatenate(sigma_ms)
+    assert np.all(np.isfinite(abs_z)) and abs_z.size > 150
+    assert 0.45 < np.median(abs_z) < 0.9
+    assert 0.8 < np.sqrt(np.mean(abs_z**2)) < 1.4
+    assert np.mean(abs_z > 3.0) < 0.03
+    assert 5.0 < np.median(sigmas) < 15.0  # measured 9.7 ms on seeds 0-95
+
+
+@pytest.mark.parametrize(("bend_prior", "low", "high"), [(1e3, 1.8, 2.2), (0.3, 1.2, 1.8)])
+def test_boundary_standard_errors_grow_with_the_noise(
+    bend_prior: float, low: float, high: float
+) -> None:
+    # The same noise twice as large. Without the bend prior (a prior of 1000 path lengths
+    # is none) the standard errors double; with it they grow less, because the prior's
+    # weight is set against the measured noise and holds the path stiffer where the data
+    # say less (measured: 1.92 and 1.49 on this session).
+    config = DatasetConfig(segment_bend_prior=bend_prior)
+    times, tcp, truth = _truth_tcp(1, duration_s=20.0)
+    noise = np.random.default_rng(3).normal(0.0, 0.002, tcp.shape)
+    medians = []
+    for scale in (1.0, 2.0):
+        found = segment_motions(times, tcp + scale * noise, config=config)
+        _match(found, truth)  # the same reaches
+        medians.append(np.median([[s.start_sigma_s, s.end_sigma_s] for s in found]))
+    assert low < medians[1] / medians[0] < high, medians
+
+
+def test_noise_free_boundaries_have_zero_standard_error() -> None:
+    # Only noise enters it, not the model's own error (the true TCP: boundaries up to
+    # 6.3 ms off on seeds 0-95), which is documented on MotionSegment.
+    times, tcp, truth = _truth_tcp(0)
+    found = segment_motions(times, tcp, config=CONFIG)
+    assert max(max(s.start_sigma_s, s.end_sigma_s) for s in found) < 1e-4
+
+
 def test_joint_fit_meets_50_ms_where_the_tcp_alone_did_not() -> None:
     # Seed 8: reaches whose first ~150 ms move the TCP less than 1 mm against ~2 mm of
     # slowly drifting TCP error; the TCP alone put a start 214 ms late (reach 6: 6 cm in
