@@ -779,14 +779,21 @@ def run_ls(args: argparse.Namespace) -> int:
         _print_sessions(rows, ioc)
         return 0
     start = {r.path: r.start_ns for r in rows}
+
+    def ms(sigma_s: float | None) -> str:
+        return "-" if sigma_s is None else f"{1e3 * sigma_s:.0f}"
+
     _print_table(
-        ("session", "segment", "start", "duration", "peak speed", "label", "ioc"),
+        ("session", "segment", "start", "duration", "± start/end", "peak speed", "label", "ioc"),
         [
             (
                 g.session,
                 str(g.seg_index),
                 f"{(g.start_ns - (start[g.session] or 0)) / 1e9:.3f} s",
                 f"{g.duration_s:.3f} s",
+                "-"
+                if g.start_sigma_s is None and g.end_sigma_s is None
+                else f"{ms(g.start_sigma_s)}/{ms(g.end_sigma_s)} ms",
                 "-" if g.peak_speed_m_s is None else f"{g.peak_speed_m_s:.2f} m/s",
                 g.label or "-",
                 ",".join(fits.get((g.session, g.seg_index), [])) or "-",

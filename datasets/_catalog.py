@@ -39,6 +39,7 @@ from typing import IO, Any, Literal
 from ._errors import DatasetError
 from ._info import dataset_info
 from ._progress import Progress
+from ._schemas import segment_sigma_s
 from ._topics import ATTACHMENT_CALIBRATION, TOPIC_CALIBRATION, TOPIC_SEGMENTS, TOPIC_TCP
 
 __all__ = ["CATALOG_NAME", "Catalog", "IocResultRow", "SessionRow", "SegmentRow"]
@@ -77,6 +78,8 @@ CREATE TABLE IF NOT EXISTS segments (
     duration_s REAL NOT NULL,
     peak_speed_m_s REAL,
     label TEXT NOT NULL,
+    start_sigma_s REAL,
+    end_sigma_s REAL,
     PRIMARY KEY (session, seg_index)
 );
 CREATE TABLE IF NOT EXISTS ioc_results (
@@ -132,7 +135,8 @@ class SessionRow:
 
 @dataclass(frozen=True, slots=True)
 class SegmentRow:
-    """One row of ``segments``."""
+    """One row of ``segments``; ``start_sigma_s``, ``end_sigma_s`` the boundaries' standard
+    errors (None where the file has none)."""
 
     session: str
     seg_index: int
@@ -141,6 +145,8 @@ class SegmentRow:
     duration_s: float
     peak_speed_m_s: float | None
     label: str
+    start_sigma_s: float | None = None
+    end_sigma_s: float | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         return {name: getattr(self, name) for name in self.__slots__}
@@ -213,6 +219,13 @@ def _session_row(root: Path, path: Path) -> tuple[SessionRow, list[SegmentRow]]:
                             (s.end_ns - s.start_ns) / 1e9,
                             None if math.isnan(peak) else peak,
                             str(s.label),
+                            *(
+                                None if math.isnan(v) else v
+                                for v in (
+                                    segment_sigma_s(s, "start_sigma_s"),
+                                    segment_sigma_s(s, "end_sigma_s"),
+                                )
+                            ),
                         )
                     )
     except DatasetError as exc:

@@ -52,9 +52,9 @@ __all__ = [
     "LeapHand",
     "Segment",
     "SessionInfo",
-    "segment_sigma_s",
     "Tcp",
     "file_descriptor_set",
+    "segment_sigma_s",
 ]
 
 ARMCAP_PACKAGE = "armcap.v1"

@@ -187,6 +187,26 @@ def test_readonly_stale_and_an_older_catalog(tmp_path: Path) -> None:
         assert cat.get_ioc_result("a.mcap", 0, "yumi") is not None  # IOC results kept
 
 
+def test_segment_standard_errors_in_the_catalog(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _session(tmp_path / "a.mcap", "s01", "reach", 0)
+    write_segments(
+        path,
+        [
+            SegmentRecord(0, T0, T0 + 30 * DT, "", 0.1, 0.009, 0.0125),
+            SegmentRecord(1, T0 + 40 * DT, T0 + 70 * DT),  # none known
+        ],
+    )
+    with Catalog(tmp_path) as cat:
+        cat.update()
+        rows = cat.segments()
+    assert [(r.start_sigma_s, r.end_sigma_s) for r in rows] == [(0.009, 0.0125), (None, None)]
+    assert main(["dataset", "ls", str(tmp_path), "--segments"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert "± start/end" in table[0] and "9/12 ms" in table[1]
+
+
 def test_cli_index_then_ls(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _session(tmp_path / "s01" / "a.mcap", "s01", "reach", 2)
     _session(tmp_path / "s02" / "b.mcap", "s02", "wave", 0)
