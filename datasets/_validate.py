@@ -13,7 +13,8 @@ Checks, each reported as an :class:`Issue` (``error`` makes the file invalid,
 - a calibration (``/calibration`` topic or ``calibration.toml`` attachment) when the
   file holds both sensors or processed topics;
 - segments inside the file's time range, start < end, ordered, non-overlapping, indices
-  0..n-1.
+  0..n-1; a warning for a boundary whose standard error (``start_sigma_s``,
+  ``end_sigma_s``, where the segmentation stored one) is above ``max_boundary_sigma_s``.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 from ._errors import CorruptDatasetError, DatasetError
 from ._info import DatasetInfo, recover_hint
 from ._reader import DatasetReader
+from ._schemas import segment_sigma_s
 from ._topics import (
     ATTACHMENT_CALIBRATION,
     METADATA_SESSION,
@@ -230,11 +232,14 @@ def _check_metadata(info: DatasetInfo, issues: list[Issue]) -> None:
 
 
 def _check_segments(
-    info: DatasetInfo, segments: list[tuple[int, int, int]], issues: list[Issue]
+    info: DatasetInfo,
+    segments: list[tuple[int, int, int, float, float]],
+    issues: list[Issue],
+    max_sigma_s: float,
 ) -> None:
     path = info.path
     start, end = info.start_ns, info.end_ns
-    indices = sorted(i for i, _, _ in segments)
+    indices = sorted(s[0] for s in segments)
     if indices != list(range(len(segments))):
         issues.append(
             Issue(
@@ -245,8 +250,23 @@ def _check_segments(
             )
         )
     previous: tuple[int, int, int] | None = None
-    for index, s, e in segments:
+    for index, s, e, *sigmas in segments:
         where = f"{path}: segment {index}"
+        uncertain = [
+            f"{name} ±{1e3 * sigma:.0f} ms"
+            for name, sigma in zip(("start", "end"), sigmas, strict=True)
+            if sigma > max_sigma_s
+        ]
+        if uncertain:
+            issues.append(
+                Issue(
+                    "warning",
+                    "segments",
+                    f"{where}: {' and '.join(uncertain)}: standard error above "
+                    f"{1e3 * max_sigma_s:.0f} ms, its timing is uncertain",
+                    TOPIC_SEGMENTS,
+                )
+            )
         if e <= s:
             issues.append(
                 Issue("error", "segments", f"{where}: end {e} ns <= start {s} ns", TOPIC_SEGMENTS)
@@ -284,7 +304,11 @@ def _check_segments(
 
 
 def validate_dataset(
-    path: str | Path, *, gap_factor: float = 2.5, max_nan_fraction: float = 0.5
+    path: str | Path,
+    *,
+    gap_factor: float = 2.5,
+    max_nan_fraction: float = 0.5,
+    max_boundary_sigma_s: float = 0.05,
 ) -> ValidationReport:
     """Check one MCAP dataset; never raises for a bad file (the report says what is wrong).
 
@@ -295,6 +319,9 @@ def validate_dataset(
         An interval longer than this many median intervals is a gap (a warning).
     max_nan_fraction : float
         A data topic with more NaN than this is a warning.
+    max_boundary_sigma_s : float
+        A segment boundary whose standard error is above this (s) is a warning (the
+        synthetic sessions' largest: 56 ms of 2496, median 9.7 ms).
 
     Returns
     -------
@@ -323,7 +350,7 @@ def validate_dataset(
         _check_metadata(info, issues)
         times: dict[str, list[int]] = {t: [] for t in info.topics}
         nans: dict[str, list[int]] = {}
-        segments: list[tuple[int, int, int]] = []
+        segments: list[tuple[int, int, int, float, float]] = []
         try:
             # in storage order (no log-time merge of the chunks), which is also the order
             # the monotonic check is about
@@ -335,8 +362,15 @@ def validate_dataset(
                     acc[0] += counted[0]
                     acc[1] += counted[1]
                 if m.topic == TOPIC_SEGMENTS:
+                    msg = m.message
                     segments.append(
-                        (int(m.message.index), int(m.message.start_ns), int(m.message.end_ns))
+                        (
+                            int(msg.index),
+                            int(msg.start_ns),
+                            int(msg.end_ns),
+                            segment_sigma_s(msg, "start_sigma_s"),
+                            segment_sigma_s(msg, "end_sigma_s"),
+                        )
                     )
         except CorruptDatasetError as exc:
             return ValidationReport(
@@ -412,5 +446,5 @@ def validate_dataset(
                 )
             )
         if segments:
-            _check_segments(info, segments, issues)
+            _check_segments(info, segments, issues, max_boundary_sigma_s)
     return ValidationReport(str(path), tuple(issues), MappingProxyType(stats))

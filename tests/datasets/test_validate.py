@@ -104,6 +104,25 @@ def test_bad_segments_are_named(tmp_path: Path) -> None:
     assert any("segment 2" in m and "outside the file's time range" in m for m in messages)
 
 
+def test_uncertain_segment_boundaries_are_warnings(tmp_path: Path) -> None:
+    path = _tcp_file(tmp_path / "a.mcap")
+    write_segments(
+        path,
+        [
+            SegmentRecord(0, T0 + DT, T0 + 40 * DT, "", 0.1, 0.012, 0.049),  # fine
+            SegmentRecord(1, T0 + 60 * DT, T0 + 90 * DT, "", 0.1, 0.012, 0.121),
+            SegmentRecord(2, T0 + 100 * DT, T0 + 140 * DT),  # none stored: nothing to say
+        ],
+    )
+    report = validate_dataset(path)
+    found = _issues(report, "segments")
+    assert [(i.level, i.message.split(": ", 1)[1]) for i in found] == [
+        ("warning", "segment 1: end ±121 ms: standard error above 50 ms, its timing is uncertain")
+    ]
+    assert report.ok() and not report.ok(strict=True)
+    assert not _issues(validate_dataset(path, max_boundary_sigma_s=0.2), "segments")
+
+
 def test_two_sensors_without_calibration_warn(tmp_path: Path) -> None:
     path = tmp_path / "raw.mcap"
     with DatasetWriter(path, fsync=False) as w:
