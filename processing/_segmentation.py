@@ -76,7 +76,10 @@ Three steps, all over whole-session arrays, and the boundaries' standard errors:
    (``segment_noise_correlation_s``). Measured on seeds 0-95 (2496 boundaries, the CLI's
    fit): median 9.7 ms; the errors over their standard errors have median |z| 0.67 (a
    normal's), |z| > 2 for 6.7 % (4.6) and > 3 for 1.2 % (0.27): right in the bulk, heavier
-   tails. The model's own error is not in it (noise-free data: 0).
+   tails, most of all where only the Kinect saw the hand (133 boundaries: RMS z 1.51, |z| >
+   3 for 4.5 %, against 1.07 and 0.97 % where the Leap did; the Kinect hand's errors are slow
+   biases, correlated longer than assumed). The model's own error is not in it (noise-free
+   data: 0).
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
