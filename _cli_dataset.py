@@ -559,7 +559,8 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         print(
             f"  {kinect_only} of {2 * len(found)} boundaries lie where only the Kinect saw the "
             "hand: their timing is less certain (synthetic sessions: 8 % of such boundaries "
-            "beyond 50 ms, 0.4 % of those the Leap saw)"
+            "beyond 50 ms, 0.4 % of those the Leap saw; their standard errors about 1.5 times "
+            "too small)"
         )
     if rejected:
         first = rejected[0]
