@@ -27,6 +27,7 @@ else:  # pragma: no cover
 
 from ._errors import DatasetError
 from ._reader import DatasetReader, KinectArrays, LeapArrays
+from ._schemas import segment_sigma_s
 from ._topics import (
     ATTACHMENT_CALIBRATION,
     TOPIC_ARM_ANGLE,
@@ -154,6 +155,8 @@ class SegmentArrays:
     start_ns, end_ns : ndarray of shape (n,), int64
     label : tuple of str
     peak_speed_m_s : ndarray of shape (n,)
+    start_sigma_s, end_sigma_s : ndarray of shape (n,)
+        The boundaries' standard errors, seconds; NaN where the file has none.
     """
 
     index: IntArray
@@ -161,6 +164,8 @@ class SegmentArrays:
     end_ns: IntArray
     label: tuple[str, ...]
     peak_speed_m_s: FloatArray
+    start_sigma_s: FloatArray
+    end_sigma_s: FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -306,8 +311,12 @@ def _read_segments(reader: DatasetReader) -> SegmentArrays | None:
     start = np.array([m.start_ns for m in msgs], dtype=np.int64)
     end = np.array([m.end_ns for m in msgs], dtype=np.int64)
     peak = np.array([m.peak_speed_m_s for m in msgs], dtype=np.float64)
-    _frozen(index, start, end, peak)
-    return SegmentArrays(index, start, end, tuple(m.label for m in msgs), peak)
+    sigmas = [
+        np.array([segment_sigma_s(m, name) for m in msgs], dtype=np.float64)
+        for name in ("start_sigma_s", "end_sigma_s")
+    ]
+    _frozen(index, start, end, peak, *sigmas)
+    return SegmentArrays(index, start, end, tuple(m.label for m in msgs), peak, *sigmas)
 
 
 def _read_leap2kinect(reader: DatasetReader) -> FloatArray | None:

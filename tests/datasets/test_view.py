@@ -139,9 +139,13 @@ def _write_session(
                 log_time_ns=t,
             )
         for k, (s, e) in enumerate(out["segments_ns"].tolist()):
+            # the first with its boundaries' standard errors, the others without
+            sigmas = {"start_sigma_s": 0.012, "end_sigma_s": 0.034} if k == 0 else {}
             w.write(
                 TOPIC_SEGMENTS,
-                Segment(index=k, start_ns=int(s), end_ns=int(e), label="", peak_speed_m_s=0.5),
+                Segment(
+                    index=k, start_ns=int(s), end_ns=int(e), label="", peak_speed_m_s=0.5, **sigmas
+                ),
                 log_time_ns=int(s),
             )
     return out
@@ -399,7 +403,9 @@ def test_segments_are_events_on_the_timeline(processed: dict[str, Any], processe
     assert states[0::2] == [f"segment {k}" for k in range(len(states) // 2)]
     assert set(states[1::2]) == {"rest"}
     texts = [processed_rrd.temporal["events"]["TextLog:text"][i][0] for i in order]
-    assert texts[0].startswith("segment 0 starts") and "peak 0.50 m/s" in texts[0]
+    assert texts[0].startswith("segment 0 starts ±12 ms (") and "peak 0.50 m/s" in texts[0]
+    assert texts[1] == "segment 0 ends ±34 ms"
+    assert texts[2].startswith("segment 1 starts (") and texts[3] == "segment 1 ends"
 
 
 def test_fusion_weights_follow_the_fused_confidence(processed_rrd: Rrd) -> None:
