@@ -16,7 +16,10 @@ from ._cli import add_common_args, at_least_one, config_from_args, non_negative_
 from .configs import ArmcapError
 
 if TYPE_CHECKING:
-    from .ioc import JointTrajectory
+    from collections.abc import Mapping
+
+    from .configs import IocConfig
+    from .ioc import ArmFunctions, JointTrajectory, OcpResult
 
 #: Upper-level methods (ioc/_bilevel.py); "lm" uses the exact loss Jacobian.
 _METHODS = ("bobyqa", "cobyla", "cobyla+bobyqa", "lm")
@@ -154,7 +157,13 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _write_rapid(
-    path: Path, t_s: Any, q_rad: Any, fns: Any, what: str, report: dict[str, Any], quiet: bool
+    path: Path,
+    t_s: npt.NDArray[np.float64],
+    q_rad: npt.NDArray[np.float64],
+    fns: ArmFunctions,
+    what: str,
+    report: dict[str, Any],
+    quiet: bool,
 ) -> None:
     from .ioc import write_rapid_module
 
@@ -173,10 +182,10 @@ def _say(quiet: bool, line: str) -> None:
 
 def _write_baselines(
     out_dir: Path,
-    cfg: Any,
-    fns: Any,
-    result: Any,
-    weights: Any,
+    cfg: IocConfig,
+    fns: ArmFunctions,
+    result: OcpResult,
+    weights: Mapping[str, float] | None,
     profile: Literal["minimum_jerk", "constant"],
     report: dict[str, Any],
     quiet: bool,
