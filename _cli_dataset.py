@@ -453,6 +453,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         SegmentRecord,
         write_segments,
     )
+    from .datasets._schemas import plus_minus_ms
     from .processing import boundary_leap_fractions, segment_motions, tcp_axis_points_m
 
     full_config = config_from_args(args)
@@ -531,9 +532,6 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             entry["start_leap_fraction"], entry["end_leap_fraction"] = start_f, end_f
         return dict(jsonable(entry))
 
-    def plus_minus(sigma_s: float) -> str:
-        return f" ±{1e3 * sigma_s:.0f} ms" if np.isfinite(sigma_s) else ""
-
     row = {
         "file": out.path,
         "source": source,
@@ -550,9 +548,10 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             ends = [n for n, f in zip(("start", "end"), fractions[k], strict=True) if not f >= 0.5]
             kinect_only += len(ends)
             note = f"; {' and '.join(ends)}: Kinect only" if ends else ""
+        at0, at1 = (m.start_ns - start) / 1e9, (m.end_ns - start) / 1e9
         print(
-            f"  {m.index:3d}  {(m.start_ns - start) / 1e9:9.3f} s{plus_minus(m.start_sigma_s)} .. "
-            f"{(m.end_ns - start) / 1e9:9.3f} s{plus_minus(m.end_sigma_s)}  ({m.duration_s:.3f} s, "
+            f"  {m.index:3d}  {at0:9.3f} s{plus_minus_ms(m.start_sigma_s)} .. "
+            f"{at1:9.3f} s{plus_minus_ms(m.end_sigma_s)}  ({m.duration_s:.3f} s, "
             f"peak {m.peak_speed_m_s:.3f} m/s, {100 * m.distance_m:.1f} cm{note})"
         )
     if kinect_only:

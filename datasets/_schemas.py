@@ -36,6 +36,7 @@ Messages (package ``armcap.v1``):
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -54,6 +55,7 @@ __all__ = [
     "SessionInfo",
     "Tcp",
     "file_descriptor_set",
+    "plus_minus_ms",
     "segment_sigma_s",
 ]
 
@@ -259,3 +261,8 @@ def file_descriptor_set(message_class: Any) -> descriptor_pb2.FileDescriptorSet:
 def segment_sigma_s(msg: Any, field: str) -> float:
     """A ``Segment`` message's optional standard error ``field`` (s); NaN if absent."""
     return float(getattr(msg, field)) if msg.HasField(field) else float("nan")
+
+
+def plus_minus_ms(sigma_s: float) -> str:
+    """A boundary's standard error as text, `` ±12 ms``; "" where it is not known (NaN)."""
+    return f" ±{1e3 * sigma_s:.0f} ms" if math.isfinite(sigma_s) else ""

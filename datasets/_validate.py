@@ -30,7 +30,7 @@ import numpy as np
 from ._errors import CorruptDatasetError, DatasetError
 from ._info import DatasetInfo, recover_hint
 from ._reader import DatasetReader
-from ._schemas import segment_sigma_s
+from ._schemas import plus_minus_ms, segment_sigma_s
 from ._topics import (
     ATTACHMENT_CALIBRATION,
     METADATA_SESSION,
@@ -253,7 +253,7 @@ def _check_segments(
     for index, s, e, *sigmas in segments:
         where = f"{path}: segment {index}"
         uncertain = [
-            f"{name} ±{1e3 * sigma:.0f} ms"
+            f"{name}{plus_minus_ms(sigma)}"
             for name, sigma in zip(("start", "end"), sigmas, strict=True)
             if sigma > max_sigma_s
         ]

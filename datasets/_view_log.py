@@ -17,6 +17,7 @@ import numpy.typing as npt
 import rerun as rr
 
 from ._reader import KinectArrays, LeapArrays
+from ._schemas import plus_minus_ms
 from ._view_data import (
     ArmAngleArrays,
     BodyFrameArrays,
@@ -486,17 +487,14 @@ def log_segments(rec: rr.RecordingStream, segments: SegmentArrays, *, start_ns: 
     order = np.argsort(times, kind="stable")
     states = [s for name in names for s in (name, "rest")]
 
-    def plus_minus(sigma_s: float) -> str:
-        return f" ±{1e3 * sigma_s:.0f} ms" if np.isfinite(sigma_s) else ""
-
     texts = []
     for k in range(n):
         dur = (segments.end_ns[k] - segments.start_ns[k]) / 1e9
         texts.append(
-            f"{names[k]} starts{plus_minus(segments.start_sigma_s[k])} ({dur:.2f} s, "
+            f"{names[k]} starts{plus_minus_ms(segments.start_sigma_s[k])} ({dur:.2f} s, "
             f"peak {segments.peak_speed_m_s[k]:.2f} m/s)"
         )
-        texts.append(f"{names[k]} ends{plus_minus(segments.end_sigma_s[k])}")
+        texts.append(f"{names[k]} ends{plus_minus_ms(segments.end_sigma_s[k])}")
     rec.send_columns(
         ENTITY_SEGMENTS,
         indexes=time_columns(times[order], start_ns),
