@@ -36,6 +36,7 @@ import enum
 import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -783,9 +784,9 @@ class _System:
         args = (p.node, p.w, p.on_node, p.z, p.var, p.points, sign, self.nd_prec, self.nd_rz,
                 self.slot, self.iv_m, self.iv_rz)  # fmt: skip
         if ci is None:
-            kern.accumulate(mi.astype(bool, copy=False), *args)
+            kern.accumulate(cast(BoolArray, mi), *args)  # ci None: mi is the mask
         else:
-            kern.accumulate_at(mi.astype(np.int64, copy=False), ci, *args)
+            kern.accumulate_at(cast(IntArray, mi), ci, *args)
 
     def _args(
         self,
