@@ -127,3 +127,39 @@ def test_layers_import_only_to_their_left() -> None:
                 if len(parts) > 1 and parts[1] in later:
                     bad.append(f"{path.relative_to(ROOT)} imports {name}")
     assert bad == []
+
+
+def _lazy_and_type_checking_names(init: Path, lazy: str) -> tuple[dict[str, str], dict[str, str]]:
+    """The module's ``lazy`` dict (name -> module) and its ``if TYPE_CHECKING:`` imports."""
+    import ast
+
+    tree = ast.parse(init.read_text(encoding="utf-8"))
+    mapping: dict[str, str] = {}
+    imported: dict[str, str] = {}
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == lazy for t in node.targets
+        ):
+            mapping = ast.literal_eval(node.value)
+        if (
+            isinstance(node, ast.If)
+            and isinstance(node.test, ast.Name)
+            and node.test.id == "TYPE_CHECKING"
+        ):
+            for stmt in node.body:
+                assert isinstance(stmt, ast.ImportFrom)
+                for alias in stmt.names:
+                    assert alias.asname == alias.name  # "as" re-exports it
+                    imported[alias.name] = "." + (stmt.module or "")
+    return mapping, imported
+
+
+def test_lazily_imported_names_are_the_ones_the_type_checker_sees() -> None:
+    # The two lists are kept by hand: a name only in the lazy map would reach the type
+    # checker as Any (module __getattr__), silently unchecked.
+    lazy_maps = {"ioc": "_LAZY", "datasets": "_LAZY_VIEW"}
+    for package, lazy in lazy_maps.items():
+        init = ROOT / package / "__init__.py"
+        mapping, imported = _lazy_and_type_checking_names(init, lazy)
+        assert mapping, init
+        assert imported == mapping, init
