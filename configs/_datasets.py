@@ -23,7 +23,8 @@ class DatasetConfig:
     ``segment_min_pause_s`` of data before or after them; then each motion's start and
     end are refined (within ``segment_refine_window_s``) by fitting a minimum-jerk
     rest-to-rest model to the positions, with a prior on the path's bend
-    (``segment_bend_prior``) weighed by the noise measured in the pauses.
+    (``segment_bend_prior``; or on the change of its bend, ``segment_path_prior``) weighed
+    by the noise measured in the pauses.
     """
 
     segment_start_speed_m_s: float = 0.025
@@ -56,6 +57,18 @@ class DatasetConfig:
     #: path ``g`` (per unit of motion progress ``m``) is expected to be about
     #: ``(segment_bend_prior · path length)²``. Smaller values trust straight paths more.
     segment_bend_prior: float = 0.3
+    #: What the refinement's path prior holds small: ``"bend"``, ``∫|g''|² dm`` against
+    #: ``(segment_bend_prior · path length)²`` (a near-straight path), or
+    #: ``"bend_change"``, ``∫|g'''|² dm`` against ``(segment_bend_change_prior · path
+    #: length)²`` (an evenly bent path is free, and a joint-space reach's nearly is). On
+    #: white noise the second is far better (the true synthetic TCP plus 1 mm RMS, seeds
+    #: 0-95: 1 boundary beyond 50 ms against 47; plus 2 mm: 19 against 89); on processed
+    #: sessions, whose errors are partly slow (millimetres over half a second), it is
+    #: worse (90 against 20, and 4 reaches missed), so ``"bend"`` is the default.
+    segment_path_prior: Literal["bend", "bend_change"] = "bend"
+    #: Its scale with ``"bend_change"`` (the true TCP plus 1 mm, beyond 50 ms: seeds 0-47,
+    #: 0.3: 10, 1: 1, 3: 0; seeds 48-95, 2: 1, 3: 1, 5: 2).
+    segment_bend_change_prior: float = 3.0
     #: Correlation time of the TCP errors (the pauses' noise counts this many seconds of
     #: frames as one independent sample when weighing the prior).
     segment_noise_correlation_s: float = 0.5
@@ -97,8 +110,10 @@ class DatasetConfig:
             raise ValueError(
                 f"segment_split_ratio: expected in [0, 1), got {self.segment_split_ratio}"
             )
-        if not self.segment_bend_prior > 0:
-            raise ValueError(f"segment_bend_prior: expected > 0, got {self.segment_bend_prior}")
+        for name in ("segment_bend_prior", "segment_bend_change_prior"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"{name}: expected > 0, got {value}")
         if self.export_trc_units not in ("mm", "m"):
             raise ValueError(
                 f"export_trc_units: expected 'mm' or 'm', got {self.export_trc_units!r}"

@@ -102,11 +102,21 @@ ms, p90 22 ms, 20 boundaries beyond 50 ms, worst 112 ms (a Kinect-only reach); w
 body frame ``"trunk_pose"`` (the default since 2026-12-13, its rotation error about half
 of ``"trunk_fit"``'s) median 6.4 ms, p90 19.5 ms, still 20 beyond 50 ms, worst 114 ms
 (the TCP alone, Leap-flag weights: 78 -> 55 beyond 50 ms). The 50 ms
-target is not met on processed data. Noise alone sets a floor there: the true TCP plus
-white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47 boundaries beyond 50 ms
-on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's ``true+1mm`` row), more
-than the processed TCP's 20 with its 2-3 mm error, which the joint fit of the arm points
-and axes makes up for. The joint fit's own floor (the benchmark's ``true-arm+white`` row,
+target is not met on processed data. Noise alone sets a floor there for this fit: the
+true TCP plus white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47 boundaries
+beyond 50 ms on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's
+``true+1mm`` row), more than the processed TCP's 20 with its 2-3 mm error, which the
+joint fit of the arm points and axes makes up for. It is not a floor for every fit: a
+prior on the change of the path's bend instead of its bend (``segment_path_prior =
+"bend_change"``, ``∫|g'''|²``, which leaves an evenly bent path free, as a joint-space
+reach's nearly is, and so pins its ends without a loose prior) gives 1 beyond 50 ms on
+the same noise (worst 52 ms, median 4.2 ms; ``true+1mm-change``; 19 against 89 with 2
+mm). On the processed sessions it is much worse, 90 beyond 50 ms and 4 reaches missed
+(``processed-change``): their errors are partly slow, and a free even bend follows a slow
+drift into a reach's start or end (the processed TCP alone, seeds 0-47, with only the
+part of its error slower than 0.5 s: 112 beyond 50 ms against 22 with the bend prior;
+with only the faster part: 8 against 22). The joint fit's own floor (the benchmark's
+``true-arm+white`` row,
 2026-12-13: the true TCP, elbow, wrist, hand and TCP axes, each with white noise of the RMS
 error its processed counterpart has in that seed, uniform weights; with ``"trunk_fit"``):
 31 beyond 50 ms
@@ -115,7 +125,14 @@ their size (the processed row's per-frame ``sigma_m``, which this row has not, i
 likely reason it does better). With fixed white noise on seeds
 0-47 (TCP and axes 2.5 mm, elbow 5, wrist and hand 3 mm RMS): 11 beyond 50 ms (worst 81
 ms); half of it 2 (worst 58 ms), a quarter 0 (worst 36 ms). The target needs tracking
-errors of about a quarter of today's (~0.6 mm at the TCP), not a better fit.
+errors of about a quarter of today's (~0.6 mm at the TCP), or a fit that is as good on
+white noise as ``"bend_change"`` and also models the slow errors; neither the bend prior
+nor the bend-change prior is that fit. Also tried on 2026-12-13 and dropped (seeds 0-95,
+the CLI's fit, against 20 beyond 50 ms): each Leap-seen frame's ``sigma`` grown with the
+Leap's hand confidence as the smoother's is, 19; the posterior mean (or median) of the
+start and end under the fit's cost instead of its minimum, 17 on seeds 32-95 against 17;
+the true body frame instead of the estimated one, 17 (with ``"bend_change"``, seeds 0-47:
+34 against 34).
 
 The history on seeds 0-15 and 16-31 (median / p90 / worst, count
 beyond 50 ms; the first six rows at the former trunk process noise 0.001, the last four
@@ -688,12 +705,17 @@ _HUBER_ITERATIONS = 3
 _PATH_DEGREE = 4
 
 
-def _bend_matrix(degree: int) -> FloatArray:
-    """Q with ``cᵀQc = ∫₀¹ |g''(m)|² dm`` for ``g(m) = Σ_k c_k m^k`` (per axis)."""
+def _bend_matrix(degree: int, order: int = 2) -> FloatArray:
+    """Q with ``cᵀQc = ∫₀¹ |g⁽ᵒʳᵈᵉʳ⁾(m)|² dm`` for ``g(m) = Σ_k c_k m^k`` (per axis): the
+    path's bend (``order`` 2) or the change of its bend (3)."""
+
+    def falling(j: int) -> int:  # d^order/dm^order of m^j is falling(j) m^(j - order)
+        return int(np.prod(np.arange(j, j - order, -1))) if j >= order else 0
+
     q = np.zeros((degree + 1, degree + 1))
-    for j in range(2, degree + 1):
-        for k in range(2, degree + 1):
-            q[j, k] = j * (j - 1) * k * (k - 1) / (j + k - 3)
+    for j in range(order, degree + 1):
+        for k in range(order, degree + 1):
+            q[j, k] = falling(j) * falling(k) / (j + k - 2 * order + 1)
     return q
 
 
@@ -702,7 +724,7 @@ def _fit(
     p_m: FloatArray,
     t0: FloatArray,
     t1: FloatArray,
-    bend_weight: FloatArray,
+    penalty: FloatArray,
     weights: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Penalised weighted least-squares fit of the rest-to-rest model per (t0, t1) pair.
@@ -712,8 +734,9 @@ def _fit(
     the minimum-jerk profile; the 3-vectors ``c_j`` are solved for, per point. ``g`` is
     the point's path parametrised by the motion's progress (a joint-space minimum-jerk
     reach moves every point of the arm exactly so, on its own curved ``g``, with the same
-    ``t0`` and ``t1``). Cost: weighted residual sum of squares plus, per point,
-    ``bend_weight · ∫|g''|² dm``, summed over the points.
+    ``t0`` and ``t1``). Cost: weighted residual sum of squares plus, per point, the path
+    prior ``Σ_a c_aᵀ P c_a`` over the axes ``a`` (``P = penalty[k]``, e.g. a weight times
+    :func:`_bend_matrix`), summed over the points.
 
     Parameters
     ----------
@@ -721,7 +744,8 @@ def _fit(
     p_m : ndarray of shape (n, k, 3)
         Positions; entries of weight 0 must be finite (any value).
     t0, t1 : ndarray of shape (c,)
-    bend_weight : ndarray of shape (k,)
+    penalty : ndarray of shape (k, d + 1, d + 1)
+        Per point, the quadratic form of its path prior in the coefficients.
     weights : ndarray of shape (n, k)
 
     Returns
@@ -732,17 +756,16 @@ def _fit(
     s = (t_s[None, :] - t0[:, None]) / (t1 - t0)[:, None]
     m = _min_jerk(s)
     design = np.stack([m**j for j in range(_PATH_DEGREE + 1)], axis=-1)  # (c, n, d + 1)
-    bend = _bend_matrix(_PATH_DEGREE)
     # Per point k: X^T W_k X and X^T W_k p_k as batched matmuls (c, k, d + 1, ...).
     weighted = np.swapaxes(design, 1, 2)[:, None] * weights.T[None, :, None, :]  # c k i n
     xtx = weighted @ design[:, None]
-    xtx += 1e-12 * np.eye(_PATH_DEGREE + 1) + bend_weight[:, None, None] * bend
+    xtx += 1e-12 * np.eye(_PATH_DEGREE + 1) + penalty
     xty = weighted @ np.swapaxes(p_m, 0, 1)[None]  # (c, k, d + 1, 3)
     coef = np.linalg.solve(xtx, xty)
     resid = np.swapaxes(p_m, 0, 1)[None] - design[:, None] @ coef  # (c, k, n, 3)
     cost = np.sum(np.sum(resid**2, axis=-1) * weights.T[None], axis=(1, 2))
-    if np.any(bend_weight > 0):
-        cost += np.sum(coef * (bend @ coef), axis=(2, 3)) @ bend_weight
+    if np.any(penalty != 0):
+        cost += np.sum(coef * (penalty[None] @ coef), axis=(1, 2, 3))
     return np.asarray(cost), np.swapaxes(resid, 1, 2)
 
 
@@ -754,13 +777,13 @@ def _search(
     *,
     window_s: float,
     dt_s: float,
-    bend_weight: FloatArray,
+    penalty: FloatArray,
     weights: FloatArray,
 ) -> tuple[float, float]:
     """Alternating 1-D grid searches for start and end, then a joint local refinement."""
 
     def cost(t0: FloatArray, t1: FloatArray) -> FloatArray:
-        return _fit(t_s, p_m, t0, t1, bend_weight, weights)[0]
+        return _fit(t_s, p_m, t0, t1, penalty, weights)[0]
 
     step = dt_s / 4.0
     offsets = np.arange(-window_s, window_s + step / 2, step)
@@ -847,7 +870,7 @@ def _refine(
     *,
     window_s: float,
     dt_s: float,
-    bend_weight: FloatArray,
+    penalty: FloatArray,
     huber_m: FloatArray,
     weight: FloatArray,
     scale: FloatArray,
@@ -863,7 +886,7 @@ def _refine(
     pause does not drag a boundary. ``weight`` (n, k) is each entry's weight before the
     Huber factor (0 for a missing one), ``scale`` (n, k) its noise relative to its
     point's reference noise (1: typical; its Huber threshold is ``scale · huber_m``),
-    ``huber_m`` and ``bend_weight`` (k,) per point.
+    ``huber_m`` (k,) and ``penalty`` (k, d + 1, d + 1, the path prior) per point.
     """
     weights = weight.copy()
     b0, b1 = start_s, end_s
@@ -875,15 +898,15 @@ def _refine(
             b1,
             window_s=window_s,
             dt_s=dt_s,
-            bend_weight=bend_weight,
+            penalty=penalty,
             weights=weights,
         )
-        resid = _fit(t_s, p_m, np.array([b0]), np.array([b1]), bend_weight, weights)[1][0]
+        resid = _fit(t_s, p_m, np.array([b0]), np.array([b1]), penalty, weights)[1][0]
         norm = np.linalg.norm(resid, axis=-1)
         limit = huber_m[None, :] * scale
         weights = weight * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
         window_s = min(window_s, 4 * dt_s)  # later passes stay near the first answer
-    sd0, sd1 = _boundary_errors(t_s, p_m, b0, b1, dt_s, bend_weight, weights, variance_m2)
+    sd0, sd1 = _boundary_errors(t_s, p_m, b0, b1, dt_s, penalty, weights, variance_m2)
     return b0, b1, sd0, sd1
 
 
@@ -893,7 +916,7 @@ def _boundary_errors(
     b0: float,
     b1: float,
     dt_s: float,
-    bend_weight: FloatArray,
+    penalty: FloatArray,
     weights: FloatArray,
     variance_m2: float,
 ) -> tuple[float, float]:
@@ -909,7 +932,7 @@ def _boundary_errors(
     d0 = np.array([-1, 0, 1, -1, 1, -1, 0, 1, 0], float) * h
     d1 = np.array([-1, -1, -1, 1, 1, 0, 0, 0, 1], float) * h
     # (-,-) (0,-) (+,-) (-,+) (+,+) (-,0) (0,0) (+,0) (0,+)
-    c = _fit(t_s, p_m, b0 + d0, b1 + d1, bend_weight, weights)[0]
+    c = _fit(t_s, p_m, b0 + d0, b1 + d1, penalty, weights)[0]
     mm, zm, pm, mp, pp, m0, z0, p0, zp = c
     h00 = (p0 - 2 * z0 + m0) / h**2
     h11 = (zp - 2 * z0 + zm) / h**2
@@ -1061,6 +1084,11 @@ def segment_motions(
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
     huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
     paths = _point_speeds(times, points, speed, config)
+    if config.segment_path_prior == "bend":
+        path_prior, path_prior_scale = _bend_matrix(_PATH_DEGREE), config.segment_bend_prior
+    else:
+        path_prior = _bend_matrix(_PATH_DEGREE, order=3)
+        path_prior_scale = config.segment_bend_change_prior
     # start_s, end_s, peak, lo, hi, and the boundaries' standard errors
     kept: list[tuple[float, float, float, float, float, float, float]] = []
     for i, (a, b) in enumerate(merged):
@@ -1083,7 +1111,8 @@ def segment_motions(
         if np.count_nonzero(sel) >= 8:
             sel = points_valid.any(axis=1) & (t_all_s >= lo) & (t_all_s <= hi)
             path_m = np.maximum(np.nansum(paths[a : b + 1], axis=0) * grid_dt_s, 1e-3)
-            bend_weight = ref_m2 * correlated / (config.segment_bend_prior * path_m) ** 2
+            prior_scale = path_prior_scale * path_m
+            penalty = (ref_m2 * correlated / prior_scale**2)[:, None, None] * path_prior
             start_s, end_s, sd0, sd1 = _refine(
                 t_all_s[sel],
                 filled[sel],
@@ -1091,7 +1120,7 @@ def segment_motions(
                 end_s,
                 window_s=window_s,
                 dt_s=dt_s,
-                bend_weight=bend_weight,
+                penalty=penalty,
                 huber_m=huber_m,
                 weight=weight[sel],
                 scale=points_scale[sel],

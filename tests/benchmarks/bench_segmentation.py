@@ -6,25 +6,29 @@ processed as ``armcap demo`` does (true calibration and clock offset); per seed 
 the reaches found, missed and extra and the boundary errors (ms), then per TCP the median,
 p90 and worst boundary error, the count of boundaries beyond 50 ms, and whether the
 issue's target ("every true segment is found, with start and end within 50 ms, and
-nothing else") is MET. The TCPs: the processed one segmented with per-frame noise from
-the ``/fused/joints`` Leap flags (``tcp_sigma_m``) and fitted jointly with the fused
-elbow, wrist and hand in the body frame (``arm_points_in_body``) and the TCP's
-orientation (``tcp_axis_points_m``), as ``armcap dataset segment`` does
-(``processed``); the same without the orientation (``processed-arm``); the TCP alone
-with its Leap-flag noise (``processed-tcp``); the same without it
-(``processed-uniform``); the true one; and the true one plus white Gaussian noise of 1 mm
-RMS (3-D) per frame (``true+1mm``, uniform weights), the floor that noise alone sets: a
-slow reach leaves rest with its position growing like ``(t - t0)³``, so a millimetre of
-error hides tens of milliseconds of its start or end; and the floor of the CLI's joint fit
-(``true-arm+white``): the true TCP, elbow, wrist, hand and TCP axes, each with white
-Gaussian noise of the RMS error (3-D) that its processed counterpart has in that seed,
-fitted jointly with uniform weights. Last, how the ``processed`` row's boundary errors
-compare with their standard errors (``MotionSegment.start_sigma_s``, ``end_sigma_s``).
+nothing else") is MET. The TCPs: the processed one segmented with per-frame noise from the
+``/fused/joints`` Leap flags (``tcp_sigma_m``) and fitted jointly with the fused elbow,
+wrist and hand in the body frame (``arm_points_in_body``) and the TCP's orientation
+(``tcp_axis_points_m``), as ``armcap dataset segment`` does (``processed``); the same
+without the orientation (``processed-arm``); the TCP alone with its Leap-flag noise
+(``processed-tcp``); the same without it (``processed-uniform``); the true one; and the
+true one plus white Gaussian noise of 1 mm RMS (3-D) per frame (``true+1mm``, uniform
+weights), the floor that noise alone sets for the default fit (not for every fit: see
+``true+1mm-change``): a slow reach leaves rest with its position growing like
+``(t - t0)³``, so a millimetre of error hides tens of milliseconds of its start or end; and the
+floor of the CLI's joint fit (``true-arm+white``): the true TCP, elbow, wrist, hand and TCP
+axes, each with white Gaussian noise of the RMS error (3-D) that its processed counterpart
+has in that seed, fitted jointly with uniform weights; and two rows with the path prior on
+the change of the path's bend instead of its bend (``segment_path_prior = "bend_change"``):
+the CLI's fit (``processed-change``) and the true TCP plus 1 mm (``true+1mm-change``).
+Last, how the ``processed`` row's boundary errors compare with their standard errors
+(``MotionSegment.start_sigma_s``, ``end_sigma_s``).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Iterable, Sequence
 from typing import TypedDict
@@ -123,8 +127,10 @@ NAMES = (
     "processed-arm",
     "processed-tcp",
     "processed-uniform",
+    "processed-change",
     "true",
     "true+1mm",
+    "true+1mm-change",
     "true-arm+white",
 )
 
@@ -138,6 +144,7 @@ def run_seed(
     """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra);
     and the ``processed`` row's errors over their standard errors."""
     config = DatasetConfig()
+    change = dataclasses.replace(config, segment_path_prior="bend_change")
     times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes, true_arm = processed(
         seed
     )
@@ -156,23 +163,27 @@ def run_seed(
     white_arm = (
         true_arm + rng.normal(0.0, 1.0, true_arm.shape) * (arm_rms_m / np.sqrt(3.0))[None, :, None]
     )
-    runs: tuple[tuple[str, FloatArray, FloatArray | None, _Extra], ...] = (
-        ("processed", tcp, sigma_m, joint),
-        ("processed-arm", tcp, sigma_m, arm),
-        ("processed-tcp", tcp, sigma_m, {}),
-        ("processed-uniform", tcp, None, {}),
-        ("true", true_tcp, None, {}),
-        ("true+1mm", noisy_tcp, None, {}),
-        ("true-arm+white", white_tcp, None, {"extra_positions_m": white_arm}),
+    runs: tuple[tuple[str, FloatArray, FloatArray | None, _Extra, DatasetConfig], ...] = (
+        ("processed", tcp, sigma_m, joint, config),
+        ("processed-arm", tcp, sigma_m, arm, config),
+        ("processed-tcp", tcp, sigma_m, {}, config),
+        ("processed-uniform", tcp, None, {}, config),
+        ("processed-change", tcp, sigma_m, joint, change),
+        ("true", true_tcp, None, {}, config),
+        ("true+1mm", noisy_tcp, None, {}, config),
+        ("true+1mm-change", noisy_tcp, None, {}, change),
+        ("true-arm+white", white_tcp, None, {"extra_positions_m": white_arm}, config),
     )
-    rmse_of = {name: 1e3 * WHITE_NOISE_M if name == "true+1mm" else rmse_mm for name in NAMES}
+    rmse_of = {
+        name: 1e3 * WHITE_NOISE_M if name.startswith("true+1mm") else rmse_mm for name in NAMES
+    }
     rmse_of["true"] = 0.0
     lines: list[str] = []
     z: FloatArray = np.zeros(0)
     out: dict[str, tuple[FloatArray, int, int]] = {}
-    for name, positions, sigma, kwargs in runs:
+    for name, positions, sigma, kwargs, run_config in runs:
         t0 = time.process_time()
-        found = segment_motions(times, positions, config=config, sigma_m=sigma, **kwargs)
+        found = segment_motions(times, positions, config=run_config, sigma_m=sigma, **kwargs)
         elapsed = time.process_time() - t0
         err, extra, sigma_ms = errors_ms(found, truth_ns)
         missed = int(np.isnan(err[:, 0]).sum())

@@ -111,6 +111,7 @@ def test_configs_are_frozen() -> None:
         ("processing", "body_frame", "trunk"),
         ("ioc", "model", "abb"),
         ("datasets", "export_trc_units", "cm"),
+        ("datasets", "segment_path_prior", "curvature"),
     ],
 )
 def test_a_choice_made_in_python_is_checked_as_in_a_file(

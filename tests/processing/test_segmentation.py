@@ -23,7 +23,7 @@ from armcap.processing import (
     tcp_speed_m_s,
 )
 from armcap.processing._errors import ProcessingError
-from armcap.processing._segmentation import _rest_noise_m2
+from armcap.processing._segmentation import _bend_matrix, _rest_noise_m2
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -99,6 +99,40 @@ def test_true_tcp_of_synthetic_sessions_within_50_ms(seed: int) -> None:
     times, tcp, truth = _truth_tcp(seed)
     errors = _match(segment_motions(times, tcp, config=CONFIG), truth)
     assert errors.max() < 50.0
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_bend_matrix_is_the_integral_of_the_squared_derivative(order: int) -> None:
+    coef = np.random.default_rng(order).normal(size=5)
+    m = np.linspace(0.0, 1.0, 20001)
+    derivative = np.polynomial.polynomial.polyder(coef, order)
+    integral = np.trapezoid(np.polynomial.polynomial.polyval(m, derivative) ** 2, m)
+    assert coef @ _bend_matrix(4, order=order) @ coef == pytest.approx(integral, rel=1e-6)
+    assert not _bend_matrix(4, order=order)[:order].any()  # lower powers are free
+
+
+@pytest.mark.parametrize("seed", [8, 44, 61])
+def test_bend_change_prior_meets_50_ms_on_white_noise_where_the_bend_prior_did_not(
+    seed: int,
+) -> None:
+    # The true TCP plus 1 mm RMS white noise: the bend prior lets a curved path start
+    # with almost no speed, so a slow reach's start or end slides by 0.2-0.4 s; a prior
+    # on the change of the bend leaves the evenly bent path of a joint-space reach free
+    # and pins its ends (seeds 0-95: 1 boundary beyond 50 ms against 47).
+    times, tcp, truth = _truth_tcp(seed, duration_s=20.0)
+    noisy = tcp + np.random.default_rng(seed).normal(0.0, 1e-3 / np.sqrt(3.0), tcp.shape)
+    change = DatasetConfig(segment_path_prior="bend_change")
+    assert _match(segment_motions(times, noisy, config=CONFIG), truth).max() > 100.0
+    assert _match(segment_motions(times, noisy, config=change), truth).max() < 50.0
+    # noise-free, its model error stays as small as the bend prior's (worst 6.3 ms)
+    assert _match(segment_motions(times, tcp, config=change), truth).max() < 10.0
+
+
+def test_path_prior_scales_must_be_positive() -> None:
+    with pytest.raises(ValueError, match="segment_bend_prior: expected > 0"):
+        DatasetConfig(segment_bend_prior=0.0)
+    with pytest.raises(ValueError, match="segment_bend_change_prior: expected > 0"):
+        DatasetConfig(segment_bend_change_prior=-1.0)
 
 
 def test_tcp_with_3mm_noise_finds_every_segment_and_nothing_else() -> None:
