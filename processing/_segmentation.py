@@ -132,7 +132,12 @@ the CLI's fit, against 20 beyond 50 ms): each Leap-seen frame's ``sigma`` grown 
 Leap's hand confidence as the smoother's is, 19; the posterior mean (or median) of the
 start and end under the fit's cost instead of its minimum, 17 on seeds 32-95 against 17;
 the true body frame instead of the estimated one, 17 (with ``"bend_change"``, seeds 0-47:
-34 against 34).
+34 against 34); the bend and bend-change priors mixed (seeds 0-47, against 7: bend 0.6 and
+change 2, 6, and 10-26 for looser bends); ``"bend_change"`` on the raw Leap samples
+(110 Hz, white noise) instead of the smoothed TCP where the Leap saw the hand (seeds 0-47,
+against 7: the TCP alone 10; with the raw axes, palm and wrist and the fused elbow, 12
+and 2 reaches missed; 6 s of CPU per session): the Leap's own noise, about 1.5 mm per
+frame, is then what limits it.
 
 The history on seeds 0-15 and 16-31 (median / p90 / worst, count
 beyond 50 ms; the first six rows at the former trunk process noise 0.001, the last four
