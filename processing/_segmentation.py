@@ -40,7 +40,11 @@ Three steps, all over whole-session arrays, and the boundaries' standard errors:
    fit therefore carries a prior on the path's bend, ``∫|g''(m)|² dm`` against
    ``(segment_bend_prior · path length)²``, weighed by the positions' noise measured in
    the pauses (``segment_noise_correlation_s`` of frames counting as one sample): no
-   effect on noise-free data, a near-straight path on noisy data. The fit is robust:
+   effect on noise-free data, a near-straight path on noisy data. With
+   ``segment_path_prior = "bend_change"`` the prior is on the change of the bend instead,
+   ``∫|g'''(m)|² dm`` against ``(segment_bend_change_prior · path length)²``: an evenly
+   bent path is free, which is far better on white noise and worse on the slow errors of
+   a processed TCP (measured below). The fit is robust:
    three passes of iteratively reweighted least squares with Huber weights (threshold
    2.5 standard deviations of the pauses' noise, at least 1 mm), so that frames with
    centimetre errors weigh little.
