@@ -241,8 +241,17 @@ def _start_capture(tmp_path: Path, name: str) -> tuple[subprocess.Popen[bytes], 
         "--config",
         str(cfg),
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # Ctrl-C in a terminal: SIGINT at its default, even when this test runs with it
+    # ignored (a background job of a script), which the child would inherit and Python
+    # would then leave ignored.
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_default_sigint
+    )
     return proc, out
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_recording(proc: subprocess.Popen[bytes], out: Path, *, seconds: float) -> None:

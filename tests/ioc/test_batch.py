@@ -240,7 +240,14 @@ def test_interrupted_batch_resumes_without_redoing_finished_fits(
         "--no-progress",
     ]
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, text=True
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        text=True,
+        # SIGINT at its default, as in a terminal, even if this test runs with it ignored
+        # (a background job), which the child would inherit and Python leave ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         deadline = time.monotonic() + 120
