@@ -71,9 +71,14 @@ def _convert(value: Any, tp: Any, *, key: str, path: str | None) -> Any:
                 continue
         raise fail()
     if origin is typing.Literal:
-        if value in typing.get_args(tp):
+        choices = typing.get_args(tp)
+        if value in choices:
             return value
-        raise fail()
+        raise ConfigError(
+            f"{where}key '{key}': expected one of {list(choices)}, got {value!r}",
+            path=path,
+            key=key,
+        )
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise fail()

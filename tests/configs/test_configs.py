@@ -69,7 +69,10 @@ def test_unknown_table(tmp_path: Path) -> None:
             r"'synthetic\.reach_duration_s': expected 2 values",
         ),
         ("[synthetic.kinect]\nrate_hz = 'fast'\n", r"'synthetic\.kinect\.rate_hz': expected float"),
-        ("[processing]\narm = 'middle'\n", r"'processing\.arm': expected Literal"),
+        (
+            "[processing]\narm = 'middle'\n",
+            r"'processing\.arm': expected one of \['right', 'left'\], got 'middle'",
+        ),
     ],
 )
 def test_wrong_type_names_key_file_and_expected_type(tmp_path: Path, text: str, match: str) -> None:
