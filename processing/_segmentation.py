@@ -141,7 +141,13 @@ change 2, 6, and 10-26 for looser bends); ``"bend_change"`` on the raw Leap samp
 (110 Hz, white noise) instead of the smoothed TCP where the Leap saw the hand (seeds 0-47,
 against 7: the TCP alone 10; with the raw axes, palm and wrist and the fused elbow, 12
 and 2 reaches missed; 6 s of CPU per session): the Leap's own noise, about 1.5 mm per
-frame, is then what limits it.
+frame, is then what limits it; ``"bend_change"`` with a prior on each end's tangent along
+the chord (``(g'(0) - chord)·û`` and ``(g'(1) - chord)·û`` against 0.15-1 path lengths,
+so that an end cannot stall; seeds 0-47, against 7 for the CLI's fit and 0 and 24 for
+the two priors on 1 mm of white noise): at 0.25, 8 and 25; at 0.15, 15 and 39; at 0.5
+(seeds 0-15), 5 against 0 and 3 against 0. The true TCP's ends do not lie along the chord
+(its along-chord tangent is 0.17-1.56 path lengths, 1st to 99th percentile, seeds 0-11),
+so holding them there costs what freeing the bend gained.
 
 The history on seeds 0-15 and 16-31 (median / p90 / worst, count
 beyond 50 ms; the first six rows at the former trunk process noise 0.001, the last four
