@@ -103,11 +103,11 @@ def test_true_tcp_of_synthetic_sessions_within_50_ms(seed: int) -> None:
 
 @pytest.mark.parametrize("order", [2, 3])
 def test_bend_matrix_is_the_integral_of_the_squared_derivative(order: int) -> None:
-    coef = np.random.default_rng(order).normal(size=5)
-    m = np.linspace(0.0, 1.0, 20001)
-    derivative = np.polynomial.polynomial.polyder(coef, order)
-    integral = np.trapezoid(np.polynomial.polynomial.polyval(m, derivative) ** 2, m)
-    assert coef @ _bend_matrix(4, order=order) @ coef == pytest.approx(integral, rel=1e-6)
+    poly = np.polynomial.Polynomial(np.random.default_rng(order).normal(size=5))
+    squared = poly.deriv(order) ** 2
+    integral = squared.integ()(1.0) - squared.integ()(0.0)  # exact, over m in [0, 1]
+    coef = np.asarray(poly.coef, dtype=np.float64)
+    assert coef @ _bend_matrix(4, order=order) @ coef == pytest.approx(integral, rel=1e-12)
     assert not _bend_matrix(4, order=order)[:order].any()  # lower powers are free
 
 
