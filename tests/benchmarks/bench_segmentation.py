@@ -23,6 +23,172 @@ the change of the path's bend instead of its bend (``segment_path_prior = "bend_
 the CLI's fit (``processed-change``) and the true TCP plus 1 mm (``true+1mm-change``).
 Last, how the ``processed`` row's boundary errors compare with their standard errors
 (``MotionSegment.start_sigma_s``, ``end_sigma_s``).
+
+How the method of ``armcap.processing._segmentation`` was chosen, and what was tried
+-------------------------------------------------------------------------------------
+
+(Moved here from that module's docstring on 2026-12-13; "above" means its description
+of the method, "today" the day each sentence was written.)
+
+Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions). Seeds
+0-31 were used to choose the method; 32-63, first run on 2026-12-12, showed failures the
+first 32 had not (3 false motions, 1 missed reach, boundaries up to 1178 ms off) and led
+to the noise test, the minimum-jerk first guess, the cut of start-up noise and the lower
+thresholds; 64-95 were fresh then (before the last two, with the noise test at 6: 4
+missed, 16 beyond 50 ms, worst 101 ms). Today, seeds 0-95 (1248 reaches, 2496
+boundaries): on the true TCP every reach and nothing else, worst boundary 6.3 ms; on the
+processed TCP, fitted as ``armcap dataset segment`` does, every reach and nothing else
+(seed 69's reach, whose end falls inside a 0.47 s gap of the TCP, was missed until its
+end position was taken from the rest beyond the gap; now 4 and 13 ms off), median 7.5
+ms, p90 22 ms, 20 boundaries beyond 50 ms, worst 112 ms (a Kinect-only reach); with the
+body frame ``"trunk_pose"`` (the default since 2026-12-13, its rotation error about half
+of ``"trunk_fit"``'s) median 6.4 ms, p90 19.5 ms, still 20 beyond 50 ms, worst 114 ms
+(the TCP alone, Leap-flag weights: 78 -> 55 beyond 50 ms). The 50 ms
+target is not met on processed data. Noise alone sets a floor there for this fit: the
+true TCP plus white noise of 1 mm RMS (3-D) per frame, fitted alone, gives 47 boundaries
+beyond 50 ms on the same seeds (worst 373 ms, median 4.9 ms; the benchmark's
+``true+1mm`` row), more than the processed TCP's 20 with its 2-3 mm error, which the
+joint fit of the arm points and axes makes up for. It is not a floor for every fit: a
+prior on the change of the path's bend instead of its bend (``segment_path_prior =
+"bend_change"``, ``∫|g'''|²``, which leaves an evenly bent path free, as a joint-space
+reach's nearly is, and so pins its ends without a loose prior) gives 1 beyond 50 ms on
+the same noise (worst 52 ms, median 4.2 ms; ``true+1mm-change``; 19 against 89 with 2
+mm). On the processed sessions it is much worse, 90 beyond 50 ms and 4 reaches missed
+(``processed-change``): their errors are partly slow, and a free even bend follows a slow
+drift into a reach's start or end (the processed TCP alone, seeds 0-47, with only the
+part of its error slower than 0.5 s: 112 beyond 50 ms against 22 with the bend prior;
+with only the faster part: 8 against 22). The joint fit's own floor (the benchmark's
+``true-arm+white`` row,
+2026-12-13: the true TCP, elbow, wrist, hand and TCP axes, each with white noise of the RMS
+error its processed counterpart has in that seed, uniform weights; with ``"trunk_fit"``):
+31 beyond 50 ms
+(worst 96 ms, median 8.0 ms): the processed errors cost no more than white noise of
+their size (the processed row's per-frame ``sigma_m``, which this row has not, is the
+likely reason it does better). With fixed white noise on seeds
+0-47 (TCP and axes 2.5 mm, elbow 5, wrist and hand 3 mm RMS): 11 beyond 50 ms (worst 81
+ms); half of it 2 (worst 58 ms), a quarter 0 (worst 36 ms). The target needs tracking
+errors of about a quarter of today's (~0.6 mm at the TCP), or a fit that is as good on
+white noise as ``"bend_change"`` and also models the slow errors; neither the bend prior
+nor the bend-change prior is that fit. Also tried on 2026-12-13 and dropped (seeds 0-95,
+the CLI's fit, against 20 beyond 50 ms): each Leap-seen frame's ``sigma`` grown with the
+Leap's hand confidence as the smoother's is, 19; the posterior mean (or median) of the
+start and end under the fit's cost instead of its minimum, 17 on seeds 32-95 against 17;
+the true body frame instead of the estimated one, 17 (with ``"bend_change"``, seeds 0-47:
+34 against 34); the bend and bend-change priors mixed (seeds 0-47, against 7: bend 0.6 and
+change 2, 6, and 10-26 for looser bends); ``"bend_change"`` on the raw Leap samples
+(110 Hz, white noise) instead of the smoothed TCP where the Leap saw the hand (seeds 0-47,
+against 7: the TCP alone 10; with the raw axes, palm and wrist and the fused elbow, 12
+and 2 reaches missed; 6 s of CPU per session): the Leap's own noise, about 1.5 mm per
+frame, is then what limits it; ``"bend_change"`` with a prior on each end's tangent along
+the chord (``(g'(0) - chord)·û`` and ``(g'(1) - chord)·û`` against 0.15-1 path lengths,
+so that an end cannot stall; seeds 0-47, against 7 for the CLI's fit and 0 and 24 for
+the two priors on 1 mm of white noise): at 0.25, 8 and 25; at 0.15, 15 and 39; at 0.5
+(seeds 0-15), 5 against 0 and 3 against 0. The true TCP's ends do not lie along the chord
+(its along-chord tangent is 0.17-1.56 path lengths, 1st to 99th percentile, seeds 0-11),
+so holding them there costs what freeing the bend gained.
+
+The history on seeds 0-15 and 16-31 (median / p90 / worst, count
+beyond 50 ms; the first six rows at the former trunk process noise 0.001, the last four
+at 1e-4, ``process_noise_torso``, all before the changes of 2026-12-12's second half):
+
+==================================  ======================  ===========================
+TCP (processed), median/p90/worst   seeds 0-15, > 50 ms     seeds 16-31, > 50 ms
+==================================  ======================  ===========================
+uniform weights                     10.7 / 40 / 402 ms, 28  10.6 / 30 / 1678 ms, 17 [*]
+``sigma_m`` from the Leap flags     10.0 / 34 / 214 ms, 16  10.5 / 28 / 199 ms, 11
++ elbow, wrist, hand [**]           9.9 / 30 / 69 ms, 8     10.0 / 26 / 91 ms, 7
++ and the TCP's axes [**]           8.1 / 27 / 71 ms, 3     9.5 / 24 / 78 ms, 4
++ elbow, wrist, hand                9.7 / 31 / 69 ms, 8     10.0 / 26 / 89 ms, 7
++ and the TCP's axes (the CLI's)    8.0 / 27 / 59 ms, 3     9.5 / 24 / 78 ms, 3
+uniform weights, 1e-4               8.7 / 33 / 519 ms, 24   8.9 / 26 / 1683 ms, 16 [*]
+``sigma_m`` from the Leap flags     7.8 / 29 / 223 ms, 11   8.6 / 24 / 187 ms, 9
++ elbow, wrist, hand                7.7 / 24 / 68 ms, 5     8.3 / 23 / 86 ms, 4
++ and the TCP's axes (the CLI's)    6.4 / 20 / 59 ms, 2     7.1 / 20 / 87 ms, 2
+==================================  ======================  ===========================
+
+[**] with the hand's Kinect noise (``kinect_sigma_hand_m``) for every joint the Leap
+did not see, instead of each joint's own (the two rows below).
+
+[*] and one extra segment.
+
+Other point sets (tried on seeds 0-15 alongside elbow, wrist, hand, which follows the
+rule above rather than these numbers): + elbow, wrist 4 and 6 beyond 50 ms (worst 78,
+87 ms); + all five (elbow, wrist, hand, hand tip, thumb) 11 and 9 (worst 81, 115 ms);
+the TCP with its axes alone 10 and 11 (worst 126, 114 ms). The axes' length does not
+matter (0.1 and 1 m: the same boundaries). Counts differ by ±2 with details that should
+not matter (e.g. the grid's phase), so small differences are noise. The joint fit costs
+~0.43 s CPU per 30 s session against ~0.12 s for the TCP alone.
+
+The boundaries that were left beyond 50 ms at 1e-4 on seeds 0-31 (53-87 ms) were two
+ends of reaches that only the Kinect saw (seeds 7 and 9, 59 and 57 ms: TCP, wrist and
+hand 1-5 cm off, at seed 7 an occlusion burst's 5 cm bias over the reach's end; the
+elbow 3-7 mm but moving only 16 mm in the last 150 ms) and two where the Leap saw the
+hand (seed 20): the end of a slow, short reach (87 mm in 1.56 s, 87 ms) whose last 300
+ms move the TCP 3 mm while its own error (``kinect`` frame, the body frame's part now
+steady at ~1.4 mm) swings by +-2 mm within 0.2 s, and a start 53 ms off. For scale, the
+Cramér-Rao bound of the end of that reach under white 1 mm noise at 30 Hz (1-D, the
+model with ``t0``, ``t1`` and a path polynomial, no prior): 8.7 ms (1 sd) for a straight
+path, 17 ms for a quadratic, 42 ms for this quartic; 2.9 / 5.7 / 14.5 ms for 200 mm in 1
+s. The bend prior is what keeps the curved path from costing that precision, and a slow,
+short reach is where it cannot fully. Tried at 1e-4 and dropped (beyond 50 ms, seeds
+0-15 / 16-31 against 2 / 2; within the noise of +-2 or worse): the smoother's Inferred
+factor on the Kinect-only TCP, wrist and hand ``sigma`` 1 / 3; a longer fit window (0.5
+and 1 s of rest beyond the search instead of 0.2) 0 / 3 and 0 / 3, but medians 7.4-7.6 /
+7.9-8.8 ms; the same bounded by the previous motion's refined end and 0.3 s before the
+next one's detected start 2 / 2 and 2 / 2; a bend prior growing with the square of the
+path length (a joint-space reach's sagitta) 8 / 15, with its square root 2 / 1. Also
+dropped (seeds 0-95 after the gap fix, against 20 beyond 50 ms): a bend prior split
+into the component along each point's chord and the two across it (the true synthetic
+paths bend 0.37 and 0.87 path lengths RMS, medians over 52 reaches), along / across
+0.3 / 0.6: 23 (and one reach missed), 0.15 / 0.3: 37, 0.15 / 0.6: 54 (one missed), 0.2 /
+0.45: 31, 0.45 / 0.3: 30, 0.3 / 0.2: 25; the isotropic 0.3 stays.
+
+Features that do not depend on the body frame do not help, because every one of them
+needs a Kinect-only joint as its reference. The body frame's error is mostly its
+rotation (0.28-0.39 deg RMS, 2.2-3.2 mm at the TCP; its origin's 0.9 mm), from the
+Kinect trunk joints' slow 1.2-2 mm errors; the fused shoulder is as bad (2.2 mm, 2.0
+after a 1 s moving mean) and the elbow worse (4.6, 2.0), while the Leap-seen wrist,
+hand and TCP are 0.9-1.4 mm (0.3-0.5) in the ``kinect`` frame, which the trunk's sway
+moves by centimetres. Measured signal to noise near the boundaries (seeds 0-15, 387
+Leap-seen boundaries: true motion in the first or last 150 ms over the error's RMS
+about its mean in the second before, median): TCP 1.9, hand 1.7, wrist 1.3, elbow
+0.26 in the body frame; TCP 3.9 in the ``kinect`` frame (but its pauses sway);
+wrist, hand, hand tip in the frame of the upper arm and forearm 0.25-0.32;
+shoulder-wrist, shoulder-TCP distances 0.67, 0.98. Beyond 50 ms on seeds 0-15 / 16-31
+(the CLI's set: 3 / 3): the TCP with, instead of that set, elbow, wrist and hand
+relative to the shoulder in the ``kinect`` frame 14 / 10, in the ``kinect`` frame 8 / 9,
+the three shoulder distances 22 / 21, the points in the upper arm and forearm's frame
+16 / 15, the elbow and wrist angles 20 / 14; on top of the CLI's set (before the fused
+noise: 3 / 4) the distances 4 / 7, hand and hand tip from the elbow 3 / 4, the angles
+4 / 5, the arm-frame points 3 / 3 (median 8.0 / 9.2 ms; with the fused noise 3 / 2,
+worst 62 / 74 ms; not kept: within the noise of ±2, no better on seeds 0-15, and 0.15 s
+more CPU). The TCP, its axes, elbow, wrist and hand in the
+``kinect`` frame with a quadratic rigid drift shared by all points (the sway) 52 / 46.
+A small rigid motion of the estimated body frame shared by every point, linear in time
+over the fit window (Schur complement of the per-point fits): 9 / 13 (rotation and
+translation), 4 / 6 (translation), 3 / 4 but median 9.2 / 9.8 ms (rotation); 1 s CPU.
+Without the elbow (wrist, hand and axes) 6 / 4; the hand and axes 6 / 5. The TCP's own
+noise from the fused HandTip and Thumb instead of ``tcp_sigma_m``: 3 / 3, the same.
+At the four Leap-seen boundaries left at 0.001 the TCP's own error (``kinect`` frame)
+stays within 1-2 mm, while the body frame's part of it swings by 2-12 mm within 0.5 s
+(its rotation error changes at a median 0.3-0.5 deg/s, in the pauses as in the reaches,
+seeds 0, 14, 20, 21): what would fix them is a steadier body frame, not the fit. The
+trunk process noise 1e-4 gave that (the maximum-likelihood value of the synthetic
+trunk) and fixed two of them (seeds 14 and 21).
+
+Tried and dropped (worse on seeds 0-15): whitening the points by their error covariance
+in the pauses (combinations with independent errors, still of the model's form: 12
+beyond 50 ms with elbow and wrist, 50 with all five points; the pauses' error
+correlation is not the motions'); an AR(1) model of the errors' time correlation
+(generalised least squares, the lag-1 correlation measured in the pauses: 14-18); a
+linear or quadratic drift per point (12-14); the raw Leap TCP, palm and wrist samples
+(on their own time stamps, 110 Hz) as further points (8-10, against 6 for the same
+fit without them; 6 s CPU per session). Where the error comes from, for the smoother:
+2.0-2.7 mm of the processed TCP's 2.2-2.9 mm RMS error (seeds 0, 2, 3, 8, 13) is the
+body frame's (slow: 0.3 mm left after removing its 1 s moving mean); with the true
+body frame the joint fit of the elbow, wrist and hand gives median 6.2 ms and 5
+beyond 50 ms (8 with the estimated one). Without the split four pairs of reaches were
+merged (errors of 2 s).
 """
 
 from __future__ import annotations
