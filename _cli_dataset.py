@@ -443,7 +443,8 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
 
     import numpy as np
 
-    from .configs import jsonable
+    from . import __version__
+    from .configs import config_to_mapping, dumps_toml, jsonable
     from .datasets import (
         TOPIC_FUSED_JOINTS,
         TOPIC_KINECT_FRAMES,
@@ -520,7 +521,17 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         )
         for m in found
     ]
-    out = write_segments(path, records, out_path)
+    settings = {
+        name: getattr(config, name)
+        for name in config_to_mapping(config)
+        if name.startswith("segment_")
+    }
+    method = {
+        "source": source,
+        "config_toml": dumps_toml({"datasets": settings}),
+        "software_version": f"armcap {__version__}",
+    }
+    out = write_segments(path, records, out_path, method=method)
 
     # which sensor saw the hand at each boundary (a processed file's Leap flags)
     fractions = None if leap is None else boundary_leap_fractions(times, leap, found)

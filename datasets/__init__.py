@@ -10,6 +10,7 @@ from ._atomic import write_text_atomic
 from ._catalog import CATALOG_NAME, Catalog, IocResultRow, SegmentRow, SessionRow
 from ._curate import (
     METADATA_CURATION,
+    METADATA_SEGMENTATION,
     MergeConflictError,
     SegmentRecord,
     merge,
@@ -89,6 +90,7 @@ __all__ = [
     "MESSAGE_ENCODING",
     "METADATA_CURATION",
     "METADATA_RECOVERY",
+    "METADATA_SEGMENTATION",
     "METADATA_SESSION",
     "SCHEMA_ENCODING",
     "SCHEMA_VERSION",

@@ -34,6 +34,7 @@ from ._topics import METADATA_SESSION, PROFILE, TOPIC_CALIBRATION, TOPIC_SEGMENT
 
 __all__ = [
     "METADATA_CURATION",
+    "METADATA_SEGMENTATION",
     "MergeConflictError",
     "SegmentRecord",
     "merge",
@@ -45,6 +46,10 @@ __all__ = [
 
 #: Metadata record added by every curation step.
 METADATA_CURATION = "armcap.curation"
+#: Metadata record of how the ``/segments`` were made (:func:`write_segments`' ``method``):
+#: carried by trim, split and merge like any other record, replaced by the next
+#: ``write_segments``.
+METADATA_SEGMENTATION = "armcap.segmentation"
 #: Topics that describe the whole session rather than a moment: always carried over and
 #: stamped at the start of the output's window.
 _STATIC_TOPICS = (TOPIC_SESSION, TOPIC_CALIBRATION)
@@ -259,14 +264,21 @@ def _copy_window(
     end_ns: int | None,
     segments: Sequence[SegmentRecord] | None,
     curation: Mapping[str, str],
+    segmentation: Mapping[str, str] | None = None,
 ) -> DatasetInfo:
-    """Copy ``src`` restricted to ``[start_ns, end_ns)`` into ``out`` (atomically)."""
+    """Copy ``src`` restricted to ``[start_ns, end_ns)`` into ``out`` (atomically); with
+    ``segments``, the ``armcap.segmentation`` record becomes ``segmentation`` (left out
+    when None)."""
     from ._info import dataset_info
 
     with DatasetReader(src) as reader:
         info = reader.info
         lo = info.start_ns if start_ns is None else start_ns
         metadata = {k: dict(v) for k, v in info.metadata.items()}
+        if segments is not None:
+            metadata.pop(METADATA_SEGMENTATION, None)
+            if segmentation is not None:
+                metadata[METADATA_SEGMENTATION] = dict(segmentation)
         attachments = _attachments(src) if info.attachments else []
         with _atomic_output(out) as stream:
             copier = _Copier(
@@ -407,9 +419,19 @@ def split(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
 
 
 def write_segments(
-    path: str | Path, segments: Sequence[SegmentRecord], out: str | Path | None = None
+    path: str | Path,
+    segments: Sequence[SegmentRecord],
+    out: str | Path | None = None,
+    *,
+    method: Mapping[str, str] | None = None,
 ) -> DatasetInfo:
-    """Replace the ``/segments`` records of a file (in place unless ``out`` is given)."""
+    """Replace the ``/segments`` records of a file (in place unless ``out`` is given).
+
+    ``method`` (e.g. the settings that found them, as ``armcap dataset segment`` records
+    its ``[datasets]`` table and the topics it used) becomes the file's
+    ``armcap.segmentation`` metadata record; without it the file has none, so that an
+    earlier record cannot describe segments it did not make.
+    """
     src = check_dataset_path(path)
     ordered = sorted(segments, key=lambda s: s.start_ns)
     renumbered = [dataclasses.replace(s, index=i) for i, s in enumerate(ordered)]
@@ -419,6 +441,7 @@ def write_segments(
         start_ns=None,
         end_ns=None,
         segments=renumbered,
+        segmentation=method,
         curation={
             "operation": "segment",
             "source": src.name,

@@ -10,8 +10,9 @@ import numpy.typing as npt
 import pytest
 from armcap._cli import main
 from armcap.capture import SyntheticSession, generate_session, record_session
-from armcap.configs import SyntheticConfig
+from armcap.configs import DatasetConfig, SyntheticConfig, read_toml
 from armcap.datasets import (
+    METADATA_SEGMENTATION,
     TOPIC_TCP,
     DatasetWriter,
     Tcp,
@@ -19,6 +20,7 @@ from armcap.datasets import (
     read_segments,
     session_metadata,
     validate_dataset,
+    write_segments,
 )
 
 
@@ -203,3 +205,29 @@ def test_boundary_leap_fractions() -> None:
     assert boundary_leap_fractions(t, seen, []).shape == (0, 2)
     with pytest.raises(ProcessingError, match="leap_seen"):
         boundary_leap_fractions(t, seen[:-1], segs)
+
+
+def test_segment_records_how_its_segments_were_made(
+    tmp_path: Path, session: SyntheticSession, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, truth = _tcp_file(tmp_path / "p.mcap", session)
+    config = tmp_path / "change.toml"
+    config.write_text('[datasets]\nsegment_path_prior = "bend_change"\nsegment_min_pause_s = 0.2\n')
+    assert main(["dataset", "segment", str(path), "--config", str(config)]) == 0
+    record = dataset_info(path).metadata[METADATA_SEGMENTATION]
+    assert record["source"] == "/derived/tcp (TCP in the body frame)"
+    (tmp_path / "used.toml").write_text(record["config_toml"])
+    settings = read_toml(tmp_path / "used.toml")["datasets"]
+    assert settings["segment_path_prior"] == "bend_change"
+    assert settings["segment_min_pause_s"] == 0.2
+    assert settings["segment_stop_speed_m_s"] == DatasetConfig().segment_stop_speed_m_s
+    assert not any(not name.startswith("segment_") for name in settings)
+    # a trim carries it with the segments; segments written without a method drop it
+    cut = tmp_path / "cut.mcap"
+    assert (
+        main(["dataset", "trim", str(path), "--start", "0", "--end", "8", "--out", str(cut)]) == 0
+    )
+    assert dataset_info(cut).metadata[METADATA_SEGMENTATION] == record
+    write_segments(cut, read_segments(cut)[:1])
+    assert METADATA_SEGMENTATION not in dataset_info(cut).metadata
+    capsys.readouterr()
