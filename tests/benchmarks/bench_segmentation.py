@@ -85,7 +85,10 @@ so that an end cannot stall; seeds 0-47, against 7 for the CLI's fit and 0 and 2
 the two priors on 1 mm of white noise): at 0.25, 8 and 25; at 0.15, 15 and 39; at 0.5
 (seeds 0-15), 5 against 0 and 3 against 0. The true TCP's ends do not lie along the chord
 (its along-chord tangent is 0.17-1.56 path lengths, 1st to 99th percentile, seeds 0-11),
-so holding them there costs what freeing the bend gained.
+so holding them there costs what freeing the bend gained. The raw Kinect joints (in the
+estimated body frame) instead of the smoothed ones where only the Kinect saw the hand
+(seeds 0-47, against 7): 14 with the bend prior (8 of the 72 Kinect-only boundaries,
+against 5; their RMS error 58 ms against 25), 50 with ``"bend_change"``.
 
 The history on seeds 0-15 and 16-31 (median / p90 / worst, count
 beyond 50 ms; the first six rows at the former trunk process noise 0.001, the last four
