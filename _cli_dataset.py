@@ -521,11 +521,8 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         )
         for m in found
     ]
-    settings = {
-        name: getattr(config, name)
-        for name in config_to_mapping(config)
-        if name.startswith("segment_")
-    }
+    # what found them (a raw file's Kinect thresholds are in the segment_* values used)
+    settings = {k: v for k, v in config_to_mapping(config).items() if k.startswith("segment_")}
     method = {
         "source": source,
         "config_toml": dumps_toml({"datasets": settings}),

@@ -210,7 +210,7 @@ def test_boundary_leap_fractions() -> None:
 def test_segment_records_how_its_segments_were_made(
     tmp_path: Path, session: SyntheticSession, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    path, truth = _tcp_file(tmp_path / "p.mcap", session)
+    path, _ = _tcp_file(tmp_path / "p.mcap", session)
     config = tmp_path / "change.toml"
     config.write_text('[datasets]\nsegment_path_prior = "bend_change"\nsegment_min_pause_s = 0.2\n')
     assert main(["dataset", "segment", str(path), "--config", str(config)]) == 0
