@@ -548,7 +548,10 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     }
     if args.json:
         return row
-    print(f"{path}: segmented from {source}")
+    prior = (
+        "" if config.segment_path_prior == "bend" else f"; path prior {config.segment_path_prior}"
+    )
+    print(f"{path}: segmented from {source}{prior}")
     kinect_only = 0
     for k, m in enumerate(found):
         note = ""

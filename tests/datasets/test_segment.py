@@ -214,6 +214,7 @@ def test_segment_records_how_its_segments_were_made(
     config = tmp_path / "change.toml"
     config.write_text('[datasets]\nsegment_path_prior = "bend_change"\nsegment_min_pause_s = 0.2\n')
     assert main(["dataset", "segment", str(path), "--config", str(config)]) == 0
+    assert "(TCP in the body frame); path prior bend_change" in capsys.readouterr().out
     record = dataset_info(path).metadata[METADATA_SEGMENTATION]
     assert record["source"] == "/derived/tcp (TCP in the body frame)"
     (tmp_path / "used.toml").write_text(record["config_toml"])
