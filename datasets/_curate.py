@@ -264,21 +264,21 @@ def _copy_window(
     end_ns: int | None,
     segments: Sequence[SegmentRecord] | None,
     curation: Mapping[str, str],
-    segmentation: Mapping[str, str] | None = None,
+    metadata_changes: Mapping[str, Mapping[str, str] | None] | None = None,
 ) -> DatasetInfo:
-    """Copy ``src`` restricted to ``[start_ns, end_ns)`` into ``out`` (atomically); with
-    ``segments``, the ``armcap.segmentation`` record becomes ``segmentation`` (left out
-    when None)."""
+    """Copy ``src`` restricted to ``[start_ns, end_ns)`` into ``out`` (atomically), its
+    metadata records as they are but for ``metadata_changes`` (a record set to a new
+    value, or left out where None)."""
     from ._info import dataset_info
 
     with DatasetReader(src) as reader:
         info = reader.info
         lo = info.start_ns if start_ns is None else start_ns
         metadata = {k: dict(v) for k, v in info.metadata.items()}
-        if segments is not None:
-            metadata.pop(METADATA_SEGMENTATION, None)
-            if segmentation is not None:
-                metadata[METADATA_SEGMENTATION] = dict(segmentation)
+        for name, record in (metadata_changes or {}).items():
+            metadata.pop(name, None)
+            if record is not None:
+                metadata[name] = dict(record)
         attachments = _attachments(src) if info.attachments else []
         with _atomic_output(out) as stream:
             copier = _Copier(
@@ -441,7 +441,7 @@ def write_segments(
         start_ns=None,
         end_ns=None,
         segments=renumbered,
-        segmentation=method,
+        metadata_changes={METADATA_SEGMENTATION: method},
         curation={
             "operation": "segment",
             "source": src.name,

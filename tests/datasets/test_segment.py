@@ -19,6 +19,7 @@ from armcap.datasets import (
     dataset_info,
     read_segments,
     session_metadata,
+    split,
     validate_dataset,
     write_segments,
 )
@@ -223,12 +224,14 @@ def test_segment_records_how_its_segments_were_made(
     assert settings["segment_min_pause_s"] == 0.2
     assert settings["segment_stop_speed_m_s"] == DatasetConfig().segment_stop_speed_m_s
     assert not any(not name.startswith("segment_") for name in settings)
-    # a trim carries it with the segments; segments written without a method drop it
+    # trim and split carry it with the segments; segments written without a method drop it
     cut = tmp_path / "cut.mcap"
     assert (
         main(["dataset", "trim", str(path), "--start", "0", "--end", "8", "--out", str(cut)]) == 0
     )
     assert dataset_info(cut).metadata[METADATA_SEGMENTATION] == record
+    parts = split(path, tmp_path / "parts")
+    assert parts and all(dataset_info(p).metadata[METADATA_SEGMENTATION] == record for p in parts)
     write_segments(cut, read_segments(cut)[:1])
     assert METADATA_SEGMENTATION not in dataset_info(cut).metadata
     capsys.readouterr()
