@@ -17,6 +17,7 @@ from armcap.datasets import (
     DatasetWriter,
     Tcp,
     dataset_info,
+    merge,
     read_segments,
     session_metadata,
     split,
@@ -224,7 +225,7 @@ def test_segment_records_how_its_segments_were_made(
     assert settings["segment_min_pause_s"] == 0.2
     assert settings["segment_stop_speed_m_s"] == DatasetConfig().segment_stop_speed_m_s
     assert not any(not name.startswith("segment_") for name in settings)
-    # trim and split carry it with the segments; segments written without a method drop it
+    # trim, split and merge carry it with the segments; segments written without a method drop it
     cut = tmp_path / "cut.mcap"
     assert (
         main(["dataset", "trim", str(path), "--start", "0", "--end", "8", "--out", str(cut)]) == 0
@@ -232,6 +233,8 @@ def test_segment_records_how_its_segments_were_made(
     assert dataset_info(cut).metadata[METADATA_SEGMENTATION] == record
     parts = split(path, tmp_path / "parts")
     assert parts and all(dataset_info(p).metadata[METADATA_SEGMENTATION] == record for p in parts)
+    joined = merge(parts[:2], tmp_path / "joined.mcap")
+    assert joined.metadata[METADATA_SEGMENTATION] == record
     write_segments(cut, read_segments(cut)[:1])
     assert METADATA_SEGMENTATION not in dataset_info(cut).metadata
     capsys.readouterr()
