@@ -11,7 +11,13 @@ from ..datasets._skeleton import (
     TrackingState,
     kinect_joint_index,
 )
-from ._arm import NATURAL_POSE_RAD, dh_forward_kinematics, human_arm_base2body, human_arm_dh
+from ._arm import (
+    NATURAL_POSE_RAD,
+    dh_forward_kinematics,
+    hand_points_m,
+    human_arm_base2body,
+    human_arm_dh,
+)
 from ._azure import AZURE_TO_KINECT_JOINTS, AzureKinectJsonReader
 from ._camera import PinholeCamera, kinect_ir_camera, leap_camera
 from ._fake_leap import FakeLeapService
@@ -93,6 +99,7 @@ __all__ = [
     "continuous_quaternions",
     "dh_forward_kinematics",
     "generate_session",
+    "hand_points_m",
     "human_arm_base2body",
     "human_arm_dh",
     "matrices_from_quaternions_wxyz",

@@ -24,7 +24,8 @@ class DatasetConfig:
     end are refined (within ``segment_refine_window_s``) by fitting a minimum-jerk
     rest-to-rest model to the positions, with a prior on the path's bend
     (``segment_bend_prior``; or on the change of its bend, ``segment_path_prior``) weighed
-    by the noise measured in the pauses.
+    by the noise measured in the pauses; then, where the arm's joint angles are known,
+    by fitting the arm model's joint-space reach (``segment_joint_refinement``).
     """
 
     segment_start_speed_m_s: float = 0.025
@@ -69,6 +70,19 @@ class DatasetConfig:
     #: Its scale with ``"bend_change"`` (the true TCP plus 1 mm, beyond 50 ms: seeds 0-47,
     #: 0.3: 10, 1: 1, 3: 0; seeds 48-95, 2: 1, 3: 1, 5: 2).
     segment_bend_change_prior: float = 3.0
+    #: Where the arm's joint angles are known (a processed session: least-squares
+    #: inverse kinematics of the arm model to the fused elbow, wrist and hand and the
+    #: TCP pose), each motion's start and end are refined once more, from the fit above,
+    #: by fitting the arm model's own rest-to-rest reach to the angles: all seven joints
+    #: on one minimum-jerk profile, weighed by each frame's information matrix (synthetic
+    #: seeds 0-95: 6 boundaries beyond 50 ms against 20, median error 3.0 ms against
+    #: 6.4). false: the Cartesian fit alone.
+    segment_joint_refinement: bool = True
+    #: Correlation time of the joint angles' errors, for the joint-space refinement's
+    #: standard errors (as ``segment_noise_correlation_s`` for the points' fit). Chosen
+    #: on synthetic seeds 0-47 (|error / standard error| median 0.60, 3.8 % above 2, for
+    #: a normal 0.67 and 4.6 %); seeds 48-95: 0.69 and 4.5 %, 0.64 % above 3 (0.27).
+    segment_joint_noise_correlation_s: float = 0.2
     #: Correlation time of the TCP errors (the pauses' noise counts this many seconds of
     #: frames as one independent sample when weighing the prior).
     segment_noise_correlation_s: float = 0.5
@@ -101,6 +115,7 @@ class DatasetConfig:
             "segment_kinect_smoothing_s",
             "segment_refine_window_s",
             "segment_noise_correlation_s",
+            "segment_joint_noise_correlation_s",
             "segment_max_gap_s",
         ):
             value = getattr(self, name)

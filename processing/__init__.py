@@ -16,6 +16,7 @@ from ._alignment import (
     output_times_ns,
     resample_linear,
 )
+from ._arm_joints import ArmJointAngles, arm_joint_angles
 from ._baselines import baseline_session
 from ._derived import (
     TRUNK_JOINTS,
@@ -80,6 +81,7 @@ from ._segmentation import (
 )
 
 __all__: list[str] = [
+    "ArmJointAngles",
     "ARM_POINT_JOINTS",
     "FUSED_POINTS",
     "METADATA_PROCESSING",
@@ -107,6 +109,7 @@ __all__: list[str] = [
     "TimeStampReport",
     "align_session",
     "arm_angles_rad",
+    "arm_joint_angles",
     "arm_points_in_body",
     "boundary_leap_fractions",
     "baseline_session",

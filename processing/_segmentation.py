@@ -113,6 +113,7 @@ and end with zero velocity and acceleration).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,6 +122,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from ..capture import KINECT_N_JOINTS, KinectJoint, matrices_from_quaternions_wxyz
 from ..configs import DatasetConfig, ProcessingConfig
+from ._arm_joints import ArmJointAngles
 from ._errors import ProcessingError
 from ._fusion import FUSED_POINTS, LEAP_POINT_SIGMA_FACTOR, kinect_sigma_m
 from ._pipeline import JointFlag
@@ -637,21 +639,15 @@ def _fit(
 
 
 def _search(
-    t_s: FloatArray,
-    p_m: FloatArray,
+    cost: Callable[[FloatArray, FloatArray], FloatArray],
     b0: float,
     b1: float,
     *,
     window_s: float,
     dt_s: float,
-    penalty: FloatArray,
-    weights: FloatArray,
 ) -> tuple[float, float]:
-    """Alternating 1-D grid searches for start and end, then a joint local refinement."""
-
-    def cost(t0: FloatArray, t1: FloatArray) -> FloatArray:
-        return _fit(t_s, p_m, t0, t1, penalty, weights)[0]
-
+    """Alternating 1-D grid searches for start and end, then a joint local refinement, of
+    ``cost(t0, t1)`` (arrays of candidates)."""
     step = dt_s / 4.0
     offsets = np.arange(-window_s, window_s + step / 2, step)
     for _ in range(2):  # alternate 1-D searches: start, then end
@@ -757,38 +753,30 @@ def _refine(
     """
     weights = weight.copy()
     b0, b1 = start_s, end_s
+
+    def cost(t0: FloatArray, t1: FloatArray) -> FloatArray:
+        return _fit(t_s, p_m, t0, t1, penalty, weights)[0]
+
     for _ in range(_HUBER_ITERATIONS):
-        b0, b1 = _search(
-            t_s,
-            p_m,
-            b0,
-            b1,
-            window_s=window_s,
-            dt_s=dt_s,
-            penalty=penalty,
-            weights=weights,
-        )
+        b0, b1 = _search(cost, b0, b1, window_s=window_s, dt_s=dt_s)
         resid = _fit(t_s, p_m, np.array([b0]), np.array([b1]), penalty, weights)[1][0]
         norm = np.linalg.norm(resid, axis=-1)
         limit = huber_m[None, :] * scale
         weights = weight * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
         window_s = min(window_s, 4 * dt_s)  # later passes stay near the first answer
-    sd0, sd1 = _boundary_errors(t_s, p_m, b0, b1, dt_s, penalty, weights, variance_m2)
+    sd0, sd1 = _boundary_errors(cost, b0, b1, dt_s, variance_m2)
     return b0, b1, sd0, sd1
 
 
 def _boundary_errors(
-    t_s: FloatArray,
-    p_m: FloatArray,
+    cost: Callable[[FloatArray, FloatArray], FloatArray],
     b0: float,
     b1: float,
     dt_s: float,
-    penalty: FloatArray,
-    weights: FloatArray,
     variance_m2: float,
 ) -> tuple[float, float]:
     """Standard errors (s) of the fitted start and end from the curvature of the fit's
-    cost there (the path solved for at every ``(t0, t1)``: the profile likelihood).
+    ``cost`` there (the path solved for at every ``(t0, t1)``: the profile likelihood).
 
     The cost is the weighted residual sum of squares in units of a per-coordinate noise
     variance ``variance_m2`` (weight 1), so the covariance of ``(t0, t1)`` is
@@ -799,7 +787,7 @@ def _boundary_errors(
     d0 = np.array([-1, 0, 1, -1, 1, -1, 0, 1, 0], float) * h
     d1 = np.array([-1, -1, -1, 1, 1, 0, 0, 0, 1], float) * h
     # (-,-) (0,-) (+,-) (-,+) (+,+) (-,0) (0,0) (+,0) (0,+)
-    c = _fit(t_s, p_m, b0 + d0, b1 + d1, penalty, weights)[0]
+    c = cost(b0 + d0, b1 + d1)
     mm, zm, pm, mp, pp, m0, z0, p0, zp = c
     h00 = (p0 - 2 * z0 + m0) / h**2
     h11 = (zp - 2 * z0 + zm) / h**2
@@ -812,6 +800,60 @@ def _boundary_errors(
     return float(np.sqrt(var0)), float(np.sqrt(var1))
 
 
+def _joint_fit(
+    t_s: FloatArray, q_rad: FloatArray, information: FloatArray, t0: FloatArray, t1: FloatArray
+) -> FloatArray:
+    """Cost per ``(t0, t1)`` of the joint-space rest-to-rest model, fitted by generalised
+    least squares.
+
+    Model: ``q(t) = a + b m(s)``, ``s = (t - t0) / (t1 - t0)`` clipped to [0, 1], ``m``
+    the minimum-jerk profile: every joint moves from ``a`` to ``a + b`` on one minimum-jerk
+    profile (the arm model's reach). ``a`` and ``b`` (7 each) are solved for, each frame
+    weighed by its angles' information matrix (``information``, n × 7 × 7); the cost is
+    the weighted residual sum of squares ``Σ_k rₖᵀ Iₖ rₖ``, shape (c,).
+    """
+    m = _min_jerk((t_s[None, :] - t0[:, None]) / (t1 - t0)[:, None])  # (c, n)
+    info_q = np.einsum("nij,nj->ni", information, q_rad)
+    sum0 = information.sum(axis=0)
+    sum1 = np.einsum("cn,nij->cij", m, information)
+    sum2 = np.einsum("cn,nij->cij", m * m, information)
+    normal = np.block([[np.broadcast_to(sum0, sum1.shape), sum1], [sum1, sum2]])
+    rhs = np.concatenate([np.broadcast_to(info_q.sum(axis=0), (m.shape[0], 7)), m @ info_q], 1)
+    coef = np.linalg.solve(normal + 1e-12 * np.eye(14), rhs[..., None])[..., 0]
+    cost: FloatArray = np.einsum("ni,ni->", q_rad, info_q) - np.einsum("ci,ci->c", coef, rhs)
+    return cost
+
+
+def _refine_joints(
+    t_s: FloatArray,
+    q_rad: FloatArray,
+    information: FloatArray,
+    start_s: float,
+    end_s: float,
+    *,
+    window_s: float,
+    dt_s: float,
+    variance_m2: float,
+    correlated: float,
+) -> tuple[float, float, float, float]:
+    """Start and end of the best-fitting joint-space model (:func:`_joint_fit`) near
+    ``(start_s, end_s)``, and their standard errors.
+
+    ``variance_m2``: the angles' noise per frame in the units of their information
+    (:func:`_rest_joint_noise_m2`); ``correlated`` frames count as one sample in the
+    standard errors. Not robustly reweighted: Huber weights on each frame's ``√(rᵀ I r)``
+    (as :func:`_refine` does) gave 7 boundaries beyond 50 ms and one reach lost, against
+    6 and none without (synthetic seeds 0-95).
+    """
+
+    def cost(t0: FloatArray, t1: FloatArray) -> FloatArray:
+        return _joint_fit(t_s, q_rad, information, t0, t1)
+
+    b0, b1 = _search(cost, start_s, end_s, window_s=window_s, dt_s=dt_s)
+    sd0, sd1 = _boundary_errors(cost, b0, b1, dt_s, variance_m2 * correlated)
+    return b0, b1, sd0, sd1
+
+
 def segment_motions(
     times_ns: IntArray,
     tcp_position_m: FloatArray,
@@ -820,6 +862,7 @@ def segment_motions(
     sigma_m: FloatArray | None = None,
     extra_positions_m: FloatArray | None = None,
     extra_sigma_m: FloatArray | None = None,
+    arm_joints: ArmJointAngles | None = None,
     rejected: list[MotionSegment] | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
@@ -849,6 +892,13 @@ def segment_motions(
     extra_sigma_m : ndarray of shape (n, k), optional
         Each extra point's per-frame noise, as ``sigma_m`` (only ratios within a point
         matter). None: every frame of a point alike.
+    arm_joints : ArmJointAngles, optional
+        The arm's joint angles at the same frames
+        (:func:`~armcap.processing.arm_joint_angles`). With
+        ``config.segment_joint_refinement``, each boundary is refined once more, from
+        the fit to the points, by fitting the arm model's joint-space rest-to-rest reach
+        to them (all joints on one minimum-jerk profile), where at least 8 frames of
+        the fit window have angles; the standard errors are then that fit's.
     rejected : list, optional
         Gets the motions that the noise test (``segment_min_distance_sigmas``) dropped
         appended, as MotionSegment with index -1, so that a caller can say what was not
@@ -864,7 +914,8 @@ def segment_motions(
     ProcessingError
         Times not strictly increasing, positions of the wrong shape, or ``sigma_m`` not
         of shape (n,) with positive values (NaN allowed only on NaN positions); the same
-        for ``extra_positions_m`` (n, k, 3) and ``extra_sigma_m`` (n, k).
+        for ``extra_positions_m`` (n, k, 3) and ``extra_sigma_m`` (n, k); ``arm_joints``
+        not of n frames.
 
     Examples
     --------
@@ -885,6 +936,9 @@ def segment_motions(
     points, points_valid, points_scale = _points(
         positions, valid, scale, extra_positions_m, extra_sigma_m
     )
+    joints = joint_fit = None
+    if arm_joints is not None and config.segment_joint_refinement:
+        joints = _joint_inputs(arm_joints, positions.shape[0])
     grid, speed = tcp_speed_m_s(
         times,
         positions,
@@ -939,6 +993,12 @@ def segment_motions(
     )
     # A point without a measured pause noise (no pause with 6 frames) is left out of the
     # joint fit, unless it is the TCP (whose fit then has no prior, as before).
+    if joints is not None:
+        # the angles' pause noise, on the frames whose TCP noise is at most the median
+        q_rad, information, known = joints
+        quiet = known & (points_scale[:, 0] <= 1.0)
+        joint_m2 = _rest_joint_noise_m2(t_all_s, q_rad, information, quiet, grid_s, merged, config)
+        joint_fit = (q_rad, information, known, joint_m2 if joint_m2 > 0 else noise_m2[0])
     use = np.flatnonzero((noise_m2 > 0) | (np.arange(noise_m2.size) == 0))
     points, points_valid, points_scale = points[:, use], points_valid[:, use], points_scale[:, use]
     noise_m2 = noise_m2[use]
@@ -949,6 +1009,7 @@ def segment_motions(
     weight = np.where(points_valid, noise_ratio[None, :] / points_scale**2, 0.0)
     filled = np.where(points_valid[..., None], points, 0.0)
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
+    joint_correlated = max(config.segment_joint_noise_correlation_s / dt_s, 1.0)
     huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
     paths = _point_speeds(times, points, speed, config)
     if config.segment_path_prior == "bend":
@@ -993,6 +1054,21 @@ def segment_motions(
                 scale=points_scale[sel],
                 variance_m2=ref_m2 * correlated,
             )
+            if joint_fit is not None:
+                q_rad, information, known, joint_m2 = joint_fit
+                near = known & (t_all_s >= lo) & (t_all_s <= hi)
+                if np.count_nonzero(near) >= 8:
+                    start_s, end_s, sd0, sd1 = _refine_joints(
+                        t_all_s[near],
+                        q_rad[near],
+                        information[near],
+                        start_s,
+                        end_s,
+                        window_s=window_s,
+                        dt_s=dt_s,
+                        variance_m2=joint_m2,
+                        correlated=joint_correlated,
+                    )
         else:
             sd0 = sd1 = float("nan")
         prev_end = kept[-1][1] if kept else 0.0
@@ -1028,6 +1104,26 @@ def segment_motions(
                     continue
         out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance, sd0, sd1))
     return tuple(out)
+
+
+def _joint_inputs(
+    arm_joints: ArmJointAngles, n: int
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """``arm_joints``' angles (NaN-free), information and which frames have them."""
+    q_rad = np.asarray(arm_joints.q_rad, dtype=np.float64)
+    information = np.asarray(arm_joints.information, dtype=np.float64)
+    if q_rad.shape != (n, 7) or information.shape != (n, 7, 7):
+        raise ProcessingError(
+            f"arm_joints: expected angles ({n}, 7) and information ({n}, 7, 7) for the "
+            f"{n} frames, got {q_rad.shape} and {information.shape}"
+        )
+    known = np.all(np.isfinite(q_rad), axis=1) & np.all(np.isfinite(information), axis=(1, 2))
+    known &= np.einsum("nii->n", np.where(known[:, None, None], information, 0.0)) > 0
+    return (
+        np.where(known[:, None], q_rad, 0.0),
+        np.where(known[:, None, None], information, 0.0),
+        known,
+    )
 
 
 def _points(
@@ -1127,6 +1223,24 @@ def _position_at(
     return np.asarray(positions[near].mean(axis=0))
 
 
+def _pauses(
+    t_s: FloatArray,
+    valid: npt.NDArray[np.bool_],
+    grid_s: FloatArray,
+    motions: list[tuple[int, int]],
+    config: DatasetConfig,
+) -> list[npt.NDArray[np.bool_]]:
+    """The valid frames of each pause between (and around) the detected motions, each
+    trimmed by ``segment_smoothing_s`` at both ends; only pauses with 6 such frames."""
+    pad = config.segment_smoothing_s
+    bounds = [-np.inf] + [x for a, b in motions for x in (grid_s[a], grid_s[b])] + [np.inf]
+    rests = [
+        valid & (t_s > lo + pad) & (t_s < hi - pad)
+        for lo, hi in zip(bounds[::2], bounds[1::2], strict=True)
+    ]
+    return [rest for rest in rests if np.count_nonzero(rest) >= 6]
+
+
 def _rest_noise_m2(
     t_s: FloatArray,
     positions: FloatArray,
@@ -1137,14 +1251,33 @@ def _rest_noise_m2(
 ) -> float:
     """Variance (m², per axis) of the positions about their mean in the pauses.
 
-    Median over the pauses between (and around) the detected motions, each trimmed by
-    ``segment_smoothing_s`` at both ends; 0 when no pause has 6 valid frames.
+    Median over the pauses of :func:`_pauses`; 0 when no pause has 6 valid frames.
     """
-    pad = config.segment_smoothing_s
-    bounds = [-np.inf] + [x for a, b in motions for x in (grid_s[a], grid_s[b])] + [np.inf]
+    variances = [
+        float(np.mean(np.var(positions[rest], axis=0)))
+        for rest in _pauses(t_s, valid, grid_s, motions, config)
+    ]
+    return float(np.median(variances)) if variances else 0.0
+
+
+def _rest_joint_noise_m2(
+    t_s: FloatArray,
+    q_rad: FloatArray,
+    information: FloatArray,
+    known: npt.NDArray[np.bool_],
+    grid_s: FloatArray,
+    motions: list[tuple[int, int]],
+    config: DatasetConfig,
+) -> float:
+    """The joint angles' noise in the pauses, in the units of their information: the
+    median over the pauses of ``Σ rₖᵀ Iₖ rₖ / (7 (n - 1))``, ``r`` the angles about their
+    information-weighted mean (so m² per coordinate of a point of weight 1, as
+    :func:`_rest_noise_m2`); 0 without a pause of 6 frames."""
     variances = []
-    for lo, hi in zip(bounds[::2], bounds[1::2], strict=True):
-        rest = valid & (t_s > lo + pad) & (t_s < hi - pad)
-        if np.count_nonzero(rest) >= 6:
-            variances.append(float(np.mean(np.var(positions[rest], axis=0))))
+    for rest in _pauses(t_s, known, grid_s, motions, config):
+        info, q = information[rest], q_rad[rest]
+        mean = np.linalg.solve(info.sum(axis=0), np.einsum("nij,nj->i", info, q))
+        r = q - mean
+        chi2 = float(np.einsum("ni,nij,nj->", r, info, r))
+        variances.append(chi2 / (7 * (q.shape[0] - 1)))
     return float(np.median(variances)) if variances else 0.0
