@@ -383,18 +383,18 @@ def _kinect_fallback(reader: Any, arm: str) -> tuple[Any, Any, str]:
 
 
 def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -> Any:
-    """TCP noise, whether the Leap saw the TCP, and the arm points in the body frame with
-    their noise, at the TCP times.
+    """TCP noise, whether the Leap saw the TCP, the arm points in the body frame with
+    their noise and the shoulder in the body frame, at the TCP times.
 
     From ``/fused/joints`` (flags, positions) and ``/derived/body_frame`` at the same log
-    times: ``(tcp_sigma_m, leap_seen, points_m, points_sigma_m)``; points are None without
-    the body frame topic, NaN on frames without both messages.
+    times: ``(tcp_sigma_m, leap_seen, points_m, points_sigma_m, shoulder_m)``; points and
+    shoulder are None without the body frame topic, NaN on frames without both messages.
     """
     import numpy as np
 
     from .capture import KINECT_N_JOINTS
     from .datasets import TOPIC_BODY_FRAME, TOPIC_FUSED_JOINTS
-    from .processing import arm_points_in_body, tcp_leap_seen, tcp_sigma_m
+    from .processing import arm_points_in_body, shoulder_in_body, tcp_leap_seen, tcp_sigma_m
 
     n = times_ns.size
     flags = np.zeros((n, KINECT_N_JOINTS), dtype=np.uint8)
@@ -411,14 +411,15 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
     sigma = tcp_sigma_m(flags, arm=arm, config=processing)
     leap = tcp_leap_seen(flags, arm=arm)
     if TOPIC_BODY_FRAME not in reader.info.topics:
-        return sigma, leap, None, None
+        return sigma, leap, None, None, None
     body = np.full((n, 4, 4), np.nan)
     for m in reader.messages(TOPIC_BODY_FRAME):
         i = row.get(int(m.log_time_ns))
         if i is not None and m.message.valid and len(m.message.body2frame) == 16:
             body[i] = np.asarray(m.message.body2frame, dtype=np.float64).reshape(4, 4)
     points, points_sigma = arm_points_in_body(joints, body, flags, arm=arm, config=processing)
-    return sigma, leap, points, points_sigma
+    shoulder = shoulder_in_body(joints, body, arm=arm)
+    return sigma, leap, points, points_sigma, shoulder
 
 
 def run_segment(args: argparse.Namespace) -> int:
@@ -455,7 +456,13 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         write_segments,
     )
     from .datasets._schemas import plus_minus_ms
-    from .processing import boundary_leap_fractions, segment_motions, tcp_axis_points_m
+    from .processing import (
+        ProcessingError,
+        arm_joint_angles,
+        boundary_leap_fractions,
+        segment_motions,
+        tcp_axis_points_m,
+    )
 
     full_config = config_from_args(args)
     config = full_config.datasets
@@ -479,7 +486,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             source = f"{TOPIC_TCP} (TCP in the body frame)"
             if TOPIC_FUSED_JOINTS in reader.info.topics:
                 arm = reader.session.get("arm", "right")
-                sigma_m, leap, points, points_sigma = _fused_at_tcp_times(
+                sigma_m, leap, points, points_sigma, shoulder = _fused_at_tcp_times(
                     reader, times, arm, full_config.processing
                 )
                 source += ", weighted by the Leap flags of /fused/joints"
@@ -496,6 +503,27 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
                         ", boundaries fitted with its elbow, wrist and hand and the TCP's"
                         " orientation"
                     )
+                    if config.segment_joint_refinement:
+                        try:
+                            angles = arm_joint_angles(
+                                shoulder,
+                                points,
+                                points_sigma,
+                                positions,
+                                quat_wxyz,
+                                sigma_m,
+                                arm=arm,
+                            )
+                        except ProcessingError as exc:
+                            source += f"; not refined in joint space ({exc})"
+                        else:
+                            joint_fit["arm_joints"] = angles
+                            source += (
+                                ", then refined in joint space (the arm model by inverse "
+                                f"kinematics: upper arm {100 * angles.upper_arm_m:.1f} cm, "
+                                f"forearm {100 * angles.forearm_m:.1f} cm, hand "
+                                f"{100 * angles.hand_m:.1f} cm)"
+                            )
         elif TOPIC_KINECT_FRAMES in reader.info.topics:
             arm = reader.session.get("arm", "right")
             times, positions, source = _kinect_fallback(reader, arm)

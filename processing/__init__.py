@@ -16,7 +16,7 @@ from ._alignment import (
     output_times_ns,
     resample_linear,
 )
-from ._arm_joints import ArmJointAngles, arm_joint_angles
+from ._arm_joints import ArmJointAngles, arm_joint_angles, shoulder_in_body
 from ._baselines import baseline_session
 from ._derived import (
     TRUNK_JOINTS,
@@ -141,6 +141,7 @@ __all__: list[str] = [
     "resample_linear",
     "rts_smooth",
     "segment_motions",
+    "shoulder_in_body",
     "smooth_banded",
     "smooth_session",
     "state_dim",

@@ -31,7 +31,9 @@ import numpy as np
 import numpy.typing as npt
 
 from ..capture import (
+    KINECT_N_JOINTS,
     NATURAL_POSE_RAD,
+    KinectJoint,
     dh_forward_kinematics,
     hand_points_m,
     human_arm_base2body,
@@ -41,7 +43,7 @@ from ..capture import (
 )
 from ._errors import ProcessingError
 
-__all__ = ["ArmJointAngles", "arm_joint_angles"]
+__all__ = ["ArmJointAngles", "arm_joint_angles", "shoulder_in_body"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -138,6 +140,38 @@ class _ArmModel:
         turned = np.cross(axis_z[:, None, :, :], axes[:, :, None, :])  # (n, 3, 7, 3)
         jac[:, 4:] = np.swapaxes(turned, 2, 3)
         return np.concatenate([positions, axes], axis=1), jac
+
+
+def shoulder_in_body(positions_m: FloatArray, body2kinect: FloatArray, *, arm: str) -> FloatArray:
+    """The arm's fused shoulder (``/fused/joints``, ``kinect`` frame) in the body frame.
+
+    Parameters
+    ----------
+    positions_m : ndarray of shape (n, 25, 3)
+        Fused joints in the ``kinect`` frame, NaN where unknown.
+    body2kinect : ndarray of shape (n, 4, 4)
+        Body frame per frame (NaN where invalid).
+    arm : {"right", "left"}
+
+    Returns
+    -------
+    ndarray of shape (n, 3)
+        Metres; NaN where either input is.
+    """
+    joints = np.asarray(positions_m, dtype=np.float64)
+    frames = np.asarray(body2kinect, dtype=np.float64)
+    n = joints.shape[0] if joints.ndim == 3 else -1
+    if joints.shape != (n, KINECT_N_JOINTS, 3):
+        raise ProcessingError(
+            f"positions_m: expected shape (n, {KINECT_N_JOINTS}, 3), got {joints.shape}"
+        )
+    if frames.shape != (n, 4, 4):
+        raise ProcessingError(f"body2kinect: expected shape ({n}, 4, 4), got {frames.shape}")
+    if arm not in ("right", "left"):
+        raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
+    shoulder = joints[:, KinectJoint["Shoulder" + arm.capitalize()]] - frames[:, :3, 3]
+    out: FloatArray = np.einsum("nji,nj->ni", frames[:, :3, :3], shoulder)  # R^T (p - o)
+    return out
 
 
 def _median_norm(a: FloatArray) -> float:

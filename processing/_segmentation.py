@@ -1276,7 +1276,10 @@ def _rest_joint_noise_m2(
     variances = []
     for rest in _pauses(t_s, known, grid_s, motions, config):
         info, q = information[rest], q_rad[rest]
-        mean = np.linalg.solve(info.sum(axis=0), np.einsum("nij,nj->i", info, q))
+        try:
+            mean = np.linalg.solve(info.sum(axis=0), np.einsum("nij,nj->i", info, q))
+        except np.linalg.LinAlgError:  # angles that this pause does not determine
+            continue
         r = q - mean
         chi2 = float(np.einsum("ni,nij,nj->", r, info, r))
         variances.append(chi2 / (7 * (q.shape[0] - 1)))

@@ -9,8 +9,10 @@ issue's target ("every true segment is found, with start and end within 50 ms, a
 nothing else") is MET. The TCPs: the processed one segmented with per-frame noise from the
 ``/fused/joints`` Leap flags (``tcp_sigma_m``) and fitted jointly with the fused elbow,
 wrist and hand in the body frame (``arm_points_in_body``) and the TCP's orientation
-(``tcp_axis_points_m``), as ``armcap dataset segment`` does (``processed``); the same
-without the orientation (``processed-arm``); the TCP alone with its Leap-flag noise
+(``tcp_axis_points_m``), then refined in joint space on the arm's angles
+(``arm_joint_angles``), as ``armcap dataset segment`` does (``processed``); the same
+without the joint-space refinement (``processed-points``), and also without the
+orientation (``processed-arm``); the TCP alone with its Leap-flag noise
 (``processed-tcp``); the same without it (``processed-uniform``); the true one; and the
 true one plus white Gaussian noise of 1 mm RMS (3-D) per frame (``true+1mm``, uniform
 weights), the floor that noise alone sets for the default fit (not for every fit: see
@@ -208,11 +210,16 @@ from armcap.capture import KinectJoint, generate_session
 from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
 from armcap.processing import (
     ARM_POINT_JOINTS,
+    ArmJointAngles,
     MotionSegment,
+    arm_joint_angles,
     arm_points_in_body,
+    boundary_leap_fractions,
     process_session,
     segment_motions,
+    shoulder_in_body,
     tcp_axis_points_m,
+    tcp_leap_seen,
     tcp_sigma_m,
 )
 
@@ -222,6 +229,7 @@ FloatArray = npt.NDArray[np.float64]
 class _Extra(TypedDict, total=False):
     extra_positions_m: FloatArray
     extra_sigma_m: FloatArray
+    arm_joints: ArmJointAngles
 
 
 def processed(
@@ -235,6 +243,8 @@ def processed(
     tuple[FloatArray, FloatArray],
     FloatArray,
     FloatArray,
+    ArmJointAngles,
+    npt.NDArray[np.bool_],
 ]:
     session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
     truth = session.truth
@@ -266,7 +276,18 @@ def processed(
     )
     true_axes = tcp_axis_points_m(true_state["tcp_quat_wxyz"])
     true_arm = np.concatenate([true_points, true_axes], axis=1)
-    return times, result.tcp2body[:, :3, 3], truth_ns, true_tcp, sigma_m, extra, axes, true_arm
+    angles = arm_joint_angles(
+        shoulder_in_body(result.positions_m, result.body2kinect, arm=result.arm),
+        extra[0],
+        extra[1],
+        result.tcp2body[:, :3, 3],
+        result.tcp_quat_wxyz,
+        sigma_m,
+        arm=result.arm,
+    )
+    tcp = result.tcp2body[:, :3, 3]
+    leap = tcp_leap_seen(result.joint_flags, arm=result.arm)
+    return times, tcp, truth_ns, true_tcp, sigma_m, extra, axes, true_arm, angles, leap
 
 
 def errors_ms(
@@ -293,6 +314,7 @@ def errors_ms(
 
 NAMES = (
     "processed",
+    "processed-points",
     "processed-arm",
     "processed-tcp",
     "processed-uniform",
@@ -311,18 +333,33 @@ def run_seed(
     seed: int,
 ) -> tuple[list[str], dict[str, tuple[FloatArray, int, int]], FloatArray]:
     """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra);
-    and the ``processed`` row's errors over their standard errors."""
+    and, per boundary of the ``processed`` row, its error over its standard error, the
+    standard error (ms) and the fraction of frames around it that the Leap saw."""
     config = DatasetConfig()
     change = dataclasses.replace(config, segment_path_prior="bend_change")
-    times, tcp, truth_ns, true_tcp, sigma_m, (points, points_sigma), axes, true_arm = processed(
-        seed
-    )
+    (
+        times,
+        tcp,
+        truth_ns,
+        true_tcp,
+        sigma_m,
+        (points, points_sigma),
+        axes,
+        true_arm,
+        angles,
+        leap,
+    ) = processed(seed)
+    true_segments = [
+        MotionSegment(i, int(a), int(b), 0.0, 0.0) for i, (a, b) in enumerate(truth_ns)
+    ]
+    leap_fraction = boundary_leap_fractions(times, leap, true_segments).ravel()
     rmse_mm = 1e3 * np.sqrt(np.nanmean(np.sum((tcp - true_tcp) ** 2, axis=1)))  # valid frames
     arm: _Extra = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
     joint: _Extra = {
         "extra_positions_m": np.concatenate([points, axes], axis=1),
         "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
     }
+    cli: _Extra = {**joint, "arm_joints": angles}
     rng = np.random.default_rng(seed)
     noisy_tcp = true_tcp + rng.normal(0.0, WHITE_NOISE_M / np.sqrt(3.0), true_tcp.shape)
     # the true TCP and arm points with white noise of the processed ones' RMS error (3-D)
@@ -333,7 +370,8 @@ def run_seed(
         true_arm + rng.normal(0.0, 1.0, true_arm.shape) * (arm_rms_m / np.sqrt(3.0))[None, :, None]
     )
     runs: tuple[tuple[str, FloatArray, FloatArray | None, _Extra, DatasetConfig], ...] = (
-        ("processed", tcp, sigma_m, joint, config),
+        ("processed", tcp, sigma_m, cli, config),
+        ("processed-points", tcp, sigma_m, joint, config),
         ("processed-arm", tcp, sigma_m, arm, config),
         ("processed-tcp", tcp, sigma_m, {}, config),
         ("processed-uniform", tcp, None, {}, config),
@@ -358,7 +396,7 @@ def run_seed(
         missed = int(np.isnan(err[:, 0]).sum())
         out[name] = (np.abs(err).ravel(), missed, extra)
         if name == "processed":
-            z = (err / sigma_ms).ravel()
+            z = np.stack([(err / sigma_ms).ravel(), sigma_ms.ravel(), leap_fraction])
         worst = np.nanmax(np.abs(err), axis=1)
         lines.append(
             f"seed {seed} {name:17s} TCP RMSE {rmse_of[name]:.1f} mm: "
@@ -407,13 +445,23 @@ def main() -> None:
             f"median {np.nanmedian(a):.1f} ms, p90 {np.nanpercentile(a, 90):.1f}, "
             f"worst {np.nanmax(a):.1f}, over 50 ms {over}: target {'MET' if met else 'NOT MET'}"
         )
-    abs_z = np.abs(np.concatenate(zs))
-    abs_z = abs_z[np.isfinite(abs_z)]
-    print(
-        f"processed standard errors: |error / standard error| median {np.median(abs_z):.2f} "
-        f"(normal 0.67), > 2 {100 * np.mean(abs_z > 2):.1f} % (4.6), "
-        f"> 3 {100 * np.mean(abs_z > 3):.2f} % (0.27)"
-    )
+    z, sigma_ms, leap_fraction = np.concatenate(zs, axis=1)
+    errors = np.concatenate(pooled["processed"])
+    for label, part in (
+        ("", np.ones(z.size, bool)),
+        (" (Leap saw the hand)", leap_fraction >= 0.5),
+        (" (Kinect only)", ~(leap_fraction >= 0.5)),
+    ):
+        abs_z = np.abs(z[part])
+        abs_z = abs_z[np.isfinite(abs_z)]
+        err = errors[part]
+        print(
+            f"processed{label}: {part.sum()} boundaries, {int(np.sum(~(err < 50.0)))} beyond "
+            f"50 ms, RMS {np.sqrt(np.nanmean(err**2)):.1f} ms; standard errors median "
+            f"{np.nanmedian(sigma_ms[part]):.1f} ms, |error / standard error| median "
+            f"{np.median(abs_z):.2f} (normal 0.67), > 2 {100 * np.mean(abs_z > 2):.1f} % (4.6), "
+            f"> 3 {100 * np.mean(abs_z > 3):.2f} % (0.27)"
+        )
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -11,12 +12,15 @@ import pytest
 from armcap.capture import FrameSource, KinectJoint, SyntheticSession, generate_session
 from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
 from armcap.processing import (
+    ArmJointAngles,
     JointFlag,
     MotionSegment,
     ProcessedSession,
+    arm_joint_angles,
     arm_points_in_body,
     process_session,
     segment_motions,
+    shoulder_in_body,
     tcp_axis_points_m,
     tcp_leap_seen,
     tcp_sigma_m,
@@ -475,17 +479,39 @@ def _joint_fit_inputs(result: ProcessedSession) -> tuple[FloatArray, FloatArray,
     return sigma, extra, extra_sigma
 
 
-def _segment_as_the_cli(result: ProcessedSession) -> tuple[MotionSegment, ...]:
+def _arm_joints(result: ProcessedSession) -> ArmJointAngles:
+    """The arm's joint angles as ``armcap dataset segment`` estimates them."""
+    cfg = ProcessingConfig()
+    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
+    points, points_sigma = arm_points_in_body(
+        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
+    )
+    valid = result.valid_tcp[:, None]
+    return arm_joint_angles(
+        shoulder_in_body(result.positions_m, result.body2kinect, arm=result.arm),
+        points,
+        points_sigma,
+        np.where(valid, result.tcp_position_m, np.nan),
+        np.where(valid, result.tcp_quat_wxyz, np.nan),
+        sigma,
+        arm=result.arm,
+    )
+
+
+def _segment_as_the_cli(
+    result: ProcessedSession, config: DatasetConfig = CONFIG
+) -> tuple[MotionSegment, ...]:
     """segment_motions on a processed session as ``armcap dataset segment`` runs it."""
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, extra, extra_sigma = _joint_fit_inputs(result)
     return segment_motions(
         result.time_ns,
         tcp,
-        config=CONFIG,
+        config=config,
         sigma_m=sigma,
         extra_positions_m=extra,
         extra_sigma_m=extra_sigma,
+        arm_joints=_arm_joints(result) if config.segment_joint_refinement else None,
     )
 
 
@@ -511,6 +537,7 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(
     data = json.loads(capsys.readouterr().out)
     assert "weighted by the Leap flags of /fused/joints" in data["source"]
     assert "fitted with its elbow, wrist and hand and the TCP's orientation" in data["source"]
+    assert "then refined in joint space (the arm model by inverse kinematics" in data["source"]
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, _, _ = _joint_fit_inputs(result)
     expected = _segment_as_the_cli(result)
@@ -520,6 +547,16 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(
     assert got == [(s.start_ns, s.end_ns) for s in expected]
     assert got != [(s.start_ns, s.end_ns) for s in tcp_only]
     assert got != [(s.start_ns, s.end_ns) for s in uniform]
+    # the joint-space refinement is on by default, and off by the config
+    without = DatasetConfig(segment_joint_refinement=False)
+    points_fit = [(s.start_ns, s.end_ns) for s in _segment_as_the_cli(result, without)]
+    assert got != points_fit
+    off = tmp_path / "off.toml"
+    off.write_text("[datasets]\nsegment_joint_refinement = false\n")
+    assert main(["dataset", "segment", str(out), "--json", "--config", str(off)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert "joint space" not in data["source"]
+    assert [(s["start_ns"], s["end_ns"]) for s in data["segments"]] == points_fit
 
 
 # -- joint fit of several arm points (extra_positions_m) --------------------------------
@@ -579,12 +616,12 @@ def _signed_errors_s(found: Sequence[MotionSegment], truth_ns: FloatArray) -> Fl
 
 
 def test_boundary_standard_errors_match_the_errors_against_ground_truth() -> None:
-    # The standard error of each refined start and end (the curvature of the fit's cost,
-    # the pauses' noise, frames correlated over segment_noise_correlation_s) against the
-    # boundaries' true errors, on processed sessions fitted as the CLI fits. Measured on
-    # seeds 0-95 (2496 boundaries): median |z| 0.67 (0.67 for a normal), |z| > 2 6.7 %
-    # (4.6), |z| > 3 1.2 % (0.27): the tails are heavier than normal. These seeds: 0.61,
-    # 4.4 %, 1.3 % (2 of 158).
+    # The standard error of each refined start and end (the curvature of the joint-space
+    # fit's cost, the angles' noise in the pauses, frames correlated over
+    # segment_joint_noise_correlation_s) against the boundaries' true errors, on processed
+    # sessions fitted as the CLI fits. Measured on seeds 0-95 (2496 boundaries): median
+    # |z| 0.64 (0.67 for a normal), |z| > 2 4.2 % (4.6), |z| > 3 0.76 % (0.27): the tails
+    # are heavier than normal. These seeds: 0.59, 3.2 %, 0.6 % (1 of 158).
     z: list[FloatArray] = []
     sigma_ms: list[FloatArray] = []
     for seed in range(6):
@@ -598,7 +635,7 @@ def test_boundary_standard_errors_match_the_errors_against_ground_truth() -> Non
     assert 0.45 < np.median(abs_z) < 0.9
     assert 0.8 < np.sqrt(np.mean(abs_z**2)) < 1.4
     assert np.mean(abs_z > 3.0) < 0.03
-    assert 5.0 < np.median(sigmas) < 15.0  # measured 9.7 ms on seeds 0-95
+    assert 3.0 < np.median(sigmas) < 10.0  # measured 5.1 ms on seeds 0-95 and on these
 
 
 @pytest.mark.parametrize(("bend_prior", "low", "high"), [(1e3, 1.8, 2.2), (0.3, 1.2, 1.8)])
@@ -633,7 +670,8 @@ def test_joint_fit_meets_50_ms_where_the_tcp_alone_did_not() -> None:
     # slowly drifting TCP error; the TCP alone put a start 214 ms late (reach 6: 6 cm in
     # 0.96 s, the elbow and wrist moving 2 mm in those 150 ms). With the elbow, wrist,
     # hand and the TCP's orientation, as `armcap dataset segment` fits them, every
-    # boundary of the session is within 50 ms (measured: 29 ms).
+    # boundary of the session is within 50 ms (measured: 29 ms; 18 ms after the
+    # joint-space refinement, which the CLI adds).
     _, result, truth_ns = _processed(8)
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, extra, extra_sigma = _joint_fit_inputs(result)
@@ -746,6 +784,75 @@ def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: 
     31 ms), and the Kinect-only start-up noise that the hysteresis joined to the first
     reach made it a motion in progress at the first frame, dropped (76), and a reach
     whose end fell inside a 0.47 s gap of the TCP was dropped (69). Measured now: every
-    reach, nothing else; worst boundary 62, 47, 91, 32, 30, 100 ms."""
+    reach, nothing else; worst boundary 57, 23, 91, 37, 35, 22 ms (62, 48, 91, 40, 36,
+    93 without the joint-space refinement)."""
     _, result, truth_ns = _processed(seed)
     assert _match(_segment_as_the_cli(result), truth_ns).max() < worst_ms
+
+
+# -- joint-space refinement (arm_joints) ------------------------------------------------
+
+
+def _true_angles(seed: int, duration_s: float = 16.0) -> ArmJointAngles:
+    """The synthetic arm's true angles, each frame's information the identity."""
+    session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
+    truth = session.truth
+    q = truth.motion.evaluate(truth.kinect_t_s)["q_rad"]
+    arm = session.config.arm
+    return ArmJointAngles(
+        q_rad=q,
+        information=np.broadcast_to(np.eye(7), (q.shape[0], 7, 7)).copy(),
+        residual_m=np.zeros(q.shape[0]),
+        shoulder_m=np.zeros(3),
+        upper_arm_m=arm.upper_arm_m,
+        forearm_m=arm.forearm_m,
+        hand_m=arm.hand_m,
+    )
+
+
+def test_joint_refinement_on_the_true_angles_is_exact() -> None:
+    # The joint-space model is the synthetic reach itself (every joint on one
+    # minimum-jerk profile), so on the true angles the boundaries are exact to the
+    # search's resolution (a twentieth of a frame, 1.7 ms), where the points' fit on
+    # the true TCP alone is up to 6.3 ms off (seeds 0-95).
+    times, tcp, truth = _truth_tcp(2)
+    cartesian = _match(segment_motions(times, tcp, config=CONFIG), truth)
+    joint = _match(segment_motions(times, tcp, config=CONFIG, arm_joints=_true_angles(2)), truth)
+    assert joint.max() < 2.0 < cartesian.max()
+
+
+@pytest.mark.parametrize("seed", [65, 76])
+def test_joint_refinement_meets_50_ms_where_the_points_fit_did_not(seed: int) -> None:
+    # Processed sessions fitted as `armcap dataset segment` fits them, with and without
+    # the joint-space refinement. Seed 65: worst boundary 60 ms without, 7 with; seed 76
+    # (a reach end that only the Kinect saw): 93 and 22. Seeds 0-95: 20 boundaries beyond
+    # 50 ms without, 6 with; median 6.4 and 3.1 ms.
+    _, result, truth_ns = _processed(seed)
+    without = DatasetConfig(segment_joint_refinement=False)
+    points_fit = _match(_segment_as_the_cli(result, without), truth_ns)
+    refined = _match(_segment_as_the_cli(result), truth_ns)
+    assert points_fit.max() > 50.0 > refined.max()
+    assert np.median(refined) < np.median(points_fit)
+
+
+def test_joint_refinement_off_or_without_angles_is_the_points_fit() -> None:
+    times, tcp, _ = _truth_tcp(2)
+    noisy = tcp + np.random.default_rng(8).normal(0.0, 0.002, tcp.shape)
+    expected = segment_motions(times, noisy, config=CONFIG)
+    off = DatasetConfig(segment_joint_refinement=False)
+    angles = _true_angles(2)
+    assert segment_motions(times, noisy, config=off, arm_joints=angles) == expected
+    assert segment_motions(times, noisy, config=CONFIG, arm_joints=angles) != expected
+    # frames without angles (NaN, or no information) are left out; none at all: the points' fit
+    nowhere = dataclasses.replace(angles, q_rad=np.full_like(angles.q_rad, np.nan))
+    assert segment_motions(times, noisy, config=CONFIG, arm_joints=nowhere) == expected
+    no_info = dataclasses.replace(angles, information=np.zeros_like(angles.information))
+    assert segment_motions(times, noisy, config=CONFIG, arm_joints=no_info) == expected
+
+
+def test_bad_arm_joints_are_a_clear_error() -> None:
+    times, tcp, _ = _truth_tcp(2)
+    angles = _true_angles(2)
+    short = dataclasses.replace(angles, q_rad=angles.q_rad[:-1])
+    with pytest.raises(ProcessingError, match=rf"arm_joints: expected angles \({times.size}, 7\)"):
+        segment_motions(times, tcp, config=CONFIG, arm_joints=short)
