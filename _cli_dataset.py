@@ -596,9 +596,18 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     if kinect_only:
         print(
             f"  {kinect_only} of {2 * len(found)} boundaries lie where only the Kinect saw the "
-            "hand: their timing is less certain (synthetic sessions: 8 % of such boundaries "
-            "beyond 50 ms, 0.4 % of those the Leap saw; their standard errors about 1.5 times "
-            "too small)"
+            "hand: their timing is less certain (synthetic sessions: 3.8 % of such boundaries "
+            "beyond 50 ms, 0.04 % of those the Leap saw; their errors beyond 3 standard errors "
+            "for 3.8 %, against 0.6 %)"
+        )
+    refined = sum(m.joint_space for m in found)
+    if "arm_joints" in joint_fit and refined < len(found):
+        others = len(found) - refined
+        print(
+            f"  {others} of {len(found)} motions kept the fit to the points: the arm model's "
+            f"joint-space reach did not describe {'it' if others == 1 else 'them'} (reduced "
+            f"chi-square above [datasets] segment_joint_max_chi2 = "
+            f"{config.segment_joint_max_chi2:g}, or no finite standard error)"
         )
     if rejected:
         first = rejected[0]

@@ -78,6 +78,13 @@ class DatasetConfig:
     #: seeds 0-95: 6 boundaries beyond 50 ms against 20, median error 3.0 ms against
     #: 6.4). false: the Cartesian fit alone.
     segment_joint_refinement: bool = True
+    #: The joint-space refinement's result is kept only where the arm model's reach
+    #: describes the motion: its reduced chi-square (the fit's cost over the angles' noise
+    #: in the pauses and the degrees of freedom) at most this, and both standard errors
+    #: finite; elsewhere the fit to the points stands. Synthetic seeds 0-95: median 1.2,
+    #: 99th percentile 4.0, largest 8.3; the real Kinect-only waves of the test data: 3-33
+    #: (joints.csv) and 1400-3100 (Ges01_wavehand.csv, waving without rests).
+    segment_joint_max_chi2: float = 10.0
     #: Correlation time of the joint angles' errors, for the joint-space refinement's
     #: standard errors (as ``segment_noise_correlation_s`` for the points' fit). Chosen
     #: on synthetic seeds 0-47 (|error / standard error| median 0.60, 3.8 % above 2, for
@@ -116,6 +123,7 @@ class DatasetConfig:
             "segment_refine_window_s",
             "segment_noise_correlation_s",
             "segment_joint_noise_correlation_s",
+            "segment_joint_max_chi2",
             "segment_max_gap_s",
         ):
             value = getattr(self, name)

@@ -159,8 +159,11 @@ class MotionSegment:
         Straight-line TCP displacement from start to end.
     start_sigma_s, end_sigma_s : float
         Standard errors of ``start_ns`` and ``end_ns`` (seconds) from the refinement's
-        fit (the noise's part; step 4 of the module docstring); NaN where it was not
+        fit (the noise's part; step 5 of the module docstring); NaN where it was not
         refined.
+    joint_space : bool
+        Whether the boundaries (and standard errors) are the joint-space refinement's
+        (step 4); False: the fit to the points'.
     """
 
     index: int
@@ -170,6 +173,7 @@ class MotionSegment:
     distance_m: float
     start_sigma_s: float = float("nan")
     end_sigma_s: float = float("nan")
+    joint_space: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -569,6 +573,9 @@ _HUBER_FLOOR_M = 1e-3
 
 #: Reweighting passes of the robust (Huber) refinement.
 _HUBER_ITERATIONS = 3
+#: Noise below this (m, per coordinate) counts as this in the joint-space fit's
+#: reduced chi-square, so that noise-free data still have one.
+_NOISE_FLOOR_M = 1e-6
 
 #: Degree of the polynomial in the minimum-jerk profile that models the hand path.
 _PATH_DEGREE = 4
@@ -835,9 +842,10 @@ def _refine_joints(
     dt_s: float,
     variance_m2: float,
     correlated: float,
-) -> tuple[float, float, float, float]:
+) -> tuple[float, float, float, float, float]:
     """Start and end of the best-fitting joint-space model (:func:`_joint_fit`) near
-    ``(start_s, end_s)``, and their standard errors.
+    ``(start_s, end_s)``, their standard errors, and the fit's reduced chi-square (its
+    cost over ``variance_m2`` times the degrees of freedom, ``7 n - 14``).
 
     ``variance_m2``: the angles' noise per frame in the units of their information
     (:func:`_rest_joint_noise_m2`); ``correlated`` frames count as one sample in the
@@ -851,7 +859,10 @@ def _refine_joints(
 
     b0, b1 = _search(cost, start_s, end_s, window_s=window_s, dt_s=dt_s)
     sd0, sd1 = _boundary_errors(cost, b0, b1, dt_s, variance_m2 * correlated)
-    return b0, b1, sd0, sd1
+    dof = max(7 * t_s.size - 14, 1)
+    noise_m2 = max(variance_m2, _NOISE_FLOOR_M**2)  # noise-free data: a micrometre
+    chi2 = float(cost(np.array([b0]), np.array([b1]))[0]) / (noise_m2 * dof)
+    return b0, b1, sd0, sd1, chi2
 
 
 def segment_motions(
@@ -1018,7 +1029,7 @@ def segment_motions(
         path_prior = _bend_matrix(_PATH_DEGREE, order=3)
         path_prior_scale = config.segment_bend_change_prior
     # start_s, end_s, peak, lo, hi, and the boundaries' standard errors
-    kept: list[tuple[float, float, float, float, float, float, float]] = []
+    kept: list[tuple[float, float, float, float, float, float, float, bool]] = []
     for i, (a, b) in enumerate(merged):
         peak = float(np.nanmax(speed[a : b + 1]))
         # The first guess: where a minimum-jerk motion with this peak speed, at this
@@ -1036,6 +1047,7 @@ def segment_motions(
             hi = min(hi, grid_s[merged[i + 1][0]])
         start_s, end_s = max(start_s, lo), min(end_s, hi)
         sel = valid & (t_all_s >= lo) & (t_all_s <= hi)
+        joint_space = False
         if np.count_nonzero(sel) >= 8:
             sel = points_valid.any(axis=1) & (t_all_s >= lo) & (t_all_s <= hi)
             path_m = np.maximum(np.nansum(paths[a : b + 1], axis=0) * grid_dt_s, 1e-3)
@@ -1058,7 +1070,7 @@ def segment_motions(
                 q_rad, information, known, joint_m2 = joint_fit
                 near = known & (t_all_s >= lo) & (t_all_s <= hi)
                 if np.count_nonzero(near) >= 8:
-                    start_s, end_s, sd0, sd1 = _refine_joints(
+                    j0, j1, jsd0, jsd1, chi2 = _refine_joints(
                         t_all_s[near],
                         q_rad[near],
                         information[near],
@@ -1069,6 +1081,9 @@ def segment_motions(
                         variance_m2=joint_m2,
                         correlated=joint_correlated,
                     )
+                    # only where the arm model's reach describes the motion
+                    if chi2 <= config.segment_joint_max_chi2 and np.isfinite([jsd0, jsd1]).all():
+                        start_s, end_s, sd0, sd1, joint_space = j0, j1, jsd0, jsd1, True
         else:
             sd0 = sd1 = float("nan")
         prev_end = kept[-1][1] if kept else 0.0
@@ -1077,10 +1092,10 @@ def segment_motions(
         pause_s = config.segment_min_pause_s
         if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
             continue
-        kept.append((start_s, end_s, peak, lo, hi, sd0, sd1))
+        kept.append((start_s, end_s, peak, lo, hi, sd0, sd1, joint_space))
 
     out: list[MotionSegment] = []
-    for start_s, end_s, peak, lo, hi, sd0, sd1 in kept:
+    for start_s, end_s, peak, lo, hi, sd0, sd1, joint_space in kept:
         if end_s - start_s < config.segment_min_duration_s:
             continue
         start_ns = int(times[0] + round(start_s * 1e9))
@@ -1102,7 +1117,7 @@ def segment_motions(
                     if rejected is not None:
                         rejected.append(MotionSegment(-1, start_ns, end_ns, peak, distance))
                     continue
-        out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance, sd0, sd1))
+        out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance, sd0, sd1, joint_space))
     return tuple(out)
 
 

@@ -793,11 +793,13 @@ def test_sessions_with_kinect_only_pauses_and_slow_reaches(seed: int, worst_ms: 
 # -- joint-space refinement (arm_joints) ------------------------------------------------
 
 
-def _true_angles(seed: int, duration_s: float = 16.0) -> ArmJointAngles:
-    """The synthetic arm's true angles, each frame's information the identity."""
+def _true_angles(seed: int, duration_s: float = 16.0, noise_deg: float = 0.1) -> ArmJointAngles:
+    """The synthetic arm's true angles plus white noise, each frame's information the
+    identity."""
     session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
     truth = session.truth
     q = truth.motion.evaluate(truth.kinect_t_s)["q_rad"]
+    q = q + np.random.default_rng(seed).normal(0.0, np.radians(noise_deg), q.shape)
     arm = session.config.arm
     return ArmJointAngles(
         q_rad=q,
@@ -810,15 +812,17 @@ def _true_angles(seed: int, duration_s: float = 16.0) -> ArmJointAngles:
     )
 
 
-def test_joint_refinement_on_the_true_angles_is_exact() -> None:
+def test_joint_refinement_on_the_true_angles_is_near_exact() -> None:
     # The joint-space model is the synthetic reach itself (every joint on one
-    # minimum-jerk profile), so on the true angles the boundaries are exact to the
-    # search's resolution (a twentieth of a frame, 1.7 ms), where the points' fit on
-    # the true TCP alone is up to 6.3 ms off (seeds 0-95).
+    # minimum-jerk profile): on the true angles plus 0.1 degrees of white noise every
+    # boundary is within 3 ms (measured 1.9, median 0.69), where the points' fit on the
+    # noise-free TCP is up to 2.6 ms off (median 0.83; up to 6.3 ms on seeds 0-95).
     times, tcp, truth = _truth_tcp(2)
     cartesian = _match(segment_motions(times, tcp, config=CONFIG), truth)
-    joint = _match(segment_motions(times, tcp, config=CONFIG, arm_joints=_true_angles(2)), truth)
-    assert joint.max() < 2.0 < cartesian.max()
+    found = segment_motions(times, tcp, config=CONFIG, arm_joints=_true_angles(2))
+    assert all(m.joint_space for m in found)
+    joint = _match(found, truth)
+    assert joint.max() < 3.0 and np.median(joint) < np.median(cartesian)
 
 
 @pytest.mark.parametrize("seed", [65, 76])
@@ -856,3 +860,15 @@ def test_bad_arm_joints_are_a_clear_error() -> None:
     short = dataclasses.replace(angles, q_rad=angles.q_rad[:-1])
     with pytest.raises(ProcessingError, match=rf"arm_joints: expected angles \({times.size}, 7\)"):
         segment_motions(times, tcp, config=CONFIG, arm_joints=short)
+
+
+def test_joint_refinement_is_kept_only_where_the_arm_model_fits() -> None:
+    # Seed 65 processed: every motion's joint-space fit has a reduced chi-square below
+    # the default 10 (seeds 0-95: at most 8.3), so every one is refined; with a limit
+    # no fit meets, each keeps the fit to the points, standard errors included.
+    _, result, _ = _processed(65)
+    refined = _segment_as_the_cli(result)
+    assert refined and all(m.joint_space for m in refined)
+    strict = _segment_as_the_cli(result, DatasetConfig(segment_joint_max_chi2=1e-9))
+    points_fit = _segment_as_the_cli(result, DatasetConfig(segment_joint_refinement=False))
+    assert strict == points_fit and not any(m.joint_space for m in strict)
