@@ -1,6 +1,6 @@
 """Point-to-point (rest-to-rest) motion segmentation from the TCP speed.
 
-Three steps, all over whole-session arrays, and the boundaries' standard errors:
+Four steps, all over whole-session arrays, and the boundaries' standard errors:
 
 1. **Speed.** The positions are put on a uniform grid at the median frame period (gaps up
    to ``segment_max_gap_s`` interpolated, longer ones left NaN) and differentiated with a
@@ -72,37 +72,59 @@ Three steps, all over whole-session arrays, and the boundaries' standard errors:
    go centimetres off, and keeps its weight there). The points' errors are treated as
    independent.
 
-4. **Standard errors.** Each refined start and end gets one (``MotionSegment.start_sigma_s``,
+4. **Joint-space refinement** (``arm_joints``, :func:`~armcap.processing.arm_joint_angles`;
+   ``segment_joint_refinement``). The paths of step 3 are free per point; the arm they
+   belong to is not. The thesis's arm model moves from rest to rest with all seven joints
+   on one minimum-jerk profile, ``q(t) = a + b m(s)``: 14 numbers for the whole arm
+   against step 3's 5 coefficients per coordinate of every point. Given each frame's
+   least-squares joint angles and their information matrix ``Iₖ = JᵀWJ`` (the inverse
+   covariance under the points' noise), the start and end are searched again from step 3's,
+   with ``a`` and ``b`` solved for by generalised least squares at every ``(t0, t1)``
+   (cost ``Σ rₖᵀ Iₖ rₖ``). The result replaces step 3's only where the model describes the
+   motion: its reduced chi-square (the cost over the angles' noise measured in the pauses,
+   ``Σ rᵀ I r / (7 (n - 1))`` about each pause's mean, and over ``7 n - 14``) at most
+   ``segment_joint_max_chi2`` and both standard errors finite. The synthetic subject moves
+   exactly so, which makes the synthetic gain an upper bound: a real arm's joints follow
+   one profile only approximately (the real Kinect waves of the test data: reduced
+   chi-square 3-33 for ``joints.csv``, 4 of its 5 motions refined; 1400-3100 for
+   ``Ges01_wavehand.csv``, none).
+
+5. **Standard errors.** Each refined start and end gets one (``MotionSegment.start_sigma_s``,
    ``end_sigma_s``): the covariance of ``(t0, t1)`` is ``2 σ² H⁻¹``, with ``H`` the Hessian
    of the fit's final cost (central differences; the path solved for at every ``(t0, t1)``,
    so this is the profile likelihood's curvature, the bend prior included) and ``σ²`` the
    TCP's pause noise per coordinate times the frames that count as one sample
-   (``segment_noise_correlation_s``). Measured on seeds 0-95 (2496 boundaries, the CLI's
-   fit): median 9.7 ms; the errors over their standard errors have median |z| 0.67 (a
-   normal's), |z| > 2 for 6.7 % (4.6) and > 3 for 1.2 % (0.27): right in the bulk, heavier
-   tails, most of all where only the Kinect saw the hand (133 boundaries: RMS z 1.51, |z| >
-   3 for 4.5 %, against 1.07 and 0.97 % where the Leap did; the Kinect hand's errors are slow
-   biases, correlated longer than assumed). The model's own error is not in it (noise-free
-   data: 0).
+   (``segment_noise_correlation_s``); after the joint-space refinement, the same of its cost
+   with the angles' pause noise and ``segment_joint_noise_correlation_s``. Measured on seeds
+   0-95 (2496 boundaries, the CLI's fit): median 5.1 ms; the errors over their standard
+   errors have median |z| 0.64 (0.67 a normal's), |z| > 2 for 4.2 % (4.6) and > 3 for
+   0.76 % (0.27): right in the bulk, heavier tails, most of all where only the Kinect saw
+   the hand (133 boundaries: median |z| 0.77, |z| > 3 for 3.8 %, against 0.63 and 0.59 %
+   where the Leap did; the Kinect hand's errors are slow biases). The model's own error is
+   not in it (noise-free data: 0).
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
 fall to near zero; its timing is close to minimum jerk (the refinement's model; a real
 reach that is not, e.g. with a long deceleration tail, gets boundaries where the model
 fits best, which can be a few tens of milliseconds inside the last millimetre of
-motion). Nothing here knows the synthetic world's reach durations or distances.
+motion); for step 4, that the joints of the arm model move together (checked per motion
+by its chi-square). Nothing here knows the synthetic world's reach durations or
+distances; step 4 shares its arm model (the thesis's, which the IOC fits too) with it.
 
 Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions, seeds 0-95:
 1248 reaches, 2496 boundaries; that file's docstring keeps how the method was chosen and
 everything that was tried): on the true TCP every reach and nothing else, worst boundary
-6.3 ms; on the processed TCP, fitted as ``armcap dataset segment`` does, every reach and
-nothing else, median 6.4 ms, p90 19.5 ms, but 20 boundaries beyond 50 ms (worst 114 ms,
-a reach only the Kinect saw): the 50 ms target is not met on processed data. What is
-left is noise that the fit cannot tell from motion: the ends of reaches that only the
-Kinect saw (1-5 cm hand errors), and slow, short reaches whose last 300 ms move the hand
-less than the processed TCP's own errors. ``segment_path_prior = "bend_change"`` removes
-this fit's floor on white noise (the true TCP plus 1 mm RMS: 1 beyond 50 ms against 47)
-but is worse on processed sessions (90 against 20), whose errors are partly slow.
+6.3 ms; on the processed session, fitted as ``armcap dataset segment`` does (steps 1-4),
+every reach and nothing else, median 3.1 ms, p90 10.6 ms, but 6 boundaries beyond 50 ms
+(worst 147 ms: the end of a session's first reach, whose start, 81 ms off, only the
+Kinect saw; one fit holds both ends, through ``a`` and ``b``): the 50 ms
+target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 20
+beyond 50 ms. Of the 6, 5 are among the 133 boundaries that only the Kinect saw (1-5 cm
+hand errors, often slow biases), 1 among the 2363 the Leap saw.
+``segment_path_prior = "bend_change"`` removes step 3's floor on white noise (the true
+TCP plus 1 mm RMS: 1 beyond 50 ms against 47) but is worse on processed sessions (90
+against 20), whose errors are partly slow.
 
 References
 ----------

@@ -194,6 +194,29 @@ body frame's (slow: 0.3 mm left after removing its 1 s moving mean); with the tr
 body frame the joint fit of the elbow, wrist and hand gives median 6.2 ms and 5
 beyond 50 ms (8 with the estimated one). Without the split four pairs of reaches were
 merged (errors of 2 s).
+
+2026-12-13, the joint-space refinement (step 4 of the module). The paths above are free
+per point, five coefficients per coordinate; the synthetic arm (like the thesis's model)
+moves all seven joints on one minimum-jerk profile, 14 numbers in all. Fitting that model
+to least-squares joint angles, each frame weighed by its angles' information matrix
+``JᵀWJ``, on seeds 0-95 (the CLI's fit, ``processed`` against ``processed-points``): 6
+beyond 50 ms against 20, median 3.1 against 6.4 ms, p90 10.6 against 19.5; where the Leap
+saw the hand 1 against 9 (RMS 7.0 against 11.8 ms), where only the Kinect did 5 against
+11 (RMS 18.3 against 28.3 ms). On the way there: with the true arm geometry and the true
+angles as the inverse kinematics' start, seeds 0-47 gave 3 against 7; starting every frame
+at the natural pose and measuring the geometry from the session changed nothing on seeds
+0-3 (sweeps that restart each frame from its neighbours' angles changed no frame). Each
+joint weighed by its own pause variance instead of the information matrices: 7 beyond
+50 ms on seeds 0-3, against 0 (the angles' errors are strongly correlated across joints).
+Huber weights per frame on ``√(rᵀ I r)``: 7 and one reach lost, against 6 and none. The
+standard errors' correlation time, on seeds 0-47: 0.5 s gave median |z| 0.38 (standard
+errors too large), 0.2 s 0.60, 0.15 s 0.69; 0.2 s was chosen, and seeds 48-95 gave 0.69,
+|z| > 2 for 4.5 %. The reduced chi-square of the joint-space fit, seeds 0-95: median 1.16,
+p90 2.21, p99 3.97, largest 8.32, so the limit of 10 changes none of them. The failures
+left: seed 61's first reach (its start, Kinect-only, 81 ms off, 23 before; its end,
+Leap-seen, 147 ms, 114 before), seed 48's first reach's start (Kinect-only, 91 ms, as
+before), and Kinect-only boundaries of seeds 7, 35 and 42 (60, 57, 54 ms; 31, 62, 60
+before).
 """
 
 from __future__ import annotations
