@@ -18,9 +18,17 @@ sagittal plane (``y → -y``) onto the right arm's model.
 
 The fit is Levenberg-Marquardt over all frames at once with the model's exact Jacobian
 (a revolute joint ``i`` moves a point ``p`` by ``z_i × (p - o_i)`` and turns a direction
-``a`` by ``z_i × a``), every frame started at the thesis's natural pose; angles are
-unwrapped along time. Each frame also gets the fit's information matrix ``JᵀWJ``, the
-inverse covariance of its angles under the points' noise.
+``a`` by ``z_i × a``), every frame started at the thesis's natural pose. Of the eight
+angle sets that give the same points (the shoulder's, elbow's and wrist's symmetries) the
+one nearest to the natural pose is kept, so that every frame is on the same branch, and
+the angles are unwrapped along time. Each frame also gets the fit's information matrix
+``JᵀWJ``, the inverse covariance of its angles under the points' noise.
+
+Near a singular pose the angles can still jump between frames: with the arm stretched,
+q3 and q5 turn about one axis and only their sum is determined (the real Kinect waves of
+the test data jump by up to 180 degrees there). The information matrix then has a
+direction of almost no weight, and the segmentation's fit of such a motion fails its
+chi-square test and keeps the fit to the points.
 """
 
 from __future__ import annotations
@@ -56,6 +64,14 @@ _STEP_TOLERANCE_RAD = 1e-9
 #: Frames whose fit leaves an RMS residual above this get no information (a wrong
 #: branch, or points that no arm of this geometry reaches).
 _MAX_RESIDUAL_M = 0.03
+#: The arm model's points are the same for the angles ``s q + c`` of three symmetries
+#: (signs ``s``, offsets ``c`` in rad): the shoulder's (q1 + π, -q2, q3 + π), the elbow's
+#: (q3 + π, -q4 + π, q5 + π) and the wrist's (q5 + π, -q6 + π, q7 + π).
+_SYMMETRIES = (
+    (np.array([1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0]), np.pi * np.array([1.0, 0, 1, 0, 0, 0, 0])),
+    (np.array([1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0]), np.pi * np.array([0.0, 0, 1, 1, 1, 0, 0])),
+    (np.array([1.0, 1.0, 1.0, 1.0, 1.0, -1.0, 1.0]), np.pi * np.array([0.0, 0, 0, 0, 1, 1, 1])),
+)
 
 
 @dataclass(frozen=True)
@@ -172,6 +188,29 @@ def shoulder_in_body(positions_m: FloatArray, body2kinect: FloatArray, *, arm: s
     shoulder = joints[:, KinectJoint["Shoulder" + arm.capitalize()]] - frames[:, :3, 3]
     out: FloatArray = np.einsum("nji,nj->ni", frames[:, :3, :3], shoulder)  # R^T (p - o)
     return out
+
+
+def _equivalent_solutions() -> tuple[FloatArray, FloatArray]:
+    """Signs (8, 7) and offsets (8, 7) of the eight angle sets with the same points, the
+    identity first: every combination of :data:`_SYMMETRIES`."""
+    signs, offsets = [np.ones(7)], [np.zeros(7)]
+    for sign, offset in _SYMMETRIES:
+        signs += [sign * s for s in signs]
+        offsets += [sign * c + offset for c in offsets]
+    return np.array(signs), np.array(offsets)
+
+
+def _nearest_to_natural(q_rad: FloatArray, information: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Of each frame's eight equivalent angle sets, the one nearest to the natural pose
+    (each joint within ±π of it), and its information matrix ``S I S``."""
+    signs, offsets = _equivalent_solutions()
+    candidates = q_rad[:, None, :] * signs[None] + offsets[None]  # (n, 8, 7)
+    delta = np.angle(np.exp(1j * (candidates - NATURAL_POSE_RAD)))  # wrapped to ±π
+    best = np.argmin(np.sum(delta**2, axis=-1), axis=1)
+    rows = np.arange(q_rad.shape[0])
+    sign = signs[best]
+    q = NATURAL_POSE_RAD + delta[rows, best]
+    return q, information * sign[:, :, None] * sign[:, None, :]
 
 
 def _median_norm(a: FloatArray) -> float:
@@ -311,7 +350,9 @@ def arm_joint_angles(
     residual_out[rows] = rms
     rows, q, info = rows[good], q[good], info[good]
     if rows.size:
-        q = np.unwrap(q, axis=0)  # the same joint near ±π on neighbouring frames
+        # one branch for every frame, the anatomical one, then continuous in time
+        q, info = _nearest_to_natural(q, info)
+        q = np.unwrap(q, axis=0)
     q_out[rows], info_out[rows] = q, info
     return ArmJointAngles(
         q_rad=q_out,

@@ -216,7 +216,10 @@ p90 2.21, p99 3.97, largest 8.32, so the limit of 10 changes none of them. The f
 left: seed 61's first reach (its start, Kinect-only, 81 ms off, 23 before; its end,
 Leap-seen, 147 ms, 114 before), seed 48's first reach's start (Kinect-only, 91 ms, as
 before), and Kinect-only boundaries of seeds 7, 35 and 42 (60, 57, 54 ms; 31, 62, 60
-before).
+before). Tried after it and dropped (seeds 0-95, against 6): the information of the
+frames that only the Kinect saw divided by 4: 10 beyond 50 ms, by 16: 12 and one reach
+lost, multiplied by 2 or 4: 6 and 6; their TCP axes' noise times 3 or 10: 6 and 6; their
+elbow's noise halved: 6; their wrist's, hand's and TCP's doubled: 8.
 """
 
 from __future__ import annotations

@@ -212,3 +212,32 @@ def test_shoulder_in_body_is_the_fused_shoulder_moved_into_the_body_frame() -> N
         np.testing.assert_allclose(got, (joints[:, joint] - body[:, :3, 3]) @ rot, atol=1e-12)
     with pytest.raises(ProcessingError, match=r"body2kinect: expected shape \(4, 4, 4\)"):
         shoulder_in_body(joints, body[:, :3], arm="right")
+
+
+def test_the_eight_equivalent_angle_sets_give_the_same_points_and_one_is_kept() -> None:
+    from armcap.capture import NATURAL_POSE_RAD
+    from armcap.processing._arm_joints import _equivalent_solutions, _nearest_to_natural
+
+    model = _ArmModel(np.array([0.0, -0.18, 0.5]), 0.28, 0.27, 0.19)
+    rng = np.random.default_rng(2)
+    q = NATURAL_POSE_RAD + rng.normal(0.0, 0.4, (5, 7))
+    points = model.points(q, 0.1)[0]
+    signs, offsets = _equivalent_solutions()
+    assert signs.shape == offsets.shape == (8, 7)
+    assert (
+        len(
+            {
+                tuple(np.round(np.r_[s, np.mod(c, 2 * np.pi)], 6))
+                for s, c in zip(signs, offsets, strict=True)
+            }
+        )
+        == 8
+    )
+    for sign, offset in zip(signs, offsets, strict=True):
+        other = q * sign + offset
+        np.testing.assert_allclose(model.points(other, 0.1)[0], points, atol=1e-12)
+        # whichever branch the solver found, the one near the natural pose is kept
+        info = np.broadcast_to(np.diag(np.arange(1.0, 8.0)), (5, 7, 7)) + 0.1
+        kept, kept_info = _nearest_to_natural(other, info * sign[:, None] * sign[None, :])
+        np.testing.assert_allclose(kept, q, atol=1e-12)
+        np.testing.assert_allclose(kept_info, info, atol=1e-12)
