@@ -82,8 +82,8 @@ class DatasetConfig:
     #: describes the motion: its reduced chi-square (the fit's cost over the angles' noise
     #: in the pauses and the degrees of freedom) at most this, and both standard errors
     #: finite; elsewhere the fit to the points stands. Synthetic seeds 0-95: median 1.2,
-    #: 99th percentile 4.0, largest 8.3; the real Kinect-only waves of the test data: 3-33
-    #: (joints.csv) and 1400-3100 (Ges01_wavehand.csv, waving without rests).
+    #: 99th percentile 4.0, largest 8.3; the real Kinect-only waves of the test data: 3.9-59
+    #: (joints.csv) and 260-920 (Ges01_wavehand.csv, waving without rests).
     segment_joint_max_chi2: float = 10.0
     #: Correlation time of the joint angles' errors, for the joint-space refinement's
     #: standard errors (as ``segment_noise_correlation_s`` for the points' fit). Chosen

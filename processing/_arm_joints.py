@@ -200,7 +200,9 @@ def _equivalent_solutions() -> tuple[FloatArray, FloatArray]:
     return np.array(signs), np.array(offsets)
 
 
-def _nearest_to_natural(q_rad: FloatArray, information: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _nearest_to_natural(
+    q_rad: FloatArray, information: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """Of each frame's eight equivalent angle sets, the one nearest to the natural pose
     (each joint within ±π of it), and its information matrix ``S I S``."""
     signs, offsets = _equivalent_solutions()

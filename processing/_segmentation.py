@@ -86,7 +86,7 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    ``segment_joint_max_chi2`` and both standard errors finite. The synthetic subject moves
    exactly so, which makes the synthetic gain an upper bound: a real arm's joints follow
    one profile only approximately (the real Kinect waves of the test data: reduced
-   chi-square 3-33 for ``joints.csv``, 4 of its 5 motions refined; 1400-3100 for
+   chi-square 3.9-59 for ``joints.csv``, 3 of its 5 motions refined; 260-920 for
    ``Ges01_wavehand.csv``, none).
 
 5. **Standard errors.** Each refined start and end gets one (``MotionSegment.start_sigma_s``,

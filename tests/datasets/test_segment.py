@@ -158,9 +158,9 @@ def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
     # no Leap: every boundary says so
     assert text.count("start and end: Kinect only") == 5
     assert "10 of 10 boundaries lie where only the Kinect saw the hand" in text
-    # the arm model's joint-space reach fits four of its motions, not the first (a
-    # reduced chi-square of 33 against at most 8.3 on the synthetic sessions)
-    assert "1 of 5 motions kept the fit to the points" in text
+    # the arm model's joint-space reach fits three of its motions, not the second and the
+    # last (reduced chi-squares of 15 and 59 against at most 8.3 on the synthetic sessions)
+    assert "2 of 5 motions kept the fit to the points" in text
     assert main(["dataset", "segment", str(out), "--json"]) == 0
     row = json.loads(capsys.readouterr().out)
     (dropped,) = row["not_kept_below_noise"]
@@ -168,7 +168,7 @@ def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
     assert {(s["start_leap_fraction"], s["end_leap_fraction"]) for s in row["segments"]} == {
         (0.0, 0.0)
     }
-    assert [s["joint_space"] for s in row["segments"]] == [False, True, True, True, True]
+    assert [s["joint_space"] for s in row["segments"]] == [True, False, True, True, False]
 
 
 def test_segment_says_which_sensor_saw_each_boundary(
