@@ -224,15 +224,8 @@ def test_the_eight_equivalent_angle_sets_give_the_same_points_and_one_is_kept() 
     points = model.points(q, 0.1)[0]
     signs, offsets = _equivalent_solutions()
     assert signs.shape == offsets.shape == (8, 7)
-    assert (
-        len(
-            {
-                tuple(np.round(np.r_[s, np.mod(c, 2 * np.pi)], 6))
-                for s, c in zip(signs, offsets, strict=True)
-            }
-        )
-        == 8
-    )
+    keys = np.round(np.concatenate([signs, np.mod(offsets, 2 * np.pi)], axis=1), 6)
+    assert np.unique(keys, axis=0).shape[0] == 8  # all distinct
     for sign, offset in zip(signs, offsets, strict=True):
         other = q * sign + offset
         np.testing.assert_allclose(model.points(other, 0.1)[0], points, atol=1e-12)
