@@ -219,7 +219,9 @@ before), and Kinect-only boundaries of seeds 7, 35 and 42 (60, 57, 54 ms; 31, 62
 before). Tried after it and dropped (seeds 0-95, against 6): the information of the
 frames that only the Kinect saw divided by 4: 10 beyond 50 ms, by 16: 12 and one reach
 lost, multiplied by 2 or 4: 6 and 6; their TCP axes' noise times 3 or 10: 6 and 6; their
-elbow's noise halved: 6; their wrist's, hand's and TCP's doubled: 8.
+elbow's noise halved: 6; their wrist's, hand's and TCP's doubled: 8. Keeping the
+joint-space boundaries only where both standard errors are below the points' fit's: 9;
+per boundary, the one with the smaller standard error: 8.
 """
 
 from __future__ import annotations
