@@ -158,6 +158,25 @@ class _ArmModel:
         return np.concatenate([positions, axes], axis=1), jac
 
 
+def checked_joints_and_frames(
+    positions_m: FloatArray, body2kinect: FloatArray, arm: str
+) -> tuple[FloatArray, FloatArray]:
+    """``positions_m`` (n, 25, 3) and ``body2kinect`` (n, 4, 4) as float arrays, after
+    checking their shapes and ``arm``; a ProcessingError names what is wrong."""
+    joints = np.asarray(positions_m, dtype=np.float64)
+    frames = np.asarray(body2kinect, dtype=np.float64)
+    n = joints.shape[0] if joints.ndim == 3 else -1
+    if joints.shape != (n, KINECT_N_JOINTS, 3):
+        raise ProcessingError(
+            f"positions_m: expected shape (n, {KINECT_N_JOINTS}, 3), got {joints.shape}"
+        )
+    if frames.shape != (n, 4, 4):
+        raise ProcessingError(f"body2kinect: expected shape ({n}, 4, 4), got {frames.shape}")
+    if arm not in ("right", "left"):
+        raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
+    return joints, frames
+
+
 def shoulder_in_body(positions_m: FloatArray, body2kinect: FloatArray, *, arm: str) -> FloatArray:
     """The arm's fused shoulder (``/fused/joints``, ``kinect`` frame) in the body frame.
 
@@ -174,17 +193,7 @@ def shoulder_in_body(positions_m: FloatArray, body2kinect: FloatArray, *, arm: s
     ndarray of shape (n, 3)
         Metres; NaN where either input is.
     """
-    joints = np.asarray(positions_m, dtype=np.float64)
-    frames = np.asarray(body2kinect, dtype=np.float64)
-    n = joints.shape[0] if joints.ndim == 3 else -1
-    if joints.shape != (n, KINECT_N_JOINTS, 3):
-        raise ProcessingError(
-            f"positions_m: expected shape (n, {KINECT_N_JOINTS}, 3), got {joints.shape}"
-        )
-    if frames.shape != (n, 4, 4):
-        raise ProcessingError(f"body2kinect: expected shape ({n}, 4, 4), got {frames.shape}")
-    if arm not in ("right", "left"):
-        raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
+    joints, frames = checked_joints_and_frames(positions_m, body2kinect, arm)
     shoulder = joints[:, KinectJoint["Shoulder" + arm.capitalize()]] - frames[:, :3, 3]
     out: FloatArray = np.einsum("nji,nj->ni", frames[:, :3, :3], shoulder)  # R^T (p - o)
     return out

@@ -144,7 +144,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from ..capture import KINECT_N_JOINTS, KinectJoint, matrices_from_quaternions_wxyz
 from ..configs import DatasetConfig, ProcessingConfig
-from ._arm_joints import ArmJointAngles
+from ._arm_joints import ArmJointAngles, checked_joints_and_frames
 from ._errors import ProcessingError
 from ._fusion import FUSED_POINTS, LEAP_POINT_SIGMA_FACTOR, kinect_sigma_m
 from ._pipeline import JointFlag
@@ -444,22 +444,13 @@ def arm_points_in_body(
     ProcessingError
         Arrays of the wrong shapes or ``arm`` not "right"/"left".
     """
-    joints = np.asarray(positions_m, dtype=np.float64)
-    frames = np.asarray(body2kinect, dtype=np.float64)
+    joints, frames = checked_joints_and_frames(positions_m, body2kinect, arm)
     flags = np.asarray(joint_flags)
-    n = joints.shape[0] if joints.ndim == 3 else -1
-    if joints.shape != (n, KINECT_N_JOINTS, 3):
-        raise ProcessingError(
-            f"positions_m: expected shape (n, {KINECT_N_JOINTS}, 3), got {joints.shape}"
-        )
-    if frames.shape != (n, 4, 4):
-        raise ProcessingError(f"body2kinect: expected shape ({n}, 4, 4), got {frames.shape}")
+    n = joints.shape[0]
     if flags.shape != (n, KINECT_N_JOINTS):
         raise ProcessingError(
             f"joint_flags: expected shape ({n}, {KINECT_N_JOINTS}), got {flags.shape}"
         )
-    if arm not in ("right", "left"):
-        raise ProcessingError(f"arm: expected 'right' or 'left', got {arm!r}")
     side = "Right" if arm == "right" else "Left"
     idx = [int(KinectJoint[name.format(side=side)]) for name in ARM_POINT_JOINTS]
     rot = frames[:, :3, :3]

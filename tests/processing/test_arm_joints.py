@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import numpy.typing as npt
 import pytest
@@ -137,16 +139,18 @@ def test_information_is_the_inverse_covariance_of_the_angles(session: SyntheticS
     assert np.all(np.isfinite(noisy.q_rad))
 
 
-def test_angles_of_a_processed_session_are_within_two_degrees() -> None:
+def test_angles_of_a_processed_session_are_within_two_degrees(
+    offset_of: Callable[[SyntheticSession], int],
+) -> None:
     """Seed 0 processed as ``armcap demo`` does: RMS angle errors 0.25-1.07 degrees per
     joint (the wrist's the largest), the geometry within 1 mm."""
     session = generate_session(SyntheticConfig(duration_s=30.0, seed=0))
     truth = session.truth
-    first = int(session.leap.device_time_ns[0])
-    t0_s = float(truth.true_s_from_leap_device_ns(np.array([first]))[0])
-    offset_ns = int(round(t0_s * 1e9)) + truth.kinect_clock_offset_ns - first
     result = process_session(
-        session.kinect, session.leap, leap2kinect=truth.leap2kinect, clock_offset_ns=offset_ns
+        session.kinect,
+        session.leap,
+        leap2kinect=truth.leap2kinect,
+        clock_offset_ns=offset_of(session),
     )
     cfg = ProcessingConfig()
     sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
