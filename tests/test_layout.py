@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -50,6 +51,18 @@ def test_layout_has_the_fixed_top_level() -> None:
         if not (p.name in {"__init__.py", "__main__.py"} or p.name.startswith("_cli"))
     ]
     assert stray == []
+
+
+def test_no_data_file_is_tracked_at_the_root() -> None:
+    # Outputs of a command run at the root (an .mcap, a config) must not be committed.
+    git = shutil.which("git")
+    assert git is not None and (ROOT / ".git").exists(), "the tests run in a git checkout"
+    tracked = subprocess.run(
+        [git, "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    allowed = {".gitignore", "README.md", "pyproject.toml", "py.typed"}
+    root = [name for name in tracked if "/" not in name]
+    assert [n for n in root if n not in allowed and not n.endswith(".py")] == []
 
 
 def test_bare_stage_names_do_not_resolve_to_armcap(tmp_path: Path) -> None:
