@@ -59,7 +59,7 @@ FloatArray = npt.NDArray[np.float64]
 _POINT_FRAMES = (3, 5, 7, 7)
 _N_POINTS = 7  # 4 positions + 3 axis tips
 _MAX_ITERATIONS = 100
-#: Stop once no frame's step moves a joint by more than this (rad).
+#: Stop once no frame's step would move a joint by more than this (rad).
 _STEP_TOLERANCE_RAD = 1e-9
 #: Frames whose fit leaves an RMS residual above this get no information (a wrong
 #: branch, or points that no arm of this geometry reaches).
@@ -347,7 +347,9 @@ def arm_joint_angles(
         q[better] += step[better]
         r[better], jac[better], cost[better] = r_new[better], jac_new[better], cost_new[better]
         damping = np.where(better, damping / 3.0, damping * 4.0)
-        if np.max(np.abs(step[better]), initial=0.0) < _STEP_TOLERANCE_RAD:
+        # done when every frame's step, taken or not (a refused one shrinks as the
+        # damping grows), is below the tolerance
+        if np.max(np.abs(step)) < _STEP_TOLERANCE_RAD:
             break
     jtw = np.einsum("nkcj,nk->njkc", jac, w).reshape(q.shape[0], 7, -1)
     info = jtw @ jac.reshape(q.shape[0], -1, 7)
