@@ -75,8 +75,8 @@ class DatasetConfig:
     #: TCP pose), each motion's start and end are refined once more, from the fit above,
     #: by fitting the arm model's own rest-to-rest reach to the angles: all seven joints
     #: on one minimum-jerk profile, weighed by each frame's information matrix (synthetic
-    #: seeds 0-95: 6 boundaries beyond 50 ms against 20, median error 3.0 ms against
-    #: 6.4). false: the Cartesian fit alone.
+    #: seeds 0-95: 6 boundaries beyond 50 ms against 20, median error 3.1 ms against
+    #: 6.4). false: the fit to the points alone.
     segment_joint_refinement: bool = True
     #: The joint-space refinement's result is kept only where the arm model's reach
     #: describes the motion: its reduced chi-square (the fit's cost over the angles' noise

@@ -559,6 +559,38 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(
     assert [(s["start_ns"], s["end_ns"]) for s in data["segments"]] == points_fit
 
 
+def test_dataset_segment_without_joint_angles_says_why_and_keeps_the_points_fit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Where the inverse kinematics cannot run (here: made to fail as it does when no
+    # frame has every point), the command says so and segments with the points' fit.
+    import json
+
+    import armcap.processing
+    from armcap._cli import main
+    from armcap.capture import record_session
+    from armcap.configs import CaptureConfig
+    from armcap.processing import process_file
+
+    session = generate_session(SyntheticConfig(duration_s=12.0, seed=4))
+    raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
+    sources: list[FrameSource] = [session.kinect_source(), session.leap_source()]
+    record_session(sources, raw, config=CaptureConfig(fsync=False))
+    result = process_file(raw, out, leap2kinect=session.truth.leap2kinect, fsync=False)
+
+    def fail(*args: object, **kwargs: object) -> ArmJointAngles:
+        raise ProcessingError("arm_joint_angles: no frame has the shoulder (test)")
+
+    monkeypatch.setattr(armcap.processing, "arm_joint_angles", fail)
+    assert main(["dataset", "segment", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert "; not refined in joint space (arm_joint_angles: no frame has" in data["source"]
+    without = DatasetConfig(segment_joint_refinement=False)
+    expected = [(s.start_ns, s.end_ns) for s in _segment_as_the_cli(result, without)]
+    assert [(s["start_ns"], s["end_ns"]) for s in data["segments"]] == expected
+    assert not any(s["joint_space"] for s in data["segments"])
+
+
 # -- joint fit of several arm points (extra_positions_m) --------------------------------
 
 
