@@ -607,7 +607,8 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             f"  {others} of {len(found)} motions kept the fit to the points: the arm model's "
             f"joint-space reach did not describe {'it' if others == 1 else 'them'} (reduced "
             f"chi-square above [datasets] segment_joint_max_chi2 = "
-            f"{config.segment_joint_max_chi2:g}, or no finite standard error)"
+            f"{config.segment_joint_max_chi2:g}, or a standard error above "
+            f"segment_joint_max_sigma_s = {config.segment_joint_max_sigma_s:g} s)"
         )
     if rejected:
         first = rejected[0]

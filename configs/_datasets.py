@@ -85,6 +85,10 @@ class DatasetConfig:
     #: 99th percentile 4.0, largest 8.3; the real Kinect-only waves of the test data: 3.9-59
     #: (joints.csv) and 260-920 (Ges01_wavehand.csv, waving without rests).
     segment_joint_max_chi2: float = 10.0
+    #: ... and where both its standard errors are at most this (seconds; synthetic seeds
+    #: 0-95: at most 0.057; a 10-minute session's sliver of a reach that the detection
+    #: split off got 0.27 and 0.83 and was kept as a motion of its own).
+    segment_joint_max_sigma_s: float = 0.1
     #: Correlation time of the joint angles' errors, for the joint-space refinement's
     #: standard errors (as ``segment_noise_correlation_s`` for the points' fit). Chosen
     #: on synthetic seeds 0-47 (|error / standard error| median 0.60, 3.8 % above 2, for
@@ -124,6 +128,7 @@ class DatasetConfig:
             "segment_noise_correlation_s",
             "segment_joint_noise_correlation_s",
             "segment_joint_max_chi2",
+            "segment_joint_max_sigma_s",
             "segment_max_gap_s",
         ):
             value = getattr(self, name)

@@ -328,28 +328,35 @@ def arm_joint_angles(
     q = np.broadcast_to(NATURAL_POSE_RAD, (obs.shape[0], 7)).copy()
     damping = np.full(q.shape[0], 1e-3)
 
-    def residual(q_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def residual(
+        q_rad: FloatArray, rows: slice | npt.NDArray[np.intp]
+    ) -> tuple[FloatArray, FloatArray]:
         p, jac = model.points(q_rad, lever_m)
-        return p - obs, jac
+        return p - obs[rows], jac
 
-    r, jac = residual(q)
+    r, jac = residual(q, slice(None))
     cost = np.einsum("nk,nkc->n", w, r**2)
     eye = np.eye(7)
+    active = np.arange(q.shape[0])  # frames still moving
     for _ in range(_MAX_ITERATIONS):
-        jtw = np.einsum("nkcj,nk->njkc", jac, w).reshape(q.shape[0], 7, -1)
-        jtwj = jtw @ jac.reshape(q.shape[0], -1, 7)
-        grad = jtw @ r.reshape(q.shape[0], -1, 1)
+        j, ra, wa = jac[active], r[active], w[active]
+        jtw = np.einsum("nkcj,nk->njkc", j, wa).reshape(active.size, 7, -1)
+        jtwj = jtw @ j.reshape(active.size, -1, 7)
+        grad = jtw @ ra.reshape(active.size, -1, 1)
         diag = np.einsum("nii->ni", jtwj)[:, :, None] * eye
-        step = -np.linalg.solve(jtwj + damping[:, None, None] * (diag + 1e-9 * eye), grad)[..., 0]
-        r_new, jac_new = residual(q + step)
-        cost_new = np.einsum("nk,nkc->n", w, r_new**2)
-        better = cost_new < cost
-        q[better] += step[better]
-        r[better], jac[better], cost[better] = r_new[better], jac_new[better], cost_new[better]
-        damping = np.where(better, damping / 3.0, damping * 4.0)
-        # done when every frame's step, taken or not (a refused one shrinks as the
+        lhs = jtwj + damping[active, None, None] * (diag + 1e-9 * eye)
+        step = -np.linalg.solve(lhs, grad)[..., 0]
+        r_new, jac_new = residual(q[active] + step, active)
+        cost_new = np.einsum("nk,nkc->n", wa, r_new**2)
+        better = cost_new < cost[active]
+        rows = active[better]
+        q[rows] += step[better]
+        r[rows], jac[rows], cost[rows] = r_new[better], jac_new[better], cost_new[better]
+        damping[active] = np.where(better, damping[active] / 3.0, damping[active] * 4.0)
+        # a frame is done when its step, taken or not (a refused one shrinks as the
         # damping grows), is below the tolerance
-        if np.max(np.abs(step)) < _STEP_TOLERANCE_RAD:
+        active = active[np.max(np.abs(step), axis=1) >= _STEP_TOLERANCE_RAD]
+        if active.size == 0:
             break
     jtw = np.einsum("nkcj,nk->njkc", jac, w).reshape(q.shape[0], 7, -1)
     info = jtw @ jac.reshape(q.shape[0], -1, 7)

@@ -83,7 +83,8 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    (cost ``Σ rₖᵀ Iₖ rₖ``). The result replaces step 3's only where the model describes the
    motion: its reduced chi-square (the cost over the angles' noise measured in the pauses,
    ``Σ rᵀ I r / (7 (n - 1))`` about each pause's mean, and over ``7 n - 14``) at most
-   ``segment_joint_max_chi2`` and both standard errors finite. The synthetic subject moves
+   ``segment_joint_max_chi2`` and both standard errors at most ``segment_joint_max_sigma_s``
+   (NaN fails). The synthetic subject moves
    exactly so, which makes the synthetic gain an upper bound: a real arm's joints follow
    one profile only approximately (the real Kinect waves of the test data: reduced
    chi-square 3.9-59 for ``joints.csv``, 3 of its 5 motions refined; 260-920 for
@@ -1094,8 +1095,10 @@ def segment_motions(
                         variance_m2=joint_m2,
                         correlated=joint_correlated,
                     )
-                    # only where the arm model's reach describes the motion
-                    if chi2 <= config.segment_joint_max_chi2 and np.isfinite([jsd0, jsd1]).all():
+                    # only where the arm model's reach describes the motion, and its
+                    # boundaries are well determined
+                    fits = chi2 <= config.segment_joint_max_chi2
+                    if fits and max(jsd0, jsd1) <= config.segment_joint_max_sigma_s:
                         start_s, end_s, sd0, sd1, joint_space = j0, j1, jsd0, jsd1, True
         else:
             sd0 = sd1 = float("nan")

@@ -904,3 +904,20 @@ def test_joint_refinement_is_kept_only_where_the_arm_model_fits() -> None:
     strict = _segment_as_the_cli(result, DatasetConfig(segment_joint_max_chi2=1e-9))
     points_fit = _segment_as_the_cli(result, DatasetConfig(segment_joint_refinement=False))
     assert strict == points_fit and not any(m.joint_space for m in strict)
+
+
+def test_joint_refinement_is_kept_only_where_its_boundaries_are_well_determined() -> None:
+    # A standard error above segment_joint_max_sigma_s keeps the fit to the points (seed
+    # 65's largest joint-space standard error is below 0.05 s; at a limit of 1 ms none
+    # is kept).
+    _, result, _ = _processed(65)
+    refined = _segment_as_the_cli(result)
+    assert max(max(m.start_sigma_s, m.end_sigma_s) for m in refined) < 0.05
+    strict = _segment_as_the_cli(result, DatasetConfig(segment_joint_max_sigma_s=1e-3))
+    points_fit = _segment_as_the_cli(result, DatasetConfig(segment_joint_refinement=False))
+    kept = [m.joint_space for m in strict]
+    loose = [m for m, k in zip(refined, kept, strict=True) if not k]
+    assert not all(kept) and all(max(m.start_sigma_s, m.end_sigma_s) > 1e-3 for m in loose)
+    assert [m for m in strict if not m.joint_space] == [
+        m for m, k in zip(points_fit, kept, strict=True) if not k
+    ]
