@@ -1,7 +1,7 @@
 """Segmentation accuracy on processed and true TCP of synthetic sessions.
 
-Run: ``python tests/benchmarks/bench_segmentation.py [--jobs N] [SEED ...]`` (default
-0-15, 30 s, default world; ``--jobs 2`` runs the seeds in two processes). Each session is
+Run: ``python tests/benchmarks/bench_segmentation.py [--jobs N] [--duration S] [SEED ...]``
+(default 0-15, 30 s, default world; ``--jobs 2`` runs the seeds in two processes). Each session is
 processed as ``armcap demo`` does (true calibration and clock offset); per seed it prints
 the reaches found, missed and extra and the boundary errors (ms), then per TCP the median,
 p90 and worst boundary error, the count of boundaries beyond 50 ms, and whether the
@@ -222,6 +222,17 @@ lost, multiplied by 2 or 4: 6 and 6; their TCP axes' noise times 3 or 10: 6 and 
 elbow's noise halved: 6; their wrist's, hand's and TCP's doubled: 8. Keeping the
 joint-space boundaries only where both standard errors are below the points' fit's: 9;
 per boundary, the one with the smaller standard error: 8.
+
+Longer sessions (``--duration 600``, seeds 0-3: 1097 reaches, 2194 boundaries): 3 reaches
+missed and 1 extra motion with either fit, 17 beyond 50 ms (20 without the joint-space
+refinement), median 2.9 ms (6.2). The missed ones are reaches of 7-14 cm that only the
+Kinect saw, which the noise test (``segment_min_distance_sigmas``) dropped (seed 0:
+328.0-329.4 s and 330.4-332.1 s; seed 2: 592.5-594.3 s, split in two and both parts
+dropped); the extra one a reach of seed 3 split in two (365.6 s). Of the 17, 14 are
+Kinect-only boundaries (124 in all). A Wald test of the joint-space fit's travel ``b``
+against its covariance, to tell such reaches from the Kinect hand's swings, separated
+them too thinly to ship: the dropped swings reached 605, the true motions went down to
+1280.
 """
 
 from __future__ import annotations
@@ -358,7 +369,7 @@ WHITE_NOISE_M = 1e-3
 
 
 def run_seed(
-    seed: int,
+    seed: int, duration_s: float = 30.0
 ) -> tuple[list[str], dict[str, tuple[FloatArray, int, int]], FloatArray]:
     """Per TCP of one seed: its lines of output and (|boundary errors| ms, missed, extra);
     and, per boundary of the ``processed`` row, its error over its standard error, the
@@ -376,7 +387,7 @@ def run_seed(
         true_arm,
         angles,
         leap,
-    ) = processed(seed)
+    ) = processed(seed, duration_s)
     true_segments = [
         MotionSegment(i, int(a), int(b), 0.0, 0.0) for i, (a, b) in enumerate(truth_ns)
     ]
@@ -439,6 +450,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("seeds", nargs="*", type=int, metavar="SEED", help="default 0-15")
     parser.add_argument("--jobs", type=int, default=1, help="processes (default 1)")
+    parser.add_argument(
+        "--duration", type=float, default=30.0, help="session length, s (default 30)"
+    )
     args = parser.parse_args()
     jobs = args.jobs
     seeds = args.seeds or list(range(16))
@@ -449,9 +463,9 @@ def main() -> None:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(jobs) as pool:
-            results = list(pool.map(run_seed, seeds))
+            results = list(pool.map(run_seed, seeds, [args.duration] * len(seeds)))
     else:
-        results = map(run_seed, seeds)
+        results = (run_seed(seed, args.duration) for seed in seeds)
     zs: list[FloatArray] = []
     for lines, out, z in results:
         zs.append(z)
