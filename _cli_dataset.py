@@ -498,6 +498,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
                         "extra_sigma_m": np.concatenate(
                             [points_sigma, np.repeat(sigma_m[:, None], 3, axis=1)], axis=1
                         ),
+                        "elbow_index": 0,  # ARM_POINT_JOINTS: elbow, wrist, hand
                     }
                     source += (
                         ", boundaries fitted with its elbow, wrist and hand and the TCP's"

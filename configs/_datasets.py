@@ -41,6 +41,12 @@ class DatasetConfig:
     #: 5.7, 15 and 16 times, the Leap-seen ones at 10 times and above). A Kinect-only
     #: motion then needs 12.5 cm. 0: off.
     segment_min_distance_sigmas: float = 5.0
+    #: ... unless the elbow (a processed session's fused elbow) moved at least this many
+    #: times its own noise: the Kinect hand's swings leave it in place, a reach that only
+    #: the Kinect saw moves it. Synthetic seeds 0-95 (30 s) and 0-3 (10 min): the 15
+    #: motions the noise test dropped that were no reach moved it 0.95 times or less, the
+    #: 3 that were reaches 2.8, 5.3 and 6.7 times. 0: off.
+    segment_min_elbow_sigmas: float = 2.0
     segment_smoothing_s: float = 0.1
     #: Smoothing and thresholds used instead when segmenting a raw session from the
     #: Kinect hand joints (about 2.5 cm of noise, against millimetres for the TCP).
@@ -122,6 +128,7 @@ class DatasetConfig:
             "segment_min_pause_s",
             "segment_min_distance_m",
             "segment_min_distance_sigmas",
+            "segment_min_elbow_sigmas",
             "segment_smoothing_s",
             "segment_kinect_smoothing_s",
             "segment_refine_window_s",

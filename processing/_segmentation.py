@@ -888,6 +888,7 @@ def segment_motions(
     extra_positions_m: FloatArray | None = None,
     extra_sigma_m: FloatArray | None = None,
     arm_joints: ArmJointAngles | None = None,
+    elbow_index: int | None = None,
     rejected: list[MotionSegment] | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
@@ -924,6 +925,12 @@ def segment_motions(
         the fit to the points, by fitting the arm model's joint-space rest-to-rest reach
         to them (all joints on one minimum-jerk profile), where at least 8 frames of
         the fit window have angles; the standard errors are then that fit's.
+    elbow_index : int, optional
+        Which of ``extra_positions_m`` is the elbow. A motion that the noise test
+        (``segment_min_distance_sigmas``) would drop is kept if the elbow moved at least
+        ``segment_min_elbow_sigmas`` times its own median noise (``extra_sigma_m``) of
+        the motion's frames: the Kinect hand's swings in a pause leave the elbow where it
+        is, while a reach that only the Kinect saw moves it.
     rejected : list, optional
         Gets the motions that the noise test (``segment_min_distance_sigmas``) dropped
         appended, as MotionSegment with index -1, so that a caller can say what was not
@@ -961,6 +968,7 @@ def segment_motions(
     points, points_valid, points_scale = _points(
         positions, valid, scale, extra_positions_m, extra_sigma_m
     )
+    elbow = _elbow_inputs(extra_positions_m, extra_sigma_m, elbow_index)
     joints = joint_fit = None
     if arm_joints is not None and config.segment_joint_refinement:
         joints = _joint_inputs(arm_joints, positions.shape[0])
@@ -1129,12 +1137,56 @@ def segment_motions(
             inside = valid & (times >= start_ns) & (times <= end_ns)
             if inside.any():
                 noise_m = float(np.median(sigma_abs[inside]))
-                if not distance >= config.segment_min_distance_sigmas * noise_m:
+                too_small = not distance >= config.segment_min_distance_sigmas * noise_m
+                if too_small and elbow is not None:
+                    too_small = not _moved(elbow, times, start_ns, end_ns, lo_ns, hi_ns, config)
+                if too_small:
                     if rejected is not None:
                         rejected.append(MotionSegment(-1, start_ns, end_ns, peak, distance))
                     continue
         out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance, sd0, sd1, joint_space))
     return tuple(out)
+
+
+def _elbow_inputs(
+    extra_positions_m: FloatArray | None, extra_sigma_m: FloatArray | None, index: int | None
+) -> tuple[FloatArray, npt.NDArray[np.bool_], FloatArray] | None:
+    """The elbow's positions, validity and noise for the noise test's rescue, or None
+    (no ``elbow_index``, or no noise given for it)."""
+    if index is None:
+        return None
+    if extra_positions_m is None or not 0 <= index < np.shape(extra_positions_m)[1]:
+        raise ProcessingError(
+            f"elbow_index: {index} is not a point of extra_positions_m "
+            f"({0 if extra_positions_m is None else np.shape(extra_positions_m)[1]} points)"
+        )
+    if extra_sigma_m is None:
+        return None
+    positions = np.asarray(extra_positions_m, dtype=np.float64)[:, index]
+    sigma = np.asarray(extra_sigma_m, dtype=np.float64)[:, index]
+    valid = np.all(np.isfinite(positions), axis=1) & (sigma > 0)
+    return positions, valid, sigma
+
+
+def _moved(
+    elbow: tuple[FloatArray, npt.NDArray[np.bool_], FloatArray],
+    times: IntArray,
+    start_ns: int,
+    end_ns: int,
+    lo_ns: int,
+    hi_ns: int,
+    config: DatasetConfig,
+) -> bool:
+    """Whether the elbow moved from start to end by ``segment_min_elbow_sigmas`` times its
+    median noise over the motion's frames."""
+    positions, valid, sigma = elbow
+    inside = valid & (times >= start_ns) & (times <= end_ns)
+    if config.segment_min_elbow_sigmas <= 0 or not inside.any():
+        return False
+    p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
+    p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
+    distance = float(np.linalg.norm(p1 - p0))
+    return distance >= config.segment_min_elbow_sigmas * float(np.median(sigma[inside]))
 
 
 def _joint_inputs(

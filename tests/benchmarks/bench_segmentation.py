@@ -269,6 +269,7 @@ class _Extra(TypedDict, total=False):
     extra_positions_m: FloatArray
     extra_sigma_m: FloatArray
     arm_joints: ArmJointAngles
+    elbow_index: int
 
 
 def processed(
@@ -393,10 +394,11 @@ def run_seed(
     ]
     leap_fraction = boundary_leap_fractions(times, leap, true_segments).ravel()
     rmse_mm = 1e3 * np.sqrt(np.nanmean(np.sum((tcp - true_tcp) ** 2, axis=1)))  # valid frames
-    arm: _Extra = {"extra_positions_m": points, "extra_sigma_m": points_sigma}
+    arm: _Extra = {"extra_positions_m": points, "extra_sigma_m": points_sigma, "elbow_index": 0}
     joint: _Extra = {
         "extra_positions_m": np.concatenate([points, axes], axis=1),
         "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
+        "elbow_index": 0,
     }
     cli: _Extra = {**joint, "arm_joints": angles}
     rng = np.random.default_rng(seed)

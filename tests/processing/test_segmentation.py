@@ -512,6 +512,7 @@ def _segment_as_the_cli(
         extra_positions_m=extra,
         extra_sigma_m=extra_sigma,
         arm_joints=_arm_joints(result) if config.segment_joint_refinement else None,
+        elbow_index=0,
     )
 
 
