@@ -45,7 +45,8 @@ class DatasetConfig:
     #: times its own noise: the Kinect hand's swings leave it in place, a reach that only
     #: the Kinect saw moves it. Synthetic seeds 0-95 (30 s) and 0-3 (10 min): the 15
     #: motions the noise test dropped that were no reach moved it 0.95 times or less, the
-    #: 3 that were reaches 2.8, 5.3 and 6.7 times. 0: off.
+    #: 3 that were reaches 2.8, 5.3 and 6.7 times. Checked on fresh seeds: 96-191 (30 s),
+    #: reaches missed 7 -> 3; 4-7 (10 min), 4 -> 1; no motion added. 0: off.
     segment_min_elbow_sigmas: float = 2.0
     segment_smoothing_s: float = 0.1
     #: Smoothing and thresholds used instead when segmenting a raw session from the

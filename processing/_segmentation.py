@@ -21,7 +21,10 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    and so are motions with less than ``segment_min_pause_s`` of data before or after
    their fitted start and end. The noise test is what keeps the occluded Kinect hand's
    centimetre swings in a pause the Leap did not see (the smoothed TCP moves there and
-   back at up to 0.3 m/s) from counting as motions.
+   back at up to 0.3 m/s) from counting as motions. A motion it would drop is kept when
+   the elbow (``elbow_index``) moved at least ``segment_min_elbow_sigmas`` times its own
+   noise: the hand's swings leave the elbow in place, a reach that only the Kinect saw
+   moves it.
 3. **Refinement.** A threshold crossing lags the true onset (a rest-to-rest motion leaves
    rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). The
    first guess of each boundary is where a minimum-jerk motion with the detected peak
@@ -122,7 +125,10 @@ every reach and nothing else, median 3.1 ms, p90 10.6 ms, but 6 boundaries beyon
 Kinect saw; one fit holds both ends, through ``a`` and ``b``): the 50 ms
 target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 20
 beyond 50 ms. Of the 6, 5 are among the 133 boundaries that only the Kinect saw (1-5 cm
-hand errors, often slow biases), 1 among the 2363 the Leap saw.
+hand errors, often slow biases), 1 among the 2363 the Leap saw. Those seeds chose the
+method; fresh seeds 96-191 give 3 reaches missed (one moves the TCP 1.1 cm in 1.9 s,
+below the start threshold, which the true TCP misses too), none extra, and 24 boundaries
+beyond 50 ms (52 without step 4), median 3.2 ms.
 ``segment_path_prior = "bend_change"`` removes step 3's floor on white noise (the true
 TCP plus 1 mm RMS: 1 beyond 50 ms against 47) but is worse on processed sessions (90
 against 20), whose errors are partly slow.

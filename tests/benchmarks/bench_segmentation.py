@@ -232,7 +232,18 @@ dropped); the extra one a reach of seed 3 split in two (365.6 s). Of the 17, 14 
 Kinect-only boundaries (124 in all). A Wald test of the joint-space fit's travel ``b``
 against its covariance, to tell such reaches from the Kinect hand's swings, separated
 them too thinly to ship: the dropped swings reached 605, the true motions went down to
-1280.
+1280. The elbow's own displacement did separate them: the 15 dropped swings (seeds 0-95
+and the 10-minute 0-3) moved it 0.95 times its noise or less, the 3 dropped reaches 2.8,
+5.3 and 6.7 times; so a motion the noise test drops is now kept when the elbow moved
+twice its noise (``segment_min_elbow_sigmas``). Fresh seeds checked it: 96-191 (30 s)
+missed 7 reaches without it, 3 with it; 4-7 (10 minutes) 4 and 1; neither added a motion.
+
+Fresh seeds 96-191 (30 s, 1247 reaches), everything as the CLI: 3 missed, 0 extra, 24
+beyond 50 ms (17 of them among the 185 Kinect-only boundaries), median 3.2 ms; without
+the joint-space refinement 52 beyond 50 ms, median 6.5 ms. Seeds 0-95 chose the method,
+so these are the honest numbers. One of the 3 is seed 102's reach 4, which moves the TCP
+1.1 cm in 1.87 s (the arm moves; its peak TCP speed is below the start threshold): the
+true TCP misses it too.
 """
 
 from __future__ import annotations

@@ -922,3 +922,31 @@ def test_joint_refinement_is_kept_only_where_its_boundaries_are_well_determined(
     assert [m for m in strict if not m.joint_space] == [
         m for m, k in zip(points_fit, kept, strict=True) if not k
     ]
+
+
+def test_a_kinect_only_reach_that_moves_the_elbow_is_not_taken_for_noise() -> None:
+    # Seed 99 (fresh, not used to develop the method): a reach that only the Kinect saw
+    # moves the TCP less than 5 times the Kinect's 25 mm, and the noise test dropped it;
+    # its elbow moved more than twice its own noise, which the Kinect hand's swings in
+    # a pause do not (synthetic: 0.95 times at most), so it is kept.
+    _, result, truth_ns = _processed(99)
+    found = _segment_as_the_cli(result)
+    assert _match(found, truth_ns).max() < 500.0  # every reach, nothing else
+    rejected: list[MotionSegment] = []
+    tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
+    sigma, extra, extra_sigma = _joint_fit_inputs(result)
+    off = DatasetConfig(segment_min_elbow_sigmas=0.0)
+    without = segment_motions(
+        result.time_ns,
+        tcp,
+        config=off,
+        sigma_m=sigma,
+        extra_positions_m=extra,
+        extra_sigma_m=extra_sigma,
+        arm_joints=_arm_joints(result),
+        elbow_index=0,
+        rejected=rejected,
+    )
+    assert len(without) == len(found) - 1 and rejected
+    with pytest.raises(ProcessingError, match="elbow_index: 9 is not a point of extra_positions_m"):
+        segment_motions(result.time_ns, tcp, config=CONFIG, extra_positions_m=extra, elbow_index=9)
