@@ -237,6 +237,8 @@ and the 10-minute 0-3) moved it 0.95 times its noise or less, the 3 dropped reac
 5.3 and 6.7 times; so a motion the noise test drops is now kept when the elbow moved
 twice its noise (``segment_min_elbow_sigmas``). Fresh seeds checked it: 96-191 (30 s)
 missed 7 reaches without it, 3 with it; 4-7 (10 minutes) 4 and 1; neither added a motion.
+On the 10-minute seeds 0-3 it finds the 3 (none missed, still the 1 extra, 16 beyond
+50 ms).
 
 Fresh seeds 96-191 (30 s, 1247 reaches), everything as the CLI: 3 missed, 0 extra, 24
 beyond 50 ms (17 of them among the 185 Kinect-only boundaries), median 3.2 ms; without
