@@ -245,10 +245,10 @@ beyond 50 ms (17 of them among the 185 Kinect-only boundaries), median 3.2 ms; w
 the joint-space refinement 52 beyond 50 ms, median 6.5 ms. Seeds 0-95 chose the method,
 so these are the honest numbers. One of the 3 is seed 102's reach 4, which moves the TCP
 1.1 cm in 1.87 s (the arm moves; its peak TCP speed is below the start threshold): the
-true TCP misses it too. Two of the 24 are seed 119's reaches 4 and 5, merged into one
-motion (10.87-13.97 s) through a pause that only the Kinect saw; ``errors_ms`` matches
-each true reach to the first segment it overlaps, so a merge counts as two large
-boundary errors (0.9 and 2.8 s), not as a missed reach.
+true TCP misses it too. Four of the 24 are the boundaries of seed 119's reaches 4 and 5,
+merged into one motion (10.87-13.97 s) through a pause that only the Kinect saw;
+``errors_ms`` matches each true reach to the first segment it overlaps, so a merge counts
+as large boundary errors (0.12-2.8 s), not as a missed reach.
 """
 
 from __future__ import annotations
