@@ -224,6 +224,14 @@ def _nearest_to_natural(
     return q, information * sign[:, :, None] * sign[:, None, :]
 
 
+def _normal_matrix(jac: FloatArray, weight: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``JᵀW`` (n, 7, 21) and ``JᵀWJ`` (n, 7, 7) of Jacobians (n, 7, 3, 7) and per-point
+    weights (n, 7)."""
+    n = jac.shape[0]
+    jtw = np.einsum("nkcj,nk->njkc", jac, weight).reshape(n, 7, -1)
+    return jtw, jtw @ jac.reshape(n, -1, 7)
+
+
 def _median_norm(a: FloatArray) -> float:
     d = np.linalg.norm(a, axis=-1)
     d = d[np.isfinite(d)]
@@ -339,9 +347,8 @@ def arm_joint_angles(
     eye = np.eye(7)
     active = np.arange(q.shape[0])  # frames still moving
     for _ in range(_MAX_ITERATIONS):
-        j, ra, wa = jac[active], r[active], w[active]
-        jtw = np.einsum("nkcj,nk->njkc", j, wa).reshape(active.size, 7, -1)
-        jtwj = jtw @ j.reshape(active.size, -1, 7)
+        ra, wa = r[active], w[active]
+        jtw, jtwj = _normal_matrix(jac[active], wa)
         grad = jtw @ ra.reshape(active.size, -1, 1)
         diag = np.einsum("nii->ni", jtwj)[:, :, None] * eye
         lhs = jtwj + damping[active, None, None] * (diag + 1e-9 * eye)
@@ -358,8 +365,7 @@ def arm_joint_angles(
         active = active[np.max(np.abs(step), axis=1) >= _STEP_TOLERANCE_RAD]
         if active.size == 0:
             break
-    jtw = np.einsum("nkcj,nk->njkc", jac, w).reshape(q.shape[0], 7, -1)
-    info = jtw @ jac.reshape(q.shape[0], -1, 7)
+    info = _normal_matrix(jac, w)[1]
     rms = np.sqrt(np.mean(np.sum(r**2, axis=-1), axis=1))
     good = rms <= _MAX_RESIDUAL_M
 

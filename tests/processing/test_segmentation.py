@@ -516,6 +516,22 @@ def _segment_as_the_cli(
     )
 
 
+def _processed_file(
+    tmp_path: Path, *, seed: int, duration_s: float
+) -> tuple[Path, ProcessedSession]:
+    """A synthetic session recorded and processed to ``tmp_path/processed.mcap`` as the
+    CLI's users make one: the file and the processing result."""
+    from armcap.capture import record_session
+    from armcap.configs import CaptureConfig
+    from armcap.processing import process_file
+
+    session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
+    raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
+    sources: list[FrameSource] = [session.kinect_source(), session.leap_source()]
+    record_session(sources, raw, config=CaptureConfig(fsync=False))
+    return out, process_file(raw, out, leap2kinect=session.truth.leap2kinect, fsync=False)
+
+
 def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -525,15 +541,8 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(
     import json
 
     from armcap._cli import main
-    from armcap.capture import record_session
-    from armcap.configs import CaptureConfig
-    from armcap.processing import process_file
 
-    session = generate_session(SyntheticConfig(duration_s=30.0, seed=7))
-    raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
-    sources: list[FrameSource] = [session.kinect_source(), session.leap_source()]
-    record_session(sources, raw, config=CaptureConfig(fsync=False))
-    result = process_file(raw, out, leap2kinect=session.truth.leap2kinect, fsync=False)
+    out, result = _processed_file(tmp_path, seed=7, duration_s=30.0)
     assert main(["dataset", "segment", str(out), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert "weighted by the Leap flags of /fused/joints" in data["source"]
@@ -569,15 +578,8 @@ def test_dataset_segment_without_joint_angles_says_why_and_keeps_the_points_fit(
 
     import armcap.processing
     from armcap._cli import main
-    from armcap.capture import record_session
-    from armcap.configs import CaptureConfig
-    from armcap.processing import process_file
 
-    session = generate_session(SyntheticConfig(duration_s=12.0, seed=4))
-    raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
-    sources: list[FrameSource] = [session.kinect_source(), session.leap_source()]
-    record_session(sources, raw, config=CaptureConfig(fsync=False))
-    result = process_file(raw, out, leap2kinect=session.truth.leap2kinect, fsync=False)
+    out, result = _processed_file(tmp_path, seed=4, duration_s=12.0)
 
     def fail(*args: object, **kwargs: object) -> ArmJointAngles:
         raise ProcessingError("arm_joint_angles: no frame has the shoulder (test)")
