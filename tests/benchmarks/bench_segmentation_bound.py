@@ -25,8 +25,10 @@ generator is the exact model; no fit depends on this), and inverted.
 Then it segments each session as ``armcap dataset segment`` does (the ``processed`` row of
 ``bench_segmentation.py``) and prints, for the boundaries where the Leap saw the hand and
 for those where only the Kinect did, side by side: the RMS of the bound and of the
-measured errors, their ratio, and the count beyond 50 ms that an estimator as good as the
-bound would be expected to give (``Σ P(|N(0, σ²)| > 50 ms)``) next to the count measured.
+measured errors' size (median and 90th percentile of the bound's standard deviations and
+of the absolute errors; a normal error's median absolute value is 0.67 standard deviations),
+their ratio, and the count beyond 50 ms measured next to the count that an estimator as good
+as the bound would be expected to give (``Σ P(|N(0, σ²)| > 50 ms)``).
 """
 
 from __future__ import annotations
@@ -220,15 +222,15 @@ def main() -> None:
     ):
         b, e = bound[part], np.abs(err[part])
         found = np.isfinite(e)
-        rms_bound = np.sqrt(np.mean(b**2))
-        rms_error = np.sqrt(np.mean(e[found] ** 2))
+        median_b, median_e = np.median(b), np.median(e[found])
+        p90_b, p90_e = np.percentile(b, 90), np.percentile(e[found], 90)
         expected = float(np.sum(erfc(50.0 / (np.sqrt(2.0) * b))))
         print(
-            f"{label:18s}: {part.sum():4d} boundaries; bound RMS {rms_bound:6.1f} ms, "
-            f"median {np.median(b):5.1f}, worst {b.max():6.1f}; measured RMS {rms_error:6.1f} ms "
-            f"({rms_error / rms_bound:.2f} x the bound); beyond 50 ms: expected at the bound "
-            f"{expected:5.1f}, measured {int(np.sum(~(e < 50.0)))} "
-            f"({int(np.sum(~found))} of them missed)"
+            f"{label:17s}: {part.sum():4d} boundaries; |error| median {median_e:5.1f} ms "
+            f"against a bound of {median_b:4.1f} ({median_e / median_b:4.1f} x), p90 "
+            f"{p90_e:5.1f} against {p90_b:4.1f} ({p90_e / p90_b:4.1f} x), worst bound "
+            f"{b.max():5.1f}; beyond 50 ms {int(np.sum(~(e < 50.0)))} ({int(np.sum(~found))} "
+            f"missed), {expected:.1f} expected at the bound"
         )
 
 
