@@ -386,9 +386,10 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
     """TCP noise, whether the Leap saw the TCP, the arm points in the body frame with
     their noise and the shoulder in the body frame, at the TCP times.
 
-    From ``/fused/joints`` (flags, positions) and ``/derived/body_frame`` at the same log
-    times: ``(tcp_sigma_m, leap_seen, points_m, points_sigma_m, shoulder_m)``; points and
-    shoulder are None without the body frame topic, NaN on frames without both messages.
+    From ``/fused/joints`` (flags, positions, confidence) and ``/derived/body_frame`` at
+    the same log times: ``(tcp_sigma_m, leap_seen, points_m, points_sigma_m,
+    shoulder_m)``; points and shoulder are None without the body frame topic, NaN on
+    frames without both messages.
     """
     import numpy as np
 
@@ -399,6 +400,7 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
     n = times_ns.size
     flags = np.zeros((n, KINECT_N_JOINTS), dtype=np.uint8)
     joints = np.full((n, KINECT_N_JOINTS, 3), np.nan)
+    confidence = np.ones((n, KINECT_N_JOINTS))  # a file without it: every sample Tracked
     row = {int(t): i for i, t in enumerate(times_ns)}
     for m in reader.messages(TOPIC_FUSED_JOINTS):
         i = row.get(int(m.log_time_ns))
@@ -408,7 +410,10 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
             p = np.asarray(m.message.positions_m, dtype=np.float64)
             if p.size == 3 * KINECT_N_JOINTS:
                 joints[i] = p.reshape(KINECT_N_JOINTS, 3)
-    sigma = tcp_sigma_m(flags, arm=arm, config=processing)
+            c = np.asarray(m.message.confidence, dtype=np.float64)
+            if c.size == KINECT_N_JOINTS:
+                confidence[i] = c
+    sigma = tcp_sigma_m(flags, arm=arm, config=processing, confidence=confidence)
     leap = tcp_leap_seen(flags, arm=arm)
     if TOPIC_BODY_FRAME not in reader.info.topics:
         return sigma, leap, None, None, None
@@ -417,7 +422,9 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
         i = row.get(int(m.log_time_ns))
         if i is not None and m.message.valid and len(m.message.body2frame) == 16:
             body[i] = np.asarray(m.message.body2frame, dtype=np.float64).reshape(4, 4)
-    points, points_sigma = arm_points_in_body(joints, body, flags, arm=arm, config=processing)
+    points, points_sigma = arm_points_in_body(
+        joints, body, flags, arm=arm, config=processing, confidence=confidence
+    )
     shoulder = shoulder_in_body(joints, body, arm=arm)
     return sigma, leap, points, points_sigma, shoulder
 

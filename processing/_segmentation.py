@@ -306,9 +306,13 @@ def tcp_speed_m_s(
 
 
 def tcp_sigma_m(
-    joint_flags: npt.NDArray[np.uint8], *, arm: str, config: ProcessingConfig
+    joint_flags: npt.NDArray[np.uint8],
+    *,
+    arm: str,
+    config: ProcessingConfig,
+    confidence: FloatArray | None = None,
 ) -> FloatArray:
-    """Per-frame noise of a processed TCP, from which sensor measured the hand.
+    """Per-frame noise of a processed TCP, from which sensor measured the hand and how.
 
     Parameters
     ----------
@@ -319,7 +323,15 @@ def tcp_sigma_m(
         The arm whose HandTip and Thumb define the TCP.
     config : ProcessingConfig
         ``leap_sigma_m`` where the Leap contributed to both HandTip and Thumb, else
-        ``kinect_sigma_hand_m`` (the measurement noise the smoother assumes).
+        ``kinect_sigma_hand_m`` (the measurement noise the smoother assumes), times
+        ``kinect_inferred_factor`` where ``confidence`` says that either joint was not
+        Tracked (as the smoother weighs an Inferred sample).
+    confidence : ndarray of shape (n, 25), optional
+        ``/fused/joints`` confidence: below 1 on a frame that only the Kinect saw, the
+        joint was Inferred there (0.5) or bridged over a gap. Where an occluded Kinect
+        hand is Inferred it is also biased, and the smoothed TCP with it (synthetic
+        seeds 96-191, the CLI's fit: 24 boundaries beyond 50 ms without this, 22 with
+        it; seeds 0-95: 6 and 5). None: every Kinect sample Tracked.
 
     Returns
     -------
@@ -329,10 +341,27 @@ def tcp_sigma_m(
     Raises
     ------
     ProcessingError
-        ``joint_flags`` not of shape (n, 25) or ``arm`` not "right"/"left".
+        ``joint_flags`` or ``confidence`` not of shape (n, 25), or ``arm`` not
+        "right"/"left".
     """
     leap = tcp_leap_seen(joint_flags, arm=arm)
-    return np.where(leap, config.leap_sigma_m, config.kinect_sigma_hand_m).astype(np.float64)
+    kinect = np.full(leap.shape, config.kinect_sigma_hand_m)
+    if confidence is not None:
+        side = "Right" if arm == "right" else "Left"
+        tcp_joints = [int(KinectJoint["HandTip" + side]), int(KinectJoint["Thumb" + side])]
+        unsure = ~np.all(_checked_confidence(confidence, leap.size)[:, tcp_joints] >= 1.0, axis=1)
+        kinect = np.where(unsure, kinect * config.kinect_inferred_factor, kinect)
+    return np.where(leap, config.leap_sigma_m, kinect).astype(np.float64)
+
+
+def _checked_confidence(confidence: FloatArray, n: int) -> FloatArray:
+    """``confidence`` as a float array of shape (n, 25), or a ProcessingError."""
+    out = np.asarray(confidence, dtype=np.float64)
+    if out.shape != (n, KINECT_N_JOINTS):
+        raise ProcessingError(
+            f"confidence: expected shape ({n}, {KINECT_N_JOINTS}), got {out.shape}"
+        )
+    return out
 
 
 def tcp_leap_seen(joint_flags: npt.NDArray[np.uint8], *, arm: str) -> npt.NDArray[np.bool_]:
@@ -417,6 +446,7 @@ def arm_points_in_body(
     *,
     arm: str,
     config: ProcessingConfig,
+    confidence: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """The arm's elbow, wrist and hand in the body frame, for ``segment_motions``' joint fit.
 
@@ -437,7 +467,11 @@ def arm_points_in_body(
         :data:`~armcap.processing.LEAP_POINT_SIGMA_FACTOR`) where the Leap contributed,
         ``(1/σ_K² + 1/σ_L²)^(-1/2)`` (only the ratio within a joint matters: the elbow,
         which the Leap only estimates, is about as noisy with it as without it, the hand
-        12 times less).
+        12 times less). A joint that only the Kinect measured and whose ``confidence``
+        is below 1 (Inferred, or bridged over a gap) has the Kinect's noise times
+        ``kinect_inferred_factor``, as in :func:`tcp_sigma_m`.
+    confidence : ndarray of shape (n, 25), optional
+        ``/fused/joints`` confidence. None: every Kinect sample Tracked.
 
     Returns
     -------
@@ -469,7 +503,11 @@ def arm_points_in_body(
     leap_points = [dict(FUSED_POINTS)[name.format(side="")] for name in ARM_POINT_JOINTS]
     leap_sigma = config.leap_sigma_m * np.array([LEAP_POINT_SIGMA_FACTOR[p] for p in leap_points])
     fused = 1.0 / np.sqrt(1.0 / kinect**2 + 1.0 / leap_sigma**2)
-    sigma = np.where(leap, fused[None, :], kinect[None, :]).astype(np.float64)
+    kinect_only = np.broadcast_to(kinect, leap.shape)
+    if confidence is not None:
+        unsure = ~(_checked_confidence(confidence, n)[:, idx] >= 1.0)
+        kinect_only = np.where(unsure, kinect_only * config.kinect_inferred_factor, kinect_only)
+    sigma = np.where(leap, fused[None, :], kinect_only).astype(np.float64)
     return points, sigma
 
 

@@ -313,13 +313,16 @@ def processed(
     times = result.time_ns
     truth_ns = np.interp(truth.segments_s, truth.kinect_t_s, times.astype(float))
     true_tcp = truth.motion.evaluate(truth.kinect_t_s)["tcp2body"][:, :3, 3]
-    sigma_m = tcp_sigma_m(result.joint_flags, arm=result.arm, config=ProcessingConfig())
+    sigma_m = tcp_sigma_m(
+        result.joint_flags, arm=result.arm, config=ProcessingConfig(), confidence=result.confidence
+    )
     extra = arm_points_in_body(
         result.positions_m,
         result.body2kinect,
         result.joint_flags,
         arm=result.arm,
         config=ProcessingConfig(),
+        confidence=result.confidence,
     )
     axes = tcp_axis_points_m(result.tcp_quat_wxyz)
     true_state = truth.motion.evaluate(truth.kinect_t_s)

@@ -169,7 +169,8 @@ def boundary_bound_s(seed: int, duration_s: float = 30.0, *, leap: bool = True) 
     info += np.einsum("nkcp,nk,nkcq->pq", j_rest, rest_weight, j_rest)
 
     variance = np.diag(np.linalg.inv(info))[7 * n_postures :]
-    return np.sqrt(np.column_stack([variance[:n_reaches], variance[n_reaches:]]))
+    bound: FloatArray = np.sqrt(np.column_stack([variance[:n_reaches], variance[n_reaches:]]))
+    return bound
 
 
 def run_seed(seed: int) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -158,9 +158,11 @@ def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
     # no Leap: every boundary says so
     assert text.count("start and end: Kinect only") == 5
     assert "10 of 10 boundaries lie where only the Kinect saw the hand" in text
-    # the arm model's joint-space reach fits three of its motions, not the second and the
-    # last (reduced chi-squares of 15 and 59 against at most 8.3 on the synthetic sessions)
-    assert "2 of 5 motions kept the fit to the points" in text
+    # the arm model's joint-space reach fits none of these waves: with the Inferred samples
+    # (17-38 % of the arm's) weighed as the smoother weighs them, the angles' noise in the
+    # pauses is that of the Tracked ones, and the reduced chi-squares are 17-64 (at most
+    # 8.3 on the synthetic sessions; 3.9-59 with every sample weighed as Tracked)
+    assert "5 of 5 motions kept the fit to the points" in text
     assert main(["dataset", "segment", str(out), "--json"]) == 0
     row = json.loads(capsys.readouterr().out)
     (dropped,) = row["not_kept_below_noise"]
@@ -168,7 +170,7 @@ def test_a_processed_kinect_only_recording_says_what_the_noise_test_dropped(
     assert {(s["start_leap_fraction"], s["end_leap_fraction"]) for s in row["segments"]} == {
         (0.0, 0.0)
     }
-    assert [s["joint_space"] for s in row["segments"]] == [True, False, True, True, False]
+    assert [s["joint_space"] for s in row["segments"]] == [False] * 5
 
 
 def test_segment_says_which_sensor_saw_each_boundary(

@@ -153,9 +153,16 @@ def test_angles_of_a_processed_session_are_within_two_degrees(
         clock_offset_ns=offset_of(session),
     )
     cfg = ProcessingConfig()
-    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
+    sigma = tcp_sigma_m(
+        result.joint_flags, arm=result.arm, config=cfg, confidence=result.confidence
+    )
     points, points_sigma = arm_points_in_body(
-        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
+        result.positions_m,
+        result.body2kinect,
+        result.joint_flags,
+        arm=result.arm,
+        config=cfg,
+        confidence=result.confidence,
     )
     got = arm_joint_angles(
         shoulder_in_body(result.positions_m, result.body2kinect, arm=result.arm),

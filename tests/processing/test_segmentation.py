@@ -412,6 +412,47 @@ def test_tcp_sigma_follows_the_leap_flags_of_the_tcp_joints() -> None:
         tcp_sigma_m(flags, arm="up", config=cfg)
 
 
+def test_tcp_and_arm_point_sigma_grow_where_the_kinect_was_not_sure() -> None:
+    # Frames only the Kinect saw, with the fused confidence below 1 (an Inferred sample,
+    # 0.5, or a bridged gap): its noise times kinect_inferred_factor, as the smoother has
+    # it; where the Leap contributed, the Leap's noise whatever the Kinect's state.
+    n = 4
+    tip, thumb = int(KinectJoint.HandTipRight), int(KinectJoint.ThumbRight)
+    flags = np.zeros((n, 25), dtype=np.uint8)
+    flags[3, [tip, thumb]] = JointFlag.LEAP
+    confidence = np.ones((n, 25))
+    confidence[1, thumb] = 0.5  # Inferred
+    confidence[2, tip] = 0.25  # bridged
+    confidence[3, [tip, thumb]] = 0.5
+    cfg = ProcessingConfig(kinect_inferred_factor=4.0)
+    kinect, leap = cfg.kinect_sigma_hand_m, cfg.leap_sigma_m
+    np.testing.assert_allclose(
+        tcp_sigma_m(flags, arm="right", config=cfg, confidence=confidence),
+        [kinect, 4 * kinect, 4 * kinect, leap],
+    )
+    np.testing.assert_allclose(  # the left arm's joints were sure
+        tcp_sigma_m(flags, arm="left", config=cfg, confidence=confidence), [kinect] * n
+    )
+    elbow, wrist = int(KinectJoint.ElbowRight), int(KinectJoint.WristRight)
+    confidence[0, elbow] = confidence[0, wrist] = 0.5
+    flags[0, wrist] = JointFlag.LEAP
+    joints = np.random.default_rng(1).normal(0, 0.3, (n, 25, 3))
+    body2kinect = np.tile(np.eye(4), (n, 1, 1))
+    _, sure = arm_points_in_body(joints, body2kinect, flags, arm="right", config=cfg)
+    _, unsure = arm_points_in_body(
+        joints, body2kinect, flags, arm="right", config=cfg, confidence=confidence
+    )
+    expected = sure.copy()
+    expected[0, 0] *= 4.0  # the elbow, Kinect only; the wrist had the Leap
+    np.testing.assert_allclose(unsure, expected)
+    with pytest.raises(ProcessingError, match=r"expected shape \(4, 25\), got \(4, 3\)"):
+        tcp_sigma_m(flags, arm="right", config=cfg, confidence=confidence[:, :3])
+    with pytest.raises(ProcessingError, match=r"confidence: expected shape \(4, 25\)"):
+        arm_points_in_body(
+            joints, body2kinect, flags, arm="right", config=cfg, confidence=confidence[:2]
+        )
+
+
 def test_uniform_sigma_changes_nothing() -> None:
     # Only ratios matter: a constant sigma is the default behaviour, exactly.
     t, p = _min_jerk_track([(1.0, 2.2), (3.0, 4.5)])
@@ -466,26 +507,39 @@ def test_processed_tcp_with_leap_flags_meets_50_ms_where_uniform_did_not() -> No
     assert uniform.max() > 200.0
 
 
-def _joint_fit_inputs(result: ProcessedSession) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """TCP sigma, extra points and their sigma as ``armcap dataset segment`` builds them."""
-    cfg = ProcessingConfig()
-    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
-    points, points_sigma = arm_points_in_body(
-        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
-    )
+def _joint_fit_inputs(
+    result: ProcessedSession, *, confidence: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """TCP sigma, extra points and their sigma as ``armcap dataset segment`` builds them
+    (without ``confidence``: every Kinect sample weighed as Tracked)."""
+    sigma, points, points_sigma = _sigma_and_points(result, confidence=confidence)
     axes = tcp_axis_points_m(np.where(result.valid_tcp[:, None], result.tcp_quat_wxyz, np.nan))
     extra = np.concatenate([points, axes], axis=1)
     extra_sigma = np.concatenate([points_sigma, np.repeat(sigma[:, None], 3, axis=1)], axis=1)
     return sigma, extra, extra_sigma
 
 
-def _arm_joints(result: ProcessedSession) -> ArmJointAngles:
-    """The arm's joint angles as ``armcap dataset segment`` estimates them."""
+def _sigma_and_points(
+    result: ProcessedSession, *, confidence: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """TCP sigma, the arm points in the body frame and their sigma, as the CLI's."""
     cfg = ProcessingConfig()
-    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg)
+    conf = result.confidence if confidence else None
+    sigma = tcp_sigma_m(result.joint_flags, arm=result.arm, config=cfg, confidence=conf)
     points, points_sigma = arm_points_in_body(
-        result.positions_m, result.body2kinect, result.joint_flags, arm=result.arm, config=cfg
+        result.positions_m,
+        result.body2kinect,
+        result.joint_flags,
+        arm=result.arm,
+        config=cfg,
+        confidence=conf,
     )
+    return sigma, points, points_sigma
+
+
+def _arm_joints(result: ProcessedSession, *, confidence: bool = True) -> ArmJointAngles:
+    """The arm's joint angles as ``armcap dataset segment`` estimates them."""
+    sigma, points, points_sigma = _sigma_and_points(result, confidence=confidence)
     valid = result.valid_tcp[:, None]
     return arm_joint_angles(
         shoulder_in_body(result.positions_m, result.body2kinect, arm=result.arm),
@@ -499,11 +553,12 @@ def _arm_joints(result: ProcessedSession) -> ArmJointAngles:
 
 
 def _segment_as_the_cli(
-    result: ProcessedSession, config: DatasetConfig = CONFIG
+    result: ProcessedSession, config: DatasetConfig = CONFIG, *, confidence: bool = True
 ) -> tuple[MotionSegment, ...]:
     """segment_motions on a processed session as ``armcap dataset segment`` runs it."""
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
-    sigma, extra, extra_sigma = _joint_fit_inputs(result)
+    sigma, extra, extra_sigma = _joint_fit_inputs(result, confidence=confidence)
+    joints = _arm_joints(result, confidence=confidence) if config.segment_joint_refinement else None
     return segment_motions(
         result.time_ns,
         tcp,
@@ -511,7 +566,7 @@ def _segment_as_the_cli(
         sigma_m=sigma,
         extra_positions_m=extra,
         extra_sigma_m=extra_sigma,
-        arm_joints=_arm_joints(result) if config.segment_joint_refinement else None,
+        arm_joints=joints,
         elbow_index=0,
     )
 
@@ -952,3 +1007,18 @@ def test_a_kinect_only_reach_that_moves_the_elbow_is_not_taken_for_noise() -> No
     assert len(without) == len(found) - 1 and rejected
     with pytest.raises(ProcessingError, match="elbow_index: 9 is not a point of extra_positions_m"):
         segment_motions(result.time_ns, tcp, config=CONFIG, extra_positions_m=extra, elbow_index=9)
+
+
+def test_inferred_kinect_samples_weigh_less_as_the_smoother_weighs_them() -> None:
+    # Seed 96: the last reach ends where only the Kinect saw the hand, and Inferred (an
+    # occlusion burst, biased): 78 ms off with every sample weighed as Tracked, 11 ms with
+    # the fused confidence (every boundary of the session within 50 ms).
+    _, result, truth_ns = _processed(96)
+    assert _match(_segment_as_the_cli(result, confidence=False), truth_ns).max() > 60.0
+    assert _match(_segment_as_the_cli(result), truth_ns).max() < 20.0
+    # Seed 130: its first reach, Kinect only and Inferred at its end, is found only with
+    # the confidence; the start of the second moves from 293 ms off to 32 ms.
+    _, result, truth_ns = _processed(130)
+    assert len(_segment_as_the_cli(result, confidence=False)) == len(truth_ns) - 1
+    errors = _match(_segment_as_the_cli(result), truth_ns)
+    assert errors[2] < 50.0
