@@ -19,12 +19,14 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    ``segment_min_distance_m``, or (given each frame's noise ``sigma_m``) less than
    ``segment_min_distance_sigmas`` times the median noise of their frames, are dropped,
    and so are motions with less than ``segment_min_pause_s`` of data before or after
-   their fitted start and end. The noise test is what keeps the occluded Kinect hand's
-   centimetre swings in a pause the Leap did not see (the smoothed TCP moves there and
-   back at up to 0.3 m/s) from counting as motions. A motion it would drop is kept when
-   the elbow (``elbow_index``) moved at least ``segment_min_elbow_sigmas`` times its own
-   noise: the hand's swings leave the elbow in place, a reach that only the Kinect saw
-   moves it.
+   their fitted start and end. A gap of the TCP (NaN speed) ends a run; a motion that
+   starts or ends inside one keeps its fitted boundary there (up to the neighbouring
+   run) and takes its rest position from the data on the gap's far side. The noise test
+   is what keeps the occluded Kinect hand's centimetre swings in a pause the Leap did not
+   see (the smoothed TCP moves there and back at up to 0.3 m/s) from counting as motions.
+   A motion it would drop is kept when the elbow (``elbow_index``) moved at least
+   ``segment_min_elbow_sigmas`` times its own noise: the hand's swings leave the elbow in
+   place, a reach that only the Kinect saw moves it.
 3. **Refinement.** A threshold crossing lags the true onset (a rest-to-rest motion leaves
    rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). The
    first guess of each boundary is where a minimum-jerk motion with the detected peak
@@ -90,8 +92,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    (NaN fails). The synthetic subject moves
    exactly so, which makes the synthetic gain an upper bound: a real arm's joints follow
    one profile only approximately (the real Kinect waves of the test data: reduced
-   chi-square 3.9-59 for ``joints.csv``, 3 of its 5 motions refined; 260-920 for
-   ``Ges01_wavehand.csv``, none).
+   chi-square 17-64 for ``joints.csv``, none of its 5 motions refined (3.9-59 and 3 of
+   them with its 17-38 % Inferred samples weighed as Tracked, whose noise then set the
+   pauses' too); 260-920 for ``Ges01_wavehand.csv``, none).
 
 5. **Standard errors.** Each refined start and end gets one (``MotionSegment.start_sigma_s``,
    ``end_sigma_s``): the covariance of ``(t0, t1)`` is ``2 σ² H⁻¹``, with ``H`` the Hessian
@@ -101,9 +104,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    (``segment_noise_correlation_s``); after the joint-space refinement, the same of its cost
    with the angles' pause noise and ``segment_joint_noise_correlation_s``. Measured on seeds
    0-95 (2496 boundaries, the CLI's fit): median 5.1 ms; the errors over their standard
-   errors have median |z| 0.64 (0.67 a normal's), |z| > 2 for 4.2 % (4.6) and > 3 for
-   0.76 % (0.27): right in the bulk, heavier tails, most of all where only the Kinect saw
-   the hand (133 boundaries: median |z| 0.77, |z| > 3 for 3.8 %, against 0.63 and 0.59 %
+   errors have median |z| 0.63 (0.67 a normal's), |z| > 2 for 4.1 % (4.6) and > 3 for
+   0.68 % (0.27): right in the bulk, heavier tails, most of all where only the Kinect saw
+   the hand (133 boundaries: median |z| 0.73, |z| > 3 for 2.3 %, against 0.63 and 0.59 %
    where the Leap did; the Kinect hand's errors are slow biases). The model's own error is
    not in it (noise-free data: 0).
 
@@ -120,15 +123,24 @@ Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions, s
 1248 reaches, 2496 boundaries; that file's docstring keeps how the method was chosen and
 everything that was tried): on the true TCP every reach and nothing else, worst boundary
 6.3 ms; on the processed session, fitted as ``armcap dataset segment`` does (steps 1-4),
-every reach and nothing else, median 3.1 ms, p90 10.6 ms, but 6 boundaries beyond 50 ms
+every reach and nothing else, median 3.1 ms, p90 10.5 ms, but 5 boundaries beyond 50 ms
 (worst 147 ms: the end of a session's first reach, whose start, 81 ms off, only the
 Kinect saw; one fit holds both ends, through ``a`` and ``b``): the 50 ms
 target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 20
-beyond 50 ms. Of the 6, 5 are among the 133 boundaries that only the Kinect saw (1-5 cm
+beyond 50 ms. Of the 5, 4 are among the 133 boundaries that only the Kinect saw (1-5 cm
 hand errors, often slow biases), 1 among the 2363 the Leap saw. Those seeds chose the
-method; fresh seeds 96-191 give 3 reaches missed (one moves the TCP 1.1 cm in 1.9 s,
-below the start threshold, which the true TCP misses too), none extra, and 24 boundaries
-beyond 50 ms (52 without step 4), median 3.2 ms.
+method; fresh seeds 96-191 give 1 reach missed (it moves the TCP 1.1 cm in 1.9 s,
+below the start threshold, which the true TCP misses too), none extra, and 18 boundaries
+beyond 50 ms (43 without step 4), median 3.2 ms; 13 of the 18 among their 185 Kinect-only
+boundaries. Two changes of 2026-12-13 got there: the Kinect samples that were not Tracked
+weigh as the smoother weighs them (:func:`tcp_sigma_m`; before, seeds 0-95: 6 beyond
+50 ms; 96-191: 24 and 3 missed), and boundaries next to a gap of the TCP may lie in it
+(96-191: 22 and 2 before).
+What the data allow (``tests/benchmarks/bench_segmentation_bound.py``, the Cramér-Rao
+bound from both sensors' raw samples under the generator's noise): a median standard
+deviation of about 1.2 ms per boundary, 2.5 ms where only the Kinect saw the hand, and
+3.7 boundaries beyond 50 ms expected on seeds 96-191 at the bound (0.1 on seeds 0-95), all
+Kinect-only: the fit's median error is 2.6 times the bound's median.
 ``segment_path_prior = "bend_change"`` removes step 3's floor on white noise (the true
 TCP plus 1 mm RMS: 1 beyond 50 ms against 47) but is worse on processed sessions (90
 against 20), whose errors are partly slow.
@@ -1111,6 +1123,16 @@ def segment_motions(
             lo = max(lo, grid_s[merged[i - 1][1]])
         if i + 1 < len(merged):
             hi = min(hi, grid_s[merged[i + 1][0]])
+        # A run that a gap of the TCP cut off (its speed NaN next to it) may start or end
+        # inside the gap: the fitted boundary may then lie beyond the window, over the gap
+        # up to the neighbouring run (the window's data stay: beyond the gap they may be
+        # the next motion's).
+        lo_fit, hi_fit = lo, hi
+        if a > 0 and not np.isfinite(speed[a - 1]):
+            lo_fit = min(lo, float(grid_s[merged[i - 1][1]]) if i > 0 else 0.0)
+        if b + 1 < speed.size and not np.isfinite(speed[b + 1]):
+            last_s = float(t_all_s[-1])
+            hi_fit = max(hi, float(grid_s[merged[i + 1][0]]) if i + 1 < len(merged) else last_s)
         start_s, end_s = max(start_s, lo), min(end_s, hi)
         sel = valid & (t_all_s >= lo) & (t_all_s <= hi)
         joint_space = False
@@ -1155,23 +1177,26 @@ def segment_motions(
         else:
             sd0 = sd1 = float("nan")
         prev_end = kept[-1][1] if kept else 0.0
-        start_s = max(start_s, prev_end, lo, 0.0)
-        end_s = min(end_s, hi, float(t_all_s[-1]))
+        start_s = max(start_s, prev_end, lo_fit, 0.0)
+        end_s = min(end_s, hi_fit, float(t_all_s[-1]))
         pause_s = config.segment_min_pause_s
         if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
             continue
         kept.append((start_s, end_s, peak, lo, hi, sd0, sd1, joint_space))
 
     out: list[MotionSegment] = []
-    for start_s, end_s, peak, lo, hi, sd0, sd1, joint_space in kept:
+    for k, (start_s, end_s, peak, lo, hi, sd0, sd1, joint_space) in enumerate(kept):
         if end_s - start_s < config.segment_min_duration_s:
             continue
         start_ns = int(times[0] + round(start_s * 1e9))
         end_ns = int(times[0] + round(end_s * 1e9))
-        # A boundary inside a gap of the TCP: the rest on its far side, within the fit
-        # window, holds the position (a reach whose last 0.2 s the tracking lost).
-        lo_ns = int(times[0] + round(lo * 1e9))
-        hi_ns = int(times[0] + round(hi * 1e9))
+        # A boundary inside a gap of the TCP: the rest on its far side, up to the
+        # neighbouring motion, holds the position (a reach whose last 0.2 s the tracking
+        # lost; one whose start and the end of the pause before it fell into a gap).
+        rest_lo = kept[k - 1][1] if k > 0 else min(lo, 0.0)
+        rest_hi = kept[k + 1][0] if k + 1 < len(kept) else max(hi, float(t_all_s[-1]))
+        lo_ns = int(times[0] + round(min(lo, rest_lo) * 1e9))
+        hi_ns = int(times[0] + round(max(hi, rest_hi) * 1e9))
         p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
         p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
         distance = float(np.linalg.norm(p1 - p0))

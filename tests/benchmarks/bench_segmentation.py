@@ -249,6 +249,44 @@ true TCP misses it too. Four of the 24 are the boundaries of seed 119's reaches 
 merged into one motion (10.87-13.97 s) through a pause that only the Kinect saw;
 ``errors_ms`` matches each true reach to the first segment it overlaps, so a merge counts
 as large boundary errors (0.12-2.8 s), not as a missed reach.
+
+The next session (the same date). Where the failures come from: an occluded Kinect hand is
+Inferred, noisier and biased for 0.2-0.8 s (the generator's occlusion bursts; real Kinect
+v2 Inferred joints are biased too), and the smoothed TCP and arm follow it where the Leap
+does not see the hand (seed 104's reach 1: 67 mm TCP error and 44 degrees in q6 over the
+burst, its start 142 ms off). Of the 185 Kinect-only boundaries of seeds 96-191, the 44
+with an Inferred hand within 0.5 s had 10 beyond 50 ms, the other 141 had 7. The fused
+``confidence`` says so (0.5 for an Inferred sample, below 1 for a bridged one), so those
+samples now weigh as the smoother weighs them (``tcp_sigma_m``, ``arm_points_in_body``:
+the Kinect noise times ``kinect_inferred_factor``, 3): seeds 96-191 22 beyond 50 ms and 2
+missed (24 and 3), seeds 0-95 5 (6). A factor of 10 instead: 21 and 5; with the masks
+grown by 3 or 6 frames: worse (22). Tried and dropped: the information of the wrist's
+angles (q5-q7, or q4-q7, q6-q7) removed from the Kinect-only frames (the marginal
+information of the others): 27-29 against 24. An ideal check of the joint-space fit:
+the true angles plus white noise drawn from the processed frames' own information
+matrices give median 3.2 ms and 3 of 1234 joint-space boundaries beyond 50 ms (seeds
+96-143; the CLI's fit of the real angles: the same median, and 22 beyond 50 ms on
+96-191): the median is what the frames' information allows, the tail beyond 50 ms comes
+from the processed angles' slow errors. The Cramér-Rao bound from the raw samples
+(``bench_segmentation_bound.py``) is lower still, a median of 1.2 ms: the processed
+angles' information matrices hold less than the sensors measured. Tried and dropped: the
+raw Kinect samples (in the estimated body frame) instead of the smoothed ones on the
+Kinect-only frames, for the inverse kinematics and the points' fit (seeds 96-143,
+against 13 beyond 50 ms): elbow, wrist and hand 15, the elbow alone 17, and the TCP from
+the raw hand tip and thumb too 21.
+
+Two reaches of seeds 96-191 were lost to gaps of the TCP. Seed 164's reach 8 starts in a
+0.63 s gap (19.30-19.93 s) that also holds the end of the pause before it: its joint-space
+fit was 11 ms off, but the start position, looked for within the fit window only, was
+NaN, and the distance test dropped the motion. Seed 119's reach 4 ends 0.16 s after a
+gap that cut its speed's run off at the reach's peak: the first guess of its end was the
+gap's start, and the fitted end (11.09 s, 42 ms off) was cut back to the fit window's
+edge, inside the gap, where again no position was found; the next motion then took the
+reach's tail. Now the rest position comes from the data up to the neighbouring motion,
+and a boundary next to a gap may lie beyond the window, up to the neighbouring run (the
+window's data stay as they were: widening the window over the gap put the next reach's
+first frames into seed 131's fit, 106 ms off, and the previous reach's last ones into seed
+69's, 81 ms). Seeds 96-191: 18 beyond 50 ms and 1 missed (22 and 2); 0-95 unchanged (5).
 """
 
 from __future__ import annotations

@@ -1016,9 +1016,33 @@ def test_inferred_kinect_samples_weigh_less_as_the_smoother_weighs_them() -> Non
     _, result, truth_ns = _processed(96)
     assert _match(_segment_as_the_cli(result, confidence=False), truth_ns).max() > 60.0
     assert _match(_segment_as_the_cli(result), truth_ns).max() < 20.0
-    # Seed 130: its first reach, Kinect only and Inferred at its end, is found only with
-    # the confidence; the start of the second moves from 293 ms off to 32 ms.
+    # Seed 130: its first two reaches, Kinect only and Inferred around the first one's
+    # end: with every sample weighed as Tracked one extra motion, and the segment over the
+    # second reach 1.9 s off; with the confidence, one segment per reach, the second
+    # within 32 ms.
     _, result, truth_ns = _processed(130)
-    assert len(_segment_as_the_cli(result, confidence=False)) == len(truth_ns) - 1
+    found = _segment_as_the_cli(result, confidence=False)
+    first = next(m for m in found if m.start_ns < truth_ns[1, 1] and m.end_ns > truth_ns[1, 0])
+    assert max(abs(first.start_ns - truth_ns[1, 0]), abs(first.end_ns - truth_ns[1, 1])) > 1e9
     errors = _match(_segment_as_the_cli(result), truth_ns)
-    assert errors[2] < 50.0
+    assert errors[2:4].max() < 50.0
+
+
+def test_a_reach_that_a_gap_of_the_tcp_cuts_off_is_found() -> None:
+    # Seed 164: the TCP is lost from 19.30 s to 19.93 s, over the end of the pause before
+    # reach 8 and its start (19.81 s); the fitted start (the joint-space model, from the
+    # rest of the reach) lies in the gap, and the start position is taken from the rest
+    # before it. Seed 119: the TCP is lost from 10.67 s to 10.97 s, near reach 4's end
+    # (11.13 s), which cut its speed's run off at the gap; its fitted end lies beyond the
+    # fit window, up to the next run. Both reaches were lost before.
+    _, result, truth_ns = _processed(164)
+    t_s = (result.time_ns - result.time_ns[0]) / 1e9
+    start_s = (truth_ns[8, 0] - result.time_ns[0]) / 1e9
+    assert not result.valid_tcp[(t_s > start_s - 0.5) & (t_s < start_s + 0.1)].any()
+    assert _match(_segment_as_the_cli(result), truth_ns).max() < 20.0
+    _, result, truth_ns = _processed(119)
+    t_s = (result.time_ns - result.time_ns[0]) / 1e9
+    end_s = (truth_ns[4, 1] - result.time_ns[0]) / 1e9
+    assert not result.valid_tcp[(t_s > end_s - 0.45) & (t_s < end_s - 0.17)].any()
+    errors = _match(_segment_as_the_cli(result), truth_ns)
+    assert errors[8:10].max() < 50.0  # reach 4's start and end
