@@ -19,7 +19,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    ``segment_min_distance_m``, or (given each frame's noise ``sigma_m``) less than
    ``segment_min_distance_sigmas`` times the median noise of their frames, are dropped,
    and so are motions with less than ``segment_min_pause_s`` of data before or after
-   their fitted start and end. A gap of the TCP (NaN speed) ends a run; a motion that
+   their fitted start and end; the others' boundaries are then clipped again, a dropped
+   neighbour bounding them by its fitted extent instead of its run's (its frames still
+   bound their fit windows). A gap of the TCP (NaN speed) ends a run; a motion that
    starts or ends inside one keeps its fitted boundary there (up to the neighbouring
    run) and takes its rest position from the data on the gap's far side. The noise test
    is what keeps the occluded Kinect hand's centimetre swings in a pause the Leap did not
@@ -1106,9 +1108,11 @@ def segment_motions(
     else:
         path_prior = _bend_matrix(_PATH_DEGREE, order=3)
         path_prior_scale = config.segment_bend_change_prior
-    # start_s, end_s, peak, lo, hi, and the boundaries' standard errors
-    kept: list[tuple[float, float, float, float, float, float, float, bool]] = []
-    for i, (a, b) in enumerate(merged):
+
+    def _fit_run(i: int, merged: list[tuple[int, int]]) -> tuple[float, ...]:
+        """Run ``i``'s refined start and end, peak speed, fit window, the bounds of its
+        boundaries, their standard errors and whether they are the joint-space fit's."""
+        a, b = merged[i]
         peak = float(np.nanmax(speed[a : b + 1]))
         # The first guess: where a minimum-jerk motion with this peak speed, at this
         # speed at the detected start and end, would start and end (a slow motion's speed
@@ -1135,7 +1139,8 @@ def segment_motions(
             hi_fit = max(hi, float(grid_s[merged[i + 1][0]]) if i + 1 < len(merged) else last_s)
         start_s, end_s = max(start_s, lo), min(end_s, hi)
         sel = valid & (t_all_s >= lo) & (t_all_s <= hi)
-        joint_space = False
+        joint_space = 0.0
+        sd0 = sd1 = float("nan")
         if np.count_nonzero(sel) >= 8:
             sel = points_valid.any(axis=1) & (t_all_s >= lo) & (t_all_s <= hi)
             path_m = np.maximum(np.nansum(paths[a : b + 1], axis=0) * grid_dt_s, 1e-3)
@@ -1173,47 +1178,76 @@ def segment_motions(
                     # boundaries are well determined
                     fits = chi2 <= config.segment_joint_max_chi2
                     if fits and max(jsd0, jsd1) <= config.segment_joint_max_sigma_s:
-                        start_s, end_s, sd0, sd1, joint_space = j0, j1, jsd0, jsd1, True
-        else:
-            sd0 = sd1 = float("nan")
-        prev_end = kept[-1][1] if kept else 0.0
-        start_s = max(start_s, prev_end, lo_fit, 0.0)
-        end_s = min(end_s, hi_fit, float(t_all_s[-1]))
-        pause_s = config.segment_min_pause_s
-        if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
-            continue
-        kept.append((start_s, end_s, peak, lo, hi, sd0, sd1, joint_space))
+                        start_s, end_s, sd0, sd1, joint_space = j0, j1, jsd0, jsd1, 1.0
+        return start_s, end_s, peak, lo, hi, lo_fit, hi_fit, sd0, sd1, joint_space
 
+    # Two passes over the fits: a run whose motion the first drops (too short, too small,
+    # below the noise) still bounds its neighbours' fit windows in the second (its frames
+    # are not at rest), but their boundaries only by its own fitted extent instead of its
+    # run's (a 0.17 s noise blip before a Kinect-only reach, its run 0.1 s longer than
+    # its fit, held the reach's start 122 ms late).
+    fits = [_fit_run(i, merged) for i in range(len(merged))]
+    gone: set[int] = set()  # the runs whose motions the first pass dropped
     out: list[MotionSegment] = []
-    for k, (start_s, end_s, peak, lo, hi, sd0, sd1, joint_space) in enumerate(kept):
-        if end_s - start_s < config.segment_min_duration_s:
-            continue
-        start_ns = int(times[0] + round(start_s * 1e9))
-        end_ns = int(times[0] + round(end_s * 1e9))
-        # A boundary inside a gap of the TCP: the rest on its far side, up to the
-        # neighbouring motion, holds the position (a reach whose last 0.2 s the tracking
-        # lost; one whose start and the end of the pause before it fell into a gap).
-        rest_lo = kept[k - 1][1] if k > 0 else min(lo, 0.0)
-        rest_hi = kept[k + 1][0] if k + 1 < len(kept) else max(hi, float(t_all_s[-1]))
-        lo_ns = int(times[0] + round(min(lo, rest_lo) * 1e9))
-        hi_ns = int(times[0] + round(max(hi, rest_hi) * 1e9))
-        p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
-        p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
-        distance = float(np.linalg.norm(p1 - p0))
-        if not distance >= config.segment_min_distance_m:
-            continue
-        if sigma_abs is not None and config.segment_min_distance_sigmas > 0:
-            inside = valid & (times >= start_ns) & (times <= end_ns)
-            if inside.any():
-                noise_m = float(np.median(sigma_abs[inside]))
-                too_small = not distance >= config.segment_min_distance_sigmas * noise_m
-                if too_small and elbow is not None:
-                    too_small = not _moved(elbow, times, start_ns, end_ns, lo_ns, hi_ns, config)
-                if too_small:
-                    if rejected is not None:
-                        rejected.append(MotionSegment(-1, start_ns, end_ns, peak, distance))
-                    continue
-        out.append(MotionSegment(len(out), start_ns, end_ns, peak, distance, sd0, sd1, joint_space))
+    for _ in range(2):
+        dropped_noise: list[MotionSegment] = []
+        # start_s, end_s, peak, lo, hi, the boundaries' standard errors, joint space, run
+        kept: list[tuple[float, float, float, float, float, float, float, bool, int]] = []
+        for i, fit in enumerate(fits):
+            if i in gone:
+                continue
+            start_s, end_s, peak, lo, hi, lo_fit, hi_fit, sd0, sd1, joint_space = fit
+            if i - 1 in gone:
+                lo_fit = min(lo_fit, fits[i - 1][1])
+            if i + 1 in gone:
+                hi_fit = max(hi_fit, fits[i + 1][0])
+            prev_end = kept[-1][1] if kept else 0.0
+            start_s = max(start_s, prev_end, lo_fit, 0.0)
+            end_s = min(end_s, hi_fit, float(t_all_s[-1]))
+            pause_s = config.segment_min_pause_s
+            if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
+                continue
+            kept.append((start_s, end_s, peak, lo, hi, sd0, sd1, bool(joint_space), i))
+
+        out = []
+        dropped = set(range(len(merged)))
+        for k, (start_s, end_s, peak, lo, hi, sd0, sd1, joint_space, run) in enumerate(kept):
+            if end_s - start_s < config.segment_min_duration_s:
+                continue
+            start_ns = int(times[0] + round(start_s * 1e9))
+            end_ns = int(times[0] + round(end_s * 1e9))
+            # A boundary inside a gap of the TCP: the rest on its far side, up to the
+            # neighbouring motion, holds the position (a reach whose last 0.2 s the
+            # tracking lost; one whose start and the end of the pause before it fell into
+            # a gap).
+            rest_lo = kept[k - 1][1] if k > 0 else min(lo, 0.0)
+            rest_hi = kept[k + 1][0] if k + 1 < len(kept) else max(hi, float(t_all_s[-1]))
+            lo_ns = int(times[0] + round(min(lo, rest_lo) * 1e9))
+            hi_ns = int(times[0] + round(max(hi, rest_hi) * 1e9))
+            p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
+            p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
+            distance = float(np.linalg.norm(p1 - p0))
+            if not distance >= config.segment_min_distance_m:
+                continue
+            if sigma_abs is not None and config.segment_min_distance_sigmas > 0:
+                inside = valid & (times >= start_ns) & (times <= end_ns)
+                if inside.any():
+                    noise_m = float(np.median(sigma_abs[inside]))
+                    too_small = not distance >= config.segment_min_distance_sigmas * noise_m
+                    if too_small and elbow is not None:
+                        too_small = not _moved(elbow, times, start_ns, end_ns, lo_ns, hi_ns, config)
+                    if too_small:
+                        dropped_noise.append(MotionSegment(-1, start_ns, end_ns, peak, distance))
+                        continue
+            dropped.discard(run)
+            out.append(
+                MotionSegment(len(out), start_ns, end_ns, peak, distance, sd0, sd1, joint_space)
+            )
+        if rejected is not None:
+            rejected.extend(dropped_noise)
+        if not dropped - gone:
+            break
+        gone = dropped
     return tuple(out)
 
 

@@ -1046,3 +1046,18 @@ def test_a_reach_that_a_gap_of_the_tcp_cuts_off_is_found() -> None:
     assert not result.valid_tcp[(t_s > end_s - 0.45) & (t_s < end_s - 0.17)].any()
     errors = _match(_segment_as_the_cli(result), truth_ns)
     assert errors[8:10].max() < 50.0  # reach 4's start and end
+
+
+def test_a_dropped_noise_blip_does_not_hold_its_neighbours_boundaries() -> None:
+    # A run whose motion is dropped (too short, or below the noise) bounds its
+    # neighbours' boundaries by its own fitted extent, not by its run's: seed 187's 0.17 s
+    # blip before reach 5 (Kinect only) held the reach's start 122 ms late; seeds 35 and
+    # 48 had a boundary each 62 and 91 ms off for the same reason. Now every boundary of
+    # seeds 35 and 48 is within 50 ms (40 and 35 measured), and reach 5's start 19 ms.
+    for seed in (35, 48):
+        _, result, truth_ns = _processed(seed)
+        assert _match(_segment_as_the_cli(result), truth_ns).max() < 50.0
+    _, result, truth_ns = _processed(187)
+    found = _segment_as_the_cli(result)
+    assert len(found) == len(truth_ns)
+    assert abs(found[5].start_ns - truth_ns[5, 0]) < 50e6
