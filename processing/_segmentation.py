@@ -108,7 +108,7 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    0-95 (2496 boundaries, the CLI's fit): median 5.1 ms; the errors over their standard
    errors have median |z| 0.63 (0.67 a normal's), |z| > 2 for 4.1 % (4.6) and > 3 for
    0.68 % (0.27): right in the bulk, heavier tails, most of all where only the Kinect saw
-   the hand (133 boundaries: median |z| 0.73, |z| > 3 for 2.3 %, against 0.63 and 0.59 %
+   the hand (133 boundaries: median |z| 0.72, |z| > 3 for 2.3 %, against 0.63 and 0.59 %
    where the Leap did; the Kinect hand's errors are slow biases). The model's own error is
    not in it (noise-free data: 0).
 
@@ -125,19 +125,20 @@ Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions, s
 1248 reaches, 2496 boundaries; that file's docstring keeps how the method was chosen and
 everything that was tried): on the true TCP every reach and nothing else, worst boundary
 6.3 ms; on the processed session, fitted as ``armcap dataset segment`` does (steps 1-4),
-every reach and nothing else, median 3.1 ms, p90 10.5 ms, but 5 boundaries beyond 50 ms
-(worst 147 ms: the end of a session's first reach, whose start, 81 ms off, only the
+every reach and nothing else, median 3.1 ms, p90 10.5 ms, but 3 boundaries beyond 50 ms
+(worst 147 ms: the end of a session's first reach, whose start, 84 ms off, only the
 Kinect saw; one fit holds both ends, through ``a`` and ``b``): the 50 ms
 target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 20
-beyond 50 ms. Of the 5, 4 are among the 133 boundaries that only the Kinect saw (1-5 cm
+beyond 50 ms. Of the 3, 2 are among the 133 boundaries that only the Kinect saw (1-5 cm
 hand errors, often slow biases), 1 among the 2363 the Leap saw. Those seeds chose the
 method; fresh seeds 96-191 give 1 reach missed (it moves the TCP 1.1 cm in 1.9 s,
-below the start threshold, which the true TCP misses too), none extra, and 18 boundaries
-beyond 50 ms (43 without step 4), median 3.2 ms; 13 of the 18 among their 185 Kinect-only
-boundaries. Two changes of 2026-12-13 got there: the Kinect samples that were not Tracked
-weigh as the smoother weighs them (:func:`tcp_sigma_m`; before, seeds 0-95: 6 beyond
-50 ms; 96-191: 24 and 3 missed), and boundaries next to a gap of the TCP may lie in it
-(96-191: 22 and 2 before).
+below the start threshold, which the true TCP misses too), none extra, and 16 boundaries
+beyond 50 ms (42 without step 4), median 3.2 ms; 11 of the 16 among their 185 Kinect-only
+boundaries. Three changes of 2026-12-13 got there: the Kinect samples that were not
+Tracked weigh as the smoother weighs them (:func:`tcp_sigma_m`; before, seeds 0-95: 6
+beyond 50 ms; 96-191: 24 and 3 missed), boundaries next to a gap of the TCP may lie in it
+(96-191: 22 and 2 before), and a dropped run bounds its neighbours' boundaries by its
+fitted extent (96-191: 18 before; 0-95: 5).
 What the data allow (``tests/benchmarks/bench_segmentation_bound.py``, the Cramér-Rao
 bound from both sensors' raw samples under the generator's noise): a median standard
 deviation of about 1.2 ms per boundary, 2.5 ms where only the Kinect saw the hand, and

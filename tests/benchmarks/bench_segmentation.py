@@ -287,6 +287,17 @@ and a boundary next to a gap may lie beyond the window, up to the neighbouring r
 window's data stay as they were: widening the window over the gap put the next reach's
 first frames into seed 131's fit, 106 ms off, and the previous reach's last ones into seed
 69's, 81 ms). Seeds 96-191: 18 beyond 50 ms and 1 missed (22 and 2); 0-95 unchanged (5).
+
+Runs whose motions are dropped (too short, too small, below the noise) bounded their
+neighbours' boundaries: seed 187's 0.17 s noise blip before reach 5 (its run ending at
+11.18 s, its fit at 11.07 s) held the reach's fitted start (11.05 s) at 11.18 s, 122 ms
+late. Removing such runs and fitting the rest again without them: seeds 96-191 14 beyond
+50 ms, 0-95 3, but the 10-minute seeds 0-7 30 and one more reach missed (28 and 1), and
+an 8 mm swing between two reaches (the test of it) moved the first reach's end 0.68 s
+late, since its frames then joined the reach's fit window. Kept instead: a second pass
+of the clipping only, where a dropped neighbour bounds the boundaries by its fitted
+extent and the fit windows by its run as before: 96-191 16 (18), 0-95 3 (5), the
+10-minute seeds 0-7 27 (28), none more missed.
 """
 
 from __future__ import annotations
