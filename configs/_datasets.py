@@ -48,6 +48,16 @@ class DatasetConfig:
     #: 3 that were reaches 2.8, 5.3 and 6.7 times. Checked on fresh seeds: 96-191 (30 s),
     #: reaches missed 7 -> 3; 4-7 (10 min), 4 -> 1; no motion added. 0: off.
     segment_min_elbow_sigmas: float = 2.0
+    #: Where each frame's noise ``σ`` is known: the TCP speed's noise floor, in ``σ`` per
+    #: second (the speed of a resting processed TCP has a median of 1.2-1.7 ``σ``/s on
+    #: the synthetic sessions: 0.03 m/s where only the Kinect saw the hand). A detected
+    #: motion is cut to the part around its speed peak that stands highest above this
+    #: floor (at least 3 times), up to where the speed falls to the floor: a Kinect-only
+    #: pause's noise, above the start and stop thresholds, no longer extends a motion
+    #: that rests there. Synthetic seeds 96-191: 9 boundaries beyond 50 ms against 16;
+    #: 0-95: 3 and 3; the 10-minute seeds 0-7: 21 against 27, with 2 reaches missed
+    #: and 1 extra motion against 1 and 2. 0: off.
+    segment_noise_floor_sigmas: float = 2.0
     segment_smoothing_s: float = 0.1
     #: Smoothing and thresholds used instead when segmenting a raw session from the
     #: Kinect hand joints (about 2.5 cm of noise, against millimetres for the TCP).
@@ -130,6 +140,7 @@ class DatasetConfig:
             "segment_min_distance_m",
             "segment_min_distance_sigmas",
             "segment_min_elbow_sigmas",
+            "segment_noise_floor_sigmas",
             "segment_smoothing_s",
             "segment_kinect_smoothing_s",
             "segment_refine_window_s",

@@ -14,7 +14,12 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    does not, and what lies between two motions belongs to neither (centimetre tracking
    errors in a pause look like a small movement that never comes to rest, and used to
    join two reaches into one), while what lies between a motion and rest belongs to
-   the motion (a reach whose speed has two peaks). After the refinement, motions
+   the motion (a reach whose speed has two peaks). Given each frame's noise ``σ``, each
+   motion is then cut to the part around its speed peak that stands highest above the
+   noise floor (``segment_noise_floor_sigmas`` ``σ`` per second, at least 3 times), out
+   to where the speed falls to the floor: the resting TCP that only the Kinect saw moves
+   at 0.03 m/s (median), above the thresholds, and used to carry a motion on through the
+   pause. After the refinement, motions
    shorter than ``segment_min_duration_s``, whose TCP travels less than
    ``segment_min_distance_m``, or (given each frame's noise ``sigma_m``) less than
    ``segment_min_distance_sigmas`` times the median noise of their frames, are dropped,
@@ -634,6 +639,32 @@ def _split_run(speed: FloatArray, a: int, b: int, ratio: float) -> list[tuple[in
     return [(a + lo, a + hi) for lo, hi in spans]
 
 
+#: A motion is cut to its speed peak's part above the noise floor only where that peak
+#: stands at least this many times above the floor (a slow Kinect-only reach whose speed
+#: stays near the floor is left whole).
+_NOISE_PEAK_RATIO = 3.0
+
+
+def _cut_to_noise_floor(speed: FloatArray, a: int, b: int, floor: FloatArray) -> tuple[int, int]:
+    """The part of the detected motion ``speed[a..b]`` around the grid point where its
+    speed stands highest above the noise ``floor`` (the ratio, at least
+    :data:`_NOISE_PEAK_RATIO`), out to where the speed falls to the floor on each side
+    (NaN counts as falling); ``(a, b)`` where no point stands that high.
+
+    Where only the Kinect saw the hand, the speed of the resting TCP is often above the
+    stop threshold, and the hysteresis runs on through the pause: into the next reach
+    (seed 119's reaches 4 and 5), or to the end of the session (seed 187's last reach).
+    """
+    peak = a + int(np.nanargmax(speed[a : b + 1] / floor[a : b + 1]))
+    if not speed[peak] > _NOISE_PEAK_RATIO * floor[peak]:
+        return a, b
+    low = np.flatnonzero(~(speed[a:peak] > floor[a:peak]))
+    start = a + int(low[-1]) if low.size else a
+    low = np.flatnonzero(~(speed[peak + 1 : b + 1] > floor[peak + 1 : b + 1]))
+    end = peak + 1 + int(low[0]) if low.size else b
+    return start, end
+
+
 def _min_jerk(s: FloatArray) -> FloatArray:
     s = np.clip(s, 0.0, 1.0)
     return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
@@ -966,7 +997,9 @@ def segment_motions(
         and scales its Huber threshold by ``σ / σ_ref`` (``σ_ref`` the median over valid
         frames, whose pauses set the reference noise: only ratios matter there); a motion
         must move the TCP ``segment_min_distance_sigmas`` times the median ``σ`` of its
-        frames. None (default): every frame alike, and no such test.
+        frames; and a motion is cut to its speed peak's part above the noise floor,
+        ``segment_noise_floor_sigmas`` ``σ`` per second (:func:`_cut_to_noise_floor`).
+        None (default): every frame alike, and neither test.
     extra_positions_m : ndarray of shape (n, k, 3), optional
         Other points of the moving arm in the same frame as the TCP (e.g. elbow, wrist,
         hand, hand tip, thumb of ``/fused/joints`` in the body frame), NaN where missing.
@@ -1070,6 +1103,12 @@ def segment_motions(
             for a, b in merged
             if (m := _inside_data(speed, a, b, grid_s, first_s, last_s, ratio)) is not None
         ]
+    if sigma_abs is not None and config.segment_noise_floor_sigmas > 0:
+        # each grid point's speed noise floor, from its frame's noise
+        frame = np.clip(np.searchsorted(times, grid), 0, times.size - 1)
+        noise_speed = config.segment_noise_floor_sigmas * np.nan_to_num(sigma_abs[frame])
+        floor = np.maximum(config.segment_stop_speed_m_s, noise_speed)
+        merged = [_cut_to_noise_floor(speed, a, b, floor) for a, b in merged]
     noise_m2 = np.array(
         [
             _rest_noise_m2(

@@ -454,14 +454,16 @@ def test_tcp_and_arm_point_sigma_grow_where_the_kinect_was_not_sure() -> None:
 
 
 def test_uniform_sigma_changes_nothing() -> None:
-    # Only ratios matter: a constant sigma is the default behaviour, exactly.
+    # In the fit only ratios matter: a constant sigma is the default behaviour, exactly,
+    # unless the noise floor of the speed (absolute: 2 sigma per second) cuts a motion.
     t, p = _min_jerk_track([(1.0, 2.2), (3.0, 4.5)])
     p = p + np.random.default_rng(3).normal(0, 0.002, p.shape)
     p[10] = np.nan
     sigma = np.full(t.size, 0.04)
     sigma[10] = np.nan  # allowed where the position is missing
-    assert segment_motions(t, p, config=CONFIG, sigma_m=sigma) == segment_motions(
-        t, p, config=CONFIG
+    no_floor = dataclasses.replace(CONFIG, segment_noise_floor_sigmas=0.0)
+    assert segment_motions(t, p, config=no_floor, sigma_m=sigma) == segment_motions(
+        t, p, config=no_floor
     )
 
 
@@ -1013,18 +1015,20 @@ def test_inferred_kinect_samples_weigh_less_as_the_smoother_weighs_them() -> Non
     # Seed 96: the last reach ends where only the Kinect saw the hand, and Inferred (an
     # occlusion burst, biased): 78 ms off with every sample weighed as Tracked, 11 ms with
     # the fused confidence (every boundary of the session within 50 ms).
+    # (without the speed's noise floor, which fixes seed 130 by itself)
+    config = dataclasses.replace(CONFIG, segment_noise_floor_sigmas=0.0)
     _, result, truth_ns = _processed(96)
-    assert _match(_segment_as_the_cli(result, confidence=False), truth_ns).max() > 60.0
-    assert _match(_segment_as_the_cli(result), truth_ns).max() < 20.0
+    assert _match(_segment_as_the_cli(result, config, confidence=False), truth_ns).max() > 60.0
+    assert _match(_segment_as_the_cli(result, config), truth_ns).max() < 20.0
     # Seed 130: its first two reaches, Kinect only and Inferred around the first one's
     # end: with every sample weighed as Tracked one extra motion, and the segment over the
     # second reach 1.9 s off; with the confidence, one segment per reach, the second
     # within 32 ms.
     _, result, truth_ns = _processed(130)
-    found = _segment_as_the_cli(result, confidence=False)
+    found = _segment_as_the_cli(result, config, confidence=False)
     first = next(m for m in found if m.start_ns < truth_ns[1, 1] and m.end_ns > truth_ns[1, 0])
     assert max(abs(first.start_ns - truth_ns[1, 0]), abs(first.end_ns - truth_ns[1, 1])) > 1e9
-    errors = _match(_segment_as_the_cli(result), truth_ns)
+    errors = _match(_segment_as_the_cli(result, config), truth_ns)
     assert errors[2:4].max() < 50.0
 
 
@@ -1061,3 +1065,38 @@ def test_a_dropped_noise_blip_does_not_hold_its_neighbours_boundaries() -> None:
     found = _segment_as_the_cli(result)
     assert len(found) == len(truth_ns)
     assert abs(found[5].start_ns - truth_ns[5, 0]) < 50e6
+
+
+@pytest.mark.parametrize("seed", [119, 165, 187])
+def test_kinect_only_pause_noise_no_longer_extends_a_motion(seed: int) -> None:
+    # Where only the Kinect saw the resting hand, the smoothed TCP's speed is often above
+    # the stop threshold: the run went on through the pause into the next reach (seed
+    # 119: a start 0.80 s early) or to the end of the session (seed 187: 222 and 267 ms),
+    # and seed 165's last reach ended 120 ms late. Cut at the speed's noise floor (2 sigma
+    # per second), every boundary of these sessions is within 50 ms (42, 11, 26 measured).
+    _, result, truth_ns = _processed(seed)
+    off = dataclasses.replace(CONFIG, segment_noise_floor_sigmas=0.0)
+    assert _match(_segment_as_the_cli(result, off), truth_ns).max() > 100.0
+    assert _match(_segment_as_the_cli(result), truth_ns).max() < 50.0
+
+
+def test_a_motion_is_cut_where_its_speed_falls_to_the_noise_floor() -> None:
+    from armcap.processing._segmentation import _cut_to_noise_floor
+
+    # A reach's speed bell (peak 0.4 m/s, Leap: floor 0.015), then a Kinect-only pause
+    # whose speed noise (0.03-0.04 m/s) stays above the stop threshold but below its floor
+    # (0.05): the motion spans the bell from its last point at the floor before the peak
+    # to its first one after it.
+    bell = 0.4 * np.sin(np.linspace(0, np.pi, 21)) ** 2
+    speed = np.concatenate([bell[:-1], [0.012], np.full(15, 0.035)])
+    floor = np.concatenate([np.full(21, 0.015), np.full(15, 0.05)])
+    assert _cut_to_noise_floor(speed, 0, speed.size - 1, floor) == (1, 19)
+    # the noisy part first: the motion starts where the speed last was at the floor
+    assert _cut_to_noise_floor(speed[::-1], 0, speed.size - 1, floor[::-1]) == (16, 34)
+    # a slow motion whose peak is less than 3 times the floor is left whole
+    slow = np.full(speed.size, 0.05)
+    assert _cut_to_noise_floor(np.minimum(speed, 0.14), 0, speed.size - 1, slow) == (0, 35)
+    # NaN counts as falling to the floor
+    gap = speed.copy()
+    gap[5] = np.nan
+    assert _cut_to_noise_floor(gap, 0, speed.size - 1, floor)[0] == 5
