@@ -298,6 +298,24 @@ late, since its frames then joined the reach's fit window. Kept instead: a secon
 of the clipping only, where a dropped neighbour bounds the boundaries by its fitted
 extent and the fit windows by its run as before: 96-191 16 (18), 0-95 3 (5), the
 10-minute seeds 0-7 27 (28), none more missed.
+
+The speed of the resting processed TCP is noise: median 0.0034 m/s where the Leap saw
+the hand (1.7 sigma per second), 0.031 where only the Kinect did (1.2; p99 0.18), 0.13
+where the Kinect hand was Inferred (seeds 0-95, pauses 0.15 s clear of the true reaches).
+Above the start and stop thresholds (0.025, 0.015), a Kinect-only pause carried runs on
+into the next reach (seed 119) or to the session's end (seed 187). Tried, against 16 /
+3 / 27 (96-191 / 0-95 / 10-minute 0-7, the last with 1 missed and 2 extra):
+- the stop and start thresholds raised to k sigma per second: k = 2, 14 with 1 extra /
+  8 / 31; start at 1.5 k, 12 with 1 extra / 5 / 27;
+- each run cut to the part around its highest speed peak above k sigma per second: k =
+  2, 12 and one more missed / 3 / 23 with 3 missed; k = 3, 14 and two more missed / 4;
+- the same only where the peak is at least 3 times the floor: 8 / 3 / 21 with 3 missed
+  (a merged run's second reach, beyond the cut, was lost);
+- with the peak that stands highest above the floor instead of the highest one: 9 / 3 /
+  21 with 2 missed and 1 extra (kept: ``segment_noise_floor_sigmas = 2``,
+  ``_NOISE_PEAK_RATIO = 3``);
+- the parts beyond the cut kept as motions of their own where their peaks stand 3 times
+  above the floor: 12 with 1 extra / 9 with 3 extra / 34 with 7 extra.
 """
 
 from __future__ import annotations
