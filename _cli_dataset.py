@@ -604,9 +604,8 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     if kinect_only:
         print(
             f"  {kinect_only} of {2 * len(found)} boundaries lie where only the Kinect saw the "
-            "hand: their timing is less certain (synthetic sessions the method was not tuned "
-            "on: 6 % of such boundaries beyond 50 ms, 0.2 % of those the Leap saw; their "
-            "errors beyond 3 standard errors for 3 %, against 1 %)"
+            "hand: their timing is less certain (synthetic sessions, seeds 96-191: 4 % of "
+            "such boundaries beyond 50 ms, 0.1 % of those the Leap saw)"
         )
     refined = sum(m.joint_space for m in found)
     if "arm_joints" in joint_fit and refined < len(found):

@@ -111,9 +111,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    (``segment_noise_correlation_s``); after the joint-space refinement, the same of its cost
    with the angles' pause noise and ``segment_joint_noise_correlation_s``. Measured on seeds
    0-95 (2496 boundaries, the CLI's fit): median 5.1 ms; the errors over their standard
-   errors have median |z| 0.63 (0.67 a normal's), |z| > 2 for 4.1 % (4.6) and > 3 for
+   errors have median |z| 0.64 (0.67 a normal's), |z| > 2 for 4.0 % (4.6) and > 3 for
    0.68 % (0.27): right in the bulk, heavier tails, most of all where only the Kinect saw
-   the hand (133 boundaries: median |z| 0.72, |z| > 3 for 2.3 %, against 0.63 and 0.59 %
+   the hand (133 boundaries: median |z| 0.74, |z| > 3 for 1.5 %, against 0.63 and 0.63 %
    where the Leap did; the Kinect hand's errors are slow biases). The model's own error is
    not in it (noise-free data: 0).
 
@@ -133,22 +133,25 @@ everything that was tried): on the true TCP every reach and nothing else, worst 
 every reach and nothing else, median 3.1 ms, p90 10.5 ms, but 3 boundaries beyond 50 ms
 (worst 147 ms: the end of a session's first reach, whose start, 84 ms off, only the
 Kinect saw; one fit holds both ends, through ``a`` and ``b``): the 50 ms
-target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 20
+target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 18
 beyond 50 ms. Of the 3, 2 are among the 133 boundaries that only the Kinect saw (1-5 cm
 hand errors, often slow biases), 1 among the 2363 the Leap saw. Those seeds chose the
 method; fresh seeds 96-191 give 1 reach missed (it moves the TCP 1.1 cm in 1.9 s,
-below the start threshold, which the true TCP misses too), none extra, and 16 boundaries
-beyond 50 ms (42 without step 4), median 3.2 ms; 11 of the 16 among their 185 Kinect-only
-boundaries. Three changes of 2026-12-13 got there: the Kinect samples that were not
+below the start threshold, which the true TCP misses too), none extra, and 9 boundaries
+beyond 50 ms (35 without step 4; the missed reach's two among them), median 3.2 ms; the
+other 7 are among their 185 Kinect-only boundaries, 52-203 ms off with standard errors
+of 18-96 ms. Four changes of 2026-12-13 got there: the Kinect samples that were not
 Tracked weigh as the smoother weighs them (:func:`tcp_sigma_m`; before, seeds 0-95: 6
 beyond 50 ms; 96-191: 24 and 3 missed), boundaries next to a gap of the TCP may lie in it
-(96-191: 22 and 2 before), and a dropped run bounds its neighbours' boundaries by its
-fitted extent (96-191: 18 before; 0-95: 5).
+(96-191: 22 and 2 before), a dropped run bounds its neighbours' boundaries by its fitted
+extent (96-191: 18 before; 0-95: 5), and the speed's noise floor cuts a motion that the
+Kinect-only pause's noise carried on (96-191: 16 before).
 What the data allow (``tests/benchmarks/bench_segmentation_bound.py``, the Cramér-Rao
 bound from both sensors' raw samples under the generator's noise): a median standard
 deviation of about 1.2 ms per boundary, 2.5 ms where only the Kinect saw the hand, and
 3.7 boundaries beyond 50 ms expected on seeds 96-191 at the bound (0.1 on seeds 0-95), all
-Kinect-only: the fit's median error is 2.6 times the bound's median.
+Kinect-only, against 9 (3) measured: the fit's median error is 2.6 times the bound's
+median.
 ``segment_path_prior = "bend_change"`` removes step 3's floor on white noise (the true
 TCP plus 1 mm RMS: 1 beyond 50 ms against 47) but is worse on processed sessions (90
 against 20), whose errors are partly slow.
