@@ -642,6 +642,11 @@ def _split_run(speed: FloatArray, a: int, b: int, ratio: float) -> list[tuple[in
     return [(a + lo, a + hi) for lo, hi in spans]
 
 
+#: One run's fit in :func:`segment_motions`: start, end (s), peak speed, fit window (lo,
+#: hi), the bounds of its boundaries (lo, hi), their standard errors, and whether they are
+#: the joint-space fit's.
+_RunFit = tuple[float, float, float, float, float, float, float, float, float, bool]
+
 #: A motion is cut to its speed peak's part above the noise floor only where that peak
 #: stands at least this many times above the floor (a slow Kinect-only reach whose speed
 #: stays near the floor is left whole).
@@ -1152,7 +1157,7 @@ def segment_motions(
         path_prior = _bend_matrix(_PATH_DEGREE, order=3)
         path_prior_scale = config.segment_bend_change_prior
 
-    def _fit_run(i: int, merged: list[tuple[int, int]]) -> tuple[float, ...]:
+    def _fit_run(i: int) -> _RunFit:
         """Run ``i``'s refined start and end, peak speed, fit window, the bounds of its
         boundaries, their standard errors and whether they are the joint-space fit's."""
         a, b = merged[i]
@@ -1182,7 +1187,7 @@ def segment_motions(
             hi_fit = max(hi, float(grid_s[merged[i + 1][0]]) if i + 1 < len(merged) else last_s)
         start_s, end_s = max(start_s, lo), min(end_s, hi)
         sel = valid & (t_all_s >= lo) & (t_all_s <= hi)
-        joint_space = 0.0
+        joint_space = False
         sd0 = sd1 = float("nan")
         if np.count_nonzero(sel) >= 8:
             sel = points_valid.any(axis=1) & (t_all_s >= lo) & (t_all_s <= hi)
@@ -1221,7 +1226,7 @@ def segment_motions(
                     # boundaries are well determined
                     fits = chi2 <= config.segment_joint_max_chi2
                     if fits and max(jsd0, jsd1) <= config.segment_joint_max_sigma_s:
-                        start_s, end_s, sd0, sd1, joint_space = j0, j1, jsd0, jsd1, 1.0
+                        start_s, end_s, sd0, sd1, joint_space = j0, j1, jsd0, jsd1, True
         return start_s, end_s, peak, lo, hi, lo_fit, hi_fit, sd0, sd1, joint_space
 
     # Two passes over the fits: a run whose motion the first drops (too short, too small,
@@ -1229,7 +1234,7 @@ def segment_motions(
     # are not at rest), but their boundaries only by its own fitted extent instead of its
     # run's (a 0.17 s noise blip before a Kinect-only reach, its run 0.1 s longer than
     # its fit, held the reach's start 122 ms late).
-    fits = [_fit_run(i, merged) for i in range(len(merged))]
+    fits = [_fit_run(i) for i in range(len(merged))]
     gone: set[int] = set()  # the runs whose motions the first pass dropped
     out: list[MotionSegment] = []
     for _ in range(2):
@@ -1250,7 +1255,7 @@ def segment_motions(
             pause_s = config.segment_min_pause_s
             if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
                 continue
-            kept.append((start_s, end_s, peak, lo, hi, sd0, sd1, bool(joint_space), i))
+            kept.append((start_s, end_s, peak, lo, hi, sd0, sd1, joint_space, i))
 
         out = []
         dropped = set(range(len(merged)))
@@ -1267,9 +1272,7 @@ def segment_motions(
             rest_hi = kept[k + 1][0] if k + 1 < len(kept) else max(hi, float(t_all_s[-1]))
             lo_ns = int(times[0] + round(min(lo, rest_lo) * 1e9))
             hi_ns = int(times[0] + round(max(hi, rest_hi) * 1e9))
-            p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
-            p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
-            distance = float(np.linalg.norm(p1 - p0))
+            distance = _displacement(times, positions, valid, start_ns, end_ns, lo_ns, hi_ns)
             if not distance >= config.segment_min_distance_m:
                 continue
             if sigma_abs is not None and config.segment_min_distance_sigmas > 0:
@@ -1329,9 +1332,7 @@ def _moved(
     inside = valid & (times >= start_ns) & (times <= end_ns)
     if config.segment_min_elbow_sigmas <= 0 or not inside.any():
         return False
-    p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
-    p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
-    distance = float(np.linalg.norm(p1 - p0))
+    distance = _displacement(times, positions, valid, start_ns, end_ns, lo_ns, hi_ns)
     return distance >= config.segment_min_elbow_sigmas * float(np.median(sigma[inside]))
 
 
@@ -1429,6 +1430,23 @@ def _noise_scale(
     if not valid.any():
         return None
     return np.where(valid, sigma / float(np.median(sigma[valid])), 1.0)
+
+
+def _displacement(
+    times: IntArray,
+    positions: FloatArray,
+    valid: npt.NDArray[np.bool_],
+    start_ns: int,
+    end_ns: int,
+    lo_ns: int,
+    hi_ns: int,
+) -> float:
+    """Distance (m) between a point's rest positions at ``start_ns`` and ``end_ns``
+    (:func:`_position_at`, the rest before the start within ``lo_ns`` and after the end
+    within ``hi_ns``); NaN without one of them."""
+    p0 = _position_at(times, positions, valid, start_ns, (lo_ns, start_ns))
+    p1 = _position_at(times, positions, valid, end_ns, (end_ns, hi_ns))
+    return float(np.linalg.norm(p1 - p0))
 
 
 def _position_at(
