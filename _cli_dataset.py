@@ -506,10 +506,12 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
                             [points_sigma, np.repeat(sigma_m[:, None], 3, axis=1)], axis=1
                         ),
                         "elbow_index": 0,  # ARM_POINT_JOINTS: elbow, wrist, hand
+                        # the Kinect's hand orientation is too noisy to tell a turn
+                        "turn_quat_wxyz": np.where(leap[:, None], quat_wxyz, np.nan),
                     }
                     source += (
                         ", boundaries fitted with its elbow, wrist and hand and the TCP's"
-                        " orientation"
+                        " orientation (its turns detected where the Leap saw the hand)"
                     )
                     if config.segment_joint_refinement:
                         try:

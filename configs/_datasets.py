@@ -59,6 +59,16 @@ class DatasetConfig:
     #: and 1 extra motion against 1 and 2. 0: off.
     segment_noise_floor_sigmas: float = 2.0
     segment_smoothing_s: float = 0.1
+    #: Where the TCP's orientation is precise enough (a processed session: where the Leap
+    #: saw the hand), a turn of the hand counts as motion, as the motion of a point this
+    #: far from the TCP (metres): in the detection speed and the distance tests. A turn
+    #: on the spot is a reach (synthetic seed 102's reach 4: 45 degrees of forearm
+    #: rotation, the TCP moving 1.1 cm; the 10-minute seed 7's reach 78: 61 degrees, 6
+    #: mm). At 5 cm the turn's speed in the Leap-seen pauses (seeds 96-119) is about the
+    #: TCP's (median 2.6 against 3.5 mm/s, 99th percentile 15 against 12); at 10 cm its
+    #: noise split motions' ends off (seeds 0-95: 5 boundaries beyond 50 ms against 3).
+    #: 0: the TCP's position alone.
+    segment_turn_lever_m: float = 0.05
     #: Smoothing and thresholds used instead when segmenting a raw session from the
     #: Kinect hand joints (about 2.5 cm of noise, against millimetres for the TCP).
     segment_kinect_smoothing_s: float = 0.15
@@ -142,6 +152,7 @@ class DatasetConfig:
             "segment_min_elbow_sigmas",
             "segment_noise_floor_sigmas",
             "segment_smoothing_s",
+            "segment_turn_lever_m",
             "segment_kinect_smoothing_s",
             "segment_refine_window_s",
             "segment_noise_correlation_s",

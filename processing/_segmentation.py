@@ -206,7 +206,8 @@ class MotionSegment:
     start_ns, end_ns : int
         Refined start and end, on the time base of the input ``times_ns``.
     peak_speed_m_s : float
-        Largest smoothed TCP speed inside the motion.
+        Largest smoothed speed inside the motion that the detection saw: the TCP's, or
+        where larger its turn's (``segment_motions``' ``turn_quat_wxyz``).
     distance_m : float
         Straight-line TCP displacement from start to end.
     start_sigma_s, end_sigma_s : float
@@ -987,6 +988,7 @@ def segment_motions(
     extra_sigma_m: FloatArray | None = None,
     arm_joints: ArmJointAngles | None = None,
     elbow_index: int | None = None,
+    turn_quat_wxyz: FloatArray | None = None,
     rejected: list[MotionSegment] | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
@@ -1031,6 +1033,17 @@ def segment_motions(
         ``segment_min_elbow_sigmas`` times its own median noise (``extra_sigma_m``) of
         the motion's frames: the Kinect hand's swings in a pause leave the elbow where it
         is, while a reach that only the Kinect saw moves it.
+    turn_quat_wxyz : ndarray of shape (n, 4), optional
+        The TCP's orientation in the same frame, NaN where it is too noisy to tell a turn
+        from noise (the CLI: where the Leap did not see the hand). With
+        ``config.segment_turn_lever_m`` > 0, its turns count as motion, as the motion of
+        the point that far from the TCP (:func:`_turn_speed_m_s`): the detection speed
+        is the larger of the TCP's and that point's, and a motion's distance for the
+        distance and noise tests the larger of the TCP's and its axes' (a turn on the
+        spot is a reach: synthetic seed 102's 45 degrees, the TCP moving 1.1 cm, which the
+        TCP speed missed). Its boundaries are fitted to the points: give the TCP's axes
+        (:func:`tcp_axis_points_m`) in ``extra_positions_m``, as the CLI does. None
+        (default): the TCP's position alone.
     rejected : list, optional
         Gets the motions that the noise test (``segment_min_distance_sigmas``) dropped
         appended, as MotionSegment with index -1, so that a caller can say what was not
@@ -1047,7 +1060,7 @@ def segment_motions(
         Times not strictly increasing, positions of the wrong shape, or ``sigma_m`` not
         of shape (n,) with positive values (NaN allowed only on NaN positions); the same
         for ``extra_positions_m`` (n, k, 3) and ``extra_sigma_m`` (n, k); ``arm_joints``
-        not of n frames.
+        not of n frames; ``turn_quat_wxyz`` not of shape (n, 4).
 
     Examples
     --------
@@ -1072,7 +1085,7 @@ def segment_motions(
     joints = joint_fit = None
     if arm_joints is not None and config.segment_joint_refinement:
         joints = _joint_inputs(arm_joints, positions.shape[0])
-    grid, speed = tcp_speed_m_s(
+    grid, tcp_speed = tcp_speed_m_s(
         times,
         positions,
         smoothing_s=config.segment_smoothing_s,
@@ -1080,6 +1093,12 @@ def segment_motions(
     )
     if grid.size < 3:
         return ()
+    turn = None  # the TCP's axes at the turn's lever, and where they are known
+    speed = tcp_speed  # what the detection sees: the TCP's speed, or its turn's
+    if turn_quat_wxyz is not None and config.segment_turn_lever_m > 0:
+        axes_m = _turn_axes_m(turn_quat_wxyz, positions.shape[0], config.segment_turn_lever_m)
+        turn = axes_m, np.all(np.isfinite(axes_m[:, 0]), axis=1)
+        speed = np.fmax(tcp_speed, _turn_speed_m_s(times, axes_m, config))
     runs = _hysteresis(speed, config.segment_start_speed_m_s, config.segment_stop_speed_m_s)
     # Merge motions separated by short pauses (unless a long gap lies between them).
     merged: list[tuple[int, int]] = []
@@ -1150,7 +1169,7 @@ def segment_motions(
     correlated = max(config.segment_noise_correlation_s / dt_s, 1.0)
     joint_correlated = max(config.segment_joint_noise_correlation_s / dt_s, 1.0)
     huber_m = np.maximum(_HUBER_SIGMAS * np.sqrt(3.0 * noise_m2), _HUBER_FLOOR_M)
-    paths = _point_speeds(times, points, speed, config)
+    paths = _point_speeds(times, points, tcp_speed, config)
     if config.segment_path_prior == "bend":
         path_prior, path_prior_scale = _bend_matrix(_PATH_DEGREE), config.segment_bend_prior
     else:
@@ -1273,13 +1292,21 @@ def segment_motions(
             lo_ns = int(times[0] + round(min(lo, rest_lo) * 1e9))
             hi_ns = int(times[0] + round(max(hi, rest_hi) * 1e9))
             distance = _displacement(times, positions, valid, start_ns, end_ns, lo_ns, hi_ns)
-            if not distance >= config.segment_min_distance_m:
+            moved = distance  # the TCP's distance, or its axes' where they moved more
+            if turn is not None:
+                axes_m, known = turn
+                axes_moved_m = [
+                    _displacement(times, axes_m[:, k], known, start_ns, end_ns, lo_ns, hi_ns)
+                    for k in range(3)
+                ]
+                moved = float(np.fmax.reduce([distance, *axes_moved_m]))  # NaN: not known
+            if not moved >= config.segment_min_distance_m:
                 continue
             if sigma_abs is not None and config.segment_min_distance_sigmas > 0:
                 inside = valid & (times >= start_ns) & (times <= end_ns)
                 if inside.any():
                     noise_m = float(np.median(sigma_abs[inside]))
-                    too_small = not distance >= config.segment_min_distance_sigmas * noise_m
+                    too_small = not moved >= config.segment_min_distance_sigmas * noise_m
                     if too_small and elbow is not None:
                         too_small = not _moved(elbow, times, start_ns, end_ns, lo_ns, hi_ns, config)
                     if too_small:
@@ -1393,6 +1420,31 @@ def _points(
     points = np.concatenate([positions[:, None, :], extra], axis=1)
     points_valid = np.concatenate([valid[:, None], extra_valid], axis=1)
     return points, points_valid, np.stack(scales, axis=1)
+
+
+def _turn_axes_m(quat_wxyz: FloatArray, n: int, lever_m: float) -> FloatArray:
+    """``turn_quat_wxyz``'s axes as points ``lever_m`` long (n, 3, 3), checked."""
+    quat = np.asarray(quat_wxyz, dtype=np.float64)
+    if quat.shape != (n, 4):
+        raise ProcessingError(f"turn_quat_wxyz: expected shape {(n, 4)}, got {quat.shape}")
+    return tcp_axis_points_m(quat, lever_m=lever_m)
+
+
+def _turn_speed_m_s(times: IntArray, axes_m: FloatArray, config: DatasetConfig) -> FloatArray:
+    """Speed (m/s) that the TCP's turn gives a point ``segment_turn_lever_m`` from it, on
+    the grid of :func:`tcp_speed_m_s`: the lever times the angular speed ``|ω|``, from the
+    smoothed speeds of the three axis points ``axes_m`` (each moves at ``|ω × e|``, and
+    their squares sum to ``2 |ω|²``). NaN where an axis point's speed is."""
+    speeds = [
+        tcp_speed_m_s(
+            times,
+            axes_m[:, k],
+            smoothing_s=config.segment_smoothing_s,
+            max_gap_s=config.segment_max_gap_s,
+        )[1]
+        for k in range(3)
+    ]
+    return np.asarray(np.sqrt(np.sum(np.square(speeds), axis=0) / 2.0))
 
 
 def _point_speeds(

@@ -353,6 +353,7 @@ class _Extra(TypedDict, total=False):
     extra_sigma_m: FloatArray
     arm_joints: ArmJointAngles
     elbow_index: int
+    turn_quat_wxyz: FloatArray
 
 
 def processed(
@@ -368,6 +369,7 @@ def processed(
     FloatArray,
     ArmJointAngles,
     npt.NDArray[np.bool_],
+    FloatArray,
 ]:
     session = generate_session(SyntheticConfig(duration_s=duration_s, seed=seed))
     truth = session.truth
@@ -413,7 +415,8 @@ def processed(
     )
     tcp = result.tcp2body[:, :3, 3]
     leap = tcp_leap_seen(result.joint_flags, arm=result.arm)
-    return times, tcp, truth_ns, true_tcp, sigma_m, extra, axes, true_arm, angles, leap
+    turn = np.where(leap[:, None], result.tcp_quat_wxyz, np.nan)  # as the CLI passes it
+    return times, tcp, truth_ns, true_tcp, sigma_m, extra, axes, true_arm, angles, leap, turn
 
 
 def errors_ms(
@@ -474,6 +477,7 @@ def run_seed(
         true_arm,
         angles,
         leap,
+        turn,
     ) = processed(seed, duration_s)
     true_segments = [
         MotionSegment(i, int(a), int(b), 0.0, 0.0) for i, (a, b) in enumerate(truth_ns)
@@ -485,6 +489,7 @@ def run_seed(
         "extra_positions_m": np.concatenate([points, axes], axis=1),
         "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
         "elbow_index": 0,
+        "turn_quat_wxyz": turn,
     }
     cli: _Extra = {**joint, "arm_joints": angles}
     rng = np.random.default_rng(seed)

@@ -176,8 +176,9 @@ def boundary_bound_s(seed: int, duration_s: float = 30.0, *, leap: bool = True) 
 def run_seed(seed: int) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Per boundary of one seed: its bound (ms), the CLI's error (ms, NaN if missed) and
     the fraction of frames around it that the Leap saw."""
-    times, tcp, truth_ns, _, sigma_m, (points, points_sigma), axes, _, angles, leap = processed(
-        seed
+    processed_seed = processed(seed)
+    times, tcp, truth_ns, _, sigma_m, (points, points_sigma), axes, _, angles, leap, turn = (
+        processed_seed
     )
     found = segment_motions(
         times,
@@ -188,6 +189,7 @@ def run_seed(seed: int) -> tuple[FloatArray, FloatArray, FloatArray]:
         extra_sigma_m=np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
         arm_joints=angles,
         elbow_index=0,
+        turn_quat_wxyz=turn,
     )
     err, _, _ = errors_ms(found, truth_ns)
     true_segments = [

@@ -570,7 +570,14 @@ def _segment_as_the_cli(
         extra_sigma_m=extra_sigma,
         arm_joints=joints,
         elbow_index=0,
+        turn_quat_wxyz=_turn_quat(result),
     )
+
+
+def _turn_quat(result: ProcessedSession) -> FloatArray:
+    """The TCP's orientation where the Leap saw the hand (NaN elsewhere), as the CLI's."""
+    seen = tcp_leap_seen(result.joint_flags, arm=result.arm) & result.valid_tcp
+    return np.where(seen[:, None], result.tcp_quat_wxyz, np.nan)
 
 
 def _processed_file(
@@ -1100,3 +1107,76 @@ def test_a_motion_is_cut_where_its_speed_falls_to_the_noise_floor() -> None:
     gap = speed.copy()
     gap[5] = np.nan
     assert _cut_to_noise_floor(gap, 0, speed.size - 1, floor)[0] == 5
+
+
+def _turn_track(
+    angle_rad: float, *, rate_hz: float = 100.0
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """A TCP resting at one point while it turns by ``angle_rad`` about an oblique axis,
+    on a minimum-jerk profile from 1.0 s to 2.2 s of 3.5 s: times, positions, quaternions."""
+    t_ns = np.arange(0, int(3.5e9), int(1e9 / rate_hz), dtype=np.int64)
+    s = np.clip((t_ns / 1e9 - 1.0) / 1.2, 0, 1)
+    half = 0.5 * angle_rad * s**3 * (10 - 15 * s + 6 * s**2)
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    quat = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
+    positions = np.tile([0.3, -0.2, 0.1], (t_ns.size, 1))
+    return t_ns, positions, quat
+
+
+def test_a_turn_on_the_spot_is_a_reach() -> None:
+    # 45 degrees of turn with the TCP at rest: its position's speed never rises, its
+    # turn's (at segment_turn_lever_m, 5 cm: 3.9 cm of travel) does.
+    # Its boundaries are fitted to the TCP's axes, as the CLI fits them (all with 0.3 mm
+    # of noise: the fit weighs each point by its pauses' noise).
+    t, p, quat = _turn_track(np.radians(45.0))
+    rng = np.random.default_rng(5)
+    p = p + rng.normal(0.0, 3e-4, p.shape)
+    axes_m = tcp_axis_points_m(quat)
+    axes = axes_m + rng.normal(0.0, 3e-4, axes_m.shape)
+    assert segment_motions(t, p, config=CONFIG, extra_positions_m=axes) == ()
+    found = segment_motions(t, p, config=CONFIG, turn_quat_wxyz=quat, extra_positions_m=axes)
+    assert _match(found, np.array([[1.0e9, 2.2e9]])).max() < 10.0
+    assert found[0].distance_m < 1e-3  # the TCP's own: its noise
+    # the turn's peak: the lever times 1.875 x 45 degrees / 1.2 s, less the smoothing's
+    # (sigma 0.1 s) loss at a minimum-jerk peak, sigma^2 / 2 x 30 / 1.2 s^2 of 1.875
+    smoothed = 1.0 - 0.1**2 / 2 * 30 / 1.2**2 / 1.875
+    peak = 0.05 * 1.875 * np.radians(45.0) / 1.2 * smoothed
+    assert found[0].peak_speed_m_s == pytest.approx(peak, rel=0.01)
+    # where the orientation is NaN (too noisy to count), or the lever 0: the TCP alone
+    nan = np.full_like(quat, np.nan)
+    assert segment_motions(t, p, config=CONFIG, turn_quat_wxyz=nan, extra_positions_m=axes) == ()
+    off = dataclasses.replace(CONFIG, segment_turn_lever_m=0.0)
+    assert segment_motions(t, p, config=off, turn_quat_wxyz=quat, extra_positions_m=axes) == ()
+    # a turn of 8 degrees moves the lever's point 7 mm, less than segment_min_distance_m
+    t, p, quat = _turn_track(np.radians(8.0))
+    assert segment_motions(t, p, config=CONFIG, turn_quat_wxyz=quat) == ()
+    with pytest.raises(ProcessingError, match=r"turn_quat_wxyz: expected shape \(350, 4\)"):
+        segment_motions(t, p, config=CONFIG, turn_quat_wxyz=quat[:, :3])
+
+
+def test_turn_speed_is_the_lever_times_the_angular_speed() -> None:
+    from armcap.processing._segmentation import _turn_speed_m_s
+
+    # 1.5 rad/s about an oblique axis: 7.5 cm/s at the 5 cm lever, whatever the axis,
+    # times the Gaussian smoothing's gain at that rate, exp(-(1.5 rad/s x 0.1 s)^2 / 2)
+    t_ns = np.arange(0, int(2e9), int(1e7), dtype=np.int64)
+    half = 0.5 * 1.5 * t_ns / 1e9
+    axis = np.array([2.0, -1.0, 2.0]) / 3.0
+    quat = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
+    speed = _turn_speed_m_s(t_ns, tcp_axis_points_m(quat, lever_m=0.05), CONFIG)
+    gain = np.exp(-((1.5 * CONFIG.segment_smoothing_s) ** 2) / 2)
+    np.testing.assert_allclose(speed[50:-50], 0.075 * gain, rtol=2e-3)  # 4 sigma in
+
+
+def test_a_turn_that_the_leap_saw_is_found_on_a_processed_session() -> None:
+    # Seed 102's reach 4: the forearm turns 45 degrees and the TCP moves 1.1 cm; by the
+    # TCP's speed it was missed. With the turns where the Leap saw the hand, every reach
+    # of the session is found and every boundary is within 50 ms (37 ms measured; reach
+    # 4's, 14 and 13 ms).
+    _, result, truth_ns = _processed(102)
+    off = dataclasses.replace(CONFIG, segment_turn_lever_m=0.0)
+    found = _segment_as_the_cli(result, off)
+    assert len(found) == len(truth_ns) - 1
+    assert not any(m.start_ns < truth_ns[4, 1] and m.end_ns > truth_ns[4, 0] for m in found)
+    errors = _match(_segment_as_the_cli(result), truth_ns)
+    assert errors.max() < 50.0
