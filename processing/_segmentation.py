@@ -1264,6 +1264,9 @@ def segment_motions(
             if i in gone:
                 continue
             start_s, end_s, peak, lo, hi, lo_fit, hi_fit, sd0, sd1, joint_space = fit
+            a, b = merged[i]
+            if not (start_s < grid_s[b] and end_s > grid_s[a]):
+                continue  # the fit left its run: it found a neighbour's motion, not the run's
             if i - 1 in gone:
                 lo_fit = min(lo_fit, fits[i - 1][1])
             if i + 1 in gone:

@@ -1180,3 +1180,19 @@ def test_a_turn_that_the_leap_saw_is_found_on_a_processed_session() -> None:
     assert not any(m.start_ns < truth_ns[4, 1] and m.end_ns > truth_ns[4, 0] for m in found)
     errors = _match(_segment_as_the_cli(result), truth_ns)
     assert errors.max() < 50.0
+
+
+def test_a_fit_that_leaves_its_run_is_not_a_motion() -> None:
+    # The 10-minute seed 3, 450-550 s: after reach 218 ends (500.39 s), a Kinect-only
+    # blip of speed (500.44-501.21 s) was fitted to the next reach, 501.26-502.22 s, and
+    # kept as a motion of its own, holding reach 219's start (501.43 s) 0.54 s late. A
+    # motion must overlap the run it was detected from: now one motion per reach, every
+    # boundary within 50 ms.
+    _, result, truth_ns = _processed(3, 600.0)
+    t_s = (result.time_ns - result.time_ns[0]) / 1e9
+    keep = (t_s >= 450.0) & (t_s < 550.0)
+    per_frame = ("time_ns", "positions_m", "confidence", "joint_flags", "body2kinect")
+    per_frame += ("tcp2body", "tcp_quat_wxyz", "arm_angle_rad", "frame_flags")
+    part = dataclasses.replace(result, **{name: getattr(result, name)[keep] for name in per_frame})
+    inside = (truth_ns[:, 0] > part.time_ns[0]) & (truth_ns[:, 1] < part.time_ns[-1])
+    assert _match(_segment_as_the_cli(part), truth_ns[inside]).max() < 50.0
