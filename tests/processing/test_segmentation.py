@@ -1191,8 +1191,10 @@ def test_a_fit_that_leaves_its_run_is_not_a_motion() -> None:
     _, result, truth_ns = _processed(3, 600.0)
     t_s = (result.time_ns - result.time_ns[0]) / 1e9
     keep = (t_s >= 450.0) & (t_s < 550.0)
-    per_frame = ("time_ns", "positions_m", "confidence", "joint_flags", "body2kinect")
-    per_frame += ("tcp2body", "tcp_quat_wxyz", "arm_angle_rad", "frame_flags")
-    part = dataclasses.replace(result, **{name: getattr(result, name)[keep] for name in per_frame})
+    per_frame = "time_ns positions_m confidence joint_flags body2kinect tcp2body tcp_quat_wxyz"
+    per_frame += " arm_angle_rad frame_flags"
+    part = dataclasses.replace(
+        result, **{name: getattr(result, name)[keep] for name in per_frame.split()}
+    )
     inside = (truth_ns[:, 0] > part.time_ns[0]) & (truth_ns[:, 1] < part.time_ns[-1])
     assert _match(_segment_as_the_cli(part), truth_ns[inside]).max() < 50.0
