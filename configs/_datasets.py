@@ -14,7 +14,8 @@ __all__ = ["DatasetConfig"]
 class DatasetConfig:
     """Dataset curation settings.
 
-    Segmentation (``armcap dataset segment``): the TCP speed is smoothed with a Gaussian
+    Segmentation (``armcap dataset segment``): the TCP speed (where the Leap saw the hand,
+    or its turn's at ``segment_turn_lever_m`` where larger) is smoothed with a Gaussian
     of ``segment_smoothing_s``; a motion starts when the speed rises above
     ``segment_start_speed_m_s`` and ends when it falls below ``segment_stop_speed_m_s``
     (hysteresis); motions separated by less than ``segment_min_pause_s`` are merged,

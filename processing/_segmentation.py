@@ -4,7 +4,10 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
 
 1. **Speed.** The positions are put on a uniform grid at the median frame period (gaps up
    to ``segment_max_gap_s`` interpolated, longer ones left NaN) and differentiated with a
-   Gaussian derivative filter of standard deviation ``segment_smoothing_s``.
+   Gaussian derivative filter of standard deviation ``segment_smoothing_s``. Given the
+   TCP's orientation where it is precise (``turn_quat_wxyz``; the CLI: where the Leap saw
+   the hand), the speed that its turn gives a point ``segment_turn_lever_m`` from it
+   counts too, where larger: a turn on the spot is a reach.
 2. **Detection.** Hysteresis: a motion starts where the speed rises above
    ``segment_start_speed_m_s`` and runs, backwards and forwards, until it falls below
    ``segment_stop_speed_m_s``. Motions with less than ``segment_min_pause_s`` between
@@ -19,21 +22,21 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    noise floor (``segment_noise_floor_sigmas`` ``σ`` per second, at least 3 times), out
    to where the speed falls to the floor: the resting TCP that only the Kinect saw moves
    at 0.03 m/s (median), above the thresholds, and used to carry a motion on through the
-   pause. After the refinement, motions
-   shorter than ``segment_min_duration_s``, whose TCP travels less than
-   ``segment_min_distance_m``, or (given each frame's noise ``sigma_m``) less than
-   ``segment_min_distance_sigmas`` times the median noise of their frames, are dropped,
-   and so are motions with less than ``segment_min_pause_s`` of data before or after
-   their fitted start and end; the others' boundaries are then clipped again, a dropped
-   neighbour bounding them by its fitted extent instead of its run's (its frames still
-   bound their fit windows). A gap of the TCP (NaN speed) ends a run; a motion that
-   starts or ends inside one keeps its fitted boundary there (up to the neighbouring
-   run) and takes its rest position from the data on the gap's far side. The noise test
-   is what keeps the occluded Kinect hand's centimetre swings in a pause the Leap did not
-   see (the smoothed TCP moves there and back at up to 0.3 m/s) from counting as motions.
-   A motion it would drop is kept when the elbow (``elbow_index``) moved at least
-   ``segment_min_elbow_sigmas`` times its own noise: the hand's swings leave the elbow in
-   place, a reach that only the Kinect saw moves it.
+   pause. After the refinement, motions whose fit does not overlap their run (it found a
+   neighbour's motion), shorter than ``segment_min_duration_s``, whose TCP (or, with
+   ``turn_quat_wxyz``, its axes) travels less than ``segment_min_distance_m``, or (given
+   each frame's noise ``sigma_m``) less than ``segment_min_distance_sigmas`` times the
+   median noise of their frames, are dropped, and so are motions with less than
+   ``segment_min_pause_s`` of data before or after their fitted start and end; the others'
+   boundaries are then clipped again, a dropped neighbour bounding them by its fitted extent
+   instead of its run's (its frames still bound their fit windows). A gap of the TCP (NaN
+   speed) ends a run; a motion that starts or ends inside one keeps its fitted boundary
+   there (up to the neighbouring run) and takes its rest position from the data on the gap's
+   far side. The noise test is what keeps the occluded Kinect hand's centimetre swings in a
+   pause the Leap did not see (the smoothed TCP moves there and back at up to 0.3 m/s) from
+   counting as motions. A motion it would drop is kept when the elbow (``elbow_index``)
+   moved at least ``segment_min_elbow_sigmas`` times its own noise: the hand's swings leave
+   the elbow in place, a reach that only the Kinect saw moves it.
 3. **Refinement.** A threshold crossing lags the true onset (a rest-to-rest motion leaves
    rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). The
    first guess of each boundary is where a minimum-jerk motion with the detected peak

@@ -316,6 +316,43 @@ into the next reach (seed 119) or to the session's end (seed 187). Tried, agains
   ``_NOISE_PEAK_RATIO = 3``);
 - the parts beyond the cut kept as motions of their own where their peaks stand 3 times
   above the floor: 12 with 1 extra / 9 with 3 extra / 34 with 7 extra.
+
+A turn on the spot is a reach that the TCP speed misses: seed 102's reach 4 turns the
+forearm 45 degrees and moves the TCP 1.1 cm (the true TCP misses it too), the 10-minute seed
+7's reach 78 61 degrees and 6 mm (its end was found 519 ms early). Where the Leap saw the
+hand, the detection now also sees the speed that the TCP's turn gives a point
+``segment_turn_lever_m`` from it (the larger of the two), and the distance tests the larger
+of the TCP's and its axes' displacements (the Kinect's hand orientation is too noisy: its
+turn speed in pauses has a median of 0.078 m/s at 10 cm, against 0.005 where the Leap saw
+the hand, seeds 96-119). At 10 cm, the Leap-seen pauses' turn noise (99th percentile 0.031
+m/s, above the start threshold) split off the ends of reaches as runs of their own: seeds
+0-95, 5 beyond 50 ms against 3. At 5 cm (kept; its noise about the TCP's): 0-95 3 (3);
+96-191 7 and none missed (9 and 1); the 10-minute seeds 0-7 20 (21), with seed 7's reach
+within 50 ms but seeds 5 and 6's still missed (a merged run's second reach, and a 9.6 cm
+reach that only the Kinect saw).
+
+A fitted motion must overlap the run it was detected from. The 10-minute seed 3 had a
+Kinect-only blip of speed after reach 218 (500.44-501.21 s), whose fit (standard errors
+0.41 s) found the next reach instead (501.26-502.22 s): it was kept, as an extra motion,
+and held reach 219's start 0.54 s late. Such a fit is now dropped: the 10-minute seeds
+0-7 18 beyond 50 ms and no extra motion (20 and 1); the 30 s seeds unchanged.
+
+Tried and dropped on 2026-12-13 (against 3 / 7 / 18): the joint fit's residuals
+whitened as an Ornstein-Uhlenbeck process (each frame's angles by its information, then
+``(u_k - rho u_(k-1)) / sqrt(1 - rho^2)`` with ``rho = exp(-dt / tau)``) to model the
+processed angles' slow errors: tau 0.03 s, 4 on 0-95; 0.07 s, 6; 0.2 s, 32, median 4.7
+ms (3.1): the slow errors are not of that form, and differencing throws away the levels
+that pin a boundary. A dropped neighbour whose own fit is unresolved (standard error
+above ``segment_joint_max_sigma_s``) bounding no boundary: 0-95 and 96-191 unchanged,
+the 10-minute seeds 0-7 19 (it fixed one, seed 4's reach 129, 146 -> 77 ms, and put seed
+0's reaches 152-153, whose own standard errors are 0.18-0.28 s, beyond 50 ms).
+
+Fresh seeds, first run with the method above (the CLI's fit; the previous stop's method,
+ec30703, in brackets): seeds 192-287 (30 s, 1260 reaches), none missed or extra, 10
+boundaries beyond 50 ms (9; the one more is seed 212's reach 4 end, 48.0 -> 50.3 ms), 7
+of the 130 Kinect-only ones and 3 of the 2390 the Leap saw, median 3.1 ms, p90 10.0 ms.
+The 10-minute seeds 8-15 (2177 reaches): none missed, 1 extra, 11 beyond 50 ms (2 extra,
+13), 9 of the 248 Kinect-only boundaries, 2 of the 4106 the Leap saw, median 3.1 ms.
 """
 
 from __future__ import annotations
