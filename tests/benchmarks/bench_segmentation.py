@@ -566,12 +566,12 @@ def run_seed(
         out[name] = (np.abs(err).ravel(), missed, extra)
         if name == "processed":
             z = np.stack([(err / sigma_ms).ravel(), sigma_ms.ravel(), leap_fraction])
-        worst = np.nanmax(np.abs(err), axis=1)
+        worst = np.abs(err).max(axis=1)  # NaN: missed
+        per_reach = ", ".join(f"{w:.0f}" if np.isfinite(w) else "missed" for w in worst)
         lines.append(
             f"seed {seed} {name:17s} TCP RMSE {rmse_of[name]:.1f} mm: "
             f"{len(truth_ns)} reaches, missed {missed}, extra {extra}, "
-            f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) "
-            f"{np.round(worst).astype(int).tolist()}"
+            f"{elapsed * 1e3:.0f} ms CPU; worst boundary per reach (ms) [{per_reach}]"
         )
     return lines, out, z
 

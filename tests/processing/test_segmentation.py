@@ -1198,3 +1198,29 @@ def test_a_fit_that_leaves_its_run_is_not_a_motion() -> None:
     )
     inside = (truth_ns[:, 0] > part.time_ns[0]) & (truth_ns[:, 1] < part.time_ns[-1])
     assert _match(_segment_as_the_cli(part), truth_ns[inside]).max() < 50.0
+
+
+def test_a_resting_real_leap_hand_turns_below_the_start_threshold(data_dir: Path) -> None:
+    # The real pinch recording (2.35 s at 57 Hz, the hand at rest while the fingers pinch):
+    # its palm frame's turn speed at the default lever stays below the start threshold, as
+    # its position's speed does (measured: turn median 4.0 mm/s, largest 18; position
+    # 3.7 and 11), so the turns add no motion where the Leap sees a resting hand.
+    from armcap.capture import LeapPlaybackReader
+    from armcap.processing._segmentation import _turn_speed_m_s
+
+    with LeapPlaybackReader(data_dir / "leap-playback" / "pinch-57fps.json.lz") as reader:
+        hands = [(f.device_time_ns, f.hands[0]) for f in reader.frames()]
+    t_ns = np.array([t for t, _ in hands], dtype=np.int64)
+    direction = np.array([h.direction for _, h in hands])
+    normal = np.array([h.palm_normal for _, h in hands])
+    basis = np.stack([direction, normal, np.cross(direction, normal)], axis=1)
+    turn = _turn_speed_m_s(t_ns, CONFIG.segment_turn_lever_m * basis, CONFIG)
+    _, position = tcp_speed_m_s(
+        t_ns, np.array([h.palm_position_m for _, h in hands]), smoothing_s=0.1, max_gap_s=0.3
+    )
+    inner = slice(t_ns.size // 5, -t_ns.size // 5)  # clear of the filter's edges
+    assert turn[inner].max() < CONFIG.segment_start_speed_m_s
+    assert position[inner].max() < CONFIG.segment_start_speed_m_s
+    assert np.median(turn[inner]) < 2 * np.median(position[inner])
+    # a turn of the same hand's frame by 45 degrees in 1.2 s would stand far above it
+    assert turn[inner].max() < 0.5 * CONFIG.segment_turn_lever_m * 1.875 * np.radians(45.0) / 1.2
