@@ -1110,29 +1110,28 @@ def test_a_motion_is_cut_where_its_speed_falls_to_the_noise_floor() -> None:
 
 
 def _turn_track(
-    angle_rad: float, *, rate_hz: float = 100.0
-) -> tuple[IntArray, FloatArray, FloatArray]:
-    """A TCP resting at one point while it turns by ``angle_rad`` about an oblique axis,
-    on a minimum-jerk profile from 1.0 s to 2.2 s of 3.5 s: times, positions, quaternions."""
-    t_ns = np.arange(0, int(3.5e9), int(1e9 / rate_hz), dtype=np.int64)
-    s = np.clip((t_ns / 1e9 - 1.0) / 1.2, 0, 1)
+    angle_rad: float, duration_s: float = 1.2
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+    """A TCP resting at one point while it turns by ``angle_rad`` about an oblique axis, on
+    a minimum-jerk profile from 1.0 s on, at 100 Hz for 3.5 s: times, positions,
+    quaternions, and the TCP's axes (:func:`tcp_axis_points_m`). Positions and axes with
+    0.3 mm of noise: the fit weighs each point by its pauses' noise."""
+    t_ns = np.arange(0, int(3.5e9), int(1e7), dtype=np.int64)
+    s = np.clip((t_ns / 1e9 - 1.0) / duration_s, 0, 1)
     half = 0.5 * angle_rad * s**3 * (10 - 15 * s + 6 * s**2)
     axis = np.array([1.0, 2.0, 2.0]) / 3.0
     quat = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
-    positions = np.tile([0.3, -0.2, 0.1], (t_ns.size, 1))
-    return t_ns, positions, quat
+    rng = np.random.default_rng(5)
+    positions = np.tile([0.3, -0.2, 0.1], (t_ns.size, 1)) + rng.normal(0.0, 3e-4, (t_ns.size, 3))
+    axes_m = tcp_axis_points_m(quat)
+    return t_ns, positions, quat, axes_m + rng.normal(0.0, 3e-4, axes_m.shape)
 
 
 def test_a_turn_on_the_spot_is_a_reach() -> None:
     # 45 degrees of turn with the TCP at rest: its position's speed never rises, its
-    # turn's (at segment_turn_lever_m, 5 cm: 3.9 cm of travel) does.
-    # Its boundaries are fitted to the TCP's axes, as the CLI fits them (all with 0.3 mm
-    # of noise: the fit weighs each point by its pauses' noise).
-    t, p, quat = _turn_track(np.radians(45.0))
-    rng = np.random.default_rng(5)
-    p = p + rng.normal(0.0, 3e-4, p.shape)
-    axes_m = tcp_axis_points_m(quat)
-    axes = axes_m + rng.normal(0.0, 3e-4, axes_m.shape)
+    # turn's (at segment_turn_lever_m, 5 cm: 3.9 cm of travel) does. Its boundaries are
+    # fitted to the TCP's axes, as the CLI fits them.
+    t, p, quat, axes = _turn_track(np.radians(45.0))
     assert segment_motions(t, p, config=CONFIG, extra_positions_m=axes) == ()
     found = segment_motions(t, p, config=CONFIG, turn_quat_wxyz=quat, extra_positions_m=axes)
     assert _match(found, np.array([[1.0e9, 2.2e9]])).max() < 10.0
@@ -1147,9 +1146,15 @@ def test_a_turn_on_the_spot_is_a_reach() -> None:
     assert segment_motions(t, p, config=CONFIG, turn_quat_wxyz=nan, extra_positions_m=axes) == ()
     off = dataclasses.replace(CONFIG, segment_turn_lever_m=0.0)
     assert segment_motions(t, p, config=off, turn_quat_wxyz=quat, extra_positions_m=axes) == ()
-    # a turn of 8 degrees moves the lever's point 7 mm, less than segment_min_distance_m
-    t, p, quat = _turn_track(np.radians(8.0))
-    assert segment_motions(t, p, config=CONFIG, turn_quat_wxyz=quat) == ()
+    # a turn of 9 degrees in 0.8 s moves the lever's point 7.9 mm, less than
+    # segment_min_distance_m: with thresholds low enough to see it (its peak at the lever,
+    # 1.6 cm/s, is below the default start), dropped; kept with a minimum of 5 mm
+    t, p, quat, axes = _turn_track(np.radians(9.0), duration_s=0.8)
+    low = dataclasses.replace(CONFIG, segment_start_speed_m_s=0.01, segment_stop_speed_m_s=0.005)
+    assert segment_motions(t, p, config=low, turn_quat_wxyz=quat, extra_positions_m=axes) == ()
+    near = dataclasses.replace(low, segment_min_distance_m=0.005)
+    found = segment_motions(t, p, config=near, turn_quat_wxyz=quat, extra_positions_m=axes)
+    assert _match(found, np.array([[1.0e9, 1.8e9]])).max() < 20.0
     with pytest.raises(ProcessingError, match=r"turn_quat_wxyz: expected shape \(350, 4\)"):
         segment_motions(t, p, config=CONFIG, turn_quat_wxyz=quat[:, :3])
 
