@@ -1441,15 +1441,7 @@ def _turn_speed_m_s(times: IntArray, axes_m: FloatArray, config: DatasetConfig) 
     the grid of :func:`tcp_speed_m_s`: the lever times the angular speed ``|ω|``, from the
     smoothed speeds of the three axis points ``axes_m`` (each moves at ``|ω × e|``, and
     their squares sum to ``2 |ω|²``). NaN where an axis point's speed is."""
-    speeds = [
-        tcp_speed_m_s(
-            times,
-            axes_m[:, k],
-            smoothing_s=config.segment_smoothing_s,
-            max_gap_s=config.segment_max_gap_s,
-        )[1]
-        for k in range(3)
-    ]
+    speeds = _smoothed_speeds(times, axes_m, config)
     return np.asarray(np.sqrt(np.sum(np.square(speeds), axis=0) / 2.0))
 
 
@@ -1458,16 +1450,23 @@ def _point_speeds(
 ) -> FloatArray:
     """Smoothed speed (m, k) of each point on the grid of :func:`tcp_speed_m_s`; column 0,
     the TCP, is ``tcp_speed`` (already computed for the detection)."""
-    speeds = [tcp_speed] + [
+    return np.stack([tcp_speed, *_smoothed_speeds(times, points[:, 1:], config)], axis=1)
+
+
+def _smoothed_speeds(
+    times: IntArray, points: FloatArray, config: DatasetConfig
+) -> list[FloatArray]:
+    """:func:`tcp_speed_m_s` of each of ``points`` (n, k, 3) with the config's smoothing,
+    on its grid."""
+    return [
         tcp_speed_m_s(
             times,
             points[:, j],
             smoothing_s=config.segment_smoothing_s,
             max_gap_s=config.segment_max_gap_s,
         )[1]
-        for j in range(1, points.shape[1])
+        for j in range(points.shape[1])
     ]
-    return np.stack(speeds, axis=1)
 
 
 def _noise_scale(
