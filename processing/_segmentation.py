@@ -29,14 +29,16 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    median noise of their frames, are dropped, and so are motions with less than
    ``segment_min_pause_s`` of data before or after their fitted start and end; the others'
    boundaries are then clipped again, a dropped neighbour bounding them by its fitted extent
-   instead of its run's (its frames still bound their fit windows). A gap of the TCP (NaN
-   speed) ends a run; a motion that starts or ends inside one keeps its fitted boundary
-   there (up to the neighbouring run) and takes its rest position from the data on the gap's
-   far side. The noise test is what keeps the occluded Kinect hand's centimetre swings in a
-   pause the Leap did not see (the smoothed TCP moves there and back at up to 0.3 m/s) from
-   counting as motions. A motion it would drop is kept when the elbow (``elbow_index``)
-   moved at least ``segment_min_elbow_sigmas`` times its own noise: the hand's swings leave
-   the elbow in place, a reach that only the Kinect saw moves it.
+   instead of its run's (its frames still bound their fit windows), and not at all where its
+   own fit found the same motion (the two overlap by more than half of the longer: it is a
+   split-off part of it). A gap of the TCP (NaN speed) ends a run; a motion that starts or
+   ends inside one keeps its fitted boundary there (up to the neighbouring run) and takes
+   its rest position from the data on the gap's far side. The noise test is what keeps the
+   occluded Kinect hand's centimetre swings in a pause the Leap did not see (the smoothed
+   TCP moves there and back at up to 0.3 m/s) from counting as motions. A motion it would
+   drop is kept when the elbow (``elbow_index``) moved at least ``segment_min_elbow_sigmas``
+   times its own noise: the hand's swings leave the elbow in place, a reach that only the
+   Kinect saw moves it.
 3. **Refinement.** A threshold crossing lags the true onset (a rest-to-rest motion leaves
    rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). The
    first guess of each boundary is where a minimum-jerk motion with the detected peak
@@ -1270,10 +1272,15 @@ def segment_motions(
             a, b = merged[i]
             if not (start_s < grid_s[b] and end_s > grid_s[a]):
                 continue  # the fit left its run: it found a neighbour's motion, not the run's
+            # A dropped run whose own fit found this same motion is a split-off part of
+            # it, and bounds nothing (seed 242: a Kinect-only reach's Leap-seen tail, its
+            # run dropped, held the reach's end 0.30 s early).
             if i - 1 in gone:
-                lo_fit = min(lo_fit, fits[i - 1][1])
+                same = _same_motion(fits[i - 1], start_s, end_s)
+                lo_fit = -np.inf if same else min(lo_fit, fits[i - 1][1])
             if i + 1 in gone:
-                hi_fit = max(hi_fit, fits[i + 1][0])
+                same = _same_motion(fits[i + 1], start_s, end_s)
+                hi_fit = np.inf if same else max(hi_fit, fits[i + 1][0])
             prev_end = kept[-1][1] if kept else 0.0
             start_s = max(start_s, prev_end, lo_fit, 0.0)
             end_s = min(end_s, hi_fit, float(t_all_s[-1]))
@@ -1328,6 +1335,14 @@ def segment_motions(
             break
         gone = dropped
     return tuple(out)
+
+
+def _same_motion(fit: _RunFit, start_s: float, end_s: float) -> bool:
+    """Whether a run's fitted motion is the one fitted from ``start_s`` to ``end_s``: the
+    two overlap by more than half of the longer (an 8 mm swing in a pause, its fit inside
+    a neighbour's that it dragged 0.97 s on, is not)."""
+    overlap = min(fit[1], end_s) - max(fit[0], start_s)
+    return overlap > 0.5 * max(fit[1] - fit[0], end_s - start_s)
 
 
 def _elbow_inputs(

@@ -1229,3 +1229,15 @@ def test_a_resting_real_leap_hand_turns_below_the_start_threshold(data_dir: Path
     assert np.median(turn[inner]) < 2 * np.median(position[inner])
     # a turn of the same hand's frame by 45 degrees in 1.2 s would stand far above it
     assert turn[inner].max() < 0.5 * CONFIG.segment_turn_lever_m * 1.875 * np.radians(45.0) / 1.2
+
+
+def test_a_dropped_part_of_a_reach_does_not_bound_it() -> None:
+    # Seed 242's reach 11 (23.46-24.95 s, Kinect-only but for its end): the detection
+    # split off its Leap-seen tail (24.65-24.82 s), whose motion was dropped; the reach's
+    # fit ended at 24.92 s, but the dropped run still bounded it, and its end was found
+    # 0.30 s early. The dropped run's own fit found the same reach (23.58-24.94 s): now it
+    # bounds nothing, and every boundary of the session is within 50 ms (32 ms measured).
+    _, result, truth_ns = _processed(242)
+    errors = _match(_segment_as_the_cli(result), truth_ns).reshape(-1, 2)
+    assert errors[11, 1] < 50.0
+    assert errors.max() < 50.0
