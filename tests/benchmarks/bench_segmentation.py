@@ -366,6 +366,18 @@ rest only if it lasts 0.15 s, 4 / 7 / 10 / 18, or 0.3 s, 4 / 11 / 9 / 18. The 10
 seed 15's reach 234 started 133 ms late (standard error 9 ms): the dropped Kinect-only
 blip before it, its fit unresolved (0.33 s), bounded it by its fitted end (see above for
 not bounding by such fits).
+
+Then, looking at seed 242 of the fresh set (so 192-287 and the 10-minute 8-15 are no
+longer fresh): its reach 11, Kinect-only but for its end, was split; the Leap-seen tail's
+run (24.65-24.82 s) was dropped, but its start still bounded the reach's end (fitted
+24.92 s, found 0.30 s early), though the dropped run's own fit had found the same reach
+(23.58-24.94 s). A dropped run whose fit overlaps this motion's by more than half of the
+longer now bounds nothing: 242's end 32 ms off; 0-95 3, 96-191 7, 192-287 9 (10), the
+10-minute 0-7 18 and 8-15 11 (both unchanged). Tried first: not bounding by a dropped
+run that lies inside this motion's fit where its standard error is at most 0.1 s: 3 / 7 /
+8 / 18 / 10, but the 8 mm swing test's first reach, whose fit the swing dragged 0.97 s
+beyond its data, then ended 1.17 s late (a unit test: 300 ms); without the standard
+error's condition also seed 0's reaches 152-153 of the 10-minute set (19).
 """
 
 from __future__ import annotations
