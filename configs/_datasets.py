@@ -14,19 +14,19 @@ __all__ = ["DatasetConfig"]
 class DatasetConfig:
     """Dataset curation settings.
 
-    Segmentation (``armcap dataset segment``): the TCP speed (where the Leap saw the hand,
-    or its turn's at ``segment_turn_lever_m`` where larger) is smoothed with a Gaussian
-    of ``segment_smoothing_s``; a motion starts when the speed rises above
-    ``segment_start_speed_m_s`` and ends when it falls below ``segment_stop_speed_m_s``
-    (hysteresis); motions separated by less than ``segment_min_pause_s`` are merged,
-    motions shorter than ``segment_min_duration_s`` or covering less than
-    ``segment_min_distance_m`` are dropped, and so are motions without
-    ``segment_min_pause_s`` of data before or after them; then each motion's start and
-    end are refined (within ``segment_refine_window_s``) by fitting a minimum-jerk
-    rest-to-rest model to the positions, with a prior on the path's bend
-    (``segment_bend_prior``; or on the change of its bend, ``segment_path_prior``) weighed
-    by the noise measured in the pauses; then, where the arm's joint angles are known,
-    by fitting the arm model's joint-space reach (``segment_joint_refinement``).
+    Segmentation (``armcap dataset segment``): the TCP speed (or, where the Leap saw the
+    hand and it is larger, the speed its turn gives a point ``segment_turn_lever_m`` away)
+    is smoothed with a Gaussian of ``segment_smoothing_s``; a motion starts when the speed
+    rises above ``segment_start_speed_m_s`` and ends when it falls below
+    ``segment_stop_speed_m_s`` (hysteresis); motions separated by less than
+    ``segment_min_pause_s`` are merged, motions shorter than ``segment_min_duration_s`` or
+    covering less than ``segment_min_distance_m`` are dropped, and so are motions without
+    ``segment_min_pause_s`` of data before or after them; then each motion's start and end
+    are refined (within ``segment_refine_window_s``) by fitting a minimum-jerk rest-to-rest
+    model to the positions, with a prior on the path's bend (``segment_bend_prior``; or on
+    the change of its bend, ``segment_path_prior``) weighed by the noise measured in the
+    pauses; then, where the arm's joint angles are known, by fitting the arm model's
+    joint-space reach (``segment_joint_refinement``).
     """
 
     segment_start_speed_m_s: float = 0.025
