@@ -355,14 +355,19 @@ The 10-minute seeds 8-15 (2177 reaches): none missed, 1 extra, 11 beyond 50 ms (
 13), 9 of the 248 Kinect-only boundaries, 2 of the 4106 the Leap saw, median 3.1 ms.
 
 What the fresh seeds showed, and was not fixed: seed 237's reach 10 (Leap-seen) has a
-Leap dropout of two frames inside it, whose Inferred Kinect noise (75 mm) raises the
-speed's noise floor there to 0.15 m/s, above the reach's 0.11: the cut at the floor ends
+Leap dropout of 0.23 s inside it (7 frames, 6 of them with an Inferred Kinect hand, 75
+mm), which raises the speed's noise floor there to 0.15 m/s, above the reach's 0.11
+(the smoothed TCP is not that noisy: the Leap frames on both sides hold it, but the
+floor takes each frame's Kinect sample's noise): the cut at the floor ends
 the motion in the dropout, and its end is found 0.73 s early. Tried on it, and dropped
 (against 3 / 7 / 10 / 18 on 0-95 / 96-191 / 192-287 / the 10-minute 0-7): the floor
 from the noise the smoothed speed sees (the frames' sigma weighted by the squared
 derivative filter: the dropout's floor about a third), 3 / 8 / 10, seed 237's start then
 0.46 s late (the cut kept the reach's other side); a stretch at the floor counting as
-rest only if it lasts 0.15 s, 4 / 7 / 10 / 18, or 0.3 s, 4 / 11 / 9 / 18. The 10-minute
+rest only if it lasts 0.15 s, 4 / 7 / 10 / 18, or 0.3 s, 4 / 11 / 9 / 18; the frames'
+sigma opened (a grey opening, minimum then maximum filter) over 0.15 s so that a raised
+floor narrower than a pause is no floor, with the same-motion rule below: 4 / 7 / 9 / 19 /
+11 against 3 / 7 / 9 / 18 / 11 (seed 237 not fixed: its raised floor is wider). The 10-minute
 seed 15's reach 234 started 133 ms late (standard error 9 ms): the dropped Kinect-only
 blip before it, its fit unresolved (0.33 s), bounded it by its fitted end (see above for
 not bounding by such fits).
