@@ -136,26 +136,28 @@ Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions, s
 everything that was tried): on the true TCP every reach and nothing else, worst boundary
 6.3 ms; on the processed session, fitted as ``armcap dataset segment`` does (steps 1-4),
 every reach and nothing else, median 3.1 ms, p90 10.5 ms, but 3 boundaries beyond 50 ms
-(worst 147 ms: the end of a session's first reach, whose start, 84 ms off, only the
+(worst 147 ms: the end of a session's first reach, whose start, 80 ms off, only the
 Kinect saw; one fit holds both ends, through ``a`` and ``b``): the 50 ms
-target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 18
+target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 17
 beyond 50 ms. Of the 3, 2 are among the 133 boundaries that only the Kinect saw (1-5 cm
 hand errors, often slow biases), 1 among the 2363 the Leap saw. Those seeds chose the
-method; fresh seeds 96-191 give 1 reach missed (it moves the TCP 1.1 cm in 1.9 s,
-below the start threshold, which the true TCP misses too), none extra, and 9 boundaries
-beyond 50 ms (35 without step 4; the missed reach's two among them), median 3.2 ms; the
-other 7 are among their 185 Kinect-only boundaries, 52-203 ms off with standard errors
-of 18-96 ms. Four changes of 2026-12-13 got there: the Kinect samples that were not
+method; seeds 96-191 give none missed or extra and 7 boundaries beyond 50 ms (33 without
+step 4), median 3.2 ms, all 7 among their 185 Kinect-only boundaries, 52-203 ms off with
+standard errors of 18-96 ms; seeds 192-287, 9 (none missed or extra). Six changes of
+2026-12-13 got there, the last two after 192-287 had been run once (10 beyond 50 ms
+then; 9 with the method before the turns): the turns (seed 102's reach, a 45-degree
+turn that moves the TCP 1.1 cm, was missed), the overlap of a fit with its run, the
+dropped run that found the same motion (seed 242), and before those the Kinect samples that were not
 Tracked weigh as the smoother weighs them (:func:`tcp_sigma_m`; before, seeds 0-95: 6
 beyond 50 ms; 96-191: 24 and 3 missed), boundaries next to a gap of the TCP may lie in it
 (96-191: 22 and 2 before), a dropped run bounds its neighbours' boundaries by its fitted
 extent (96-191: 18 before; 0-95: 5), and the speed's noise floor cuts a motion that the
-Kinect-only pause's noise carried on (96-191: 16 before).
+Kinect-only pause's noise carried on (96-191: 16 before; 9 and 1 missed after it).
 What the data allow (``tests/benchmarks/bench_segmentation_bound.py``, the Cramér-Rao
 bound from both sensors' raw samples under the generator's noise): a median standard
 deviation of about 1.2 ms per boundary, 2.5 ms where only the Kinect saw the hand, and
 3.7 boundaries beyond 50 ms expected on seeds 96-191 at the bound (0.1 on seeds 0-95), all
-Kinect-only, against 9 (3) measured: the fit's median error is 2.6 times the bound's
+Kinect-only, against 7 (3) measured: the fit's median error is 2.6 times the bound's
 median.
 ``segment_path_prior = "bend_change"`` removes step 3's floor on white noise (the true
 TCP plus 1 mm RMS: 1 beyond 50 ms against 47) but is worse on processed sessions (90
@@ -1100,8 +1102,9 @@ def segment_motions(
         return ()
     turn = None  # the TCP's axes at the turn's lever, and where they are known
     speed = tcp_speed  # what the detection sees: the TCP's speed, or its turn's
-    if turn_quat_wxyz is not None and config.segment_turn_lever_m > 0:
-        axes_m = _turn_axes_m(turn_quat_wxyz, positions.shape[0], config.segment_turn_lever_m)
+    quat = None if turn_quat_wxyz is None else _turn_quat(turn_quat_wxyz, positions.shape[0])
+    if quat is not None and config.segment_turn_lever_m > 0:
+        axes_m = tcp_axis_points_m(quat, lever_m=config.segment_turn_lever_m)
         turn = axes_m, np.all(np.isfinite(axes_m[:, 0]), axis=1)
         speed = np.fmax(tcp_speed, _turn_speed_m_s(times, axes_m, config))
     runs = _hysteresis(speed, config.segment_start_speed_m_s, config.segment_stop_speed_m_s)
@@ -1207,8 +1210,8 @@ def segment_motions(
         if a > 0 and not np.isfinite(speed[a - 1]):
             lo_fit = min(lo, float(grid_s[merged[i - 1][1]]) if i > 0 else 0.0)
         if b + 1 < speed.size and not np.isfinite(speed[b + 1]):
-            last_s = float(t_all_s[-1])
-            hi_fit = max(hi, float(grid_s[merged[i + 1][0]]) if i + 1 < len(merged) else last_s)
+            data_end_s = float(t_all_s[-1])
+            hi_fit = max(hi, float(grid_s[merged[i + 1][0]]) if i + 1 < len(merged) else data_end_s)
         start_s, end_s = max(start_s, lo), min(end_s, hi)
         sel = valid & (t_all_s >= lo) & (t_all_s <= hi)
         joint_space = False
@@ -1261,7 +1264,7 @@ def segment_motions(
     fits = [_fit_run(i) for i in range(len(merged))]
     gone: set[int] = set()  # the runs whose motions the first pass dropped
     out: list[MotionSegment] = []
-    for _ in range(2):
+    for second_pass in (False, True):
         dropped_noise: list[MotionSegment] = []
         # start_s, end_s, peak, lo, hi, the boundaries' standard errors, joint space, run
         kept: list[tuple[float, float, float, float, float, float, float, bool, int]] = []
@@ -1309,8 +1312,8 @@ def segment_motions(
             if turn is not None:
                 axes_m, known = turn
                 axes_moved_m = [
-                    _displacement(times, axes_m[:, k], known, start_ns, end_ns, lo_ns, hi_ns)
-                    for k in range(3)
+                    _displacement(times, axis_m, known, start_ns, end_ns, lo_ns, hi_ns)
+                    for axis_m in np.moveaxis(axes_m, 1, 0)
                 ]
                 moved = float(np.fmax.reduce([distance, *axes_moved_m]))  # NaN: not known
             if not moved >= config.segment_min_distance_m:
@@ -1331,7 +1334,7 @@ def segment_motions(
             )
         if rejected is not None:
             rejected.extend(dropped_noise)
-        if not dropped - gone:
+        if second_pass or not dropped - gone:
             break
         gone = dropped
     return tuple(out)
@@ -1443,12 +1446,12 @@ def _points(
     return points, points_valid, np.stack(scales, axis=1)
 
 
-def _turn_axes_m(quat_wxyz: FloatArray, n: int, lever_m: float) -> FloatArray:
-    """``turn_quat_wxyz``'s axes as points ``lever_m`` long (n, 3, 3), checked."""
+def _turn_quat(quat_wxyz: FloatArray, n: int) -> FloatArray:
+    """``turn_quat_wxyz`` as a float array of shape (n, 4), or a ProcessingError."""
     quat = np.asarray(quat_wxyz, dtype=np.float64)
     if quat.shape != (n, 4):
         raise ProcessingError(f"turn_quat_wxyz: expected shape {(n, 4)}, got {quat.shape}")
-    return tcp_axis_points_m(quat, lever_m=lever_m)
+    return quat
 
 
 def _turn_speed_m_s(times: IntArray, axes_m: FloatArray, config: DatasetConfig) -> FloatArray:

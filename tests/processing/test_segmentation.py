@@ -1157,6 +1157,8 @@ def test_a_turn_on_the_spot_is_a_reach() -> None:
     assert _match(found, np.array([[1.0e9, 1.8e9]])).max() < 20.0
     with pytest.raises(ProcessingError, match=r"turn_quat_wxyz: expected shape \(350, 4\)"):
         segment_motions(t, p, config=CONFIG, turn_quat_wxyz=quat[:, :3])
+    with pytest.raises(ProcessingError, match="turn_quat_wxyz"):  # checked with the turns off
+        segment_motions(t, p, config=off, turn_quat_wxyz=quat[:, :3])
 
 
 def test_turn_speed_is_the_lever_times_the_angular_speed() -> None:
