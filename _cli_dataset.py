@@ -473,7 +473,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
 
     full_config = config_from_args(args)
     config = full_config.datasets
-    sigma_m = leap = None
+    sigma_m = leap = smoother = None
     joint_fit: dict[str, Any] = {}
     with DatasetReader(path) as reader:
         if TOPIC_TCP in reader.info.topics:
@@ -496,6 +496,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
                 sigma_m, leap, points, points_sigma, shoulder = _fused_at_tcp_times(
                     reader, times, arm, full_config.processing
                 )
+                smoother = full_config.processing  # the noise floor's, as it smoothed
                 source += ", weighted by the Leap flags of /fused/joints"
                 if points is not None:
                     joint_fit = {
@@ -551,7 +552,13 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         start = reader.info.start_ns or 0
     rejected: list[Any] = []
     found = segment_motions(
-        times, positions, config=config, sigma_m=sigma_m, rejected=rejected, **joint_fit
+        times,
+        positions,
+        config=config,
+        sigma_m=sigma_m,
+        smoother=smoother,
+        rejected=rejected,
+        **joint_fit,
     )
     records = [
         SegmentRecord(

@@ -57,7 +57,9 @@ class DatasetConfig:
     #: pause's noise, above the start and stop thresholds, no longer extends a motion
     #: that rests there. Synthetic seeds 96-191: 9 boundaries beyond 50 ms against 16;
     #: 0-95: 3 and 3; the 10-minute seeds 0-7: 21 against 27, with 2 reaches missed
-    #: and 1 extra motion against 1 and 2. 0: off.
+    #: and 1 extra motion against 1 and 2. On a processed file, a frame's ``σ`` here is
+    #: lowered where less noisy frames steady the smoother around it (``segment_motions``'
+    #: ``smoother``). 0: off.
     segment_noise_floor_sigmas: float = 2.0
     segment_smoothing_s: float = 0.1
     #: Where the TCP's orientation is precise enough (a processed session: where the Leap

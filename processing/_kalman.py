@@ -118,6 +118,12 @@ def process_covariances(
 
 
 @functools.lru_cache(maxsize=64)
+def weak_prior_cov(d: int) -> FloatArray:
+    """The smoother's default prior covariance at a chain's start (``d`` states): 1 m,
+    10 m/s and 100 m/s² standard deviations."""
+    return np.diag([1.0, 100.0, 1e4][:d])
+
+
 def gate_threshold(probability: float, dof: int = 3) -> float:
     """Chi-square threshold: a squared Mahalanobis distance above it is an outlier (cached:
     scipy's ``chi2.ppf`` takes 1.5 ms a call, once per smoothing of a session).
@@ -693,7 +699,7 @@ class _System:
     ) -> _System:
         n = grid.size
         if prior_cov is None:
-            prior_cov = np.diag([1.0, 100.0, 1e4][:d])
+            prior_cov = weak_prior_cov(d)
         pc = np.broadcast_to(np.asarray(prior_cov, float), (n_points, d, d))
         p0i = np.ascontiguousarray(np.linalg.inv(pc[:1]) if _all_same(pc) else np.linalg.inv(pc))
         p0i = np.array(np.broadcast_to(p0i, (n_points, d, d)), order="C")  # one signature

@@ -22,8 +22,10 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    noise floor (``segment_noise_floor_sigmas`` ``σ`` per second, at least 3 times), out
    to where the speed falls to the floor: the resting TCP that only the Kinect saw moves
    at 0.03 m/s (median), above the thresholds, and used to carry a motion on through the
-   pause. After the refinement, motions whose fit does not overlap their run (it found a
-   neighbour's motion), shorter than ``segment_min_duration_s``, whose TCP (or, with
+   pause. Given the smoother too, a frame between less noisy ones has its ``σ`` lowered
+   there by the share of its smoothed velocity's noise that they take away. After the
+   refinement, motions whose fit does not overlap their run (it found a neighbour's
+   motion), shorter than ``segment_min_duration_s``, whose TCP (or, with
    ``turn_quat_wxyz``, its axes) travels less than ``segment_min_distance_m``, or (given
    each frame's noise ``sigma_m``) less than ``segment_min_distance_sigmas`` times the
    median noise of their frames, are dropped, and so are motions with less than
@@ -184,6 +186,7 @@ from ..configs import DatasetConfig, ProcessingConfig
 from ._arm_joints import ArmJointAngles, checked_joints_and_frames
 from ._errors import ProcessingError
 from ._fusion import FUSED_POINTS, LEAP_POINT_SIGMA_FACTOR, kinect_sigma_m
+from ._kalman import kalman_filter, rts_smooth, state_dim, weak_prior_cov
 from ._pipeline import JointFlag
 
 __all__ = [
@@ -681,6 +684,65 @@ def _cut_to_noise_floor(speed: FloatArray, a: int, b: int, floor: FloatArray) ->
     return start, end
 
 
+#: At most this many noise levels for :func:`_floor_sigma_m`'s reference posteriors (one
+#: smoothed chain each); more distinct ``σ`` are interpolated between this many.
+_FLOOR_LEVELS = 8
+
+
+def _floor_sigma_m(
+    times_ns: IntArray,
+    sigma_m: FloatArray,
+    valid: npt.NDArray[np.bool_],
+    smoother: ProcessingConfig,
+) -> FloatArray:
+    """Each frame's ``σ`` for the speed's noise floor: its own, times how much of its
+    smoothed velocity's noise its neighbours take away.
+
+    The smoother (``smoother.kalman_model``, ``process_noise``) gives the TCP's velocity
+    a posterior standard deviation from the frames' ``σ`` around it
+    (:func:`~armcap.processing.rts_smooth`, one coordinate). That of a noisy frame
+    between less noisy ones is below what it would be were every frame as noisy as it:
+    the ratio of the two (at most 1) scales its ``σ``. A long stretch of one noise keeps
+    its ``σ`` (the ratio 1, the session's ends and gaps alike in both chains); a 0.23 s
+    Leap dropout of Inferred Kinect frames (``σ`` 75 mm) inside a Leap-seen reach gets
+    about a third of it (synthetic seed 237's reach 10: the floor at 2 ``σ``/s, 0.15 m/s,
+    stood above the reach's 0.11 m/s there and cut its end 0.73 s early).
+    """
+    ok = valid & np.isfinite(sigma_m)
+    if not ok.any():
+        return sigma_m
+    levels = np.unique(sigma_m[ok])
+    if levels.size > _FLOOR_LEVELS:
+        levels = np.geomspace(levels[0], levels[-1], _FLOOR_LEVELS)
+    n, chains = times_ns.size, 1 + levels.size
+    var_m2 = np.where(ok[:, None], np.column_stack([sigma_m, np.tile(levels, (n, 1))]) ** 2, np.inf)
+    t_s = (times_ns - times_ns[0]) / 1e9
+    model, q = smoother.kalman_model, smoother.process_noise
+    d = state_dim(model)
+    filtered = kalman_filter(
+        t_s,
+        np.zeros((n, chains, 3)),
+        var_m2,
+        model=model,
+        process_noise=q,
+        x0=np.zeros((chains, 3, d)),
+        p0=weak_prior_cov(d),
+    )
+    velocity_sd = np.sqrt(rts_smooth(t_s, filtered, model=model, process_noise=q)[1][:, :, 1, 1])
+    # the velocity noise were every frame as noisy as this one: the levels' chains,
+    # interpolated in log-log between the two levels around its σ (exact at a level)
+    if levels.size == 1:
+        alike = velocity_sd[:, 1]
+    else:
+        log_level, log_sd = np.log(levels), np.log(velocity_sd[:, 1:])
+        log_sigma = np.log(np.where(ok, sigma_m, levels[0]))
+        hi = np.clip(np.searchsorted(log_level, log_sigma), 1, levels.size - 1)
+        w = (log_sigma - log_level[hi - 1]) / (log_level[hi] - log_level[hi - 1])
+        rows = np.arange(n)
+        alike = np.exp((1.0 - w) * log_sd[rows, hi - 1] + w * log_sd[rows, hi])
+    return np.where(ok, sigma_m * np.minimum(1.0, velocity_sd[:, 0] / alike), sigma_m)
+
+
 def _min_jerk(s: FloatArray) -> FloatArray:
     s = np.clip(s, 0.0, 1.0)
     return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
@@ -996,6 +1058,7 @@ def segment_motions(
     arm_joints: ArmJointAngles | None = None,
     elbow_index: int | None = None,
     turn_quat_wxyz: FloatArray | None = None,
+    smoother: ProcessingConfig | None = None,
     rejected: list[MotionSegment] | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
@@ -1051,6 +1114,13 @@ def segment_motions(
         TCP speed missed). Its boundaries are fitted to the points: give the TCP's axes
         (:func:`tcp_axis_points_m`) in ``extra_positions_m``, as the CLI does. None
         (default): the TCP's position alone.
+    smoother : ProcessingConfig, optional
+        How the TCP was smoothed (``kalman_model``, ``process_noise``; the CLI: its
+        processing config). With it and ``sigma_m``, the noise floor of a frame whose
+        neighbours are less noisy is lower: its ``σ`` times the ratio of its smoothed
+        velocity's posterior standard deviation to that where every frame is as noisy
+        (:func:`_floor_sigma_m`; a Leap dropout inside a Leap-seen reach no longer cuts
+        it, synthetic seed 237). None (default): each frame's own ``σ``.
     rejected : list, optional
         Gets the motions that the noise test (``segment_min_distance_sigmas``) dropped
         appended, as MotionSegment with index -1, so that a caller can say what was not
@@ -1141,7 +1211,10 @@ def segment_motions(
     if sigma_abs is not None and config.segment_noise_floor_sigmas > 0:
         # each grid point's speed noise floor, from its frame's noise
         frame = np.clip(np.searchsorted(times, grid), 0, times.size - 1)
-        noise_speed = config.segment_noise_floor_sigmas * np.nan_to_num(sigma_abs[frame])
+        floor_sigma_m = (
+            sigma_abs if smoother is None else _floor_sigma_m(times, sigma_abs, valid, smoother)
+        )
+        noise_speed = config.segment_noise_floor_sigmas * np.nan_to_num(floor_sigma_m[frame])
         floor = np.maximum(config.segment_stop_speed_m_s, noise_speed)
         merged = [_cut_to_noise_floor(speed, a, b, floor) for a, b in merged]
     noise_m2 = np.array(

@@ -421,6 +421,7 @@ class _Extra(TypedDict, total=False):
     arm_joints: ArmJointAngles
     elbow_index: int
     turn_quat_wxyz: FloatArray
+    smoother: ProcessingConfig
 
 
 def processed(
@@ -551,8 +552,15 @@ def run_seed(
     ]
     leap_fraction = boundary_leap_fractions(times, leap, true_segments).ravel()
     rmse_mm = 1e3 * np.sqrt(np.nanmean(np.sum((tcp - true_tcp) ** 2, axis=1)))  # valid frames
-    arm: _Extra = {"extra_positions_m": points, "extra_sigma_m": points_sigma, "elbow_index": 0}
+    floor: _Extra = {"smoother": ProcessingConfig()}  # the CLI's, wherever it has sigma_m
+    arm: _Extra = {
+        **floor,
+        "extra_positions_m": points,
+        "extra_sigma_m": points_sigma,
+        "elbow_index": 0,
+    }
     joint: _Extra = {
+        **floor,
         "extra_positions_m": np.concatenate([points, axes], axis=1),
         "extra_sigma_m": np.concatenate([points_sigma, np.repeat(sigma_m[:, None], 3, 1)], 1),
         "elbow_index": 0,
@@ -572,7 +580,7 @@ def run_seed(
         ("processed", tcp, sigma_m, cli, config),
         ("processed-points", tcp, sigma_m, joint, config),
         ("processed-arm", tcp, sigma_m, arm, config),
-        ("processed-tcp", tcp, sigma_m, {}, config),
+        ("processed-tcp", tcp, sigma_m, floor, config),
         ("processed-uniform", tcp, None, {}, config),
         ("processed-change", tcp, sigma_m, joint, change),
         ("true", true_tcp, None, {}, config),

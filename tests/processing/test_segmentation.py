@@ -27,7 +27,7 @@ from armcap.processing import (
     tcp_speed_m_s,
 )
 from armcap.processing._errors import ProcessingError
-from armcap.processing._segmentation import _bend_matrix, _rest_noise_m2
+from armcap.processing._segmentation import _bend_matrix, _floor_sigma_m, _rest_noise_m2
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -35,6 +35,8 @@ IntArray = npt.NDArray[np.int64]
 ProcessedTcp = tuple[IntArray, FloatArray, IntArray, FloatArray]
 
 CONFIG = DatasetConfig()
+#: The processing config whose smoother ``armcap dataset segment`` hands to segment_motions.
+SMOOTHER = ProcessingConfig()
 
 
 def _min_jerk_track(
@@ -555,9 +557,14 @@ def _arm_joints(result: ProcessedSession, *, confidence: bool = True) -> ArmJoin
 
 
 def _segment_as_the_cli(
-    result: ProcessedSession, config: DatasetConfig = CONFIG, *, confidence: bool = True
+    result: ProcessedSession,
+    config: DatasetConfig = CONFIG,
+    *,
+    confidence: bool = True,
+    smoother: ProcessingConfig | None = SMOOTHER,
 ) -> tuple[MotionSegment, ...]:
-    """segment_motions on a processed session as ``armcap dataset segment`` runs it."""
+    """segment_motions on a processed session as ``armcap dataset segment`` runs it
+    (``smoother`` None: the noise floor from the frames' own noise)."""
     tcp = np.where(result.valid_tcp[:, None], result.tcp_position_m, np.nan)
     sigma, extra, extra_sigma = _joint_fit_inputs(result, confidence=confidence)
     joints = _arm_joints(result, confidence=confidence) if config.segment_joint_refinement else None
@@ -571,6 +578,7 @@ def _segment_as_the_cli(
         arm_joints=joints,
         elbow_index=0,
         turn_quat_wxyz=_turn_quat(result),
+        smoother=smoother,
     )
 
 
@@ -1242,4 +1250,82 @@ def test_a_dropped_part_of_a_reach_does_not_bound_it() -> None:
     _, result, truth_ns = _processed(242)
     errors = _match(_segment_as_the_cli(result), truth_ns).reshape(-1, 2)
     assert errors[11, 1] < 50.0
+    assert errors.max() < 50.0
+
+
+# -- the noise floor where the neighbours are less noisy (smoother) ------------------------
+
+
+def _velocity_sd_filterpy(t_s: FloatArray, sigma_m: FloatArray, q: float) -> FloatArray:
+    """Posterior SD of the velocity of one coordinate smoothed by filterpy's RTS smoother
+    (constant acceleration, white jerk of spectral density ``q``)."""
+    from filterpy.common import Q_continuous_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    kf = KalmanFilter(dim_x=3, dim_z=1)
+    kf.P = np.diag([1.0, 100.0, 1e4])
+    kf.H = np.array([[1.0, 0.0, 0.0]])
+    dt = np.diff(t_s, prepend=t_s[0])
+    fs = [np.array([[1.0, d, d * d / 2], [0.0, 1.0, d], [0.0, 0.0, 1.0]]) for d in dt]
+    qs = [Q_continuous_white_noise(3, d, q) for d in dt]
+    rs = [np.array([[s * s]]) for s in sigma_m]
+    means, covs, _, _ = kf.batch_filter(np.zeros(t_s.size), Fs=fs, Qs=qs, Rs=rs)
+    smoothed_covs: FloatArray = kf.rts_smoother(means, covs, Fs=fs, Qs=qs)[1]
+    return np.sqrt(smoothed_covs[:, 1, 1])
+
+
+def test_noise_floor_sigma_shrinks_where_the_smoother_has_less_noisy_neighbours() -> None:
+    # 0.23 s of Inferred Kinect frames (75 mm) inside Leap-seen ones (2 mm), as seed 237's
+    # dropout: their floor's sigma is theirs times the smoothed velocity's posterior SD
+    # over that of a chain of 75 mm frames only (filterpy's RTS); every other frame, and
+    # a session of one noise, keeps its own.
+    cfg = ProcessingConfig()
+    t_ns = np.arange(300) * 33_333_333
+    t_s = t_ns / 1e9
+    sigma = np.full(300, cfg.leap_sigma_m)
+    dropout = slice(150, 157)
+    sigma[dropout] = 3 * cfg.kinect_sigma_hand_m
+    valid = np.ones(300, bool)
+    floor = _floor_sigma_m(t_ns, sigma, valid, cfg)
+    expected = _velocity_sd_filterpy(t_s, sigma, cfg.process_noise) / _velocity_sd_filterpy(
+        t_s, np.full(300, sigma[150]), cfg.process_noise
+    )
+    np.testing.assert_allclose(floor[dropout] / sigma[dropout], expected[dropout], rtol=1e-6)
+    assert np.all((expected[dropout] > 0.25) & (expected[dropout] < 0.45))  # about a third
+    kept = np.delete(floor, np.r_[dropout]) / np.delete(sigma, np.r_[dropout])
+    np.testing.assert_allclose(kept, 1.0, rtol=1e-12)
+    np.testing.assert_array_equal(_floor_sigma_m(t_ns, np.full(300, 0.025), valid, cfg), 0.025)
+    # an invalid frame keeps its sigma (NaN) and has no measurement in either chain
+    valid[10] = False
+    sigma[10] = np.nan
+    assert np.isnan(_floor_sigma_m(t_ns, sigma, valid, cfg)[10])
+
+
+def test_noise_floor_sigma_interpolates_between_levels_of_a_continuous_noise() -> None:
+    # More distinct sigmas than chains: a frame between two levels gets its "as noisy
+    # everywhere" velocity SD by log-log interpolation, within 1 % of the exact chain's.
+    cfg = ProcessingConfig()
+    rng = np.random.default_rng(3)
+    t_ns = np.arange(400) * 33_333_333
+    sigma = np.full(400, cfg.leap_sigma_m)
+    sigma[100:300] = rng.uniform(0.01, 0.05, 200)  # 200 levels
+    sigma[200] = 0.03
+    floor = _floor_sigma_m(t_ns, sigma, np.ones(400, bool), cfg)
+    t_s = t_ns / 1e9
+    exact = (
+        _velocity_sd_filterpy(t_s, sigma, cfg.process_noise)[200]
+        / _velocity_sd_filterpy(t_s, np.full(400, 0.03), cfg.process_noise)[200]
+    )
+    assert floor[200] / sigma[200] == pytest.approx(min(1.0, exact), rel=0.01)
+
+
+def test_a_leap_dropout_inside_a_reach_does_not_end_it() -> None:
+    # Seed 237's reach 10 (23.26-25.22 s, Leap-seen) has a 0.23 s Leap dropout of Inferred
+    # Kinect hands (sigma 75 mm): the noise floor there, 2 sigma per second, stood above
+    # the reach's speed and cut its end 0.73 s early. With the smoother's posterior the
+    # dropout's floor is about a third of that, and every boundary is within 50 ms.
+    _, result, truth_ns = _processed(237)
+    before = _match(_segment_as_the_cli(result, smoother=None), truth_ns).reshape(-1, 2)
+    assert before[10, 1] > 500.0
+    errors = _match(_segment_as_the_cli(result), truth_ns).reshape(-1, 2)
     assert errors.max() < 50.0
