@@ -124,6 +124,41 @@ def weak_prior_cov(d: int) -> FloatArray:
     return np.diag([1.0, 100.0, 1e4][:d])
 
 
+def smoothed_covariances(
+    times_s: FloatArray, var_m2: FloatArray, *, model: MotionModel | str, process_noise: float
+) -> FloatArray:
+    """Posterior covariances of the RTS smoother over chains measured in position only.
+
+    Parameters
+    ----------
+    times_s : ndarray of shape (n,)
+        Increasing times, seconds.
+    var_m2 : ndarray of shape (n, m)
+        Each of ``m`` chains' per-coordinate measurement variance at each time; ``inf``
+        = none.
+    model, process_noise
+        See the module docstring.
+
+    Returns
+    -------
+    ndarray of shape (n, m, d, d)
+        The covariances of :func:`rts_smooth` after :func:`kalman_filter` from the weak
+        prior (:func:`weak_prior_cov`), which do not depend on the measurements' values
+        (compiled: 21 ms where those two take 0.9 s, for four chains over 10 minutes at
+        30 Hz).
+    """
+    from ._covariance_kernels import smoothed_covariances as kernel
+
+    t = np.asarray(times_s, float)
+    dt = np.diff(t, prepend=t[0])
+    return kernel(
+        transition_matrices(dt, model),
+        process_covariances(dt, model, process_noise),
+        np.ascontiguousarray(var_m2, dtype=np.float64),
+        weak_prior_cov(state_dim(model)),
+    )
+
+
 def gate_threshold(probability: float, dof: int = 3) -> float:
     """Chi-square threshold: a squared Mahalanobis distance above it is an outlier (cached:
     scipy's ``chi2.ppf`` takes 1.5 ms a call, once per smoothing of a session).

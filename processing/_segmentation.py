@@ -186,7 +186,7 @@ from ..configs import DatasetConfig, ProcessingConfig
 from ._arm_joints import ArmJointAngles, checked_joints_and_frames
 from ._errors import ProcessingError
 from ._fusion import FUSED_POINTS, LEAP_POINT_SIGMA_FACTOR, kinect_sigma_m
-from ._kalman import kalman_filter, rts_smooth, state_dim, weak_prior_cov
+from ._kalman import smoothed_covariances
 from ._pipeline import JointFlag
 
 __all__ = [
@@ -700,7 +700,7 @@ def _floor_sigma_m(
 
     The smoother (``smoother.kalman_model``, ``process_noise``) gives the TCP's velocity
     a posterior standard deviation from the frames' ``σ`` around it
-    (:func:`~armcap.processing.rts_smooth`, one coordinate). That of a noisy frame
+    (:func:`~armcap.processing._kalman.smoothed_covariances`, one coordinate). That of a noisy frame
     between less noisy ones is below what it would be were every frame as noisy as it:
     the ratio of the two (at most 1) scales its ``σ``. A long stretch of one noise keeps
     its ``σ`` (the ratio 1, the session's ends and gaps alike in both chains); a 0.23 s
@@ -714,21 +714,13 @@ def _floor_sigma_m(
     levels = np.unique(sigma_m[ok])
     if levels.size > _FLOOR_LEVELS:
         levels = np.geomspace(levels[0], levels[-1], _FLOOR_LEVELS)
-    n, chains = times_ns.size, 1 + levels.size
+    n = times_ns.size
     var_m2 = np.where(ok[:, None], np.column_stack([sigma_m, np.tile(levels, (n, 1))]) ** 2, np.inf)
     t_s = (times_ns - times_ns[0]) / 1e9
-    model, q = smoother.kalman_model, smoother.process_noise
-    d = state_dim(model)
-    filtered = kalman_filter(
-        t_s,
-        np.zeros((n, chains, 3)),
-        var_m2,
-        model=model,
-        process_noise=q,
-        x0=np.zeros((chains, 3, d)),
-        p0=weak_prior_cov(d),
+    covariances = smoothed_covariances(
+        t_s, var_m2, model=smoother.kalman_model, process_noise=smoother.process_noise
     )
-    velocity_sd = np.sqrt(rts_smooth(t_s, filtered, model=model, process_noise=q)[1][:, :, 1, 1])
+    velocity_sd = np.sqrt(covariances[:, :, 1, 1])
     # the velocity noise were every frame as noisy as this one: the levels' chains,
     # interpolated in log-log between the two levels around its σ (exact at a level)
     if levels.size == 1:

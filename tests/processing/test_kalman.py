@@ -324,3 +324,32 @@ def test_window_rounds_keep_the_windows_they_solved_already(
     for a, b in zip(fast.gated, every.gated, strict=True):
         np.testing.assert_array_equal(a, b)
     assert np.count_nonzero(fast.gated[0]) > 20
+
+
+@pytest.mark.parametrize(
+    ("model", "q"), [("constant_acceleration", 50.0), ("constant_velocity", 2.0)]
+)
+def test_compiled_smoothed_covariances_equal_rts_smooth(model: str, q: float) -> None:
+    # the compiled covariance-only smoother against kalman_filter + rts_smooth: irregular
+    # times, frames without a measurement (inf) and chains of different noise
+    from armcap.processing._kalman import smoothed_covariances, weak_prior_cov
+
+    rng = np.random.default_rng(5)
+    n, m = 200, 3
+    t = np.cumsum(rng.uniform(0.01, 0.05, n))
+    var = rng.uniform(1e-6, 1e-3, (n, m))
+    var[rng.random((n, m)) < 0.2] = np.inf
+    d = state_dim(model)
+    filtered = kalman_filter(
+        t,
+        np.zeros((n, m, 3)),
+        var,
+        model=model,
+        process_noise=q,
+        x0=np.zeros((m, 3, d)),
+        p0=weak_prior_cov(d),
+    )
+    _, expected = rts_smooth(t, filtered, model=model, process_noise=q)
+    got = smoothed_covariances(t, var, model=model, process_noise=q)
+    np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-12)
+    assert np.all(np.diff(got[:, 0, 0, 0])[:5] != 0)  # not a constant: the chains differ
