@@ -155,6 +155,10 @@ beyond 50 ms; 96-191: 24 and 3 missed), boundaries next to a gap of the TCP may 
 (96-191: 22 and 2 before), a dropped run bounds its neighbours' boundaries by its fitted
 extent (96-191: 18 before; 0-95: 5), and the speed's noise floor cuts a motion that the
 Kinect-only pause's noise carried on (96-191: 16 before; 9 and 1 missed after it).
+Then (2026-12-13, all five sets seen before) the floor's ``σ`` lowered where less noisy
+frames steady the smoother (``smoother``): seed 237's reach end, 0.73 s early in a Leap
+dropout, is 14 ms off; 0-95 / 96-191 / 192-287 stay at 3 / 7 / 9 beyond 50 ms, the
+10-minute seeds 0-7 20 (18) and 8-15 9 (11).
 What the data allow (``tests/benchmarks/bench_segmentation_bound.py``, the Cramér-Rao
 bound from both sensors' raw samples under the generator's noise): a median standard
 deviation of about 1.2 ms per boundary, 2.5 ms where only the Kinect saw the hand, and

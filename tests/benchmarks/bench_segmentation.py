@@ -383,6 +383,22 @@ run that lies inside this motion's fit where its standard error is at most 0.1 s
 8 / 18 / 10, but the 8 mm swing test's first reach, whose fit the swing dragged 0.97 s
 beyond its data, then ended 1.17 s late (a unit test: 300 ms); without the standard
 error's condition also seed 0's reaches 152-153 of the 10-minute set (19).
+
+Seed 237's dropout, fixed at the smoother's depth (2026-12-13, ``segment_motions``'
+``smoother``): a frame's sigma for the noise floor is its own times the ratio of the
+smoothed velocity's posterior standard deviation (the smoother's model and process noise,
+one coordinate, from the frames' sigma) to that of a chain of frames all as noisy as it.
+The dropout's 75 mm frames get 0.30-0.40 of it; a long stretch of one noise keeps its
+own. The model is conservative: on the 10-minute seeds 0-15, the processed TCP's velocity
+error in Kinect frames whose ratio is 0.3-0.5 has 0.22 of the RMS of those whose ratio is
+about 1 (0.5-0.7: 0.36). Seed 237's reach 10 now ends 14 ms early (its session's worst
+boundary: 14 ms); beyond 50 ms: 0-95 3, 96-191 7, 192-287 9 (the dropout's fixed, seed
+264's reach 11 end now 68 ms), the 10-minute 0-7 20 (18) and 8-15 9 (11): other Kinect
+frames near Leap ones get a lower floor too, and the Kinect-only boundaries around 50 ms
+move both ways. 192-287: |z| > 3 for 0.48 % (0.52), worst 176 ms (729). Tried with it and
+dropped: the joint fit kept only up to a reduced chi-square of 5 (seed 3's reach 78 of
+the 10-minute set: joint fit 66 ms late at 5.8, the points' 17 ms): 4 / 8 / 8 on the 30 s
+sets; 3: 6 / 11 / 10.
 """
 
 from __future__ import annotations

@@ -1323,7 +1323,8 @@ def test_a_leap_dropout_inside_a_reach_does_not_end_it() -> None:
     # Seed 237's reach 10 (23.26-25.22 s, Leap-seen) has a 0.23 s Leap dropout of Inferred
     # Kinect hands (sigma 75 mm): the noise floor there, 2 sigma per second, stood above
     # the reach's speed and cut its end 0.73 s early. With the smoother's posterior the
-    # dropout's floor is about a third of that, and every boundary is within 50 ms.
+    # dropout's floor is about a third of that, and every boundary is within 50 ms (14 ms
+    # measured).
     _, result, truth_ns = _processed(237)
     before = _match(_segment_as_the_cli(result, smoother=None), truth_ns).reshape(-1, 2)
     assert before[10, 1] > 500.0
