@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._cli import UsageError, add_common_args, config_from_args, non_negative_float, run_files
+
+if TYPE_CHECKING:
+    from .configs import ProcessingConfig
 
 COMMANDS = (
     "info",
@@ -444,6 +447,32 @@ def run_segment(args: argparse.Namespace) -> int:
     )
 
 
+def _processing_config_of(reader: Any, fallback: ProcessingConfig) -> tuple[ProcessingConfig, str]:
+    """The processing config a processed file was made with (its ``armcap.processing``
+    record's ``config_toml``), whose noises and smoother the segmentation's weights and
+    noise floor take, and what the ``source`` line says of it; ``fallback`` (the
+    ``[processing]`` config) where the file has no record or one this version cannot
+    read, and the line says why."""
+    import tomllib
+
+    from .configs import ConfigError, ProcessingConfig, config_from_mapping
+    from .processing import METADATA_PROCESSING
+
+    text = reader.metadata.get(METADATA_PROCESSING, {}).get("config_toml", "")
+    if not text:
+        return fallback, "the noise model of the [processing] config: the file has no record"
+    try:
+        data = tomllib.loads(text).get("processing", {})
+        return config_from_mapping(ProcessingConfig, data, prefix="processing"), (
+            "the noise model the file was processed with"
+        )
+    except (tomllib.TOMLDecodeError, ConfigError) as exc:
+        return fallback, (
+            "the noise model of the [processing] config: the file's "
+            f"'{METADATA_PROCESSING}' config is unreadable ({exc})"
+        )
+
+
 def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> dict[str, Any]:
     """Segment one file, print its segments (unless ``--json``) and return them as the
     JSON row of the command."""
@@ -493,11 +522,11 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             source = f"{TOPIC_TCP} (TCP in the body frame)"
             if TOPIC_FUSED_JOINTS in reader.info.topics:
                 arm = reader.session.get("arm", "right")
+                smoother, noise_model = _processing_config_of(reader, full_config.processing)
                 sigma_m, leap, points, points_sigma, shoulder = _fused_at_tcp_times(
-                    reader, times, arm, full_config.processing
+                    reader, times, arm, smoother
                 )
-                smoother = full_config.processing  # the noise floor's, as it smoothed
-                source += ", weighted by the Leap flags of /fused/joints"
+                source += f", weighted by the Leap flags of /fused/joints ({noise_model})"
                 if points is not None:
                     joint_fit = {
                         "extra_positions_m": np.concatenate(

@@ -641,6 +641,67 @@ def test_dataset_segment_weighs_the_tcp_by_the_fused_joint_flags(
     assert [(s["start_ns"], s["end_ns"]) for s in data["segments"]] == points_fit
 
 
+def test_dataset_segment_takes_the_noise_model_the_file_was_processed_with(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A file processed with its own [processing] config: the segmentation's frame noises
+    # and its noise floor's smoother are that config's (the file's armcap.processing
+    # record), not the command's defaults.
+    import json
+
+    import armcap.processing
+    from armcap._cli import main
+    from armcap.capture import record_session
+    from armcap.configs import CaptureConfig
+    from armcap.processing import process_file
+
+    session = generate_session(SyntheticConfig(duration_s=12.0, seed=4))
+    raw, out = tmp_path / "raw.mcap", tmp_path / "processed.mcap"
+    record_session(
+        [session.kinect_source(), session.leap_source()], raw, config=CaptureConfig(fsync=False)
+    )
+    custom = ProcessingConfig(leap_sigma_m=0.003, process_noise=20.0)
+    process_file(raw, out, leap2kinect=session.truth.leap2kinect, config=custom, fsync=False)
+    seen: list[object] = []
+    segment = armcap.processing.segment_motions
+
+    def spy(*args: object, **kwargs: object) -> tuple[MotionSegment, ...]:
+        seen.append(kwargs["smoother"])
+        seen.append(kwargs["sigma_m"])
+        return segment(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(armcap.processing, "segment_motions", spy)
+    assert main(["dataset", "segment", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert "(the noise model the file was processed with)" in data["source"]
+    assert seen[0] == custom
+    sigma = np.asarray(seen[1])
+    assert np.isclose(np.nanmin(sigma), custom.leap_sigma_m)  # the Leap-seen frames'
+
+
+def test_segment_noise_model_falls_back_to_the_config_and_says_why() -> None:
+    from types import SimpleNamespace
+
+    from armcap._cli_dataset import _processing_config_of
+    from armcap.processing import METADATA_PROCESSING
+
+    fallback = ProcessingConfig(process_noise=7.0)
+
+    def of(record: dict[str, str] | None) -> tuple[ProcessingConfig, str]:
+        reader = SimpleNamespace(metadata={} if record is None else {METADATA_PROCESSING: record})
+        return _processing_config_of(reader, fallback)
+
+    cfg, why = of(None)
+    assert cfg is fallback and why.endswith("the file has no record")
+    cfg, why = of({"config_toml": "[processing]\nprocess_noise = 3.0\n"})
+    assert cfg == ProcessingConfig(process_noise=3.0)
+    cfg, why = of({"config_toml": "[processing]\nfuture_key = 1\n"})
+    assert cfg is fallback
+    assert "'armcap.processing' config is unreadable" in why and "future_key" in why
+    cfg, why = of({"config_toml": "[processing\n"})
+    assert cfg is fallback and "unreadable" in why
+
+
 def test_dataset_segment_without_joint_angles_says_why_and_keeps_the_points_fit(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
