@@ -37,18 +37,6 @@ def _product(a: FloatArray, b: FloatArray, out: FloatArray) -> None:  # pragma: 
 
 
 @_jit
-def _product_t(a: FloatArray, b: FloatArray, out: FloatArray) -> None:  # pragma: no cover
-    """``out = a @ b.T`` for small square matrices, without allocating."""
-    d = a.shape[0]
-    for i in range(d):
-        for j in range(d):
-            acc = 0.0
-            for k in range(d):
-                acc += a[i, k] * b[j, k]
-            out[i, j] = acc
-
-
-@_jit
 def _solve_spd(a: FloatArray, b: FloatArray, work: FloatArray) -> None:  # pragma: no cover
     """``b = a⁻¹ b`` in place for a small symmetric positive definite ``a`` (Cholesky
     into ``work``)."""
@@ -88,6 +76,7 @@ def smoothed_covariances(
     """
     n, m = var_m2.shape
     d = p0.shape[0]
+    ft = np.ascontiguousarray(f.transpose(0, 2, 1))
     predicted = np.empty((n, m, d, d))
     smoothed = np.empty((n, m, d, d))  # the filter's updated ones, then smoothed in place
     fp = np.empty((d, d))
@@ -100,7 +89,7 @@ def smoothed_covariances(
         for k in range(n):
             if k > 0:  # predict: F P Fᵀ + Q
                 _product(f[k], smoothed[k - 1, c], fp)
-                _product_t(fp, f[k], predicted[k, c])
+                _product(fp, ft[k], predicted[k, c])
                 for i in range(d):
                     for j in range(d):
                         predicted[k, c, i, j] += q[k, i, j]
