@@ -5,8 +5,9 @@ Rauch–Tung–Striebel smoother, not its means, for a few chains of one coordin
 (a frame's measurement variance per chain, ``inf`` where none): the forward filter's
 predicted and updated covariances, then the backward pass. The numpy
 :func:`~armcap.processing.kalman_filter` and :func:`~armcap.processing.rts_smooth` take
-0.9 s for four chains over 10 minutes at 30 Hz (a Python loop over the frames, the
-means carried along); this kernel 21 ms (best of 5, one CPU of a shared machine), its
+769 ms of CPU for four chains over 10 minutes at 30 Hz (a Python loop over the frames,
+the means carried along); this kernel 21.8 ms, 35 times less
+(``tests/benchmarks/bench_covariances.py``, best of 5, one CPU of a shared machine), its
 small products and the Cholesky solve of the backward gain written out so that nothing
 is allocated per frame (numpy's ``@`` and ``inv`` inside the kernel: 274 ms).
 """

@@ -144,8 +144,8 @@ def smoothed_covariances(
     ndarray of shape (n, m, d, d)
         The covariances of :func:`rts_smooth` after :func:`kalman_filter` from the weak
         prior (:func:`weak_prior_cov`), which do not depend on the measurements' values
-        (compiled: 21 ms where those two take 0.9 s, for four chains over 10 minutes at
-        30 Hz).
+        (compiled: 21.8 ms of CPU where those two take 769 ms, for four chains over 10
+        minutes at 30 Hz; ``tests/benchmarks/bench_covariances.py``).
     """
     from ._covariance_kernels import smoothed_covariances as kernel
 
