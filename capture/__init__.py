@@ -75,6 +75,7 @@ from ._synthetic import (
     SyntheticLeapSource,
     SyntheticSession,
     generate_session,
+    kinect_noise_sigma_m,
 )
 from ._synthetic_board import (
     BoardView,
@@ -99,6 +100,7 @@ __all__ = [
     "continuous_quaternions",
     "dh_forward_kinematics",
     "generate_session",
+    "kinect_noise_sigma_m",
     "hand_points_m",
     "human_arm_base2body",
     "human_arm_dh",

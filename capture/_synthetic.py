@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ..configs import CalibrationConfig, SyntheticConfig
+from ..configs import CalibrationConfig, KinectSimConfig, SyntheticConfig
 from ..datasets._skeleton import KINECT_N_JOINTS, KinectJoint, TrackingState
 from ._arm import NATURAL_POSE_RAD
 from ._frame import KinectBody, KinectFrame, LeapFrame, LeapHand
@@ -43,6 +43,7 @@ __all__ = [
     "SyntheticLeapSource",
     "SyntheticSession",
     "generate_session",
+    "kinect_noise_sigma_m",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -80,6 +81,14 @@ for _j, _f in {
     "FootRight": 0.55,
 }.items():
     _NOISE_FACTOR[KinectJoint[_j]] = _f
+
+
+def kinect_noise_sigma_m(kinect: KinectSimConfig) -> FloatArray:
+    """Each Kinect joint's noise standard deviation (25,) in the synthetic world while
+    Tracked, metres (per coordinate): from ``noise_spine_m`` at the spine to
+    ``noise_hand_m`` at the hand tip along the kinematic chain."""
+    return kinect.noise_spine_m + (kinect.noise_hand_m - kinect.noise_spine_m) * _NOISE_FACTOR
+
 
 _OCCLUDABLE = np.array(
     [
@@ -493,7 +502,7 @@ def _kinect_stream(
     positions = transform_points(world2kinect, truth["joints_m"])
     state = np.full((n, KINECT_N_JOINTS), TrackingState.Tracked, dtype=np.uint8)
 
-    sigma = k.noise_spine_m + (k.noise_hand_m - k.noise_spine_m) * _NOISE_FACTOR
+    sigma = kinect_noise_sigma_m(k)
     noise = rng.normal(0.0, 1.0, (n, KINECT_N_JOINTS, 3)) * sigma[None, :, None]
 
     # occlusion bursts of the right hand: Inferred, noisier and biased; sometimes lost

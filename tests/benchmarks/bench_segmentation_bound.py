@@ -39,10 +39,9 @@ from collections.abc import Iterable
 
 import numpy as np
 import numpy.typing as npt
-from armcap.capture import KinectJoint, generate_session
-from armcap.capture._synthetic import _NOISE_FACTOR
+from armcap.capture import KinectJoint, generate_session, kinect_noise_sigma_m
 from armcap.capture._synthetic_motion import ReachPlan, SubjectMotion
-from armcap.configs import DatasetConfig, SyntheticConfig
+from armcap.configs import DatasetConfig, ProcessingConfig, SyntheticConfig
 from armcap.processing import MotionSegment, boundary_leap_fractions, segment_motions
 from bench_segmentation import errors_ms, processed
 from scipy.special import erfc
@@ -144,8 +143,7 @@ def boundary_bound_s(seed: int, duration_s: float = 30.0, *, leap: bool = True) 
     nl = leap_t.size
 
     # Kinect: white, per joint; twice as noisy while Inferred; nothing while NotTracked
-    k = config.kinect
-    sigma = k.noise_spine_m + (k.noise_hand_m - k.noise_spine_m) * _NOISE_FACTOR[_KINECT_ARM]
+    sigma = kinect_noise_sigma_m(config.kinect)[_KINECT_ARM]
     state = np.asarray(session.kinect.tracking_state)[:, _KINECT_ARM]
     weight = np.where(state == 2, 1.0, np.where(state == 1, 0.25, 0.0)) / sigma**2  # (nk, 5)
     info = np.einsum("nkcp,nk,nkcq->pq", j_kinect, weight, j_kinect)
@@ -190,6 +188,7 @@ def run_seed(seed: int) -> tuple[FloatArray, FloatArray, FloatArray]:
         arm_joints=angles,
         elbow_index=0,
         turn_quat_wxyz=turn,
+        smoother=ProcessingConfig(),
     )
     err, _, _ = errors_ms(found, truth_ns)
     true_segments = [
