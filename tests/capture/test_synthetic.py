@@ -17,6 +17,7 @@ from armcap.capture import (
     dh_forward_kinematics,
     generate_session,
     human_arm_dh,
+    kinect_noise_sigma_m,
 )
 from armcap.capture._arm import HAND_POINTS
 from armcap.configs import SyntheticConfig
@@ -343,3 +344,26 @@ def test_board_views_use_the_sessions_true_leap2kinect() -> None:
         assert view.leap_image.shape == (480, 640)
     again = generate_session(SyntheticConfig(duration_s=2.0, seed=2)).board_views(n_views=3)
     np.testing.assert_array_equal(views[0].kinect_image, again[0].kinect_image)
+
+
+def test_kinect_noise_sigma_m_is_the_noise_the_generator_draws() -> None:
+    # the per-joint noise the generator draws: noise_spine_m at the spine, noise_hand_m
+    # at the hand tip, the elbow 0.4 of the way; and the Tracked samples of a still
+    # subject's SpineBase and HandTipRight scatter about the truth by those amounts
+    from armcap.configs import KinectSimConfig
+
+    kinect = KinectSimConfig(noise_spine_m=0.004, noise_hand_m=0.03)
+    sigma = kinect_noise_sigma_m(kinect)
+    assert sigma[KinectJoint.SpineBase] == pytest.approx(0.004)
+    assert sigma[KinectJoint.HandTipRight] == pytest.approx(0.03)
+    assert sigma[KinectJoint.ElbowLeft] == pytest.approx(0.004 + 0.4 * 0.026)
+    session = generate_session(SyntheticConfig(duration_s=20.0, seed=1, kinect=kinect))
+    truth = session.truth
+    true_m = truth.motion.evaluate(truth.kinect_t_s)["joints_m"]
+    measured_m = np.asarray(session.kinect.positions_m)
+    kinect2world = truth.kinect2world
+    world_m = measured_m @ kinect2world[:3, :3].T + kinect2world[:3, 3]
+    tracked = np.asarray(session.kinect.tracking_state) == TrackingState.Tracked
+    j = int(KinectJoint.SpineBase)
+    rms = np.sqrt(np.mean((world_m[tracked[:, j], j] - true_m[tracked[:, j], j]) ** 2))
+    assert rms == pytest.approx(0.004, rel=0.1)
