@@ -117,7 +117,6 @@ def process_covariances(
     return q * process_noise
 
 
-@functools.lru_cache(maxsize=64)
 def weak_prior_cov(d: int) -> FloatArray:
     """The smoother's default prior covariance at a chain's start (``d`` states): 1 m,
     10 m/s and 100 m/s² standard deviations."""
@@ -159,6 +158,7 @@ def smoothed_covariances(
     )
 
 
+@functools.lru_cache(maxsize=64)
 def gate_threshold(probability: float, dof: int = 3) -> float:
     """Chi-square threshold: a squared Mahalanobis distance above it is an outlier (cached:
     scipy's ``chi2.ppf`` takes 1.5 ms a call, once per smoothing of a session).

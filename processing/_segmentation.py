@@ -704,13 +704,14 @@ def _floor_sigma_m(
 
     The smoother (``smoother.kalman_model``, ``process_noise``) gives the TCP's velocity
     a posterior standard deviation from the frames' ``σ`` around it
-    (:func:`~armcap.processing._kalman.smoothed_covariances`, one coordinate). That of a noisy frame
-    between less noisy ones is below what it would be were every frame as noisy as it:
-    the ratio of the two (at most 1) scales its ``σ``. A long stretch of one noise keeps
-    its ``σ`` (the ratio 1, the session's ends and gaps alike in both chains); a 0.23 s
-    Leap dropout of Inferred Kinect frames (``σ`` 75 mm) inside a Leap-seen reach gets
-    about a third of it (synthetic seed 237's reach 10: the floor at 2 ``σ``/s, 0.15 m/s,
-    stood above the reach's 0.11 m/s there and cut its end 0.73 s early).
+    (:func:`~armcap.processing._kalman.smoothed_covariances`, one coordinate). That of a
+    noisy frame between less noisy ones is below what it would be were every frame as
+    noisy as it: the ratio of the two (at most 1) scales its ``σ``. A long stretch of one
+    noise keeps its ``σ`` (the ratio 1, the session's ends and gaps alike in both
+    chains); a 0.23 s Leap dropout of Inferred Kinect frames (``σ`` 75 mm) inside a
+    Leap-seen reach gets about a third of it (synthetic seed 237's reach 10: the floor at
+    2 ``σ``/s, 0.15 m/s, stood above the reach's 0.11 m/s there and cut its end 0.73 s
+    early).
     """
     ok = valid & np.isfinite(sigma_m)
     if not ok.any():
