@@ -353,3 +353,16 @@ def test_compiled_smoothed_covariances_equal_rts_smooth(model: str, q: float) ->
     got = smoothed_covariances(t, var, model=model, process_noise=q)
     np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-12)
     assert np.all(np.diff(got[:, 0, 0, 0])[:5] != 0)  # not a constant: the chains differ
+
+
+def test_gate_threshold_is_cached_and_the_weak_prior_is_fresh() -> None:
+    # scipy's chi-square quantile costs 1.5 ms a call: the threshold is computed once per
+    # (probability, dof); the prior covariance is a new array each time (callers may
+    # write to theirs)
+    from armcap.processing._kalman import weak_prior_cov
+
+    hits = gate_threshold.cache_info().hits
+    assert gate_threshold(0.987, 3) == gate_threshold(0.987, 3)
+    assert gate_threshold.cache_info().hits == hits + 1
+    assert weak_prior_cov(3) is not weak_prior_cov(3)
+    np.testing.assert_array_equal(weak_prior_cov(2), np.diag([1.0, 100.0]))
