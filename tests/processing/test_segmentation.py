@@ -1364,7 +1364,9 @@ def test_noise_floor_sigma_shrinks_where_the_smoother_has_less_noisy_neighbours(
 
 def test_noise_floor_sigma_interpolates_between_levels_of_a_continuous_noise() -> None:
     # More distinct sigmas than chains: a frame between two levels gets its "as noisy
-    # everywhere" velocity SD by log-log interpolation, within 1 % of the exact chain's.
+    # everywhere" velocity SD by log-log interpolation, within 0.1 % of the exact chain's
+    # (2e-8 measured: the continuous-time power law; the nearest level's, 31.6 mm, would
+    # be 2.5 % off).
     cfg = ProcessingConfig()
     rng = np.random.default_rng(3)
     t_ns = np.arange(400) * 33_333_333
@@ -1377,7 +1379,8 @@ def test_noise_floor_sigma_interpolates_between_levels_of_a_continuous_noise() -
         _velocity_sd_filterpy(t_s, sigma, cfg.process_noise)[200]
         / _velocity_sd_filterpy(t_s, np.full(400, 0.03), cfg.process_noise)[200]
     )
-    assert floor[200] / sigma[200] == pytest.approx(min(1.0, exact), rel=0.01)
+    assert exact < 0.95  # its neighbours do lower it
+    assert floor[200] / sigma[200] == pytest.approx(exact, rel=1e-3)
 
 
 def test_a_leap_dropout_inside_a_reach_does_not_end_it() -> None:
