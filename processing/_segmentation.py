@@ -122,7 +122,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    0.68 % (0.27): right in the bulk, heavier tails, most of all where only the Kinect saw
    the hand (133 boundaries: median |z| 0.74, |z| > 3 for 1.5 %, against 0.63 and 0.63 %
    where the Leap did; the Kinect hand's errors are slow biases). The model's own error is
-   not in it (noise-free data: 0).
+   not in it (noise-free data: 0). A boundary that a neighbour moved off its fit has that
+   move added in quadrature (8 of 7510 on seeds 0-287: seed 241's reach 5 end, 73 ms
+   early, ±29 ms before, ±100 now).
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
@@ -226,7 +228,8 @@ class MotionSegment:
         Straight-line TCP displacement from start to end.
     start_sigma_s, end_sigma_s : float
         Standard errors of ``start_ns`` and ``end_ns`` (seconds) from the refinement's
-        fit (the noise's part; step 5 of the module docstring); NaN where it was not
+        fit (the noise's part; step 5 of the module docstring), with the move in
+        quadrature where a neighbour moved the boundary off its fit; NaN where it was not
         refined.
     joint_space : bool
         Whether the boundaries (and standard errors) are the joint-space refinement's
@@ -1355,8 +1358,12 @@ def segment_motions(
                 same = _same_motion(fits[i + 1], start_s, end_s)
                 hi_fit = np.inf if same else max(hi_fit, fits[i + 1][0])
             prev_end = kept[-1][1] if kept else 0.0
+            fitted_s = start_s, end_s
             start_s = max(start_s, prev_end, lo_fit, 0.0)
             end_s = min(end_s, hi_fit, float(t_all_s[-1]))
+            # a boundary moved off its fit: the fit and its neighbour disagree by that much
+            sd0 = float(np.hypot(sd0, start_s - fitted_s[0]))
+            sd1 = float(np.hypot(sd1, end_s - fitted_s[1]))
             pause_s = config.segment_min_pause_s
             if end_s <= start_s or start_s - first_s < pause_s or last_s - end_s < pause_s:
                 continue

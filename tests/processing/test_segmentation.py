@@ -1394,3 +1394,18 @@ def test_a_leap_dropout_inside_a_reach_does_not_end_it() -> None:
     assert before[10, 1] > 500.0
     errors = _match(_segment_as_the_cli(result), truth_ns).reshape(-1, 2)
     assert errors.max() < 50.0
+
+
+def test_a_boundary_moved_off_its_fit_has_that_in_its_standard_error() -> None:
+    # Seed 241's reach 5 (Kinect-only end): its fit ended past where its neighbour bounds
+    # it, and the end was moved there, 73 ms early, with the fit's standard error, 29 ms
+    # (|z| 2.5). The move is the fit's disagreement with its neighbour: it is added to the
+    # standard error in quadrature (100 ms), and the error is within it.
+    _, result, truth_ns = _processed(241)
+    found = _segment_as_the_cli(result)
+    assert len(found) == len(truth_ns)
+    error_s = abs(found[5].end_ns - truth_ns[5, 1]) / 1e9
+    assert 0.05 < error_s < found[5].end_sigma_s
+    # a boundary left where its fit put it keeps the fit's: most of them
+    sigmas = np.array([(m.start_sigma_s, m.end_sigma_s) for m in found])
+    assert np.median(sigmas) < 0.02
