@@ -398,7 +398,17 @@ frames near Leap ones get a lower floor too, and the Kinect-only boundaries arou
 move both ways. 192-287: |z| > 3 for 0.48 % (0.52), worst 176 ms (729). Tried with it and
 dropped: the joint fit kept only up to a reduced chi-square of 5 (seed 3's reach 78 of
 the 10-minute set: joint fit 66 ms late at 5.8, the points' 17 ms): 4 / 8 / 8 on the 30 s
-sets; 3: 6 / 11 / 10.
+sets; 3: 6 / 11 / 10. Also dropped: the joint fit's standard-error limit
+(``segment_joint_max_sigma_s``) at 0.2 s, 3 / 8 / 10, or 0.05 s, 3 / 9 / 9.
+
+Standard errors of clipped boundaries (2026-12-13): a boundary that a neighbour moved off
+its fit kept the fit's standard error (the 10-minute seed 15's reach 234 start, 133 ms
+late, 9 ms). The move is now added in quadrature: 8 of the 7510 boundaries of seeds
+0-287 change (seed 241's reach 5 end, 73 ms early, 29 -> 100 ms; 266's reach 7, 164 ms,
+86 -> 129); none moves. Seeds 0-191: |z| > 3 for 0.66 % (0.68), the Kinect-only ones
+0.63 % (0.94), > 2 7.5 % (7.9); the 10-minute seeds 0-15, the failures' standard errors:
+seed 15's 132 ms, seed 11's reach 242 end (143 ms early) 21 -> 130 ms, seed 12's reach 35
+start (261 ms late) 52 -> 459 ms.
 """
 
 from __future__ import annotations
