@@ -642,8 +642,8 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     if kinect_only:
         print(
             f"  {kinect_only} of {2 * len(found)} boundaries lie where only the Kinect saw the "
-            "hand: their timing is less certain (synthetic sessions, seeds 192-287: 5 % of "
-            "such boundaries beyond 50 ms, 0.1 % of those the Leap saw)"
+            "hand: their timing is less certain (synthetic sessions, seeds 0-287: 3.8 % of "
+            "such boundaries beyond 50 ms, 0.03 % of those the Leap saw)"
         )
     refined = sum(m.joint_space for m in found)
     if "arm_joints" in joint_fit and refined < len(found):
