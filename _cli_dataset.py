@@ -496,6 +496,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         ProcessingError,
         arm_joint_angles,
         boundary_leap_fractions,
+        leap_turn_quat_wxyz,
         segment_motions,
         tcp_axis_points_m,
     )
@@ -536,8 +537,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
                             [points_sigma, np.repeat(sigma_m[:, None], 3, axis=1)], axis=1
                         ),
                         "elbow_index": 0,  # ARM_POINT_JOINTS: elbow, wrist, hand
-                        # the Kinect's hand orientation is too noisy to tell a turn
-                        "turn_quat_wxyz": np.where(leap[:, None], quat_wxyz, np.nan),
+                        "turn_quat_wxyz": leap_turn_quat_wxyz(quat_wxyz, leap),
                     }
                     source += (
                         ", boundaries fitted with its elbow, wrist and hand and the TCP's"

@@ -424,6 +424,21 @@ def tcp_leap_seen(joint_flags: npt.NDArray[np.uint8], *, arm: str) -> npt.NDArra
     return seen
 
 
+def leap_turn_quat_wxyz(tcp_quat_wxyz: FloatArray, leap_seen: npt.NDArray[np.bool_]) -> FloatArray:
+    """The TCP's orientation (n, 4) where the Leap saw the hand (``leap_seen``, from
+    :func:`tcp_leap_seen`), NaN elsewhere: the ``turn_quat_wxyz`` that
+    :func:`segment_motions` takes (the Kinect's hand orientation is too noisy to tell a
+    turn of the hand from its noise)."""
+    quat = np.asarray(tcp_quat_wxyz, dtype=np.float64)
+    seen = np.asarray(leap_seen, dtype=bool)
+    if quat.ndim != 2 or quat.shape[1] != 4 or seen.shape != quat.shape[:1]:
+        raise ProcessingError(
+            f"tcp_quat_wxyz {quat.shape} and leap_seen {seen.shape}: expected (n, 4) and (n,)"
+        )
+    out: FloatArray = np.where(seen[:, None], quat, np.nan)
+    return out
+
+
 #: Half-width of the window around a boundary that :func:`boundary_leap_fractions` looks at.
 BOUNDARY_WINDOW_S = 0.15
 

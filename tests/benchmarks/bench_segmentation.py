@@ -430,6 +430,7 @@ from armcap.processing import (
     arm_joint_angles,
     arm_points_in_body,
     boundary_leap_fractions,
+    leap_turn_quat_wxyz,
     process_session,
     segment_motions,
     shoulder_in_body,
@@ -509,7 +510,7 @@ def processed(
     )
     tcp = result.tcp2body[:, :3, 3]
     leap = tcp_leap_seen(result.joint_flags, arm=result.arm)
-    turn = np.where(leap[:, None], result.tcp_quat_wxyz, np.nan)  # as the CLI passes it
+    turn = leap_turn_quat_wxyz(result.tcp_quat_wxyz, leap)  # as the CLI passes it
     return times, tcp, truth_ns, true_tcp, sigma_m, extra, axes, true_arm, angles, leap, turn
 
 

@@ -18,6 +18,7 @@ from armcap.processing import (
     ProcessedSession,
     arm_joint_angles,
     arm_points_in_body,
+    leap_turn_quat_wxyz,
     process_session,
     segment_motions,
     shoulder_in_body,
@@ -585,7 +586,7 @@ def _segment_as_the_cli(
 def _turn_quat(result: ProcessedSession) -> FloatArray:
     """The TCP's orientation where the Leap saw the hand (NaN elsewhere), as the CLI's."""
     seen = tcp_leap_seen(result.joint_flags, arm=result.arm) & result.valid_tcp
-    return np.where(seen[:, None], result.tcp_quat_wxyz, np.nan)
+    return leap_turn_quat_wxyz(result.tcp_quat_wxyz, seen)
 
 
 def _processed_file(
@@ -918,6 +919,17 @@ def test_bad_extra_points_are_a_clear_error() -> None:
     sigma[4, 0] = -1.0
     with pytest.raises(ProcessingError, match=r"extra_sigma_m\[:, 0\]: frame 4 has a position"):
         segment_motions(t, p, config=CONFIG, extra_positions_m=extra, extra_sigma_m=sigma)
+
+
+def test_leap_turn_quat_is_the_tcp_orientation_where_the_leap_saw_the_hand() -> None:
+    quat = np.array([[1.0, 0, 0, 0], [0.0, 1, 0, 0], [0.0, 0, 1, 0]])
+    out = leap_turn_quat_wxyz(quat, np.array([True, False, True]))
+    np.testing.assert_array_equal(out[[0, 2]], quat[[0, 2]])
+    assert np.isnan(out[1]).all()
+    with pytest.raises(ProcessingError, match="leap_seen"):
+        leap_turn_quat_wxyz(quat, np.array([True, False]))
+    with pytest.raises(ProcessingError, match=r"\(n, 4\)"):
+        leap_turn_quat_wxyz(quat[:, :3], np.ones(3, dtype=bool))
 
 
 def test_tcp_axis_points_are_the_rotation_columns_times_the_lever() -> None:
