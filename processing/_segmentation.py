@@ -1272,24 +1272,35 @@ def segment_motions(
         path_prior = _bend_matrix(_PATH_DEGREE, order=3)
         path_prior_scale = config.segment_bend_change_prior
 
+    # Each run's first guess: where a minimum-jerk motion with its peak speed, at its
+    # speed at the detected start and end, would start and end (a slow motion's speed
+    # crosses the thresholds long after it started: a 37 mm reach in 1.9 s, 0.38 s).
+    peaks = [float(np.nanmax(speed[a : b + 1])) for a, b in merged]
+    extents = [
+        _min_jerk_extent(float(grid_s[a]), float(grid_s[b]), float(speed[a]), float(speed[b]), pk)
+        for (a, b), pk in zip(merged, peaks, strict=True)
+    ]
+
     def _fit_run(i: int) -> _RunFit:
         """Run ``i``'s refined start and end, peak speed, fit window, the bounds of its
         boundaries, their standard errors and whether they are the joint-space fit's."""
         a, b = merged[i]
-        peak = float(np.nanmax(speed[a : b + 1]))
-        # The first guess: where a minimum-jerk motion with this peak speed, at this
-        # speed at the detected start and end, would start and end (a slow motion's speed
-        # crosses the thresholds long after it started: a 37 mm reach in 1.9 s, 0.38 s).
-        start_s, end_s = _min_jerk_extent(
-            float(grid_s[a]), float(grid_s[b]), float(speed[a]), float(speed[b]), peak
-        )
-        # Fit window: the rest around the motion, up to the neighbouring motions.
+        peak = peaks[i]
+        start_s, end_s = extents[i]
+        # Fit window: the rest around the motion, up to the neighbouring motions: up to
+        # their first guesses where those leave this one's free (the true TCP of seed
+        # 290: the next reach's first 0.15 s, 0.4 mm of it before its speed crossed the
+        # threshold, held a slow reach's end 378 ms late).
         lo = start_s - window_s - 0.2
         hi = end_s + window_s + 0.2
         if i > 0:
             lo = max(lo, grid_s[merged[i - 1][1]])
+            if extents[i - 1][1] < start_s:
+                lo = max(lo, extents[i - 1][1])
         if i + 1 < len(merged):
             hi = min(hi, grid_s[merged[i + 1][0]])
+            if extents[i + 1][0] > end_s:
+                hi = min(hi, extents[i + 1][0])
         # A run that a gap of the TCP cut off (its speed NaN next to it) may start or end
         # inside the gap: the fitted boundary may then lie beyond the window, over the gap
         # up to the neighbouring run (the window's data stay: beyond the gap they may be

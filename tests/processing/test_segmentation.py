@@ -108,6 +108,21 @@ def test_true_tcp_of_synthetic_sessions_within_50_ms(seed: int) -> None:
     assert errors.max() < 50.0
 
 
+def test_the_next_reachs_slow_onset_does_not_hold_a_reach_end() -> None:
+    # Seed 290's true TCP: reach 3 (7.12-8.84 s, 27 mm, peak 35 mm/s) rests 0.42 s before
+    # the next reach, whose speed crosses the start threshold 0.15 s after it began (0.4 mm
+    # on). The fit window reached up to that crossing, and reach 3 ended 378 ms late; it
+    # now ends where the next reach's first guess starts.
+    times, tcp, truth = _truth_tcp(290, duration_s=30.0)
+    errors = _match(segment_motions(times, tcp, config=CONFIG), truth)
+    assert errors.max() < 5.0
+    before_next = times < truth[4, 0]  # the same data without the next reach
+    alone = segment_motions(times[before_next], tcp[before_next], config=CONFIG)
+    assert alone[3].end_ns == pytest.approx(
+        segment_motions(times, tcp, config=CONFIG)[3].end_ns, abs=2e6
+    )
+
+
 @pytest.mark.parametrize("order", [2, 3])
 def test_bend_matrix_is_the_integral_of_the_squared_derivative(order: int) -> None:
     poly = np.polynomial.Polynomial(np.random.default_rng(order).normal(size=5))
