@@ -1359,7 +1359,9 @@ def segment_motions(
     # below the noise) still bounds its neighbours' fit windows in the second (its frames
     # are not at rest), but their boundaries only by its own fitted extent instead of its
     # run's (a 0.17 s noise blip before a Kinect-only reach, its run 0.1 s longer than
-    # its fit, held the reach's start 122 ms late).
+    # its fit, held the reach's start 122 ms late), and not a boundary better determined
+    # than its fit's facing one (seed 362: an Inferred hand's 6 cm excursion in the pause,
+    # fitted to end at ±36 ms, held the next reach's start, ±15 ms, 233 ms late).
     fits = [_fit_run(i) for i in range(len(merged))]
     gone: set[int] = set()  # the runs whose motions the first pass dropped
     out: list[MotionSegment] = []
@@ -1378,11 +1380,15 @@ def segment_motions(
             # it, and bounds nothing (seed 242: a Kinect-only reach's Leap-seen tail, its
             # run dropped, held the reach's end 0.30 s early).
             if i - 1 in gone:
-                same = _same_motion(fits[i - 1], start_s, end_s)
-                lo_fit = -np.inf if same else min(lo_fit, fits[i - 1][1])
+                free = _same_motion(fits[i - 1], start_s, end_s) or _better_determined(
+                    sd0, fits[i - 1][8]
+                )
+                lo_fit = -np.inf if free else min(lo_fit, fits[i - 1][1])
             if i + 1 in gone:
-                same = _same_motion(fits[i + 1], start_s, end_s)
-                hi_fit = np.inf if same else max(hi_fit, fits[i + 1][0])
+                free = _same_motion(fits[i + 1], start_s, end_s) or _better_determined(
+                    sd1, fits[i + 1][7]
+                )
+                hi_fit = np.inf if free else max(hi_fit, fits[i + 1][0])
             prev_end = kept[-1][1] if kept else 0.0
             fitted_s = start_s, end_s
             start_s = max(start_s, prev_end, lo_fit, 0.0)
@@ -1441,6 +1447,12 @@ def segment_motions(
             break
         gone = dropped
     return tuple(out)
+
+
+def _better_determined(sigma_s: float, dropped_sigma_s: float) -> bool:
+    """Whether a boundary (standard error ``sigma_s``) is better determined than the
+    facing boundary of a dropped neighbour's fit (NaN: not known, so not)."""
+    return bool(sigma_s < dropped_sigma_s)
 
 
 def _same_motion(fit: _RunFit, start_s: float, end_s: float) -> bool:

@@ -27,6 +27,7 @@ from armcap.processing import (
     tcp_sigma_m,
     tcp_speed_m_s,
 )
+from armcap.processing import _segmentation as segmentation
 from armcap.processing._errors import ProcessingError
 from armcap.processing._segmentation import _bend_matrix, _floor_sigma_m, _rest_noise_m2
 
@@ -1126,13 +1127,13 @@ def test_inferred_kinect_samples_weigh_less_as_the_smoother_weighs_them() -> Non
     # Seed 130: its first two reaches, Kinect only and Inferred around the first one's
     # end: with every sample weighed as Tracked one extra motion, and the segment over the
     # second reach 1.9 s off; with the confidence, one segment per reach, the second
-    # within 32 ms.
+    # within 32 ms. Since a dropped run no longer bounds a better determined boundary
+    # (below), the Tracked weighting finds one segment per reach here too (the second
+    # within 47 ms).
     _, result, truth_ns = _processed(130)
-    found = _segment_as_the_cli(result, config, confidence=False)
-    first = next(m for m in found if m.start_ns < truth_ns[1, 1] and m.end_ns > truth_ns[1, 0])
-    assert max(abs(first.start_ns - truth_ns[1, 0]), abs(first.end_ns - truth_ns[1, 1])) > 1e9
-    errors = _match(_segment_as_the_cli(result, config), truth_ns)
-    assert errors[2:4].max() < 50.0
+    for confidence in (False, True):
+        errors = _match(_segment_as_the_cli(result, config, confidence=confidence), truth_ns)
+        assert errors[2:4].max() < 50.0
 
 
 def test_a_reach_that_a_gap_of_the_tcp_cuts_off_is_found() -> None:
@@ -1168,6 +1169,18 @@ def test_a_dropped_noise_blip_does_not_hold_its_neighbours_boundaries() -> None:
     found = _segment_as_the_cli(result)
     assert len(found) == len(truth_ns)
     assert abs(found[5].start_ns - truth_ns[5, 0]) < 50e6
+
+
+def test_a_dropped_run_does_not_bound_a_better_determined_boundary() -> None:
+    # Seed 362's reach 7 (17.28-18.90 s): in the pause before it the Inferred Kinect hand
+    # swung 6 cm out and back (16.7-17.4 s, only the Kinect saw it); that run's motion was
+    # dropped as noise, but its fitted end (17.54 s, ±36 ms) still bounded the reach's
+    # start, fitted at 17.27 s (±15 ms): found 233 ms late (±248 ms). Every boundary of
+    # the session is now within 50 ms (14 ms measured).
+    _, result, truth_ns = _processed(362)
+    errors = _match(_segment_as_the_cli(result), truth_ns).reshape(-1, 2)
+    assert errors[7, 0] < 50.0
+    assert errors.max() < 50.0
 
 
 @pytest.mark.parametrize("seed", [119, 165, 187])
@@ -1423,16 +1436,26 @@ def test_a_leap_dropout_inside_a_reach_does_not_end_it() -> None:
     assert errors.max() < 50.0
 
 
-def test_a_boundary_moved_off_its_fit_has_that_in_its_standard_error() -> None:
-    # Seed 241's reach 5 (Kinect-only end): its fit ended past where its neighbour bounds
-    # it, and the end was moved there, 73 ms early, with the fit's standard error, 29 ms
-    # (|z| 2.5). The move is the fit's disagreement with its neighbour: it is added to the
-    # standard error in quadrature (100 ms), and the error is within it.
-    _, result, truth_ns = _processed(241)
-    found = _segment_as_the_cli(result)
-    assert len(found) == len(truth_ns)
-    error_s = abs(found[5].end_ns - truth_ns[5, 1]) / 1e9
-    assert 0.05 < error_s < found[5].end_sigma_s
-    # a boundary left where its fit put it keeps the fit's: most of them
-    sigmas = np.array([(m.start_sigma_s, m.end_sigma_s) for m in found])
-    assert np.median(sigmas) < 0.02
+def test_a_boundary_moved_off_its_fit_has_that_in_its_standard_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A boundary that its neighbour moves off its fit (motions may not overlap) has the move
+    # added to its standard error in quadrature: the fit and the neighbour disagree by that
+    # much. (Seed 241's reach 5 end was such a case, 73 ms early at ±29 ms, ±100 ms with the
+    # move, until a dropped run no longer bounded a better determined boundary; the
+    # 10-minute seed 0's reach 152 start still is: 231 ms late, ±279 -> ±487 ms.) Here the
+    # second reach's fit is made to start 0.3 s before the first one's end.
+    t, p = _min_jerk_track([(1.0, 2.2), (3.0, 4.5)])
+    refine = segmentation._refine
+
+    def overlapping(*args: object, **kwargs: object) -> tuple[float, float, float, float]:
+        start_s, end_s, sd0, sd1 = refine(*args, **kwargs)  # type: ignore[arg-type]
+        return (1.9, end_s, 0.01, sd1) if start_s > 2.5 else (start_s, end_s, sd0, sd1)
+
+    monkeypatch.setattr(segmentation, "_refine", overlapping)
+    first, second = segment_motions(t, p, config=CONFIG)
+    # moved from 1.9 s past the first one's end, to where the first's run ends
+    assert second.start_ns >= first.end_ns
+    move_s = (second.start_ns - t[0]) / 1e9 - 1.9
+    assert second.start_sigma_s == pytest.approx(np.hypot(0.01, move_s), rel=1e-6)
+    assert first.end_sigma_s == 0.0  # left where its (noise-free) fit put it
