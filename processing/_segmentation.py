@@ -33,7 +33,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    boundaries are then clipped again, a dropped neighbour bounding them by its fitted extent
    instead of its run's (its frames still bound their fit windows), and not at all where its
    own fit found the same motion (the two overlap by more than half of the longer: it is a
-   split-off part of it). A gap of the TCP (NaN speed) ends a run; a motion that starts or
+   split-off part of it) or where the boundary has a smaller standard error than its fit's
+   facing one (seed 362: an Inferred hand's swing in a pause held a reach's start 233 ms
+   late). A gap of the TCP (NaN speed) ends a run; a motion that starts or
    ends inside one keeps its fitted boundary there (up to the neighbouring run) and takes
    its rest position from the data on the gap's far side. The noise test is what keeps the
    occluded Kinect hand's centimetre swings in a pause the Leap did not see (the smoothed
@@ -45,7 +47,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    rest with zero velocity and acceleration, so its speed grows like ``(t - t0)²``). The
    first guess of each boundary is where a minimum-jerk motion with the detected peak
    speed and the speeds at the detected start and end would start and end (a 37 mm reach
-   in 1.9 s reaches the stop speed 0.38 s after its onset). Each
+   in 1.9 s reaches the stop speed 0.38 s after its onset). Each motion's fit window
+   reaches up to its neighbours' first guesses (the true TCP of seed 290: a next reach's
+   slow onset in the window held a slow reach's end 378 ms late). Each
    motion's start and end are re-estimated together as the ``(t0, t1)`` whose model
    "at rest, then ``p = g(m((t - t0) / (t1 - t0)))``, then at rest" best explains the
    *raw* positions around it; ``m`` is the minimum-jerk profile and ``g`` a quartic
@@ -123,8 +127,9 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    the hand (133 boundaries: median |z| 0.74, |z| > 3 for 1.5 %, against 0.63 and 0.63 %
    where the Leap did; the Kinect hand's errors are slow biases). The model's own error is
    not in it (noise-free data: 0). A boundary that a neighbour moved off its fit has that
-   move added in quadrature (8 of 7510 on seeds 0-287: seed 241's reach 5 end, 73 ms
-   early, ±29 ms before, ±100 now).
+   move added in quadrature (8 of 7510 on seeds 0-287 when it came: seed 241's reach 5
+   end, 73 ms early, ±29 ms before, ±100 with it; since a dropped run no longer bounds a
+   better determined boundary, none of seeds 0-383 moves by more than 10 ms).
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
