@@ -409,6 +409,29 @@ late, 9 ms). The move is now added in quadrature: 8 of the 7510 boundaries of se
 0.63 % (0.94), > 2 7.5 % (7.9); the 10-minute seeds 0-15, the failures' standard errors:
 seed 15's 132 ms, seed 11's reach 242 end (143 ms early) 21 -> 130 ms, seed 12's reach 35
 start (261 ms late) 52 -> 459 ms.
+
+Fresh seeds 288-383 (2026-12-13, at 825b40c): none missed or extra, 6 beyond 50 ms (5 of
+the 122 Kinect-only boundaries, 1 of the 2396 the Leap saw), worst 233 ms; and the true
+TCP's first boundary beyond 50 ms: seed 290's reach 3 end, 378 ms late. Two changes came
+of them. (1) A motion's fit window ends at the neighbouring runs' first guesses, not at
+their detected starts and ends (seed 290: the next reach's first 0.15 s, 0.4 mm, were in
+the window): the true TCP's 1 ms; the processed rows 3 / 7 / 9 / 7 on 0-95 / 96-191 /
+192-287 / 288-383 (seed 304's reach 7 start 47 -> 55 ms), the 10-minute 0-7 19 (20) and
+8-15 10 (9). (2) A dropped run does not bound a boundary with a smaller standard error
+than its fit's facing one (seed 362: an Inferred hand's 6 cm swing in a pause, fitted to
+end at +-36 ms, held the next reach's start, fitted at +-15 ms, 233 ms late): 3 / 7 / 8 /
+5, the 10-minute sets 19 and 10, and both unit tests of the rule it refines still hold
+(seed 187's blip, the 8 mm swing). Seeds 0-383 then: 20 of 570 Kinect-only boundaries
+beyond 50 ms, 3 of 9458 Leap-seen; of the 23, 10 carry a standard error above 50 ms (what
+``validate`` warns of), and 11 of the 10005 within 50 ms do. The Cramer-Rao bound
+(``bench_segmentation_bound.py``) of the Leap-seen failures is far below them: seed 61's
+reach 0 end 8.3 ms (138 measured), 294's reach 7 end 5.7 (65), 212's reach 4 end 2.8 (50);
+with the true angles plus only the slow part of the processed ones' error (Gaussian, 0.1
+s), seed 294's end is still 62 ms late, and no single input of the inverse kinematics
+(shoulder, elbow, wrist, hand, TCP position or orientation) taken from the truth brings it
+below 37 ms: the smoothed inputs' correlated errors, spread over all of them. The
+Kinect-only failures' bounds are mostly large (seed 350's reach 9 60 ms, 272's reach 3 80,
+130's reach 0 60).
 """
 
 from __future__ import annotations
