@@ -1175,8 +1175,8 @@ def test_a_dropped_run_does_not_bound_a_better_determined_boundary() -> None:
     # Seed 362's reach 7 (17.28-18.90 s): in the pause before it the Inferred Kinect hand
     # swung 6 cm out and back (16.7-17.4 s, only the Kinect saw it); that run's motion was
     # dropped as noise, but its fitted end (17.54 s, ±36 ms) still bounded the reach's
-    # start, fitted at 17.27 s (±15 ms): found 233 ms late (±248 ms). Every boundary of
-    # the session is now within 50 ms (14 ms measured).
+    # start, fitted at 17.27 s (±15 ms): found 233 ms late (±248 ms). Now 14 ms, and every
+    # boundary of the session within 50 ms (15 ms measured).
     _, result, truth_ns = _processed(362)
     errors = _match(_segment_as_the_cli(result), truth_ns).reshape(-1, 2)
     assert errors[7, 0] < 50.0
