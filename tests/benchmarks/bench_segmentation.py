@@ -431,7 +431,13 @@ s), seed 294's end is still 62 ms late, and no single input of the inverse kinem
 (shoulder, elbow, wrist, hand, TCP position or orientation) taken from the truth brings it
 below 37 ms: the smoothed inputs' correlated errors, spread over all of them. The
 Kinect-only failures' bounds are mostly large (seed 350's reach 9 60 ms, 272's reach 3 80,
-130's reach 0 60).
+130's reach 0 60); on seeds 288-383 the bound expects 0.8 Kinect-only boundaries beyond
+50 ms, against 4 measured (seed 304's reach 7 start: bound 3.6 ms, 55 measured; 350's
+reach 8 end: 8.7, 57). Tried and dropped: the fits on the raw Kinect arm joints where only
+the Kinect saw the hand (white noise in this world, where the smoothed ones' errors are
+slow) instead of the smoothed ones, seeds 288-383: the joint fit's angles from them 9
+beyond 50 ms (Kinect-only median 11.8 ms against 6.1), every input from them 21 and 5
+extra.
 """
 
 from __future__ import annotations
