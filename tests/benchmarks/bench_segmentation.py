@@ -437,7 +437,13 @@ reach 8 end: 8.7, 57). Tried and dropped: the fits on the raw Kinect arm joints 
 the Kinect saw the hand (white noise in this world, where the smoothed ones' errors are
 slow) instead of the smoothed ones, seeds 288-383: the joint fit's angles from them 9
 beyond 50 ms (Kinect-only median 11.8 ms against 6.1), every input from them 21 and 5
-extra.
+extra. Also dropped: the joint fit kept only where it agrees with the points fit (a
+Hausman test: each boundary's difference within 3, or 2, times the square root of the
+difference of their variances, at least 5 ms): 14 / 21 / 17 / 19 (k = 3), 14 / 29 / 21 /
+21 (k = 2) beyond 50 ms on 0-95 / 96-191 / 192-287 / 288-383, against 3 / 7 / 8 / 5 (the
+points fit is the biased one); the elbow's rescue at 1.5 times its noise instead of 2
+(the 10-minute seed 6's missed 9.6 cm Kinect-only reach moved the elbow 1.71 times it): 1
+extra motion on 192-287.
 """
 
 from __future__ import annotations
