@@ -144,8 +144,8 @@ Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions, s
 1248 reaches, 2496 boundaries; that file's docstring keeps how the method was chosen and
 everything that was tried): on the true TCP every reach and nothing else, worst boundary
 6.3 ms; on the processed session, fitted as ``armcap dataset segment`` does (steps 1-4),
-every reach and nothing else, median 3.1 ms, p90 10.5 ms, but 3 boundaries beyond 50 ms
-(worst 147 ms: the end of a session's first reach, whose start, 80 ms off, only the
+every reach and nothing else, median 3.1 ms, p90 10.6 ms, but 3 boundaries beyond 50 ms
+(worst 138 ms: the end of a session's first reach, whose start, 68 ms off, only the
 Kinect saw; one fit holds both ends, through ``a`` and ``b``): the 50 ms
 target is not met on processed data. Without step 4: median 6.4 ms, p90 19.5 ms, 17
 beyond 50 ms. Of the 3, 2 are among the 133 boundaries that only the Kinect saw (1-5 cm
