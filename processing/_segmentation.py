@@ -114,22 +114,27 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    them with its 17-38 % Inferred samples weighed as Tracked, whose noise then set the
    pauses' too); 260-920 for ``Ges01_wavehand.csv``, none).
 
-5. **Standard errors.** Each refined start and end gets one (``MotionSegment.start_sigma_s``,
-   ``end_sigma_s``): the covariance of ``(t0, t1)`` is ``2 σ² H⁻¹``, with ``H`` the Hessian
-   of the fit's final cost (central differences; the path solved for at every ``(t0, t1)``,
-   so this is the profile likelihood's curvature, the bend prior included) and ``σ²`` the
-   TCP's pause noise per coordinate times the frames that count as one sample
-   (``segment_noise_correlation_s``); after the joint-space refinement, the same of its cost
-   with the angles' pause noise and ``segment_joint_noise_correlation_s``. Measured on seeds
-   0-95 (2496 boundaries, the CLI's fit): median 5.1 ms; the errors over their standard
-   errors have median |z| 0.64 (0.67 a normal's), |z| > 2 for 4.0 % (4.6) and > 3 for
-   0.68 % (0.27): right in the bulk, heavier tails, most of all where only the Kinect saw
-   the hand (133 boundaries: median |z| 0.74, |z| > 3 for 1.5 %, against 0.63 and 0.63 %
-   where the Leap did; the Kinect hand's errors are slow biases). The model's own error is
-   not in it (noise-free data: 0). A boundary that a neighbour moved off its fit has that
-   move added in quadrature (8 of 7510 on seeds 0-287 when it came: seed 241's reach 5
-   end, 73 ms early, ±29 ms before, ±100 with it; since a dropped run no longer bounds a
-   better determined boundary, none of seeds 0-383 moves by more than 10 ms).
+5. **Standard errors.** Each refined start and end gets one
+   (``MotionSegment.start_sigma_s``, ``end_sigma_s``): the covariance of ``(t0, t1)`` is
+   ``2σ²H⁻¹``, with ``H`` the Hessian of the fit's final cost (central differences; the path
+   solved for at every ``(t0, t1)``, so this is the profile likelihood's curvature, the bend
+   prior included) and ``σ²`` the TCP's pause noise per coordinate times the frames that
+   count as one sample (``segment_noise_correlation_s``); after the joint-space refinement,
+   the same of its cost with the angles' pause noise and
+   ``segment_joint_noise_correlation_s``, both scaled by the root of the fit's reduced
+   chi-square where it is above 1 (the fit is worse than the pauses' noise explains: the
+   in-motion errors are larger, or the model is off; Birge's ratio). Measured on seeds 0-95
+   (2496 boundaries, the CLI's fit) before that scaling: median 5.1 ms; the errors over
+   their standard errors have median |z| 0.64 (0.67 a normal's), |z| > 2 for 3.9 % (4.6) and
+   |z| > 3 for 0.68 % (0.27): right in the bulk, heavier tails, most of all where only the
+   Kinect saw the hand (133 boundaries: median |z| 0.75, |z| > 3 for 2.3 %, against 0.63 and
+   0.59 % where the Leap did; the Kinect hand's errors are slow biases). With it: median 5.8
+   ms; |z| median 0.56, > 2 1.8 %, > 3 0.12 % (Kinect-only 0.61 and 0 %): conservative in
+   the bulk, the tails within a normal's. The model's own error is not in it (noise-free
+   data: 0). A boundary that a neighbour moved off its fit has that move added in quadrature
+   (8 of 7510 on seeds 0-287 when it came: seed 241's reach 5 end, 73 ms early, ±29 ms
+   before, ±100 with it; since a dropped run no longer bounds a better determined boundary,
+   none of seeds 0-383 moves by more than 10 ms).
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
@@ -233,7 +238,8 @@ class MotionSegment:
         Straight-line TCP displacement from start to end.
     start_sigma_s, end_sigma_s : float
         Standard errors of ``start_ns`` and ``end_ns`` (seconds) from the refinement's
-        fit (the noise's part; step 5 of the module docstring), with the move in
+        fit (the noise's part, the joint-space fit's scaled by the root of its reduced
+        chi-square where above 1; step 5 of the module docstring), with the move in
         quadrature where a neighbour moved the boundary off its fit; NaN where it was not
         refined.
     joint_space : bool
@@ -1357,7 +1363,11 @@ def segment_motions(
                     # boundaries are well determined
                     fits = chi2 <= config.segment_joint_max_chi2
                     if fits and max(jsd0, jsd1) <= config.segment_joint_max_sigma_s:
-                        start_s, end_s, sd0, sd1, joint_space = j0, j1, jsd0, jsd1, True
+                        # a fit worse than the pauses' noise explains: its standard
+                        # errors scaled by the square root of its reduced chi-square
+                        scale = float(np.sqrt(max(chi2, 1.0)))
+                        start_s, end_s, joint_space = j0, j1, True
+                        sd0, sd1 = jsd0 * scale, jsd1 * scale
         return start_s, end_s, peak, lo, hi, lo_fit, hi_fit, sd0, sd1, joint_space
 
     # Two passes over the fits: a run whose motion the first drops (too short, too small,

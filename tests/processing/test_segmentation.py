@@ -805,8 +805,10 @@ def test_boundary_standard_errors_match_the_errors_against_ground_truth() -> Non
     # fit's cost, the angles' noise in the pauses, frames correlated over
     # segment_joint_noise_correlation_s) against the boundaries' true errors, on processed
     # sessions fitted as the CLI fits. Measured on seeds 0-95 (2496 boundaries): median
-    # |z| 0.64 (0.67 for a normal), |z| > 2 4.2 % (4.6), |z| > 3 0.76 % (0.27): the tails
-    # are heavier than normal. These seeds: 0.59, 3.2 %, 0.6 % (1 of 158).
+    # |z| 0.64 (0.67 for a normal), |z| > 2 3.9 % (4.6), |z| > 3 0.68 % (0.27): the tails
+    # heavier than normal; since the joint fit's standard errors are scaled by the root of
+    # its reduced chi-square where above 1: 0.56, 1.8 %, 0.12 %, conservative in the bulk,
+    # the tails within a normal's. These seeds: 0.47, 3.2 %, 0.6 % (1 of 158), RMS 0.84.
     z: list[FloatArray] = []
     sigma_ms: list[FloatArray] = []
     for seed in range(6):
@@ -817,8 +819,8 @@ def test_boundary_standard_errors_match_the_errors_against_ground_truth() -> Non
         sigma_ms.append(1e3 * sigma_s.ravel())
     abs_z, sigmas = np.abs(np.concatenate(z)), np.concatenate(sigma_ms)
     assert np.all(np.isfinite(abs_z)) and abs_z.size > 150
-    assert 0.45 < np.median(abs_z) < 0.9
-    assert 0.8 < np.sqrt(np.mean(abs_z**2)) < 1.4
+    assert 0.4 < np.median(abs_z) < 0.9
+    assert 0.7 < np.sqrt(np.mean(abs_z**2)) < 1.4
     assert np.mean(abs_z > 3.0) < 0.03
     assert 3.0 < np.median(sigmas) < 10.0  # measured 5.1 ms on seeds 0-95 and on these
 
@@ -1019,6 +1021,36 @@ def test_joint_refinement_on_the_true_angles_is_near_exact() -> None:
     assert all(m.joint_space for m in found)
     joint = _match(found, truth)
     assert joint.max() < 3.0 and np.median(joint) < np.median(cartesian)
+
+
+def test_joint_fit_standard_errors_grow_with_its_reduced_chi_square(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A joint fit worse than the pauses' noise explains (reduced chi-square above 1) has
+    # its standard errors scaled by the chi-square's root; one at or below 1 keeps them.
+    times, tcp, _ = _truth_tcp(2)
+    angles = _true_angles(2)
+    refine = segmentation._refine_joints
+
+    def sigmas(chi2: float) -> tuple[FloatArray, FloatArray]:
+        def forced(*args: object, **kwargs: object) -> tuple[float, float, float, float, float]:
+            j0, j1, s0, s1, _ = refine(*args, **kwargs)  # type: ignore[arg-type]
+            return j0, j1, s0, s1, chi2
+
+        monkeypatch.setattr(segmentation, "_refine_joints", forced)
+        found = segment_motions(times, tcp, config=CONFIG, arm_joints=angles)
+        assert all(m.joint_space for m in found)
+        bounds = np.array([(m.start_ns, m.end_ns) for m in found], dtype=np.float64)
+        return bounds, np.array([(m.start_sigma_s, m.end_sigma_s) for m in found])
+
+    bounds_low, low = sigmas(0.5)
+    bounds_one, one = sigmas(1.0)
+    bounds_high, high = sigmas(4.0)
+    np.testing.assert_array_equal(bounds_low, bounds_high)  # the boundaries stay
+    np.testing.assert_array_equal(bounds_one, bounds_high)
+    np.testing.assert_array_equal(low, one)
+    np.testing.assert_allclose(high, 2.0 * one, rtol=1e-12)
+    assert np.all(one > 0)
 
 
 @pytest.mark.parametrize("seed", [65, 76])
