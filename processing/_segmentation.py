@@ -133,8 +133,8 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    the bulk, the tails within a normal's. The model's own error is not in it (noise-free
    data: 0). A boundary that a neighbour moved off its fit has that move added in quadrature
    (8 of 7510 on seeds 0-287 when it came: seed 241's reach 5 end, 73 ms early, ±29 ms
-   before, ±100 with it; since a dropped run no longer bounds a better determined boundary,
-   none of seeds 0-383 moves by more than 10 ms).
+   before, ±100 with it; with the two rules above, 2 of the 10028 of seeds 0-383 move by
+   more than 10 ms, seeds 48's and 102's, by 80 and 85 ms, both 40 ms off after the move).
 
 Assumptions: the arm comes to rest (speed below ``segment_stop_speed_m_s``) between
 motions; each motion's speed is a single bell, or a bell with shoulders, whose flanks
@@ -1393,7 +1393,8 @@ def segment_motions(
                 continue  # the fit left its run: it found a neighbour's motion, not the run's
             # A dropped run whose own fit found this same motion is a split-off part of
             # it, and bounds nothing (seed 242: a Kinect-only reach's Leap-seen tail, its
-            # run dropped, held the reach's end 0.30 s early).
+            # run dropped, held the reach's end 0.30 s early); nor does one whose facing
+            # boundary is less certain than this one's (seed 362, above).
             if i - 1 in gone:
                 free = _same_motion(fits[i - 1], start_s, end_s) or _better_determined(
                     sd0, fits[i - 1][8]
