@@ -423,27 +423,29 @@ end at +-36 ms, held the next reach's start, fitted at +-15 ms, 233 ms late): 3 
 5, the 10-minute sets 19 and 10, and both unit tests of the rule it refines still hold
 (seed 187's blip, the 8 mm swing). Seeds 0-383 then: 20 of 570 Kinect-only boundaries
 beyond 50 ms, 3 of 9458 Leap-seen; of the 23, 10 carry a standard error above 50 ms (what
-``validate`` warns of), and 11 of the 10005 within 50 ms do. The Cramer-Rao bound
-(``bench_segmentation_bound.py``) of the Leap-seen failures is far below them: seed 61's
-reach 0 end 8.3 ms (138 measured), 294's reach 7 end 5.7 (65), 212's reach 4 end 2.8 (50);
-with the true angles plus only the slow part of the processed ones' error (Gaussian, 0.1
-s), seed 294's end is still 62 ms late, and no single input of the inverse kinematics
+``validate`` warns of), and 11 of the 10005 within 50 ms do; with the joint fit's standard
+errors then scaled by the root of its reduced chi-square where above 1, 14 and 27 (|z| > 3
+0.61 -> 0.12 %, median |z| 0.63 -> 0.55; counts beyond 50 ms unchanged). The Cramer-Rao
+bound (``bench_segmentation_bound.py``) of the Leap-seen failures is far below them: seed
+61's reach 0 end 8.3 ms (138 measured), 294's reach 7 end 5.7 (65), 212's reach 4 end 2.8
+(50); with the true angles plus only the slow part of the processed ones' error (Gaussian,
+0.1 s), seed 294's end is still 62 ms late, and no single input of the inverse kinematics
 (shoulder, elbow, wrist, hand, TCP position or orientation) taken from the truth brings it
 below 37 ms: the smoothed inputs' correlated errors, spread over all of them. The
 Kinect-only failures' bounds are mostly large (seed 350's reach 9 60 ms, 272's reach 3 80,
-130's reach 0 60); on seeds 288-383 the bound expects 0.8 Kinect-only boundaries beyond
-50 ms, against 4 measured (seed 304's reach 7 start: bound 3.6 ms, 55 measured; 350's
-reach 8 end: 8.7, 57). Tried and dropped: the fits on the raw Kinect arm joints where only
-the Kinect saw the hand (white noise in this world, where the smoothed ones' errors are
-slow) instead of the smoothed ones, seeds 288-383: the joint fit's angles from them 9
-beyond 50 ms (Kinect-only median 11.8 ms against 6.1), every input from them 21 and 5
-extra. Also dropped: the joint fit kept only where it agrees with the points fit (a
-Hausman test: each boundary's difference within 3, or 2, times the square root of the
-difference of their variances, at least 5 ms): 14 / 21 / 17 / 19 (k = 3), 14 / 29 / 21 /
-21 (k = 2) beyond 50 ms on 0-95 / 96-191 / 192-287 / 288-383, against 3 / 7 / 8 / 5 (the
-points fit is the biased one); the elbow's rescue at 1.5 times its noise instead of 2
-(the 10-minute seed 6's missed 9.6 cm Kinect-only reach moved the elbow 1.71 times it): 1
-extra motion on 192-287.
+130's reach 0 60); on seeds 288-383 the bound expects 0.8 Kinect-only boundaries beyond 50
+ms, against 4 measured (seed 304's reach 7 start: bound 3.6 ms, 55 measured; 350's reach 8
+end: 8.7, 57). Tried and dropped: the fits on the raw Kinect arm joints where only the
+Kinect saw the hand (white noise in this world, where the smoothed ones' errors are slow)
+instead of the smoothed ones, seeds 288-383: the joint fit's angles from them 9 beyond 50
+ms (Kinect-only median 11.8 ms against 6.1), every input from them 21 and 5 extra. Also
+dropped: the joint fit kept only where it agrees with the points fit (a Hausman test: each
+boundary's difference within 3, or 2, times the square root of the difference of their
+variances, at least 5 ms): 14 / 21 / 17 / 19 (k = 3), 14 / 29 / 21 / 21 (k = 2) beyond 50
+ms on 0-95 / 96-191 / 192-287 / 288-383, against 3 / 7 / 8 / 5 (the points fit is the
+biased one); the elbow's rescue at 1.5 times its noise instead of 2 (the 10-minute seed
+6's missed 9.6 cm Kinect-only reach moved the elbow 1.71 times it): 1 extra motion on
+192-287.
 """
 
 from __future__ import annotations
