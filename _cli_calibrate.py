@@ -88,8 +88,10 @@ def register(sub: Any) -> None:
         "render-synthetic",
         help="write synthetic board images of both sensors plus ground truth",
         description="Render the [synthetic.board] checkerboard as the Kinect IR camera and "
-        "the Leap camera see it, with the true intrinsics and leap2kinect, so that the "
-        "extrinsics command can be tried and checked.",
+        "the Leap camera see it, with the true intrinsics and the leap2kinect of the synthetic "
+        "session of the same config and seed (what 'armcap capture --kinect synthetic --leap "
+        "synthetic' records), so that the extrinsics command can be tried and checked and its "
+        "result used to process that session.",
     )
     synth.add_argument("--out", required=True, metavar="DIR")
     synth.add_argument(
@@ -211,30 +213,27 @@ def _run_skeleton(args: argparse.Namespace) -> int:
 
 
 def _run_render(args: argparse.Namespace) -> int:
-    import cv2
-    import numpy as np
+    import dataclasses
 
-    from .calibration import CameraIntrinsics, optical2sensor_from_config, write_intrinsics
-    from .capture import example_leap2kinect, kinect_ir_camera, leap_camera, render_board_views
+    import cv2
+
+    from .calibration import CameraIntrinsics, write_intrinsics
+    from .capture import generate_session, kinect_ir_camera, leap_camera
     from .configs import dumps_toml
 
     config = config_from_args(args)
     board = config.synthetic.board
     seed = config.synthetic.seed if args.seed is None else args.seed
     n_views = board.n_views if args.views is None else args.views
-    kinect_optical2kinect, leap_optical2leap = optical2sensor_from_config(config.calibration)
-    leap2kinect = example_leap2kinect()
-    views = render_board_views(
-        board,
-        leap2kinect=leap2kinect,
-        kinect_camera=kinect_ir_camera(),
-        leap_camera=leap_camera(),
-        kinect_optical2kinect=kinect_optical2kinect,
-        leap_optical2leap=leap_optical2leap,
-        rng=np.random.default_rng(seed),
-        n_views=n_views,
+    # the sensors where the synthetic session of this config and seed has them, so that
+    # the calibration fits what `armcap capture --kinect synthetic --leap synthetic` records
+    session = generate_session(dataclasses.replace(config.synthetic, seed=seed))
+    leap2kinect = session.truth.leap2kinect
+    views = session.board_views(
         noise_std=args.noise,
         blur_sigma_px=args.blur,
+        n_views=n_views,
+        calibration=config.calibration,
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

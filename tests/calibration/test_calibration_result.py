@@ -45,6 +45,34 @@ def test_cli_extrinsics_on_rendered_boards(
     np.testing.assert_allclose(result.kinect_optical2kinect[:3, :3], np.diag([-1.0, -1.0, 1.0]))
 
 
+def test_rendered_boards_calibrate_the_synthetic_capture(
+    synthetic_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """render-synthetic's boards show the sensors where `capture --kinect synthetic --leap
+    synthetic` has them (before: a fixed example pose, 27 cm away, and processing 20 s of that
+    session with the boards' calibration gated 3627 samples as outliers)."""
+    from armcap.capture import generate_session
+    from armcap.configs import SyntheticConfig
+
+    truth = __import__("tomllib").loads((synthetic_dir / "ground_truth.toml").read_text())
+    np.testing.assert_allclose(
+        truth["ground_truth"]["leap2kinect"], generate_session(SyntheticConfig()).truth.leap2kinect
+    )
+    calibration = synthetic_dir / "calibration.toml"
+    if not calibration.exists():
+        pytest.fail("the extrinsics CLI test must run first in this module")
+    raw, out = tmp_path / "raw.mcap", tmp_path / "dataset.mcap"
+    args = ["capture", "--kinect", "synthetic", "--leap", "synthetic", "--duration", "8"]
+    assert main([*args, "--out", str(raw)]) == 0
+    capsys.readouterr()
+    args = ["process", str(raw), "--calibration", str(calibration), "--out", str(out), "--json"]
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    samples = summary["kinect_frames_in"] * 25 + summary["leap_hand_frames"] * 5
+    assert summary["outliers_gated"] < 0.002 * samples
+    assert summary["leap_hand_fraction"] > 0.9
+
+
 def test_cli_intrinsics_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     photos = sorted(str(p) for p in DATA.glob("left0*.jpg"))
     out = tmp_path / "left.toml"
