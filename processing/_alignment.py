@@ -446,26 +446,44 @@ def estimate_lag_ns(
     if not tracks:
         return 0, float("nan")
     max_gap_ns = max_gap_s * 1e9
+    grid = ((5e6, max_lag_s * 1e9), (5e5, 6e6), (5e4, 6e5))  # coarse to fine: step, half range
+    reach_ns = sum(half for _, half in grid)  # how far the search can go
+
+    def covered(to: FloatArray, t: FloatArray) -> BoolArray:
+        """Whether the other stream can be interpolated at ``t``: inside it, not in a gap."""
+        j = np.searchsorted(to, t)
+        jj = np.clip(j, 1, to.size - 1)
+        ok: BoolArray = (j > 0) & (j < to.size) & ((to[jj] - to[jj - 1]) <= max_gap_ns)
+        return ok
+
+    # Every lag is scored on the same reference samples: those the other stream covers at
+    # every lag the search can reach. Else samples come and go with the lag, and one at
+    # the edge of the data with a large error (the smoother's last frames, mid-motion)
+    # moves the cost by more than the lag does (a 5 s synthetic session: 134 ms found
+    # against -12 ms).
+    lags = np.arange(-reach_ns, reach_ns + 2.5e6, 2.5e6)  # steps under a Leap frame
+    common = []
+    for to, po, tr, pr in tracks:
+        keep = np.ones(tr.size, bool)
+        for lag in lags:
+            keep &= covered(to, tr + lag)
+        common.append((to, po, tr[keep], pr[keep]))
 
     def cost(lag_ns: float) -> float:
         total, count = 0.0, 0
-        for to, po, tr, pr in tracks:
-            t = tr + lag_ns
-            j = np.searchsorted(to, t)
-            good = (j > 0) & (j < to.size)
-            jj = np.clip(j, 1, to.size - 1)
-            good &= (to[jj] - to[jj - 1]) <= max_gap_ns
-            if np.count_nonzero(good) < 20:
+        for to, po, tr, pr in common:
+            if tr.size < 20:
                 return float("inf")
-            o = np.column_stack([np.interp(t[good], to, po[:, c]) for c in range(3)])
-            diff = pr[good] - o
+            t = tr + lag_ns
+            o = np.column_stack([np.interp(t, to, po[:, c]) for c in range(3)])
+            diff = pr - o
             diff -= diff.mean(axis=0)
             total += float(np.mean(np.sum(diff**2, axis=1)))
             count += 1
         return total / count
 
     best = 0.0
-    for step_ns, half_ns in ((5e6, max_lag_s * 1e9), (5e5, 6e6), (5e4, 6e5)):
+    for step_ns, half_ns in grid:
         lags = best + np.arange(-half_ns, half_ns + step_ns / 2, step_ns)
         costs = np.array([cost(lag) for lag in lags])
         if not np.any(np.isfinite(costs)):

@@ -104,6 +104,25 @@ def test_lag_estimate_finds_a_known_shift() -> None:
     assert rms < 0.005
 
 
+def test_lag_estimate_scores_every_lag_on_the_same_samples() -> None:
+    """A reference whose last frames are far off (a smoother's end mid-motion) does not
+    move the lag: every lag is scored on the samples the other stream covers at all of
+    them. Before, those frames counted only at the lags where the other stream reached
+    them, and the estimate went to the search's edge."""
+    t = np.arange(0, 5e9, 33.3e6).astype(np.int64)
+    t_other = np.arange(0, 5e9, 9e6).astype(np.int64)
+
+    def path(t_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        s = t_ns / 1e9
+        return np.column_stack([0.2 * np.sin(2.1 * s), 0.1 * np.cos(1.3 * s), 0.05 * s])
+
+    ref = path(t)
+    ref[-4:] += [0.3, 0.0, 0.0]  # 30 cm off at the end
+    other = path(t_other - 12_000_000)  # 12 ms late
+    lag, _ = estimate_lag_ns(t, ref, t_other, other)
+    assert lag == pytest.approx(12_000_000, abs=1_000_000)
+
+
 def test_inverse_variance_fusion() -> None:
     pk = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [np.nan] * 3, [np.nan] * 3])
     pl = np.array([[1.0, 0.0, 0.0], [np.nan] * 3, [2.0, 2.0, 2.0], [np.nan] * 3])
