@@ -328,12 +328,13 @@ def run_validate(args: argparse.Namespace) -> int:
 
     from .datasets import Progress, validate_dataset
 
+    limit_m = config_from_args(args).processing.max_leap_kinect_offset_m
     many = len(args.files) > 1 and sys.stderr.isatty() and not args.json
     bar = Progress(len(args.files), "files", sys.stderr if many else None)
     reports = []
     try:
         for f in args.files:
-            reports.append(validate_dataset(f))
+            reports.append(validate_dataset(f, max_leap_kinect_offset_m=limit_m))
             bar.advance(failed=not reports[-1].ok(strict=args.strict), note=str(f))
     finally:
         bar.close()

@@ -151,6 +151,11 @@ def _print_summary(out: str, s: Any) -> None:
         f"{100 * s.valid_arm_angle_fraction:.1f} %, Leap sees the hand "
         f"{100 * s.leap_hand_fraction:.1f} %"
     )
+    if s.leap_kinect_offset_m == s.leap_kinect_offset_m:  # not NaN: a Leap with the hand
+        print(
+            f"  the Leap's hand lies {1e3 * s.leap_kinect_offset_m:.1f} mm from the Kinect's "
+            "(median)"
+        )
     print(
         f"  gaps bridged {s.gaps_bridged}, samples interpolated {s.samples_interpolated}, "
         f"outliers gated {s.outliers_gated}, dropped stamps "

@@ -75,6 +75,10 @@ class ProcessingConfig:
     #: from the data (cross-correlation of the hand), searching +-``max_lag_s``.
     estimate_lag: bool = True
     max_lag_s: float = 0.15
+    #: Processing a file warns when the Leap's hand lies further than this from the
+    #: Kinect's (the median of their difference, m: :func:`~armcap.processing.
+    #: leap_kinect_offset_m`): ``leap2kinect`` probably does not fit the session.
+    max_leap_kinect_offset_m: float = 0.05
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -95,6 +99,7 @@ class ProcessingConfig:
             "kinect_sigma_hand_m",
             "leap_sigma_m",
             "leap_best_range_m",
+            "max_leap_kinect_offset_m",
         ):
             value = getattr(self, name)
             if not 0.0 < value < 1.0:

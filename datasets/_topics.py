@@ -13,6 +13,7 @@ __all__ = [
     "ATTACHMENT_CALIBRATION",
     "MEDIA_TYPE_TOML",
     "MESSAGE_ENCODING",
+    "METADATA_PROCESSING",
     "METADATA_SESSION",
     "PROFILE",
     "SCHEMA_ENCODING",
@@ -77,6 +78,8 @@ ALL_TOPICS: tuple[str, ...] = (
 
 #: Name of the MCAP metadata record holding the session facts (written first).
 METADATA_SESSION = "armcap.session"
+#: Name of the metadata record that ``armcap process`` writes (summary, config).
+METADATA_PROCESSING = "armcap.processing"
 #: Name of the calibration attachment.
 ATTACHMENT_CALIBRATION = "calibration.toml"
 MEDIA_TYPE_TOML = "application/toml"

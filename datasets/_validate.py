@@ -14,11 +14,15 @@ Checks, each reported as an :class:`Issue` (``error`` makes the file invalid,
   file holds both sensors or processed topics;
 - segments inside the file's time range, start < end, ordered, non-overlapping, indices
   0..n-1; a warning for a boundary whose standard error (``start_sigma_s``,
-  ``end_sigma_s``, where the segmentation stored one) is above ``max_boundary_sigma_s``.
+  ``end_sigma_s``, where the segmentation stored one) is above ``max_boundary_sigma_s``;
+- a processed file whose processing found the Leap's hand further from the Kinect's than
+  ``max_leap_kinect_offset_m`` (its ``armcap.processing`` summary): a warning that the
+  calibration probably does not fit the session.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +37,7 @@ from ._reader import DatasetReader
 from ._schemas import plus_minus_ms, segment_sigma_s
 from ._topics import (
     ATTACHMENT_CALIBRATION,
+    METADATA_PROCESSING,
     METADATA_SESSION,
     SCHEMA_VERSION,
     TOPIC_ARM_ANGLE,
@@ -231,6 +236,25 @@ def _check_metadata(info: DatasetInfo, issues: list[Issue]) -> None:
             )
 
 
+def _check_leap_kinect_offset(info: DatasetInfo, issues: list[Issue], limit_m: float) -> None:
+    """The processing summary's ``leap_kinect_offset_m`` against ``limit_m``."""
+    record = info.metadata.get(METADATA_PROCESSING, {})
+    try:
+        offset_m = float(json.loads(record.get("summary_json", "{}")).get("leap_kinect_offset_m"))
+    except (TypeError, ValueError, AttributeError):
+        return  # not processed, processed before the offset was measured, or no Leap
+    if offset_m > limit_m:
+        issues.append(
+            Issue(
+                "warning",
+                "calibration",
+                f"{info.path}: processing found the Leap's hand {100 * offset_m:.1f} cm from "
+                f"the Kinect's (median; more than {100 * limit_m:g} cm): the leap2kinect "
+                "calibration probably does not fit this session",
+            )
+        )
+
+
 def _check_segments(
     info: DatasetInfo,
     segments: list[tuple[int, int, int, float, float]],
@@ -309,6 +333,7 @@ def validate_dataset(
     gap_factor: float = 2.5,
     max_nan_fraction: float = 0.5,
     max_boundary_sigma_s: float = 0.05,
+    max_leap_kinect_offset_m: float = 0.05,
 ) -> ValidationReport:
     """Check one MCAP dataset; never raises for a bad file (the report says what is wrong).
 
@@ -322,6 +347,9 @@ def validate_dataset(
     max_boundary_sigma_s : float
         A segment boundary whose standard error is above this (s) is a warning (the
         synthetic sessions' largest: 56 ms of 2496, median 9.7 ms).
+    max_leap_kinect_offset_m : float
+        A processed file whose Leap hand lay further than this from the Kinect's (m) is a
+        warning (``ProcessingConfig.max_leap_kinect_offset_m``).
 
     Returns
     -------
@@ -445,6 +473,7 @@ def validate_dataset(
                     f"'{ATTACHMENT_CALIBRATION}' attachment); run 'armcap calibrate'",
                 )
             )
+        _check_leap_kinect_offset(info, issues, max_leap_kinect_offset_m)
         if segments:
             _check_segments(info, segments, issues, max_boundary_sigma_s)
     return ValidationReport(str(path), tuple(issues), MappingProxyType(stats))

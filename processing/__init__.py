@@ -27,7 +27,7 @@ from ._derived import (
     trunk_body_frames,
     trunk_template_m,
 )
-from ._errors import MissingCalibrationError, ProcessingError
+from ._errors import CalibrationMismatchWarning, MissingCalibrationError, ProcessingError
 from ._files import METADATA_PROCESSING, process_file, processed_messages
 from ._fusion import (
     FUSED_POINTS,
@@ -35,6 +35,7 @@ from ._fusion import (
     fused_joint_indices,
     kinect_confidence,
     kinect_variance_m2,
+    leap_kinect_offset_m,
     leap_points_m,
     leap_variance_m2,
 )
@@ -97,6 +98,7 @@ __all__: list[str] = [
     "KinectInput",
     "LeapInput",
     "Measurements",
+    "CalibrationMismatchWarning",
     "MissingCalibrationError",
     "MotionModel",
     "MotionSegment",
@@ -131,6 +133,7 @@ __all__: list[str] = [
     "kinect_variance_m2",
     "leap_clock_from_offset",
     "leap_input",
+    "leap_kinect_offset_m",
     "leap_points_m",
     "leap_variance_m2",
     "measure_rate_hz",

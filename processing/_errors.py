@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..configs import ArmcapError
 
-__all__ = ["MissingCalibrationError", "ProcessingError"]
+__all__ = ["CalibrationMismatchWarning", "MissingCalibrationError", "ProcessingError"]
 
 
 class ProcessingError(ArmcapError, ValueError):
@@ -23,3 +23,8 @@ class ProcessingError(ArmcapError, ValueError):
 
 class MissingCalibrationError(ProcessingError):
     """Both sensors were recorded but no ``leap2kinect`` was given (run ``armcap calibrate``)."""
+
+
+class CalibrationMismatchWarning(UserWarning):
+    """The Leap's hand lies far from the Kinect's in a processed session: ``leap2kinect``
+    probably does not fit it (``ProcessingConfig.max_leap_kinect_offset_m``)."""

@@ -18,6 +18,7 @@ core, CPU: read 2.3 -> 0.35 s, write 1.6-2.0 -> 0.12 s; processing is the rest.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ import numpy as np
 from ..configs import ProcessingConfig, dumps_toml
 from ..datasets import (
     ATTACHMENT_CALIBRATION,
+    METADATA_PROCESSING,
     METADATA_SESSION,
     TOPIC_ARM_ANGLE,
     TOPIC_BODY_FRAME,
@@ -47,13 +49,10 @@ from ..datasets import (
     leap_arrays,
     write_processed_file,
 )
-from ._errors import ProcessingError
+from ._errors import CalibrationMismatchWarning, ProcessingError
 from ._pipeline import ProcessedSession, process_session
 
 __all__ = ["METADATA_PROCESSING", "process_file", "processed_messages"]
-
-#: Name of the metadata record written by :func:`process_file`.
-METADATA_PROCESSING = "armcap.processing"
 
 
 def processed_messages(result: ProcessedSession) -> Iterator[tuple[str, Any, int]]:
@@ -175,6 +174,7 @@ def process_file(
         result = process_session(
             kinect, leap, leap2kinect=leap2kinect, clock_offset_ns=clock_offset_ns, config=cfg
         )
+        _warn_on_offset(raw_path, result, cfg)
         attachments = reader.attachments()
         if calibration_toml is not None:
             attachments[ATTACHMENT_CALIBRATION] = calibration_toml.encode("utf-8")
@@ -272,6 +272,7 @@ def _process_by_message(
     result = process_session(
         kinect, leap, leap2kinect=leap2kinect, clock_offset_ns=clock_offset_ns, config=cfg
     )
+    _warn_on_offset(raw_path, result, cfg)
     with DatasetWriter(out_path, metadata=_session(reader, cfg), fsync=fsync) as writer:
         writer.write_batch(
             (item.topic, item.message, item.log_time_ns, item.publish_time_ns) for item in raw_items
@@ -294,3 +295,20 @@ def _config_dict(cfg: ProcessingConfig) -> dict[str, Any]:
     from ..configs import config_to_mapping
 
     return dict(config_to_mapping(cfg))
+
+
+def _warn_on_offset(raw_path: str | Path, result: ProcessedSession, cfg: ProcessingConfig) -> None:
+    """A :class:`CalibrationMismatchWarning` when the Leap's hand lies further from the
+    Kinect's than ``cfg.max_leap_kinect_offset_m``."""
+    offset_m = result.summary.leap_kinect_offset_m
+    if offset_m > cfg.max_leap_kinect_offset_m:
+        warnings.warn(
+            f"{raw_path}: the Leap's hand lies {100 * offset_m:.1f} cm from the Kinect's "
+            f"(median over the session; processing.max_leap_kinect_offset_m = "
+            f"{cfg.max_leap_kinect_offset_m:g} m), and {result.summary.outliers_gated} "
+            "samples were gated as outliers: the leap2kinect calibration probably does not fit "
+            "this session (calibrate with the sensors where they were, e.g. 'armcap calibrate "
+            "skeleton' on this file)",
+            CalibrationMismatchWarning,
+            stacklevel=3,
+        )

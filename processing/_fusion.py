@@ -29,11 +29,13 @@ from ._inputs import finite_points
 __all__ = [
     "FUSED_POINTS",
     "LEAP_POINT_SIGMA_FACTOR",
+    "OFFSET_POINTS",
     "fuse_positions",
     "fused_joint_indices",
     "kinect_confidence",
     "kinect_sigma_m",
     "kinect_variance_m2",
+    "leap_kinect_offset_m",
     "leap_points_m",
     "leap_variance_m2",
 ]
@@ -307,3 +309,61 @@ def fuse_positions(
     fused = np.where(none[..., None], np.nan, fused)
     var = np.where(none, np.inf, var)
     return fused, var
+
+
+#: The Leap points of :data:`FUSED_POINTS` that :func:`leap_kinect_offset_m` compares (the
+#: Leap's elbow is a guess from the forearm's direction, not a measurement).
+OFFSET_POINTS: tuple[str, ...] = ("wrist", "palm", "thumb_tip", "index_tip")
+
+
+def leap_kinect_offset_m(
+    kinect_time_ns: npt.NDArray[np.int64],
+    kinect_m: FloatArray,
+    kinect_conf: FloatArray,
+    leap_time_ns: npt.NDArray[np.int64],
+    leap_m: FloatArray,
+    *,
+    arm: Literal["right", "left"],
+    max_dt_ns: float,
+) -> float:
+    """How far the Leap's hand lies from the Kinect's: the length of the median (per axis)
+    of ``leap − kinect`` over the points of :data:`OFFSET_POINTS` and every Leap sample with
+    a Tracked Kinect sample of the point within ``max_dt_ns``. Both in the ``kinect`` frame.
+
+    The median leaves the noise out: with the right ``leap2kinect`` it is what separates
+    the two sensors' ideas of the same points (millimetres to a few centimetres); a wrong
+    calibration adds its error there. NaN without such pairs.
+
+    Parameters
+    ----------
+    kinect_time_ns : ndarray of shape (n,), sorted
+    kinect_m : ndarray of shape (n, 25, 3)
+    kinect_conf : ndarray of shape (n, 25)
+        :func:`kinect_confidence` (1: Tracked).
+    leap_time_ns : ndarray of shape (m,), on the Kinect's clock
+    leap_m : ndarray of shape (m, 5, 3)
+        :data:`FUSED_POINTS` order, NaN where the hand was not seen.
+    arm : {"right", "left"}
+    max_dt_ns : float
+        Largest time between a Leap sample and its Kinect sample.
+    """
+    k_time = np.asarray(kinect_time_ns, np.int64)
+    l_time = np.asarray(leap_time_ns, np.int64)
+    if k_time.size == 0 or l_time.size == 0:
+        return float("nan")
+    nxt = np.clip(np.searchsorted(k_time, l_time), 0, k_time.size - 1)
+    prv = np.clip(nxt - 1, 0, k_time.size - 1)
+    near = np.where(np.abs(k_time[nxt] - l_time) < np.abs(l_time - k_time[prv]), nxt, prv)
+    close = np.abs(k_time[near] - l_time) <= max_dt_ns
+    names = [name for _, name in FUSED_POINTS]
+    cols = [names.index(name) for name in OFFSET_POINTS]
+    joints = [fused_joint_indices(arm)[c] for c in cols]
+    leap = np.asarray(leap_m, float)[:, cols]  # (m, 4, 3)
+    kinect = np.asarray(kinect_m, float)[near][:, joints]
+    tracked = np.asarray(kinect_conf, float)[near][:, joints] >= 1.0
+    ok = close[:, None] & tracked & np.all(np.isfinite(leap), axis=2)
+    ok &= np.all(np.isfinite(kinect), axis=2)
+    if not ok.any():
+        return float("nan")
+    diff = (leap - kinect)[ok]  # (pairs, 3)
+    return float(np.linalg.norm(np.median(diff, axis=0)))

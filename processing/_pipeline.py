@@ -56,6 +56,7 @@ from ._fusion import (
     kinect_confidence,
     kinect_sigma_m,
     kinect_variance_m2,
+    leap_kinect_offset_m,
 )
 from ._inputs import kinect_input, leap_input
 from ._kalman import Measurements, SmoothResult, gate_threshold, smooth_banded, state_dim
@@ -365,6 +366,10 @@ class ProcessingSummary:
     #: roll, pitch, yaw (rad²/s⁵) and its three shifts (m²/s⁵), along the session's mean
     #: pose's axes; empty otherwise.
     body_frame_process_noise: tuple[float, ...] = ()
+    #: How far the Leap's hand lies from the Kinect's (m; :func:`~armcap.processing.
+    #: leap_kinect_offset_m`): centimetres or more where ``leap2kinect`` does not fit the
+    #: session. NaN without a Leap.
+    leap_kinect_offset_m: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON values (NaN as None)."""
@@ -940,6 +945,17 @@ def derive_session(
         leap_hand_fraction=_frac(leap_hand),
         process_noise_torso=process_noise_torso,
         body_frame_process_noise=pose_noise,
+        leap_kinect_offset_m=float("nan")
+        if aligned.kinect_only
+        else leap_kinect_offset_m(
+            aligned.kinect_time_ns,
+            aligned.kinect_m,
+            aligned.kinect_conf,
+            aligned.leap_time_ns,
+            aligned.leap_m,
+            arm=arm,
+            max_dt_ns=aligned.kinect_period_ns / 2,
+        ),
     )
     return ProcessedSession(
         time_ns=_frozen(np.asarray(grid_ns, np.int64)),

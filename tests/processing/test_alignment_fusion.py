@@ -13,8 +13,10 @@ from armcap.processing import (
     estimate_lag_ns,
     fit_clock,
     fuse_positions,
+    fused_joint_indices,
     kinect_variance_m2,
     leap_clock_from_offset,
+    leap_kinect_offset_m,
     leap_variance_m2,
     measure_rate_hz,
     resample_linear,
@@ -121,6 +123,31 @@ def test_lag_estimate_scores_every_lag_on_the_same_samples() -> None:
     other = path(t_other - 12_000_000)  # 12 ms late
     lag, _ = estimate_lag_ns(t, ref, t_other, other)
     assert lag == pytest.approx(12_000_000, abs=1_000_000)
+
+
+def test_leap_kinect_offset_is_the_median_difference_of_tracked_pairs() -> None:
+    """The length of the median of Leap − Kinect over the wrist, palm and tips: the noise
+    and the Inferred samples' errors are left out, the pairs must be close in time, and
+    without pairs it is NaN."""
+    rng = np.random.default_rng(3)
+    n, m = 300, 1100
+    kinect_t = np.arange(n, dtype=np.int64) * 33_333_333
+    leap_t = np.arange(m, dtype=np.int64) * 9_000_000
+    true_k = rng.normal(0.0, 0.2, (n, 25, 3))
+    kinect = true_k + rng.normal(0.0, 0.02, (n, 25, 3))
+    conf = np.ones((n, 25))
+    near = np.clip(np.round(leap_t / 33_333_333).astype(int), 0, n - 1)
+    joints = list(fused_joint_indices("right"))
+    offset = np.array([0.03, -0.04, 0.0])  # 5 cm
+    leap = true_k[near][:, joints] + offset + rng.normal(0.0, 0.003, (m, 5, 3))
+    leap[:, 0] += 0.5  # the elbow, a Leap guess, is not compared
+    conf[::3, joints] = 0.5  # Inferred: far off, and left out
+    kinect[::3][:, joints] += 0.3
+    args = (kinect_t, kinect, conf, leap_t, leap)
+    value = leap_kinect_offset_m(*args, arm="right", max_dt_ns=16e6)
+    assert value == pytest.approx(0.05, abs=0.003)
+    later = leap_t + 10**9 * 20  # no Kinect sample within the tolerance
+    assert np.isnan(leap_kinect_offset_m(*args[:3], later, leap, arm="right", max_dt_ns=16e6))
 
 
 def test_inverse_variance_fusion() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from armcap.datasets import (
     TOPIC_LEAP_FRAMES,
     TOPIC_TCP,
     DatasetReader,
+    validate_dataset,
 )
 from armcap.processing import METADATA_PROCESSING, process_session
 
@@ -98,6 +100,42 @@ def test_process_without_calibration_names_armcap_calibrate(
     assert "Kinect only" in text and "valid TCP" in text
     assert main(["process", str(raw), "--out", str(raw)]) == 2
     assert "overwrite" in capsys.readouterr().err
+
+
+def test_process_warns_when_the_calibration_does_not_fit_the_session(
+    raw_synthetic: tuple[SyntheticSession, Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    write_calibration_toml: Callable[[Path, npt.NDArray[np.float64]], Path],
+) -> None:
+    """A leap2kinect 8 cm off: one warning line naming the file and the offset, which the
+    summary holds; with the true one, 1-2 mm and no warning."""
+    s, raw, cal = raw_synthetic
+    out = tmp_path / "d.mcap"
+    assert main(["process", str(raw), "--calibration", str(cal), "--out", str(out)]) == 0
+    printed = capsys.readouterr()
+    assert "warning" not in printed.err
+    line = next(x for x in printed.out.splitlines() if "the Leap's hand lies" in x)
+    assert float(line.split("lies ")[1].split(" mm")[0]) < 3.0
+    shifted = np.array(s.truth.leap2kinect)
+    shifted[:3, 3] += [0.0, 0.08, 0.0]  # the Leap 8 cm higher than it was
+    bad = write_calibration_toml(tmp_path / "bad.toml", shifted)
+    args = ["process", str(raw), "--calibration", str(bad), "--out", str(out), "--json"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")  # pytest makes warnings errors
+        assert main(args) == 0
+    printed = capsys.readouterr()
+    warning = [x for x in printed.err.splitlines() if "warning" in x]
+    assert len(warning) == 1 and warning[0].startswith(f"armcap process: warning: {raw}: ")
+    assert "leap2kinect" in warning[0]
+    offset_m = json.loads(printed.out)["leap_kinect_offset_m"]
+    assert offset_m == pytest.approx(0.08, abs=0.005)
+    assert f"{100 * offset_m:.1f} cm" in warning[0]
+    # validate reads it back from the processing summary
+    found = [i for i in validate_dataset(out).issues if i.check == "calibration"]
+    assert len(found) == 1 and f"{100 * offset_m:.1f} cm" in found[0].message
+    relaxed = validate_dataset(out, max_leap_kinect_offset_m=0.1).issues
+    assert not [i for i in relaxed if i.check == "calibration"]
 
 
 def test_process_real_kinect_recording(
