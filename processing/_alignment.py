@@ -390,6 +390,7 @@ def estimate_lag_ns(
     max_lag_s: float = 0.15,
     max_gap_s: float = 0.1,
     max_samples: int = 3000,
+    min_rise: float = 0.01,
 ) -> tuple[int, float]:
     """Time lag of one stream against another measuring the same points.
 
@@ -412,13 +413,20 @@ def estimate_lag_ns(
         The other stream is interpolated only across gaps this short.
     max_samples : int
         Only the ``max_samples`` reference samples around the most motion are used.
+    min_rise : float
+        The data must determine the lag: at 45 ms or more from it, on both sides and
+        inside the search range, the cost must be at least ``1 + min_rise`` times its
+        minimum. Else the lag is not told (a 5 s synthetic session, one reach of 10 cm and
+        a noisy Kinect hand: a cost that falls by 9 % over ±150 ms without a minimum inside,
+        its least value 149 ms from the truth). So a lag within 45 ms of ±``max_lag_s``
+        is not told either: widen the range.
 
     Returns
     -------
     lag_ns : int
-        0 when there is too little overlap.
+        0 when there is too little overlap or the data do not determine the lag.
     rms_m : float
-        Residual RMS per point at the best lag (NaN without overlap).
+        Residual RMS per point at the best lag (NaN in those cases).
     """
     ref = np.asarray(ref_m, float)
     t_ref = np.asarray(t_ref_ns, np.int64)
@@ -488,5 +496,21 @@ def estimate_lag_ns(
         costs = np.array([cost(lag) for lag in lags])
         if not np.any(np.isfinite(costs)):
             return 0, float("nan")
-        best = float(lags[int(np.argmin(costs))])
+        k = int(np.argmin(costs))
+        if step_ns == grid[0][0] and not _clear_minimum(lags, costs, k, min_rise):
+            return 0, float("nan")
+        best = float(lags[k])
     return int(round(best)), float(np.sqrt(cost(best)))
+
+
+#: How far from the lag the cost must have risen (:func:`estimate_lag_ns`'s ``min_rise``).
+_RISE_AFTER_NS = 45e6
+
+
+def _clear_minimum(lags: FloatArray, costs: FloatArray, best: int, min_rise: float) -> bool:
+    """Whether the cost over the coarse lag grid rises by ``min_rise`` (relative) from its
+    minimum at ``best`` on both sides, :data:`_RISE_AFTER_NS` or more away, inside the grid."""
+    far = np.abs(lags - lags[best]) >= _RISE_AFTER_NS
+    sides = (far & (lags < lags[best]), far & (lags > lags[best]))
+    floor = (1.0 + min_rise) * costs[best]
+    return all(bool(side.any()) and float(np.min(costs[side])) >= floor for side in sides)

@@ -26,5 +26,7 @@ class MissingCalibrationError(ProcessingError):
 
 
 class CalibrationMismatchWarning(UserWarning):
-    """The Leap's hand lies far from the Kinect's in a processed session: ``leap2kinect``
-    probably does not fit it (``ProcessingConfig.max_leap_kinect_offset_m``)."""
+    """A processed session's sensors do not line up as the calibration says: the Leap's
+    hand lies far from the Kinect's (``leap2kinect`` probably does not fit it;
+    ``ProcessingConfig.max_leap_kinect_offset_m``), or, without a clock offset, the data
+    did not tell the Leap's lag behind the Kinect."""

@@ -174,7 +174,7 @@ def process_file(
         result = process_session(
             kinect, leap, leap2kinect=leap2kinect, clock_offset_ns=clock_offset_ns, config=cfg
         )
-        _warn_on_offset(raw_path, result, cfg)
+        _warn_on_alignment(raw_path, result, cfg)
         attachments = reader.attachments()
         if calibration_toml is not None:
             attachments[ATTACHMENT_CALIBRATION] = calibration_toml.encode("utf-8")
@@ -272,7 +272,7 @@ def _process_by_message(
     result = process_session(
         kinect, leap, leap2kinect=leap2kinect, clock_offset_ns=clock_offset_ns, config=cfg
     )
-    _warn_on_offset(raw_path, result, cfg)
+    _warn_on_alignment(raw_path, result, cfg)
     with DatasetWriter(out_path, metadata=_session(reader, cfg), fsync=fsync) as writer:
         writer.write_batch(
             (item.topic, item.message, item.log_time_ns, item.publish_time_ns) for item in raw_items
@@ -297,18 +297,32 @@ def _config_dict(cfg: ProcessingConfig) -> dict[str, Any]:
     return dict(config_to_mapping(cfg))
 
 
-def _warn_on_offset(raw_path: str | Path, result: ProcessedSession, cfg: ProcessingConfig) -> None:
+def _warn_on_alignment(
+    raw_path: str | Path, result: ProcessedSession, cfg: ProcessingConfig
+) -> None:
     """A :class:`CalibrationMismatchWarning` when the Leap's hand lies further from the
-    Kinect's than ``cfg.max_leap_kinect_offset_m``."""
-    offset_m = result.summary.leap_kinect_offset_m
+    Kinect's than ``cfg.max_leap_kinect_offset_m``, or when the Leap's lag was to be
+    estimated from the data and they did not tell it."""
+    summary = result.summary
+    offset_m = summary.leap_kinect_offset_m
     if offset_m > cfg.max_leap_kinect_offset_m:
         warnings.warn(
             f"{raw_path}: the Leap's hand lies {100 * offset_m:.1f} cm from the Kinect's "
             f"(median over the session; processing.max_leap_kinect_offset_m = "
-            f"{cfg.max_leap_kinect_offset_m:g} m), and {result.summary.outliers_gated} "
+            f"{cfg.max_leap_kinect_offset_m:g} m), and {summary.outliers_gated} "
             "samples were gated as outliers: the leap2kinect calibration probably does not fit "
             "this session (calibrate with the sensors where they were, e.g. 'armcap calibrate "
             "skeleton' on this file)",
+            CalibrationMismatchWarning,
+            stacklevel=3,
+        )
+    if cfg.estimate_lag and summary.clock_source == "host" and summary.leap_hand_frames > 0:
+        warnings.warn(
+            f"{raw_path}: the Leap's lag behind the Kinect could not be told from the hand's "
+            "motion (too little of it, or too noisy; processing.max_lag_s = "
+            f"{cfg.max_lag_s:g} s): the streams are aligned by their host arrival times alone; "
+            "give a clock offset (--clock-offset-ns, or 'armcap calibrate skeleton' on a "
+            "longer recording of the same setup)",
             CalibrationMismatchWarning,
             stacklevel=3,
         )

@@ -125,6 +125,26 @@ def test_lag_estimate_scores_every_lag_on_the_same_samples() -> None:
     assert lag == pytest.approx(12_000_000, abs=1_000_000)
 
 
+def test_lag_estimate_is_not_told_without_a_clear_minimum() -> None:
+    """(0, NaN) where the cost has no minimum 1 % deep within 45 ms either side: a hand at
+    rest, or a lag at the edge of the search range (found once the range is wider)."""
+    rng = np.random.default_rng(1)
+    t = np.arange(0, 10e9, 33.3e6).astype(np.int64)
+    t_other = np.arange(0, 10e9, 9e6).astype(np.int64)
+    still = rng.normal(0, 0.01, (t.size, 3))
+    lag, rms = estimate_lag_ns(t, still, t_other, np.zeros((t_other.size, 3)))
+    assert lag == 0 and np.isnan(rms)
+
+    def path(t_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        s = t_ns / 1e9
+        return np.column_stack([0.2 * np.sin(2.1 * s), 0.1 * np.cos(1.3 * s), 0.05 * s])
+
+    late = path(t_other - 140_000_000)  # 140 ms late: 10 ms inside the default range
+    assert estimate_lag_ns(t, path(t), t_other, late)[0] == 0
+    lag, _ = estimate_lag_ns(t, path(t), t_other, late, max_lag_s=0.3)
+    assert lag == pytest.approx(140_000_000, abs=1_000_000)
+
+
 def test_leap_kinect_offset_is_the_median_difference_of_tracked_pairs() -> None:
     """The length of the median of Leap − Kinect over the wrist, palm and tips: the noise
     and the Inferred samples' errors are left out, the pairs must be close in time, and

@@ -23,7 +23,12 @@ from armcap.datasets import (
     DatasetReader,
     validate_dataset,
 )
-from armcap.processing import METADATA_PROCESSING, process_session
+from armcap.processing import (
+    METADATA_PROCESSING,
+    CalibrationMismatchWarning,
+    process_file,
+    process_session,
+)
 
 _FAST = CaptureConfig(fsync=False)
 
@@ -136,6 +141,20 @@ def test_process_warns_when_the_calibration_does_not_fit_the_session(
     assert len(found) == 1 and f"{100 * offset_m:.1f} cm" in found[0].message
     relaxed = validate_dataset(out, max_leap_kinect_offset_m=0.1).issues
     assert not [i for i in relaxed if i.check == "calibration"]
+
+
+def test_process_warns_when_the_data_do_not_tell_the_leaps_lag(
+    tmp_path: Path, session_factory: Callable[..., SyntheticSession]
+) -> None:
+    """Synthetic seed 33, 5 s: one 10 cm reach and a noisy Kinect hand. The lag estimate
+    found 133 ms (149 ms from the truth); now the host clocks align the Leap (16 ms from
+    the truth) and a warning says so."""
+    s = session_factory(5.0, 33)
+    raw = tmp_path / "raw.mcap"
+    record_session([s.kinect_source(), s.leap_source()], raw, config=_FAST)
+    with pytest.warns(CalibrationMismatchWarning, match="lag behind the Kinect could not be told"):
+        result = process_file(raw, tmp_path / "d.mcap", leap2kinect=np.array(s.truth.leap2kinect))
+    assert result.summary.clock_source == "host" and result.summary.leap_lag_ms == 0.0
 
 
 def test_process_real_kinect_recording(
