@@ -445,7 +445,11 @@ variances, at least 5 ms): 14 / 21 / 17 / 19 (k = 3), 14 / 29 / 21 / 21 (k = 2) 
 ms on 0-95 / 96-191 / 192-287 / 288-383, against 3 / 7 / 8 / 5 (the points fit is the
 biased one); the elbow's rescue at 1.5 times its noise instead of 2 (the 10-minute seed
 6's missed 9.6 cm Kinect-only reach moved the elbow 1.71 times it): 1 extra motion on
-192-287.
+192-287. Dropped on 2026-12-13 (against 5 on 288-383 and 3 on 0-95): the inverse-variance
+average of the joint fit's and the points fit's boundaries, 7 and 6; the points fit on the
+raw Kinect samples of the Kinect-only frames (detection and joint fit as before), its
+Kinect-only RMS error 40 ms against 32 (joint fit off in both); the wrist's angles'
+information removed on the Kinect-only frames, 5 and 6.
 """
 
 from __future__ import annotations
