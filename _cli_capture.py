@@ -9,6 +9,7 @@ import json
 import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -132,8 +133,11 @@ def _metadata(args: argparse.Namespace, config: ArmcapConfig) -> dict[str, str]:
     )
 
 
-def _frame_hook(args: argparse.Namespace, config: ArmcapConfig, *, online: bool) -> tuple[Any, Any]:
-    """The per-frame hook of ``--process`` (when ``online``) and ``--view``, and its closer.
+def _frame_hook(
+    args: argparse.Namespace, config: ArmcapConfig, *, online: bool
+) -> tuple[Any, Any, Any]:
+    """The per-frame hook of ``--process`` (when ``online``) and ``--view``, its closer,
+    and the online processor (None without one).
 
     Online processing needs frames in time order; a fast replay of files runs each source
     on its own thread at full speed, so there ``--process`` runs the offline pipeline on
@@ -171,7 +175,7 @@ def _frame_hook(args: argparse.Namespace, config: ArmcapConfig, *, online: bool)
             leap2kinect=leap2kinect,
         )
     if processor is None and viewer is None:
-        return None, lambda: None
+        return None, lambda: None, None
 
     def hook(frame: Any, log_ns: int) -> list[tuple[str, Any, int]] | None:
         if viewer is not None:
@@ -189,7 +193,44 @@ def _frame_hook(args: argparse.Namespace, config: ArmcapConfig, *, online: bool)
         if viewer is not None:
             viewer.close()
 
-    return hook, close
+    return hook, close, processor
+
+
+#: Leap - Kinect pairs of points before the status line shows their offset, and before a
+#: warning about it (a few seconds of the hand in both sensors).
+_OFFSET_SHOWN_PAIRS = 100
+_OFFSET_WARNED_PAIRS = 1000
+
+
+class _OffsetCheck:
+    """The online processor's Leap - Kinect offset for the status line, and one warning
+    when it is above ``processing.max_leap_kinect_offset_m``."""
+
+    def __init__(self, processor: Any, limit_m: float, out: str) -> None:
+        self.processor, self.limit_m, self.out, self.warned = processor, limit_m, out, False
+
+    def text(self) -> str:
+        """`` · Leap-Kinect X cm`` once there are enough pairs, else empty."""
+        proc = self.processor
+        if proc is None or proc.n_offset_pairs < _OFFSET_SHOWN_PAIRS:
+            return ""
+        offset_m = proc.leap_kinect_offset_m
+        over = offset_m > self.limit_m
+        if over and not self.warned and proc.n_offset_pairs >= _OFFSET_WARNED_PAIRS:
+            from .processing import CalibrationMismatchWarning
+
+            self.warned = True
+            if sys.stderr.isatty():
+                print(file=sys.stderr)  # off the status line
+            warnings.warn(
+                f"{self.out}: the Leap's hand lies {100 * offset_m:.1f} cm from the Kinect's "
+                f"(median of the last samples; processing.max_leap_kinect_offset_m = "
+                f"{self.limit_m:g} m): the calibration probably does not fit this setup "
+                "(were the sensors moved? stop and calibrate again)",
+                CalibrationMismatchWarning,
+                stacklevel=2,
+            )
+        return f"  Leap-Kinect {100 * offset_m:.1f} cm{' (!)' if over else ''}"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -219,13 +260,14 @@ def run(args: argparse.Namespace) -> int:
         last_print = [0.0]
 
         def show(status: Any) -> None:
+            extra = offset.text()  # and the warning, also when quiet
             if args.quiet:
                 return
             now = time.monotonic()
             if tty:
-                print("\r" + format_status(status), end="", file=sys.stderr, flush=True)
+                print("\r" + format_status(status) + extra, end="", file=sys.stderr, flush=True)
             elif now - last_print[0] >= 5.0:
-                print(format_status(status), file=sys.stderr, flush=True)
+                print(format_status(status) + extra, file=sys.stderr, flush=True)
                 last_print[0] = now
 
         # SIGTERM finishes the file like Ctrl-C.
@@ -234,7 +276,8 @@ def run(args: argparse.Namespace) -> int:
 
         live = all(str(getattr(src, "name", "")).startswith(("ws://", "wss://")) for src in sources)
         online = args.process and (args.realtime or live)
-        hook, close_hook = _frame_hook(args, config, online=online)
+        hook, close_hook, processor = _frame_hook(args, config, online=online)
+        offset = _OffsetCheck(processor, config.processing.max_leap_kinect_offset_m, args.out)
         old = signal.signal(signal.SIGTERM, on_term)
         try:
             summary = record_session(

@@ -29,6 +29,8 @@ from ._derived import (
 )
 from ._errors import MissingCalibrationError
 from ._fusion import (
+    FUSED_POINTS,
+    OFFSET_POINTS,
     fused_joint_indices,
     kinect_confidence,
     kinect_sigma_m,
@@ -50,6 +52,9 @@ FloatArray = npt.NDArray[np.float64]
 #: the body frame is the definition's (``"joints"``), which a rigid trunk makes equal.
 _TEMPLATE_AFTER_S = 1.0
 _TEMPLATE_SPAN_S = 2.0
+#: :attr:`OnlineProcessor.leap_kinect_offset_m` is over this many last Leap - Kinect pairs
+#: of points (about 10 s of a Leap at 110 Hz and four points).
+_OFFSET_PAIRS = 4096
 
 
 class OnlineClock:
@@ -184,6 +189,14 @@ class OnlineProcessor:
         self._template_from_s = _TEMPLATE_AFTER_S
         #: The trunk in the body frame once it is known (``trunk_template_m``), else None.
         self.trunk_template_m: FloatArray | None = None
+        # the last Kinect measurement (raw, Tracked only) of the points the Leap measures
+        names = [name for _, name in FUSED_POINTS]
+        self._offset_cols = np.array([names.index(name) for name in OFFSET_POINTS])
+        self._offset_joints = self._fused[self._offset_cols]
+        self._kinect_points = np.full((len(OFFSET_POINTS), 3), np.nan)
+        self._kinect_points_ns = np.iinfo(np.int64).min // 2
+        self._pairs = np.full((_OFFSET_PAIRS, 3), np.nan)  # ring buffer of Leap - Kinect
+        self.n_offset_pairs = 0
 
     def _seconds(self, t_ns: int) -> float:
         if self._t0_ns is None:
@@ -249,6 +262,8 @@ class OnlineProcessor:
         v = np.full(KINECT_N_JOINTS, np.inf)
         z[self._fused] = transform_points(self.leap2kinect, pts[0])
         v[self._fused] = var
+        if abs(t_ns - self._kinect_points_ns) <= self._period_ns / 2:
+            self._add_pairs(z[self._offset_joints] - self._kinect_points)
         self.filter.predict(self._seconds(t_ns))
         gated = self.filter.update(z, v)
         ok = np.isfinite(v) & ~gated
@@ -282,6 +297,9 @@ class OnlineProcessor:
                 inferred_factor=cfg.kinect_inferred_factor,
             )[0]
             conf = kinect_confidence(state)[0]
+            tracked = conf[self._offset_joints] >= 1.0
+            self._kinect_points = np.where(tracked[:, None], z[self._offset_joints], np.nan)
+            self._kinect_points_ns = t_ns
         self.filter.predict(self._seconds(t_ns))
         gated = self.filter.update(z, v)
         ok = np.isfinite(v) & np.all(np.isfinite(z), axis=-1) & ~gated
@@ -291,6 +309,23 @@ class OnlineProcessor:
         )
         self._last_meas_ns[ok] = t_ns
         return self._output(t_ns, gated)
+
+    def _add_pairs(self, diff: FloatArray) -> None:
+        diff = diff[np.all(np.isfinite(diff), axis=1)]
+        rows = (self.n_offset_pairs + np.arange(diff.shape[0])) % _OFFSET_PAIRS
+        self._pairs[rows] = diff
+        self.n_offset_pairs += diff.shape[0]
+
+    @property
+    def leap_kinect_offset_m(self) -> float:
+        """How far the Leap's hand lies from the Kinect's over the last pairs (m; as
+        :func:`~armcap.processing.leap_kinect_offset_m` for a whole session: a Leap sample
+        and the Kinect's Tracked sample of the same point within half a Kinect period).
+        NaN before any pair."""
+        pairs = self._pairs[: min(self.n_offset_pairs, _OFFSET_PAIRS)]
+        if pairs.shape[0] == 0:
+            return float("nan")
+        return float(np.linalg.norm(np.median(pairs, axis=0)))
 
     def _body_frame(self, t_ns: int, joints: FloatArray) -> FloatArray:
         """body2kinect (1, 4, 4) of the filtered joints (1, 25, 3), per ``body_frame``

@@ -128,3 +128,27 @@ def test_a_stage_not_built_says_so_and_exits_3(
     monkeypatch.setattr(cli, "build_parser", parser_with_a_placeholder)
     assert cli.main(["view", "x.mcap"]) == 3
     assert "'armcap view' is not built yet (a later issue)" in capsys.readouterr().err
+
+
+def test_capture_status_shows_the_leap_kinect_offset_and_warns_once() -> None:
+    """``capture --process``: the status line shows the online processor's offset once it
+    has 100 pairs, and one warning names the file once 1000 pairs put it over the limit."""
+    from types import SimpleNamespace
+
+    from armcap._cli_capture import _OffsetCheck
+    from armcap.processing import CalibrationMismatchWarning
+
+    proc = SimpleNamespace(n_offset_pairs=50, leap_kinect_offset_m=0.27)
+    check = _OffsetCheck(proc, 0.05, "raw.mcap")
+    assert check.text() == ""
+    proc.n_offset_pairs = 500
+    assert check.text() == "  Leap-Kinect 27.0 cm (!)"  # not yet warned: too few pairs
+    proc.n_offset_pairs = 1000
+    with pytest.warns(CalibrationMismatchWarning, match=r"raw.mcap: the Leap's hand lies 27.0 cm"):
+        check.text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check.text()  # once
+        proc.leap_kinect_offset_m = 0.002
+        assert _OffsetCheck(proc, 0.05, "raw.mcap").text() == "  Leap-Kinect 0.2 cm"
+    assert _OffsetCheck(None, 0.05, "raw.mcap").text() == ""

@@ -68,6 +68,21 @@ def test_online_tracks_the_truth_with_small_lag(
     assert proc.n_kinect == len(s.kinect) and proc.n_leap == len(s.leap)
 
 
+def test_online_leap_kinect_offset_shows_a_shifted_calibration(
+    session_factory: Callable[..., SyntheticSession],
+) -> None:
+    """The running median of Leap - Kinect (as the offline summary's): millimetres with
+    the true leap2kinect, the shift with one moved 8 cm; NaN before any pair."""
+    s = session_factory(10.0, 1)
+    assert np.isnan(OnlineProcessor().leap_kinect_offset_m)
+    proc, _ = _run(s, leap2kinect=s.truth.leap2kinect)
+    assert proc.n_offset_pairs > 1000 and proc.leap_kinect_offset_m < 0.005
+    moved = np.array(s.truth.leap2kinect)
+    moved[:3, 3] += [0.0, 0.08, 0.0]
+    proc, _ = _run(s, leap2kinect=moved)
+    assert proc.leap_kinect_offset_m == pytest.approx(0.08, abs=0.005)
+
+
 def test_online_kinect_only_and_missing_calibration(
     session_factory: Callable[..., SyntheticSession],
 ) -> None:
