@@ -119,6 +119,14 @@ class DatasetConfig:
     #: 0-95: at most 0.057; a 10-minute session's sliver of a reach that the detection
     #: split off got 0.27 and 0.83 and was kept as a motion of its own).
     segment_joint_max_sigma_s: float = 0.1
+    #: A joint-space boundary whose standard error is above this (seconds) is refined once
+    #: more with its neighbouring motions in the model (their minimum-jerk steps, at their
+    #: own boundaries): the rest between two motions is then one posture, measured over
+    #: the whole pause and both motions' ends (a 0.42 s pause holds few frames of rest for
+    #: one motion's fit alone). Synthetic seeds 0-383: 16 boundaries beyond 50 ms against
+    #: 23, the median unchanged; 0 (all joint-space boundaries): 15, the median 3.1 to
+    #: 3.3 ms. Negative: no such refinement.
+    segment_chain_min_sigma_s: float = 0.01
     #: Correlation time of the joint angles' errors, for the joint-space refinement's
     #: standard errors (as ``segment_noise_correlation_s`` for the points' fit). Chosen
     #: on synthetic seeds 0-47 (|error / standard error| median 0.60, 3.8 % above 2, for

@@ -190,7 +190,8 @@ and end with zero velocity and acceleration).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import dataclasses
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -1016,7 +1017,12 @@ def _boundary_errors(
 
 
 def _joint_fit(
-    t_s: FloatArray, q_rad: FloatArray, information: FloatArray, t0: FloatArray, t1: FloatArray
+    t_s: FloatArray,
+    q_rad: FloatArray,
+    information: FloatArray,
+    t0: FloatArray,
+    t1: FloatArray,
+    steps: Sequence[tuple[float, float]] = (),
 ) -> FloatArray:
     """Cost per ``(t0, t1)`` of the joint-space rest-to-rest model, fitted by generalised
     least squares.
@@ -1025,10 +1031,23 @@ def _joint_fit(
     the minimum-jerk profile: every joint moves from ``a`` to ``a + b`` on one minimum-jerk
     profile (the arm model's reach). ``a`` and ``b`` (7 each) are solved for, each frame
     weighed by its angles' information matrix (``information``, n × 7 × 7); the cost is
-    the weighted residual sum of squares ``Σ_k rₖᵀ Iₖ rₖ``, shape (c,).
+    the weighted residual sum of squares ``Σ_k rₖᵀ Iₖ rₖ``, shape (c,). With ``steps``
+    (each a neighbouring motion's start and end, s), each adds its own reach
+    ``b_j m((t - start_j) / (end_j - start_j))`` with its 7 ``b_j`` solved for as well:
+    the arm's whole motion over the window, one posture in each pause.
     """
     m = _min_jerk((t_s[None, :] - t0[:, None]) / (t1 - t0)[:, None])  # (c, n)
     info_q = np.einsum("nij,nj->ni", information, q_rad)
+    if steps:
+        fixed = [_min_jerk((t_s - a) / (b - a)) for a, b in steps]
+        design = np.stack([np.ones_like(m), m, *(np.broadcast_to(f, m.shape) for f in fixed)], 1)
+        p = design.shape[1]  # (c, p, n): the profiles, each with 7 coefficients
+        normal = np.einsum("cin,cjn,nab->ciajb", design, design, information)
+        normal = normal.reshape(m.shape[0], 7 * p, 7 * p)
+        rhs = np.einsum("cin,na->cia", design, info_q).reshape(m.shape[0], 7 * p)
+        coef = np.linalg.solve(normal + 1e-12 * np.eye(7 * p), rhs[..., None])[..., 0]
+        chained: FloatArray = np.einsum("ni,ni->", q_rad, info_q) - np.einsum("ci,ci->c", coef, rhs)
+        return chained
     sum0 = information.sum(axis=0)
     sum1 = np.einsum("cn,nij->cij", m, information)
     sum2 = np.einsum("cn,nij->cij", m * m, information)
@@ -1050,10 +1069,12 @@ def _refine_joints(
     dt_s: float,
     variance_m2: float,
     correlated: float,
+    steps: Sequence[tuple[float, float]] = (),
 ) -> tuple[float, float, float, float, float]:
-    """Start and end of the best-fitting joint-space model (:func:`_joint_fit`) near
-    ``(start_s, end_s)``, their standard errors, and the fit's reduced chi-square (its
-    cost over ``variance_m2`` times the degrees of freedom, ``7 n - 14``).
+    """Start and end of the best-fitting joint-space model (:func:`_joint_fit`, with the
+    neighbouring motions' ``steps``) near ``(start_s, end_s)``, their standard errors, and
+    the fit's reduced chi-square (its cost over ``variance_m2`` times the degrees of
+    freedom, ``7 n`` less 7 per profile and 7 for the rest).
 
     ``variance_m2``: the angles' noise per frame in the units of their information
     (:func:`_rest_joint_noise_m2`); ``correlated`` frames count as one sample in the
@@ -1063,11 +1084,11 @@ def _refine_joints(
     """
 
     def cost(t0: FloatArray, t1: FloatArray) -> FloatArray:
-        return _joint_fit(t_s, q_rad, information, t0, t1)
+        return _joint_fit(t_s, q_rad, information, t0, t1, steps)
 
     b0, b1 = _search(cost, start_s, end_s, window_s=window_s, dt_s=dt_s)
     sd0, sd1 = _boundary_errors(cost, b0, b1, dt_s, variance_m2 * correlated)
-    dof = max(7 * t_s.size - 14, 1)
+    dof = max(7 * t_s.size - 14 - 7 * len(steps), 1)
     noise_m2 = max(variance_m2, _NOISE_FLOOR_M**2)  # noise-free data: a micrometre
     chi2 = float(cost(np.array([b0]), np.array([b1]))[0]) / (noise_m2 * dof)
     return b0, b1, sd0, sd1, chi2
@@ -1462,7 +1483,99 @@ def segment_motions(
         if second_pass or not dropped - gone:
             break
         gone = dropped
+    if joint_fit is not None and config.segment_chain_min_sigma_s >= 0:
+        out = _chain_joint_fits(
+            out, int(times[0]), t_all_s, joint_fit, dt_s=dt_s, correlated=joint_correlated,
+            config=config,
+        )  # fmt: skip
     return tuple(out)
+
+
+#: Passes of the chained joint-space refinement, each from the last one's neighbours.
+_CHAIN_PASSES = 2
+#: Its window reaches this far (s) beyond a motion's start and end, within its neighbours'
+#: own extents; its search, this far from the current boundaries.
+_CHAIN_REACH_S = 2.5
+_CHAIN_SEARCH_S = 0.1
+
+
+def _chain_joint_fits(
+    motions: list[MotionSegment],
+    t0_ns: int,
+    t_s: FloatArray,
+    joint_fit: tuple[FloatArray, FloatArray, npt.NDArray[np.bool_], float],
+    *,
+    dt_s: float,
+    correlated: float,
+    config: DatasetConfig,
+) -> list[MotionSegment]:
+    """Step 4b (``segment_chain_min_sigma_s``): each joint-space boundary whose standard
+    error is above the limit refitted with the neighbouring motions' reaches in the model
+    (:func:`_joint_fit`'s ``steps``, at their current boundaries), over a window that takes
+    in the whole pauses and the neighbours; twice, the second pass from the first's
+    boundaries. A refit is kept where it fits (``segment_joint_max_chi2``,
+    ``segment_joint_max_sigma_s``) and stays between its neighbours; its standard errors
+    are then its own (scaled by the root of its reduced chi-square where above 1).
+    """
+    q_rad, information, known, joint_m2 = joint_fit
+    limit = config.segment_chain_min_sigma_s
+    rest_s = config.segment_refine_window_s + 0.2  # the single fit's rest, where alone
+    refit = [
+        (m.joint_space and m.start_sigma_s > limit, m.joint_space and m.end_sigma_s > limit)
+        for m in motions
+    ]
+    out = list(motions)
+    for _ in range(_CHAIN_PASSES):
+        spans = [((m.start_ns - t0_ns) / 1e9, (m.end_ns - t0_ns) / 1e9) for m in out]
+        for k, (fit_start, fit_end) in enumerate(refit):
+            if not (fit_start or fit_end):
+                continue
+            start_s, end_s = spans[k]
+            lo, hi = start_s - rest_s, end_s + rest_s
+            steps = []
+            prev_end_s, next_start_s = -np.inf, np.inf
+            # a neighbour that the arm model's reach describes enters the model; one it
+            # does not (seed 130: a reach 116 and 218 ms off, fitted to the points) bounds
+            # the window, as for the single fit
+            if k > 0:
+                prev_end_s = (out[k - 1].end_ns - t0_ns) / 1e9  # as this pass left it
+                if out[k - 1].joint_space:
+                    steps.append(spans[k - 1])
+                    lo = max(spans[k - 1][0], start_s - _CHAIN_REACH_S)
+                else:
+                    lo = max(lo, prev_end_s)
+            if k + 1 < len(out):
+                next_start_s = spans[k + 1][0]
+                if out[k + 1].joint_space:
+                    steps.append(spans[k + 1])
+                    hi = min(spans[k + 1][1], end_s + _CHAIN_REACH_S)
+                else:
+                    hi = min(hi, next_start_s)
+            near = known & (t_s >= lo) & (t_s <= hi)
+            if np.count_nonzero(near) < 8:
+                continue
+            b0, b1, sd0, sd1, chi2 = _refine_joints(
+                t_s[near], q_rad[near], information[near], start_s, end_s,
+                window_s=_CHAIN_SEARCH_S, dt_s=dt_s, variance_m2=joint_m2,
+                correlated=correlated, steps=steps,
+            )  # fmt: skip
+            fits = chi2 <= config.segment_joint_max_chi2
+            if not (fits and max(sd0, sd1) <= config.segment_joint_max_sigma_s):
+                continue
+            new_start = b0 if fit_start else start_s
+            new_end = b1 if fit_end else end_s
+            if not prev_end_s <= new_start < new_end <= next_start_s:
+                continue
+            scale = float(np.sqrt(max(chi2, 1.0)))
+            m = out[k]
+            out[k] = dataclasses.replace(
+                m,
+                start_ns=t0_ns + round(new_start * 1e9),
+                end_ns=t0_ns + round(new_end * 1e9),
+                start_sigma_s=sd0 * scale if fit_start else m.start_sigma_s,
+                end_sigma_s=sd1 * scale if fit_end else m.end_sigma_s,
+            )
+    return out
 
 
 def _better_determined(sigma_s: float, dropped_sigma_s: float) -> bool:

@@ -1215,6 +1215,35 @@ def test_a_dropped_run_does_not_bound_a_better_determined_boundary() -> None:
     assert errors.max() < 50.0
 
 
+@pytest.mark.parametrize(("seed", "reach", "side"), [(90, 10, 0), (104, 1, 0), (264, 11, 1)])
+def test_a_boundary_is_refitted_with_its_neighbours_in_the_model(
+    seed: int, reach: int, side: int
+) -> None:
+    # Kinect-only boundaries whose motion's own joint-space fit had few frames of rest
+    # (54, 70 and 68 ms off): refitted with the neighbouring reaches' minimum-jerk steps in
+    # the model, every boundary of these sessions is within 50 ms (21, 30 and 20 ms
+    # measured); boundaries with a standard error of at most segment_chain_min_sigma_s,
+    # and those fitted to the points, are left as they were.
+    _, result, truth_ns = _processed(seed)
+    single_config = dataclasses.replace(CONFIG, segment_chain_min_sigma_s=-1.0)
+    single = _segment_as_the_cli(result, single_config)
+    chained = _segment_as_the_cli(result)
+    assert _match(single, truth_ns).reshape(-1, 2)[reach, side] > 50.0
+    assert _match(chained, truth_ns).max() < 50.0
+    assert len(single) == len(chained)
+    limit = CONFIG.segment_chain_min_sigma_s
+    moved = 0
+    for a, b in zip(single, chained, strict=True):
+        for sigma, before, after in (
+            (a.start_sigma_s, a.start_ns, b.start_ns),
+            (a.end_sigma_s, a.end_ns, b.end_ns),
+        ):
+            if not (a.joint_space and sigma > limit):
+                assert after == before
+            moved += after != before
+    assert moved > 0
+
+
 @pytest.mark.parametrize("seed", [119, 165, 187])
 def test_kinect_only_pause_noise_no_longer_extends_a_motion(seed: int) -> None:
     # Where only the Kinect saw the resting hand, the smoothed TCP's speed is often above
@@ -1222,8 +1251,12 @@ def test_kinect_only_pause_noise_no_longer_extends_a_motion(seed: int) -> None:
     # 119: a start 0.80 s early) or to the end of the session (seed 187: 222 and 267 ms),
     # and seed 165's last reach ended 120 ms late. Cut at the speed's noise floor (2 sigma
     # per second), every boundary of these sessions is within 50 ms (42, 11, 26 measured).
+    # Without the floor, here also without the chained joint-space refinement, which by
+    # itself brings seeds 165 and 187 to 75 and 34 ms.
     _, result, truth_ns = _processed(seed)
-    off = dataclasses.replace(CONFIG, segment_noise_floor_sigmas=0.0)
+    off = dataclasses.replace(
+        CONFIG, segment_noise_floor_sigmas=0.0, segment_chain_min_sigma_s=-1.0
+    )
     assert _match(_segment_as_the_cli(result, off), truth_ns).max() > 100.0
     assert _match(_segment_as_the_cli(result), truth_ns).max() < 50.0
 
