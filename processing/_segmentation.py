@@ -114,6 +114,22 @@ Four steps, all over whole-session arrays, and the boundaries' standard errors:
    them with its 17-38 % Inferred samples weighed as Tracked, whose noise then set the
    pauses' too); 260-920 for ``Ges01_wavehand.csv``, none).
 
+   **Chained** (``segment_chain_min_sigma_s``, 10 ms). One motion's fit sees only the
+   rest inside its own window, which ends at its neighbours: a 0.42 s pause leaves it a
+   quarter of a second of rest to anchor a boundary on, 25 mm Kinect noise and all (seed
+   304's reach 7 start, 55 ms off). The arm's whole motion is one posture in each pause,
+   ``q(t) = a + Σⱼ bⱼ m((t - t0ⱼ) / (t1ⱼ - t0ⱼ))``, so a joint-space boundary whose
+   standard error is above the limit is fitted again with its neighbouring joint-space
+   motions' reaches in the model (at their own boundaries, their ``bⱼ`` solved for), over
+   a window that takes in the whole pauses and the neighbours (up to 2.5 s beyond the
+   motion); twice, the second pass from the first's boundaries. A neighbour fitted to the
+   points is not put in the model (its joint-space reach did not describe it: seed 130's
+   first reach, 116 and 218 ms off, pulled its neighbour's start from 32 to 58 ms off) but
+   bounds the window. The refit stands where its chi-square and standard errors pass
+   step 4's limits and it stays between its neighbours; a boundary's standard error stays
+   the single fit's where that is larger (the refit's own does not hold the neighbours'
+   uncertainty).
+
 5. **Standard errors.** Each refined start and end gets one
    (``MotionSegment.start_sigma_s``, ``end_sigma_s``): the covariance of ``(t0, t1)`` is
    ``2σ²H⁻¹``, with ``H`` the Hessian of the fit's final cost (central differences; the path
@@ -1515,7 +1531,8 @@ def _chain_joint_fits(
     in the whole pauses and the neighbours; twice, the second pass from the first's
     boundaries. A refit is kept where it fits (``segment_joint_max_chi2``,
     ``segment_joint_max_sigma_s``) and stays between its neighbours; its standard errors
-    are then its own (scaled by the root of its reduced chi-square where above 1).
+    are then the larger of its own (scaled by the root of its reduced chi-square where
+    above 1) and the single fit's.
     """
     q_rad, information, known, joint_m2 = joint_fit
     limit = config.segment_chain_min_sigma_s
@@ -1566,14 +1583,20 @@ def _chain_joint_fits(
             new_end = b1 if fit_end else end_s
             if not prev_end_s <= new_start < new_end <= next_start_s:
                 continue
+            # its standard errors are its own (scaled as step 4's) where larger than the
+            # single fit's, else the single fit's: they do not carry the neighbours'
+            # uncertainty (seeds 0-95, its own alone: |z| > 3 for 2.3 % of the
+            # Kinect-only boundaries, against 0 % before)
             scale = float(np.sqrt(max(chi2, 1.0)))
-            m = out[k]
+            first = motions[k]
             out[k] = dataclasses.replace(
-                m,
+                out[k],
                 start_ns=t0_ns + round(new_start * 1e9),
                 end_ns=t0_ns + round(new_end * 1e9),
-                start_sigma_s=sd0 * scale if fit_start else m.start_sigma_s,
-                end_sigma_s=sd1 * scale if fit_end else m.end_sigma_s,
+                start_sigma_s=max(sd0 * scale, first.start_sigma_s)
+                if fit_start
+                else first.start_sigma_s,
+                end_sigma_s=max(sd1 * scale, first.end_sigma_s) if fit_end else first.end_sigma_s,
             )
     return out
 
