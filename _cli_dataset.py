@@ -643,7 +643,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     if kinect_only:
         print(
             f"  {kinect_only} of {2 * len(found)} boundaries lie where only the Kinect saw the "
-            "hand: their timing is less certain (synthetic sessions, seeds 0-383: 3.5 % of "
+            "hand: their timing is less certain (synthetic sessions, seeds 0-383: 2.3 % of "
             "such boundaries beyond 50 ms, 0.03 % of those the Leap saw)"
         )
     refined = sum(m.joint_space for m in found)

@@ -124,8 +124,8 @@ class DatasetConfig:
     #: own boundaries): the rest between two motions is then one posture, measured over
     #: the whole pause and both motions' ends (a 0.42 s pause holds few frames of rest for
     #: one motion's fit alone). Synthetic seeds 0-383: 16 boundaries beyond 50 ms against
-    #: 23, the median unchanged; 0 (all joint-space boundaries): 15, the median 3.1 to
-    #: 3.3 ms. Negative: no such refinement.
+    #: 23, the medians unchanged (3.1-3.2 ms per 96 seeds); 0 (every joint-space
+    #: boundary): 15, the medians 3.2-3.3 ms. Negative: no such refinement.
     segment_chain_min_sigma_s: float = 0.01
     #: Correlation time of the joint angles' errors, for the joint-space refinement's
     #: standard errors (as ``segment_noise_correlation_s`` for the points' fit). Chosen

@@ -163,7 +163,11 @@ distances; step 4 shares its arm model (the thesis's, which the IOC fits too) wi
 
 Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions, seeds 0-95:
 1248 reaches, 2496 boundaries; that file's docstring keeps how the method was chosen and
-everything that was tried): on the true TCP every reach and nothing else, worst boundary
+everything that was tried). Now, with step 4b: seeds 0-95 / 96-191 / 192-287 / 288-383,
+2 / 4 / 6 / 4 boundaries beyond 50 ms (3 / 7 / 8 / 5 before it), none missed or extra,
+medians 3.1-3.2 ms, worst 107 / 218 / 160 / 142 ms, 13 of the 16 among the 570 boundaries
+that only the Kinect saw; 10-minute seeds 0-7 / 8-15: 16 / 5 (19 / 10). The 50 ms target
+is not met. Before step 4b: on the true TCP every reach and nothing else, worst boundary
 6.3 ms; on the processed session, fitted as ``armcap dataset segment`` does (steps 1-4),
 every reach and nothing else, median 3.1 ms, p90 10.6 ms, but 3 boundaries beyond 50 ms
 (worst 138 ms: the end of a session's first reach, whose start, 68 ms off, only the
