@@ -458,11 +458,12 @@ Beyond 50 ms, 0-95 / 96-191 / 192-287 / 288-383: 2 / 4 / 6 / 4 against 3 / 7 / 8
 medians 3.1-3.2 ms as before; 10-minute seeds 0-7 / 8-15: 16 / 5 against 19 / 10. Seeds
 0-383: 13 of the 570 Kinect-only boundaries beyond 50 ms (20 before), 3 of the 9458 the
 Leap saw (3). Variants: every joint-space boundary refitted (limit 0), 1 / 4 / 6 / 4 with
-medians 3.2-3.3 ms; the refit of the Kinect-only boundaries only (in a prototype outside
-the module), 16; a limit of 20 ms, 17; one pass instead of two, 18; neighbours fitted to
-the points in the model too, 16 but seed 130's reach 1 start from 32 to 58 ms off (its
-neighbour 116 and 218 ms off); the refit's own standard errors, Kinect-only |z| > 3 for
-2.3 % on 0-95 (0 % with the larger of the two kept).
+medians 3.2-3.3 ms. In a prototype outside the module (every neighbour in the model, no
+check of the refit): every joint-space boundary, one pass 18, two passes 15; the
+Kinect-only boundaries only, 16; a limit of 10 ms, 16, of 20 ms, 17. In the module,
+neighbours fitted to the points in the model too: 16, but seed 130's reach 1 start from 32
+to 58 ms off (its neighbour 116 and 218 ms off); the refit's own standard errors:
+Kinect-only |z| > 3 for 2.3 % on 0-95 (0 % with the larger of the two kept).
 """
 
 from __future__ import annotations
