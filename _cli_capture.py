@@ -210,7 +210,8 @@ class _OffsetCheck:
         self.processor, self.limit_m, self.out, self.warned = processor, limit_m, out, False
 
     def text(self) -> str:
-        """`` · Leap-Kinect X cm`` once there are enough pairs, else empty."""
+        """``  Leap-Kinect X cm`` (`` (!)`` above the limit) once there are enough pairs, else
+        empty; the warning, once."""
         proc = self.processor
         if proc is None or proc.n_offset_pairs < _OFFSET_SHOWN_PAIRS:
             return ""
