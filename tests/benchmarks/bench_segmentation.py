@@ -463,7 +463,10 @@ check of the refit): every joint-space boundary, one pass 18, two passes 15; the
 Kinect-only boundaries only, 16; a limit of 10 ms, 16, of 20 ms, 17. In the module,
 neighbours fitted to the points in the model too: 16, but seed 130's reach 1 start from 32
 to 58 ms off (its neighbour 116 and 218 ms off); the refit's own standard errors:
-Kinect-only |z| > 3 for 2.3 % on 0-95 (0 % with the larger of the two kept).
+Kinect-only |z| > 3 for 2.3 % on 0-95 (0 % with the larger of the two kept); the motions
+fitted to the points refitted too (as joint-space ones where the refit passed): 2 / 4 / 6 /
+3, but seed 350's reach 9 from 142 to 206 ms off and seed 242's reach 11 start newly 52 ms
+off: dropped.
 """
 
 from __future__ import annotations
