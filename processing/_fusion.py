@@ -29,6 +29,7 @@ from ._inputs import finite_points
 __all__ = [
     "FUSED_POINTS",
     "LEAP_POINT_SIGMA_FACTOR",
+    "OFFSET_COLUMNS",
     "OFFSET_POINTS",
     "fuse_positions",
     "fused_joint_indices",
@@ -314,6 +315,10 @@ def fuse_positions(
 #: The Leap points of :data:`FUSED_POINTS` that :func:`leap_kinect_offset_m` compares (the
 #: Leap's elbow is a guess from the forearm's direction, not a measurement).
 OFFSET_POINTS: tuple[str, ...] = ("wrist", "palm", "thumb_tip", "index_tip")
+#: Their places in :data:`FUSED_POINTS`.
+OFFSET_COLUMNS: tuple[int, ...] = tuple(
+    [name for _, name in FUSED_POINTS].index(name) for name in OFFSET_POINTS
+)
 
 
 def leap_kinect_offset_m(
@@ -355,8 +360,7 @@ def leap_kinect_offset_m(
     prv = np.clip(nxt - 1, 0, k_time.size - 1)
     near = np.where(np.abs(k_time[nxt] - l_time) < np.abs(l_time - k_time[prv]), nxt, prv)
     close = np.abs(k_time[near] - l_time) <= max_dt_ns
-    names = [name for _, name in FUSED_POINTS]
-    cols = [names.index(name) for name in OFFSET_POINTS]
+    cols = list(OFFSET_COLUMNS)
     joints = [fused_joint_indices(arm)[c] for c in cols]
     leap = np.asarray(leap_m, float)[:, cols]  # (m, 4, 3)
     kinect = np.asarray(kinect_m, float)[near][:, joints]

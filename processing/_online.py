@@ -29,7 +29,7 @@ from ._derived import (
 )
 from ._errors import MissingCalibrationError
 from ._fusion import (
-    FUSED_POINTS,
+    OFFSET_COLUMNS,
     OFFSET_POINTS,
     fused_joint_indices,
     kinect_confidence,
@@ -190,9 +190,7 @@ class OnlineProcessor:
         #: The trunk in the body frame once it is known (``trunk_template_m``), else None.
         self.trunk_template_m: FloatArray | None = None
         # the last Kinect measurement (raw, Tracked only) of the points the Leap measures
-        names = [name for _, name in FUSED_POINTS]
-        self._offset_cols = np.array([names.index(name) for name in OFFSET_POINTS])
-        self._offset_joints = self._fused[self._offset_cols]
+        self._offset_joints = self._fused[list(OFFSET_COLUMNS)]
         self._kinect_points = np.full((len(OFFSET_POINTS), 3), np.nan)
         self._kinect_points_ns = np.iinfo(np.int64).min // 2
         self._pairs = np.full((_OFFSET_PAIRS, 3), np.nan)  # ring buffer of Leap - Kinect

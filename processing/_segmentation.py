@@ -1057,23 +1057,20 @@ def _joint_fit(
     the arm's whole motion over the window, one posture in each pause.
     """
     m = _min_jerk((t_s[None, :] - t0[:, None]) / (t1 - t0)[:, None])  # (c, n)
+    profiles = [m] + [np.broadcast_to(_min_jerk((t_s - a) / (b - a)), m.shape) for a, b in steps]
     info_q = np.einsum("nij,nj->ni", information, q_rad)
-    if steps:
-        fixed = [_min_jerk((t_s - a) / (b - a)) for a, b in steps]
-        design = np.stack([np.ones_like(m), m, *(np.broadcast_to(f, m.shape) for f in fixed)], 1)
-        p = design.shape[1]  # (c, p, n): the profiles, each with 7 coefficients
-        normal = np.einsum("cin,cjn,nab->ciajb", design, design, information)
-        normal = normal.reshape(m.shape[0], 7 * p, 7 * p)
-        rhs = np.einsum("cin,na->cia", design, info_q).reshape(m.shape[0], 7 * p)
-        coef = np.linalg.solve(normal + 1e-12 * np.eye(7 * p), rhs[..., None])[..., 0]
-        chained: FloatArray = np.einsum("ni,ni->", q_rad, info_q) - np.einsum("ci,ci->c", coef, rhs)
-        return chained
-    sum0 = information.sum(axis=0)
-    sum1 = np.einsum("cn,nij->cij", m, information)
-    sum2 = np.einsum("cn,nij->cij", m * m, information)
-    normal = np.block([[np.broadcast_to(sum0, sum1.shape), sum1], [sum1, sum2]])
-    rhs = np.concatenate([np.broadcast_to(info_q.sum(axis=0), (m.shape[0], 7)), m @ info_q], 1)
-    coef = np.linalg.solve(normal + 1e-12 * np.eye(14), rhs[..., None])[..., 0]
+    # normal equations in blocks of 7: the rest (constant 1) and each profile, pairwise
+    ones = np.broadcast_to(information.sum(axis=0), (m.shape[0], 7, 7))
+    cross = [np.einsum("cn,nij->cij", x, information) for x in profiles]
+    blocks = [[ones, *cross]] + [
+        [cross[i]] + [np.einsum("cn,nij->cij", x * y, information) for y in profiles]
+        for i, x in enumerate(profiles)
+    ]
+    normal = np.block(blocks)
+    sums = [np.broadcast_to(info_q.sum(axis=0), (m.shape[0], 7))] + [x @ info_q for x in profiles]
+    rhs = np.concatenate(sums, 1)
+    size = 7 * (1 + len(profiles))
+    coef = np.linalg.solve(normal + 1e-12 * np.eye(size), rhs[..., None])[..., 0]
     cost: FloatArray = np.einsum("ni,ni->", q_rad, info_q) - np.einsum("ci,ci->c", coef, rhs)
     return cost
 
@@ -1343,8 +1340,8 @@ def segment_motions(
         # their first guesses where those leave this one's free (the true TCP of seed
         # 290: the next reach's first 0.15 s, 0.4 mm of it before its speed crossed the
         # threshold, held a slow reach's end 378 ms late).
-        lo = start_s - window_s - 0.2
-        hi = end_s + window_s + 0.2
+        lo = start_s - window_s - _REST_MARGIN_S
+        hi = end_s + window_s + _REST_MARGIN_S
         if i > 0:
             lo = max(lo, grid_s[merged[i - 1][1]])
             if extents[i - 1][1] < start_s:
@@ -1511,6 +1508,9 @@ def segment_motions(
     return tuple(out)
 
 
+#: Rest around a motion in its fit window beyond the search range (s), where no
+#: neighbour bounds it.
+_REST_MARGIN_S = 0.2
 #: Passes of the chained joint-space refinement, each from the last one's neighbours.
 _CHAIN_PASSES = 2
 #: Its window reaches this far (s) beyond a motion's start and end, within its neighbours'
@@ -1540,7 +1540,7 @@ def _chain_joint_fits(
     """
     q_rad, information, known, joint_m2 = joint_fit
     limit = config.segment_chain_min_sigma_s
-    rest_s = config.segment_refine_window_s + 0.2  # the single fit's rest, where alone
+    rest_s = config.segment_refine_window_s + _REST_MARGIN_S  # the single fit's, alone
     refit = [
         (m.joint_space and m.start_sigma_s > limit, m.joint_space and m.end_sigma_s > limit)
         for m in motions
