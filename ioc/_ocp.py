@@ -347,6 +347,12 @@ def _jerk(x: Any, hrow: Any, n: int) -> Any:
     return ca.sum2(ca.sum1(du * du) / hrow[:, : du.shape[1]])
 
 
+#: IPOPT relaxes every bound by 1e-8 (relative, ``bound_relax_factor``) and since 3.14 no
+#: longer moves its answer back inside them (``honor_original_bounds`` defaults to "no"): a
+#: joint resting on its limit came back up to 4e-8 rad beyond it (YuMi inverse kinematics).
+_IPOPT_BOUNDS: dict[str, Any] = {"ipopt.honor_original_bounds": "yes"}
+
+
 class _Structure:
     """One built NLP: fixed knots, active terms, orientation flags.
 
@@ -439,6 +445,7 @@ class _Structure:
             "ipopt.max_iter": config.ipopt_max_iter,
             "ipopt.mu_strategy": config.ipopt_mu_strategy,
             "expand": config.casadi_expand,
+            **_IPOPT_BOUNDS,
         }
         self.hess_lag: ca.Function | None = None
         if config.structured_hessian:
@@ -630,6 +637,7 @@ class PointToPointOcp:
                 "ipopt.sb": "yes",
                 "ipopt.tol": 1e-12,
                 "ipopt.max_iter": 500,
+                **_IPOPT_BOUNDS,
             }
             self._ik[orient, swivel] = ca.nlpsol("ik", "ipopt", nlp, opts)
         solver = self._ik[orient, swivel]

@@ -99,9 +99,11 @@ def _check_name(value: str, option: str) -> None:
 
 #: How far beyond a joint limit a target may lie and still be written, on the limit (rad).
 #: IPOPT relaxes the bounds it is given by 1e-8 (relative, ``bound_relax_factor``), so an
-#: optimal motion resting on a limit sits up to about 2e-8 rad beyond it (fitted YuMi
-#: motions of a processed session: 1.7e-8 and 2.4e-8 rad), and the export used to refuse
-#: it: "q2 = -143.500 deg is beyond its lower limit -143.500 deg".
+#: optimal motion resting on a limit sat up to about 2e-8 rad beyond it (fitted YuMi
+#: motions of a processed session: 1.7e-8 and 2.4e-8 rad), and the export refused it: "q2 =
+#: -143.500 deg is beyond its lower limit -143.500 deg". The OCP and the inverse kinematics
+#: now have IPOPT move its answer back inside (``honor_original_bounds``); motions fitted
+#: before that, or by other tools, still come so.
 _LIMIT_SLACK_RAD = 1e-6
 
 

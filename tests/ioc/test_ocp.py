@@ -43,7 +43,7 @@ def _assert_valid(result: OcpResult, start: TcpTarget, end: TcpTarget, fns: ArmF
     if end.rotation is not None:
         assert r.end_error_rad < 1e-4
     np.testing.assert_allclose(r.qd_rad_s[[0, -1]], 0.0, atol=1e-9)
-    assert np.all(r.q_rad >= fns.lower_rad - 1e-7) and np.all(r.q_rad <= fns.upper_rad + 1e-7)
+    assert np.all(r.q_rad >= fns.lower_rad) and np.all(r.q_rad <= fns.upper_rad)  # not 1e-8 off
     assert 0.05 < r.duration_s < 20.0
     np.testing.assert_allclose(r.t_s[[0, -1]], [0.0, r.duration_s])
     assert sum(r.contributions.values()) == pytest.approx(1.0)
@@ -174,6 +174,30 @@ def test_poses_far_from_the_natural_one_are_reached() -> None:
     result = ocp.solve(start, end)
     _assert_valid(result, start, end, fns)
     assert result.start_error_rad < 1e-6 and result.end_error_rad < 1e-6
+
+
+def test_a_joint_resting_on_its_limit_comes_back_on_it_not_beyond() -> None:
+    # IPOPT relaxes bounds by 1e-8 and (since 3.14) does not project its answer back by
+    # default: these YuMi poses, each with one joint on a limit, came back 1.5e-8 to 4e-8
+    # rad beyond it.
+    cfg = IocConfig(model="yumi")
+    fns = arm_model_functions(cfg)
+    ocp = prepare_ocp(fns, config=cfg)
+    lo, hi = fns.lower_rad, fns.upper_rad
+    rng = np.random.default_rng(0)
+    on_limit = 0
+    for trial in range(14):
+        q = lo + (hi - lo) * rng.uniform(0.1, 0.9, lo.size)
+        j = trial % lo.size
+        q[j] = hi[j] if trial % 2 else lo[j]
+        guess = q.copy()
+        guess[j] += 0.3 if trial % 2 else -0.3  # clipped onto the limit: the closest
+        ok, q_sol, message = ocp.inverse_kinematics(
+            TcpTarget.from_joints(fns, q), guess, start_rad=(lo + hi) / 2
+        )
+        assert np.all(q_sol >= lo) and np.all(q_sol <= hi), (trial, message, q_sol - q)
+        on_limit += ok and np.min(np.minimum(q_sol - lo, hi - q_sol)) < 1e-9
+    assert on_limit >= 2  # the case exists: solved poses with a joint on a limit
 
 
 def test_a_cold_solve_is_retried_from_other_durations() -> None:
