@@ -36,6 +36,7 @@ from ._progress import Progress
 from ._reader import (
     DatasetMessage,
     DatasetReader,
+    DatasetRecord,
     KinectArrays,
     LeapArrays,
     kinect_arrays,
@@ -127,6 +128,7 @@ __all__ = [
     "DatasetError",
     "DatasetInfo",
     "DatasetMessage",
+    "DatasetRecord",
     "DatasetReader",
     "DatasetWriteError",
     "DatasetWriter",

@@ -102,6 +102,29 @@ class DatasetMessage:
 
 
 @dataclass(frozen=True, slots=True)
+class DatasetRecord:
+    """One message as stored, not decoded (:meth:`DatasetReader.records`).
+
+    Attributes
+    ----------
+    topic : str
+    log_time_ns, publish_time_ns : int
+        As in :class:`DatasetMessage`.
+    data : bytes
+        The serialised message.
+    schema : mcap Schema or None
+    channel : mcap Channel
+    """
+
+    topic: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+    schema: Schema | None
+    channel: Channel
+
+
+@dataclass(frozen=True, slots=True)
 class KinectArrays:
     """One body of ``/kinect/frames`` as arrays, one row per frame.
 
@@ -335,14 +358,47 @@ class DatasetReader:
         if isinstance(topics, str):
             topics = [topics]
         for schema, channel, msg in self._raw(topics, start_ns, end_ns, log_time_order):
-            decode = self._decoder(schema, channel)
-            try:
-                decoded = decode(msg.data)
-            except Exception as exc:
-                raise self._corrupt(
-                    ValueError(f"topic '{channel.topic}': undecodable message: {exc}")
-                ) from exc
+            decoded = self._decode(schema, channel, msg.data)
             yield DatasetMessage(channel.topic, msg.log_time, msg.publish_time, decoded)
+
+    def records(
+        self,
+        topics: str | Iterable[str] | None = None,
+        *,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        log_time_order: bool = True,
+    ) -> Iterator[DatasetRecord]:
+        """The messages as stored, not decoded (arguments as :meth:`messages`): also those
+        of topics that this reader cannot decode (e.g. a JSON topic another tool added).
+        :meth:`decode` decodes one."""
+        if isinstance(topics, str):
+            topics = [topics]
+        for schema, channel, msg in self._raw(topics, start_ns, end_ns, log_time_order):
+            yield DatasetRecord(
+                channel.topic, msg.log_time, msg.publish_time, msg.data, schema, channel
+            )
+
+    def decode(self, record: DatasetRecord) -> Any:
+        """The protobuf message of ``record``.
+
+        Raises
+        ------
+        DatasetError
+            Its topic has no protobuf schema, or an armcap schema unknown to this version.
+        CorruptDatasetError
+            Its bytes do not decode.
+        """
+        return self._decode(record.schema, record.channel, record.data)
+
+    def _decode(self, schema: Schema | None, channel: Channel, data: bytes) -> Any:
+        decode = self._decoder(schema, channel)
+        try:
+            return decode(data)
+        except Exception as exc:
+            raise self._corrupt(
+                ValueError(f"topic '{channel.topic}': undecodable message: {exc}")
+            ) from exc
 
     def attachments(self) -> dict[str, bytes]:
         """Attachments by name (e.g. ``calibration.toml``)."""

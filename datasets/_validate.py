@@ -7,7 +7,9 @@ Checks, each reported as an :class:`Issue` (``error`` makes the file invalid,
   ``armcap dataset recover`` hint, never raised);
 - ``armcap.session`` metadata present, its and every channel's ``schema_version`` known;
 - per topic: ``log_time`` never goes backwards, measured rate (median interval), gaps
-  (intervals over ``gap_factor`` × the median), duplicates;
+  (intervals over ``gap_factor`` × the median), duplicates; every message decodes (an
+  armcap topic without a protobuf schema is an error; another tool's topic, e.g. JSON
+  notes, a warning, its timing still checked);
 - NaN fractions of the data topics (Kinect joints of present bodies, Leap palm, fused
   joints, TCP position, arm angle) above ``max_nan_fraction``;
 - a calibration (``/calibration`` topic or ``calibration.toml`` attachment) when the
@@ -36,6 +38,7 @@ from ._info import DatasetInfo, recover_hint
 from ._reader import DatasetReader
 from ._schemas import plus_minus_ms, segment_sigma_s
 from ._topics import (
+    ALL_TOPICS,
     ATTACHMENT_CALIBRATION,
     METADATA_PROCESSING,
     METADATA_SESSION,
@@ -394,18 +397,28 @@ def validate_dataset(
         times: dict[str, list[int]] = {t: [] for t in info.topics}
         nans: dict[str, list[int]] = {}
         segments: list[tuple[int, int, int, float, float]] = []
+        undecodable: dict[str, str] = {}  # topic: why (its messages still timed)
         try:
             # in storage order (no log-time merge of the chunks), which is also the order
             # the monotonic check is about
-            for m in reader.messages(log_time_order=False):
-                times[m.topic].append(m.log_time_ns)
-                counted = _nan_values(m.topic, m.message)
+            for record in reader.records(log_time_order=False):
+                topic = record.topic
+                times[topic].append(record.log_time_ns)
+                if topic in undecodable:
+                    continue
+                try:
+                    msg = reader.decode(record)
+                except CorruptDatasetError:
+                    raise
+                except DatasetError as exc:
+                    undecodable[topic] = str(exc)
+                    continue
+                counted = _nan_values(topic, msg)
                 if counted is not None:
-                    acc = nans.setdefault(m.topic, [0, 0])
+                    acc = nans.setdefault(topic, [0, 0])
                     acc[0] += counted[0]
                     acc[1] += counted[1]
-                if m.topic == TOPIC_SEGMENTS:
-                    msg = m.message
+                if topic == TOPIC_SEGMENTS:
                     segments.append(
                         (
                             int(msg.index),
@@ -421,6 +434,12 @@ def validate_dataset(
             )
         except DatasetError as exc:
             issues.append(Issue("error", "decode", str(exc)))
+        for topic, why in undecodable.items():
+            if topic in ALL_TOPICS:  # an armcap topic that armcap cannot read
+                issues.append(Issue("error", "decode", why, topic))
+            else:  # e.g. notes another tool added: the other commands leave it alone
+                msg = f"{why}: not an armcap topic, only its timing was checked"
+                issues.append(Issue("warning", "foreign", msg, topic))
         for topic in info.topics:
             t = np.asarray(times[topic], dtype=np.int64)
             backwards = int(np.count_nonzero(t[1:] < t[:-1]))  # as stored
