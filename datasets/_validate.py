@@ -33,6 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ._bulk_read import BulkReadUnavailable
 from ._errors import CorruptDatasetError, DatasetError
 from ._info import DatasetInfo, recover_hint
 from ._reader import DatasetReader
@@ -428,10 +429,15 @@ def validate_dataset(
                             segment_sigma_s(msg, "end_sigma_s"),
                         )
                     )
+            # the message indexes, by which process, segment and export read whole topics
+            if reader.bulk_readable:
+                reader.bulk_payloads(info.topics)
         except CorruptDatasetError as exc:
             return ValidationReport(
                 str(path), (*issues, Issue("error", "corrupt", str(exc))), corrupt=True
             )
+        except BulkReadUnavailable:
+            pass  # indexes that do not list every message: those commands go message by message
         except DatasetError as exc:
             issues.append(Issue("error", "decode", str(exc)))
         for topic, why in undecodable.items():

@@ -289,3 +289,42 @@ def test_process_prints_the_trunk_pose_process_noise(
     assert len(line) == 1 and "roll, pitch, yaw" in line[0] and "m²/s⁵" in line[0]
     roll = float(line[0].split("roll, pitch, yaw ")[1].split(",")[0])
     assert roll >= 0.1  # the subject turns and sways (the synthetic trunk: 1e-3)
+
+
+def test_a_damaged_message_index_is_reported_as_such_and_recover_mends_it(
+    raw_synthetic: tuple[SyntheticSession, Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Reprocessing copies the raw chunks by their message indexes, dropping the derived
+    topics' records: an index pointing past its chunk was an IndexError traceback, and
+    ``validate`` (which reads the chunks, not the indexes) called the file ok."""
+    from mcap.reader import SeekingReader
+
+    _, raw, cal = raw_synthetic
+    data = tmp_path / "dataset.mcap"
+    assert main(["process", str(raw), "--calibration", str(cal), "--out", str(data)]) == 0
+    with data.open("rb") as f:
+        summary = SeekingReader(f).get_summary()
+    assert summary is not None
+    (tcp,) = [c.id for c in summary.channels.values() if c.topic == TOPIC_TCP]
+    at = next(
+        c.message_index_offsets[tcp]
+        for c in summary.chunk_indexes
+        if tcp in c.message_index_offsets
+    )
+    damaged = bytearray(data.read_bytes())
+    damaged[at + 23 : at + 31] = (1 << 60).to_bytes(8, "little")  # the first message's offset
+    data.write_bytes(bytes(damaged))
+
+    report = validate_dataset(data)
+    assert report.corrupt and "recover" in report.issues[-1].message
+    again = tmp_path / "again.mcap"
+    assert main(["process", str(data), "--calibration", str(cal), "--out", str(again)]) == 2
+    err = capsys.readouterr().err
+    assert "damaged chunk at byte" in err and "dataset recover" in err and "Traceback" not in err
+    assert not again.exists()
+    mended = tmp_path / "mended.mcap"
+    assert main(["dataset", "recover", str(data), "--out", str(mended)]) == 0
+    assert validate_dataset(mended).ok()
+    assert main(["process", str(mended), "--calibration", str(cal), "--out", str(again)]) == 0
