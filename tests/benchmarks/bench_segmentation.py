@@ -467,6 +467,14 @@ Kinect-only |z| > 3 for 2.3 % on 0-95 (0 % with the larger of the two kept); the
 fitted to the points refitted too (as joint-space ones where the refit passed): 2 / 4 / 6 /
 3, but seed 350's reach 9 from 142 to 206 ms off and seed 242's reach 11 start newly 52 ms
 off: dropped.
+
+Tried and dropped on 2026-12-14, seeds 0-383 against 16 beyond 50 ms (median 3.11 ms; the
+same session's processing and segmentation as the CLI's): the shoulder angles' (q1-q3, the
+ones the body frame's error moves) information scaled in the joint fit by 0.25 / 0.5 / 1.5
+/ 2 (each factor on both sides of the matrix): 253 / 54 / 17 / 27 beyond 50 ms, medians 7.3
+/ 5.0 / 3.6 / 4.3 ms; the arm joints' process noise (``process_noise``, 50 m^2/s^5) at 15 /
+200 / 800 for both the processing and the segmentation's noise floor: 16 (median 3.08 ms,
+other boundaries), 25 with 6 reaches missed and 1 extra, 25 with 6 missed.
 """
 
 from __future__ import annotations
