@@ -474,7 +474,7 @@ ones the body frame's error moves) information scaled in the joint fit by 0.25 /
 / 2 (each factor on both sides of the matrix): 253 / 54 / 17 / 27 beyond 50 ms, medians 7.3
 / 5.0 / 3.6 / 4.3 ms; the arm joints' process noise (``process_noise``, 50 m^2/s^5) at 15 /
 200 / 800 for both the processing and the segmentation's noise floor: 16 (median 3.08 ms;
-10 of them other boundaries than at 50), 25 with 6 reaches missed and 1 extra, 25 with 6
+3 of them other boundaries than at 50), 25 with 6 reaches missed and 1 extra, 25 with 6
 missed.
 """
 
