@@ -23,7 +23,7 @@ from mcap.records import Channel, Schema
 
 from .. import __version__
 from ._atomic import atomic_output
-from ._bulk_read import _OP_MESSAGE, decompress_chunk, message_index
+from ._bulk_read import _MESSAGE_HEAD, _OP_MESSAGE, decompress_chunk, message_index
 from ._bulk_write import BulkWriter, message_records
 from ._errors import CorruptDatasetError, DatasetWriteError
 from ._info import recover_hint
@@ -345,6 +345,8 @@ def _copy_chunk(block: bytes, c: Any, w: BulkWriter, *, drop: set[int]) -> None:
         found, pairs = message_index(block, at - c.chunk_start_offset)
         if found != cid:
             raise ValueError(f"message index of channel {cid} names channel {found}")
+        if pairs.size and int(pairs[:, 1].max()) + _MESSAGE_HEAD > c.uncompressed_size:
+            raise ValueError(f"the message index of channel {cid} points outside its chunk")
         indexes[cid] = pairs
     if not drop & set(indexes):
         w.copy_chunk(block, c, {cid: len(p) for cid, p in indexes.items()})

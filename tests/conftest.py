@@ -57,6 +57,43 @@ def write_foreign_mcap() -> Callable[..., Path]:
     return write
 
 
+@pytest.fixture(scope="session")
+def add_json_topic() -> Callable[[Path, Path, str], Path]:
+    """``add(src, dst, topic)``: ``src``'s metadata and messages (not its attachments)
+    rewritten with the plain mcap library, a JSON message on ``topic`` after every 10th
+    message (as another tool adding its notes would)."""
+
+    def add(src: Path, dst: Path, topic: str) -> Path:
+        from mcap.reader import make_reader
+        from mcap.writer import Writer
+
+        with src.open("rb") as f, dst.open("wb") as g:
+            reader, writer = make_reader(f), Writer(g)
+            writer.start()
+            for record in reader.iter_metadata():
+                writer.add_metadata(record.name, dict(record.metadata))
+            note = writer.register_channel(
+                topic, "json", writer.register_schema("n", "jsonschema", b"{}")
+            )
+            channels: dict[int, int] = {}
+            for i, (schema, channel, message) in enumerate(reader.iter_messages()):
+                if channel.id not in channels:
+                    assert schema is not None
+                    sid = writer.register_schema(schema.name, schema.encoding, schema.data)
+                    channels[channel.id] = writer.register_channel(
+                        channel.topic, channel.message_encoding, sid, dict(channel.metadata)
+                    )
+                writer.add_message(
+                    channels[channel.id], message.log_time, message.data, message.log_time
+                )
+                if i % 10 == 0:
+                    writer.add_message(note, message.log_time, b'{"note": 1}', message.log_time)
+            writer.finish()
+        return dst
+
+    return add
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Compiled casadi functions (ioc) go to pytest's cache folder, not the user's ~/.cache:
     built once (about 2 s per model variant) and reused across runs of the suite."""

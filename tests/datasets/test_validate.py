@@ -166,42 +166,11 @@ def test_foreign_and_missing_files_never_raise(
     assert [d["corrupt"] for d in data] == [True, False]
 
 
-def _with_json_topic(src: Path, dst: Path, topic: str) -> Path:
-    """``src`` rewritten with the plain mcap library, a JSON message on ``topic`` after
-    every 10th message (as another tool adding its notes would)."""
-    from mcap.reader import make_reader
-    from mcap.writer import Writer
-
-    with src.open("rb") as f, dst.open("wb") as g:
-        reader, writer = make_reader(f), Writer(g)
-        writer.start()
-        for record in reader.iter_metadata():
-            writer.add_metadata(record.name, dict(record.metadata))
-        note = writer.register_channel(
-            topic, "json", writer.register_schema("n", "jsonschema", b"{}")
-        )
-        channels: dict[int, int] = {}
-        for i, (schema, channel, message) in enumerate(reader.iter_messages()):
-            if channel.id not in channels:
-                assert schema is not None
-                sid = writer.register_schema(schema.name, schema.encoding, schema.data)
-                channels[channel.id] = writer.register_channel(
-                    channel.topic, channel.message_encoding, sid, dict(channel.metadata)
-                )
-            writer.add_message(
-                channels[channel.id], message.log_time, message.data, message.log_time
-            )
-            if i % 10 == 0:
-                writer.add_message(note, message.log_time, b'{"note": 1}', message.log_time)
-        writer.finish()
-    return dst
-
-
 def test_another_tools_topic_is_a_warning_and_every_topic_is_still_counted(
-    tmp_path: Path,
+    tmp_path: Path, add_json_topic: Callable[[Path, Path, str], Path]
 ) -> None:
     # Before: the first JSON message stopped the pass, every topic counted 0 or partly.
-    path = _with_json_topic(_tcp_file(tmp_path / "a.mcap"), tmp_path / "notes.mcap", "/notes")
+    path = add_json_topic(_tcp_file(tmp_path / "a.mcap"), tmp_path / "notes.mcap", "/notes")
     report = validate_dataset(path)
     assert report.ok(), report.issues
     (foreign,) = _issues(report, "foreign")
@@ -211,7 +180,7 @@ def test_another_tools_topic_is_a_warning_and_every_topic_is_still_counted(
     assert report.topics[TOPIC_TCP].nan_fraction == 0.0
     assert report.topics["/notes"].messages == 21  # one per 10 of 201 (/session too)
     # an armcap topic that armcap cannot decode is an error
-    bad = _with_json_topic(_tcp_file(tmp_path / "b.mcap"), tmp_path / "bad.mcap", TOPIC_LEAP_FRAMES)
+    bad = add_json_topic(_tcp_file(tmp_path / "b.mcap"), tmp_path / "bad.mcap", TOPIC_LEAP_FRAMES)
     report = validate_dataset(bad)
     assert not report.ok() and report.topics[TOPIC_TCP].messages == 200
     (decode,) = _issues(report, "decode")

@@ -293,29 +293,42 @@ def test_process_prints_the_trunk_pose_process_noise(
 
 def test_a_damaged_message_index_is_reported_as_such_and_recover_mends_it(
     raw_synthetic: tuple[SyntheticSession, Path, Path],
+    add_json_topic: Callable[[Path, Path, str], Path],
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """Reprocessing copies the raw chunks by their message indexes, dropping the derived
-    topics' records: an index pointing past its chunk was an IndexError traceback, and
-    ``validate`` (which reads the chunks, not the indexes) called the file ok."""
+    """Processing copies the raw chunks by their message indexes (reprocessing drops the
+    derived topics' records): an index pointing past its chunk was copied as it was, or an
+    IndexError traceback, and ``validate`` (which reads the chunks, not the indexes)
+    called the file ok."""
     from mcap.reader import SeekingReader
 
     _, raw, cal = raw_synthetic
     data = tmp_path / "dataset.mcap"
+
+    def damage(path: Path, topic: str) -> Path:
+        with path.open("rb") as f:
+            summary = SeekingReader(f).get_summary()
+        assert summary is not None
+        (cid,) = [c.id for c in summary.channels.values() if c.topic == topic]
+        # the last chunk's: not the first, where /session always makes processing rebuild
+        at = [
+            c.message_index_offsets[cid]
+            for c in summary.chunk_indexes
+            if cid in c.message_index_offsets
+        ][-1]
+        damaged = bytearray(path.read_bytes())
+        damaged[at + 23 : at + 31] = (1 << 60).to_bytes(8, "little")  # the first offset
+        out = tmp_path / f"damaged-{path.name}"
+        out.write_bytes(bytes(damaged))
+        return out
+
+    # a topic that processing copies without reading it: the chunk went out as it was
+    raw_copy = damage(add_json_topic(raw, tmp_path / "notes.mcap", "/notes"), "/notes")
+    assert main(["process", str(raw_copy), "--calibration", str(cal), "--out", str(data)]) == 2
+    assert "damaged chunk at byte" in capsys.readouterr().err and not data.exists()
     assert main(["process", str(raw), "--calibration", str(cal), "--out", str(data)]) == 0
-    with data.open("rb") as f:
-        summary = SeekingReader(f).get_summary()
-    assert summary is not None
-    (tcp,) = [c.id for c in summary.channels.values() if c.topic == TOPIC_TCP]
-    at = next(
-        c.message_index_offsets[tcp]
-        for c in summary.chunk_indexes
-        if tcp in c.message_index_offsets
-    )
-    damaged = bytearray(data.read_bytes())
-    damaged[at + 23 : at + 31] = (1 << 60).to_bytes(8, "little")  # the first message's offset
-    data.write_bytes(bytes(damaged))
+    data = damage(data, TOPIC_TCP)  # a derived topic, whose records reprocessing drops
 
     report = validate_dataset(data)
     assert report.corrupt and "recover" in report.issues[-1].message
