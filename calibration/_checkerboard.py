@@ -61,12 +61,31 @@ def read_gray(path: str | Path) -> UInt8Array:
     Raises
     ------
     CalibrationError
-        If the file does not exist or is not an image OpenCV can read.
+        If the file does not exist, is a JPEG cut short (its last scan has no end marker:
+        OpenCV would decode its top and leave the rest grey) or is not an image OpenCV can
+        read.
     """
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        reason = "no such file" if isinstance(exc, FileNotFoundError) else exc.strerror or exc
+        raise CalibrationError(f"{path}: {reason}", files=(str(path),)) from None
+    if data[:2] == _JPEG_START and data.rfind(_JPEG_END) < data.rfind(_JPEG_SCAN):
+        raise CalibrationError(
+            f"{path}: JPEG cut short ({len(data)} bytes, no end of image after its last "
+            "scan): copy the photo again",
+            files=(str(path),),
+        )
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise CalibrationError(f"{path}: cannot read as an image", files=(str(path),))
     return np.asarray(image, dtype=np.uint8)
+
+
+#: JPEG markers: start of image, start of scan, end of image (an EXIF thumbnail has its own
+#: scan and end before the main image's scan).
+_JPEG_START, _JPEG_SCAN, _JPEG_END = b"\xff\xd8", b"\xff\xda", b"\xff\xd9"
 
 
 def _patch_median(image: UInt8Array, xy: FloatArray) -> float:

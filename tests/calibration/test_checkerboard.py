@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from armcap.calibration import (
@@ -61,3 +62,14 @@ def test_no_board_and_bad_file(tmp_path: Path) -> None:
     bad.write_text("hello")
     with pytest.raises(CalibrationError, match="not_an_image.png: cannot read as an image"):
         read_gray(bad)
+    with pytest.raises(CalibrationError, match="nope.jpg: no such file"):
+        read_gray(tmp_path / "nope.jpg")
+    # a photo cut short: OpenCV decoded its top and filled the rest grey, board and all
+    whole = (DATA / "left01.jpg").read_bytes()
+    cut = tmp_path / "cut.jpg"
+    cut.write_bytes(whole[: len(whole) // 2])
+    with pytest.raises(CalibrationError, match="cut.jpg: JPEG cut short"):
+        read_gray(cut)
+    np.testing.assert_array_equal(
+        read_gray(DATA / "left01.jpg"), cv2.imread(str(DATA / "left01.jpg"), cv2.IMREAD_GRAYSCALE)
+    )
