@@ -143,18 +143,10 @@ class DatasetConfig:
 
     def __post_init__(self) -> None:
         check_choices(self)
-        if self.segment_stop_speed_m_s > self.segment_start_speed_m_s:
-            raise ValueError(
-                "segment_stop_speed_m_s must not exceed segment_start_speed_m_s "
-                f"({self.segment_stop_speed_m_s} > {self.segment_start_speed_m_s})"
-            )
-        if self.segment_kinect_stop_speed_m_s > self.segment_kinect_start_speed_m_s:
-            raise ValueError(
-                "segment_kinect_stop_speed_m_s must not exceed segment_kinect_start_speed_m_s "
-                f"({self.segment_kinect_stop_speed_m_s} > {self.segment_kinect_start_speed_m_s})"
-            )
         for name in (
+            "segment_start_speed_m_s",
             "segment_stop_speed_m_s",
+            "segment_kinect_start_speed_m_s",
             "segment_kinect_stop_speed_m_s",
             "segment_min_duration_s",
             "segment_min_pause_s",
@@ -175,6 +167,16 @@ class DatasetConfig:
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"{name}: expected >= 0, got {value}")
+        if self.segment_stop_speed_m_s > self.segment_start_speed_m_s:
+            raise ValueError(
+                "segment_stop_speed_m_s must not exceed segment_start_speed_m_s "
+                f"({self.segment_stop_speed_m_s} > {self.segment_start_speed_m_s})"
+            )
+        if self.segment_kinect_stop_speed_m_s > self.segment_kinect_start_speed_m_s:
+            raise ValueError(
+                "segment_kinect_stop_speed_m_s must not exceed segment_kinect_start_speed_m_s "
+                f"({self.segment_kinect_stop_speed_m_s} > {self.segment_kinect_start_speed_m_s})"
+            )
         if not 0 <= self.segment_split_ratio < 1:
             raise ValueError(
                 f"segment_split_ratio: expected in [0, 1), got {self.segment_split_ratio}"

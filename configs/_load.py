@@ -7,6 +7,7 @@ the field's type. Errors name the dotted key, the file and the expected type.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import enum
 import sys
 import types
@@ -167,9 +168,11 @@ def config_from_mapping(
         key = f"{prefix}.{name}" if prefix else name
         if name not in fields:
             known = ", ".join(sorted(fields))
+            close = difflib.get_close_matches(name, fields, n=1)
+            hint = f"did you mean '{close[0]}'? " if close else ""
             raise ConfigError(
-                f"{where}unknown key '{key}' (known keys{' in ' + prefix if prefix else ''}: "
-                f"{known})",
+                f"{where}unknown key '{key}' ({hint}known keys"
+                f"{' in ' + prefix if prefix else ''}: {known})",
                 path=path,
                 key=key,
             )

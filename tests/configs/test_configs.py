@@ -50,12 +50,13 @@ def test_unknown_key_names_key_and_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"bad\.toml.*unknown key 'synthetic\.sede'") as info:
         load_config(path)
     assert info.value.key == "synthetic.sede" and info.value.path == str(path)
+    assert "did you mean 'seed'?" in str(info.value)
 
 
 def test_unknown_table(tmp_path: Path) -> None:
     path = tmp_path / "bad.toml"
     path.write_text("[procesing]\narm = 'left'\n")
-    with pytest.raises(ConfigError, match="unknown key 'procesing'"):
+    with pytest.raises(ConfigError, match="unknown key 'procesing' .did you mean 'processing'"):
         load_config(path)
 
 
@@ -86,6 +87,9 @@ def test_invalid_value_is_a_config_error_naming_the_table(tmp_path: Path) -> Non
     path = tmp_path / "range.toml"
     path.write_text("[synthetic.board]\ncols = 8\nrows = 6\n")
     with pytest.raises(ConfigError, match=r"range\.toml: \[synthetic\.board\].*180-degree"):
+        load_config(path)
+    path.write_text("[datasets]\nsegment_start_speed_m_s = -1.0\n")
+    with pytest.raises(ConfigError, match=r"\[datasets\]: segment_start_speed_m_s: expected >= 0"):
         load_config(path)
 
 
