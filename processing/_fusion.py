@@ -321,12 +321,13 @@ OFFSET_COLUMNS: tuple[int, ...] = tuple(
 )
 
 
-#: Leap samples :func:`leap_kinect_offset_m` uses at most (1.5 minutes at 110 Hz; a longer
-#: session's evenly spread): their median is known to about 0.3 mm (2.5 cm Kinect noise,
-#: 4 points), and all of a 10-minute session's 66k took 45 ms, a third of its processing
-#: (10000: 5 ms; the 10-minute session's offset 0.08 mm with all, 0.12 mm with these; with
-#: leap2kinect shifted 5 cm, 49.98 and 49.88 mm).
-_OFFSET_MAX_SAMPLES = 10_000
+#: Leap samples :func:`leap_kinect_offset_m` uses at most (23 s at 110 Hz; a longer
+#: session's evenly spread). All of a 10-minute session's 66k took 28 ms, a quarter of its
+#: processing; these 1.3 ms (10000: 4.6 ms). The value stays within 0.6 mm of all samples'
+#: (synthetic 10-minute seeds 3 and 4: 0.08 and 0.09 mm with the true calibration, 0.54
+#: and 0.26 mm with these; with leap2kinect shifted 5 cm, 49.98 and 49.96 mm, 50.05 and
+#: 50.06 mm), against the centimetres that ``max_leap_kinect_offset_m`` tells apart.
+_OFFSET_MAX_SAMPLES = 2_500
 
 
 def leap_kinect_offset_m(
