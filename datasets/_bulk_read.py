@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import BinaryIO
 
@@ -30,6 +31,7 @@ from ._wire import PAD_BYTES
 __all__ = [
     "BulkReadUnavailable",
     "TopicPayloads",
+    "check_chunk_indexes",
     "check_message_indexes",
     "decompress_chunk",
     "message_index",
@@ -157,6 +159,66 @@ def _u64(buf: npt.NDArray[np.uint8], pos: IntArray) -> IntArray:
     return raw.view("<u8").ravel().astype(np.int64)
 
 
+def _check_positions(data: npt.NDArray[np.uint8], rel: IntArray, cid: int, what: str) -> None:
+    """Raise ValueError unless every offset of ``rel`` (sorted) starts a message record of
+    channel ``cid`` (``what``, for the message) that ends inside the chunk's records
+    ``data``."""
+    if rel.size == 0:
+        return
+    if rel[0] < 0 or rel[-1] + _MESSAGE_HEAD > data.size:
+        raise ValueError(f"{what}: message index points outside its chunk")
+    if np.any(data[rel] != _OP_MESSAGE):
+        raise ValueError(f"{what}: message index points at a non-message record")
+    channel = data[rel + 9].astype(np.int64) | (data[rel + 10].astype(np.int64) << 8)
+    if np.any(channel != cid):
+        raise ValueError(f"{what}: message index points at another channel")
+    length = _u64(data, rel + 1)
+    if np.any(length < _MESSAGE_HEAD - 9) or np.any(rel + 9 + length > data.size):
+        raise ValueError(f"{what}: message record runs past its chunk")
+
+
+def _indexed_chunks(
+    f: BinaryIO, chunks: list[ChunkIndex], wanted: set[int] | None, names: dict[int, str]
+) -> Iterator[tuple[npt.NDArray[np.uint8], dict[int, IntArray]]]:
+    """Each chunk's records and, per channel of ``wanted`` (None: all), the checked offsets
+    of its messages there, in file order; one chunk in memory at a time."""
+    for c in chunks:
+        f.seek(c.chunk_start_offset)
+        block = f.read(c.chunk_length + c.message_index_length)
+        if len(block) != c.chunk_length + c.message_index_length:
+            raise ValueError(f"file ends inside the chunk at byte {c.chunk_start_offset}")
+        data, _, _ = decompress_chunk(memoryview(block)[: c.chunk_length])
+        records = np.frombuffer(data, dtype=np.uint8)
+        positions: dict[int, IntArray] = {}
+        for cid, at in c.message_index_offsets.items():
+            if wanted is not None and cid not in wanted:
+                continue
+            found, pairs = message_index(block, at - c.chunk_start_offset)
+            if found != cid:
+                raise ValueError(f"message index of channel {cid} names channel {found}")
+            rel = np.sort(pairs[:, 1].astype(np.int64))  # file order within the chunk
+            what = f"topic '{names[cid]}'" if cid in names else f"channel {cid}"
+            _check_positions(records, rel, cid, what)
+            positions[cid] = rel
+        yield records, positions
+
+
+def check_chunk_indexes(f: BinaryIO, summary: Summary) -> None:
+    """Raise ValueError unless every chunk's message indexes point at message records of
+    their own channels that end inside the chunk (what :func:`read_topic_payloads` relies
+    on), holding one chunk in memory at a time.
+
+    Raises
+    ------
+    ValueError
+        A chunk or index is damaged (the caller names the file).
+    """
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    names = {ch.id: ch.topic for ch in summary.channels.values()}
+    for _ in _indexed_chunks(f, chunks, None, names):
+        pass
+
+
 def read_topic_payloads(
     f: BinaryIO, summary: Summary, topics: list[str]
 ) -> dict[str, TopicPayloads]:
@@ -191,47 +253,27 @@ def read_topic_payloads(
     buf = np.zeros(total + PAD_BYTES, dtype=np.uint8)
     base = 0
     offsets: dict[int, list[IntArray]] = {cid: [] for cid in wanted}
-    for c in chunks:
-        f.seek(c.chunk_start_offset)
-        block = f.read(c.chunk_length + c.message_index_length)
-        if len(block) != c.chunk_length + c.message_index_length:
-            raise ValueError(f"file ends inside the chunk at byte {c.chunk_start_offset}")
-        data, _, _ = decompress_chunk(memoryview(block)[: c.chunk_length])
-        buf[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
-        for cid, at in c.message_index_offsets.items():
-            if cid not in wanted:
-                continue
-            found, pairs = message_index(block, at - c.chunk_start_offset)
-            if found != cid:
-                raise ValueError(f"message index of channel {cid} names channel {found}")
-            rel = np.sort(pairs[:, 1].astype(np.int64))  # file order within the chunk
-            if rel.size and (rel[-1] + _MESSAGE_HEAD > len(data) or rel[0] < 0):
-                raise ValueError("message index points outside its chunk")
+    names = {cid: topic for topic, cid in ids.items()}
+    for records, positions in _indexed_chunks(f, chunks, wanted, names):
+        buf[base : base + records.size] = records
+        for cid, rel in positions.items():
             offsets[cid].append(rel + base)
-        base += len(data)
+        base += records.size
     counts = summary.statistics.channel_message_counts
     out: dict[str, TopicPayloads] = {}
     for topic, cid in ids.items():
         pos = np.concatenate(offsets[cid]) if offsets[cid] else np.empty(0, dtype=np.int64)
         if pos.size != counts.get(cid, 0):
             raise BulkReadUnavailable(f"topic '{topic}': message indexes incomplete")
-        if np.any(buf[pos] != _OP_MESSAGE):
-            raise ValueError(f"topic '{topic}': message index points at a non-message record")
-        channel = buf[pos + 9].astype(np.int64) | (buf[pos + 10].astype(np.int64) << 8)
-        if np.any(channel != cid):
-            raise ValueError(f"topic '{topic}': message index points at another channel")
         length = _u64(buf, pos + 1)
         log_time = _u64(buf, pos + 15)
         publish = _u64(buf, pos + 23)
-        ends = pos + 9 + length
-        if np.any(length < _MESSAGE_HEAD - 9) or np.any(ends > total):
-            raise ValueError(f"topic '{topic}': message record runs past its chunk")
         order = np.argsort(log_time, kind="stable")
         out[topic] = TopicPayloads(
             topic=topic,
             buffer=buf,
             starts=(pos + _MESSAGE_HEAD)[order],
-            ends=ends[order],
+            ends=(pos + 9 + length)[order],
             log_time_ns=log_time[order],
             publish_time_ns=publish[order],
         )

@@ -18,6 +18,7 @@ from mcap.records import Attachment, Channel, Message, Schema
 from ._bulk_read import (
     BulkReadUnavailable,
     TopicPayloads,
+    check_chunk_indexes,
     check_message_indexes,
     read_topic_payloads,
 )
@@ -474,6 +475,25 @@ class DatasetReader:
             return read_topic_payloads(self._file, summary, list(topics))
         except BulkReadUnavailable:
             raise
+        except Exception as exc:
+            raise self._corrupt(exc) from exc
+
+    def check_indexes(self) -> None:
+        """Check that every chunk's message indexes point at message records of their own
+        channels inside the chunk, which the bulk readers (:meth:`bulk_payloads`) go by,
+        one chunk in memory at a time.
+
+        Raises
+        ------
+        BulkReadUnavailable
+            The file has no summary section or message indexes that list every message
+            (nothing reads it by them).
+        CorruptDatasetError
+            A chunk or index is damaged.
+        """
+        summary = self.bulk_summary()
+        try:
+            check_chunk_indexes(self._file, summary)
         except Exception as exc:
             raise self._corrupt(exc) from exc
 

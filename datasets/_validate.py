@@ -431,7 +431,7 @@ def validate_dataset(
                     )
             # the message indexes, by which process, segment and export read whole topics
             if reader.bulk_readable:
-                reader.bulk_payloads(info.topics)
+                reader.check_indexes()
         except CorruptDatasetError as exc:
             return ValidationReport(
                 str(path), (*issues, Issue("error", "corrupt", str(exc))), corrupt=True

@@ -435,3 +435,48 @@ def test_a_failed_bulk_write_leaves_the_previous_output_and_no_partial_file(
         process_file(raw, out, **kwargs)
     assert out.read_bytes() == before  # the earlier dataset is untouched
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset.mcap"]  # no temp file left
+
+
+@pytest.mark.parametrize(
+    ("shift", "match"),
+    [
+        (1, "points at a non-message record"),  # one byte into the record
+        (1 << 40, "points outside its chunk"),
+        ("other", "points at another channel"),  # the other topic's message
+    ],
+)
+def test_a_damaged_message_index_is_found_by_the_bulk_read_and_the_chunk_check(
+    tmp_path: Path, shift: int | str, match: str
+) -> None:
+    from armcap.datasets import CorruptDatasetError, validate_dataset
+    from mcap.reader import SeekingReader
+
+    path = tmp_path / "two.mcap"
+    with DatasetWriter(path, fsync=False) as w:
+        for i in range(20):
+            w.write(TOPIC_KINECT_FRAMES, KinectFrame(frame_index=i), log_time_ns=i)
+            w.write(TOPIC_LEAP_FRAMES, LeapFrame(frame_id=i), log_time_ns=i)
+    with path.open("rb") as f:
+        summary = SeekingReader(f).get_summary()
+    assert summary is not None
+    ids = {c.topic: c.id for c in summary.channels.values()}
+    (chunk,) = summary.chunk_indexes
+    at = chunk.message_index_offsets[ids[TOPIC_KINECT_FRAMES]] + 15  # its first (time, offset)
+    data = bytearray(path.read_bytes())
+    offset = int.from_bytes(data[at + 8 : at + 16], "little")
+    if shift == "other":
+        other = chunk.message_index_offsets[ids[TOPIC_LEAP_FRAMES]] + 15
+        new = int.from_bytes(data[other + 8 : other + 16], "little")
+    else:
+        new = offset + int(shift)
+    data[at + 8 : at + 16] = new.to_bytes(8, "little")
+    path.write_bytes(bytes(data))
+
+    with DatasetReader(path) as reader:
+        with pytest.raises(CorruptDatasetError, match=match):
+            reader.bulk_payloads([TOPIC_KINECT_FRAMES])
+        with pytest.raises(CorruptDatasetError, match=match):
+            reader.check_indexes()
+        assert reader.bulk_payloads([TOPIC_LEAP_FRAMES])  # the other topic's are fine
+    report = validate_dataset(path)
+    assert report.corrupt and match in report.issues[-1].message
