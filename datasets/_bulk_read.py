@@ -32,6 +32,7 @@ __all__ = [
     "BulkReadUnavailable",
     "TopicPayloads",
     "check_chunk_indexes",
+    "check_message_positions",
     "check_message_indexes",
     "decompress_chunk",
     "message_index",
@@ -159,7 +160,9 @@ def _u64(buf: npt.NDArray[np.uint8], pos: IntArray) -> IntArray:
     return raw.view("<u8").ravel().astype(np.int64)
 
 
-def _check_positions(data: npt.NDArray[np.uint8], rel: IntArray, cid: int, what: str) -> None:
+def check_message_positions(
+    data: npt.NDArray[np.uint8], rel: IntArray, cid: int, what: str
+) -> None:
     """Raise ValueError unless every offset of ``rel`` (sorted) starts a message record of
     channel ``cid`` (``what``, for the message) that ends inside the chunk's records
     ``data``."""
@@ -198,7 +201,7 @@ def _indexed_chunks(
                 raise ValueError(f"message index of channel {cid} names channel {found}")
             rel = np.sort(pairs[:, 1].astype(np.int64))  # file order within the chunk
             what = f"topic '{names[cid]}'" if cid in names else f"channel {cid}"
-            _check_positions(records, rel, cid, what)
+            check_message_positions(records, rel, cid, what)
             positions[cid] = rel
         yield records, positions
 

@@ -23,7 +23,12 @@ from mcap.records import Channel, Schema
 
 from .. import __version__
 from ._atomic import atomic_output
-from ._bulk_read import _MESSAGE_HEAD, _OP_MESSAGE, decompress_chunk, message_index
+from ._bulk_read import (
+    _MESSAGE_HEAD,
+    check_message_positions,
+    decompress_chunk,
+    message_index,
+)
 from ._bulk_write import BulkWriter, message_records
 from ._errors import CorruptDatasetError, DatasetWriteError
 from ._info import recover_hint
@@ -356,15 +361,10 @@ def _copy_chunk(block: bytes, c: Any, w: BulkWriter, *, drop: set[int]) -> None:
     buf = np.frombuffer(data, dtype=np.uint8)
     keep = np.ones(buf.size, dtype=bool)
     for cid in drop & set(indexes):
-        for off in indexes[cid][:, 1].astype(np.int64).tolist():
-            head = buf[off : off + 9]
-            length = 9 + int(head[1:].view("<u8")[0]) if head.size == 9 else 0
-            if head.size < 9 or head[0] != _OP_MESSAGE or off + length > buf.size:
-                raise ValueError(
-                    f"the message index of channel {cid} points at byte {off} of the chunk's "
-                    f"{buf.size}, where no message record lies"
-                )
-            keep[off : off + length] = False
+        rel = np.sort(indexes[cid][:, 1].astype(np.int64))
+        check_message_positions(buf, rel, cid, f"channel {cid}")
+        for off in rel.tolist():
+            keep[off : off + 9 + int(buf[off + 1 : off + 9].view("<u8")[0])] = False
     shift = np.cumsum(~keep)  # bytes removed up to and including each position
     kept = {
         cid: np.stack(
