@@ -831,7 +831,9 @@ def _fit(
     t1: FloatArray,
     penalty: FloatArray,
     weights: FloatArray,
-) -> tuple[FloatArray, FloatArray]:
+    *,
+    residuals: bool = False,
+) -> tuple[FloatArray, FloatArray | None]:
     """Penalised weighted least-squares fit of the rest-to-rest model per (t0, t1) pair.
 
     Model, for each of the ``k`` points: ``p(t) = g(m(s))``, ``g(m) = Σ_j c_j m^j``
@@ -841,7 +843,11 @@ def _fit(
     reach moves every point of the arm exactly so, on its own curved ``g``, with the same
     ``t0`` and ``t1``). Cost: weighted residual sum of squares plus, per point, the path
     prior ``Σ_a c_aᵀ P c_a`` over the axes ``a`` (``P = penalty[k]``, e.g. a weight times
-    :func:`_bend_matrix`), summed over the points.
+    :func:`_bend_matrix`), summed over the points: ``pᵀWp - cᵀXᵀWp`` at the solution, so
+    that no residual is formed (the positions centred per point first, which the prior,
+    on the bend alone, does not see). The normal equations of all candidates and points
+    are two matrix products: the 15 distinct products of the design's columns against
+    the weights, and the design against the weighted positions.
 
     Parameters
     ----------
@@ -850,28 +856,42 @@ def _fit(
         Positions; entries of weight 0 must be finite (any value).
     t0, t1 : ndarray of shape (c,)
     penalty : ndarray of shape (k, d + 1, d + 1)
-        Per point, the quadratic form of its path prior in the coefficients.
+        Per point, the quadratic form of its path prior in the coefficients (zero on the
+        constant term's row and column).
     weights : ndarray of shape (n, k)
+    residuals : bool
+        Also return the residuals.
 
     Returns
     -------
     cost : ndarray of shape (c,)
-    resid : ndarray of shape (c, n, k, 3)
+    resid : ndarray of shape (c, n, k, 3), or None without ``residuals``
     """
+    n, k = weights.shape
+    c = t0.size
+    d1 = _PATH_DEGREE + 1
+    total = weights.sum(axis=0)  # (k,)
+    mean = np.einsum("nk,nka->ka", weights, p_m) / np.where(total > 0, total, 1.0)[:, None]
+    p_c = p_m - mean[None]
+    wp = weights[..., None] * p_c  # (n, k, 3)
     s = (t_s[None, :] - t0[:, None]) / (t1 - t0)[:, None]
     m = _min_jerk(s)
-    design = np.stack([m**j for j in range(_PATH_DEGREE + 1)], axis=-1)  # (c, n, d + 1)
-    # Per point k: X^T W_k X and X^T W_k p_k as batched matmuls (c, k, d + 1, ...).
-    weighted = np.swapaxes(design, 1, 2)[:, None] * weights.T[None, :, None, :]  # c k i n
-    xtx = weighted @ design[:, None]
-    xtx += 1e-12 * np.eye(_PATH_DEGREE + 1) + penalty
-    xty = weighted @ np.swapaxes(p_m, 0, 1)[None]  # (c, k, d + 1, 3)
+    design_t = np.stack([m**j for j in range(d1)], axis=1)  # (c, d + 1, n)
+    iu, ju = np.triu_indices(d1)
+    gram = (design_t[:, iu] * design_t[:, ju]).reshape(c * iu.size, n) @ weights
+    xtx = np.empty((c, k, d1, d1))
+    gram = np.moveaxis(gram.reshape(c, iu.size, k), 1, 2)  # (c, k, pairs)
+    xtx[:, :, iu, ju] = gram
+    xtx[:, :, ju, iu] = gram
+    xtx += 1e-12 * np.eye(d1) + penalty
+    xty = (design_t.reshape(c * d1, n) @ wp.reshape(n, 3 * k)).reshape(c, d1, k, 3)
+    xty = np.moveaxis(xty, 2, 1)  # (c, k, d + 1, 3)
     coef = np.linalg.solve(xtx, xty)
-    resid = np.swapaxes(p_m, 0, 1)[None] - design[:, None] @ coef  # (c, k, n, 3)
-    cost = np.sum(np.sum(resid**2, axis=-1) * weights.T[None], axis=(1, 2))
-    if np.any(penalty != 0):
-        cost += np.sum(coef * (penalty[None] @ coef), axis=(1, 2, 3))
-    return np.asarray(cost), np.swapaxes(resid, 1, 2)
+    cost = float(np.sum(wp * p_c)) - np.sum(coef * xty, axis=(1, 2, 3))
+    if not residuals:
+        return cost, None
+    fitted = np.einsum("cin,ckia->cnka", design_t, coef)
+    return cost, p_c[None] - fitted
 
 
 def _search(
@@ -995,7 +1015,9 @@ def _refine(
 
     for _ in range(_HUBER_ITERATIONS):
         b0, b1 = _search(cost, b0, b1, window_s=window_s, dt_s=dt_s)
-        resid = _fit(t_s, p_m, np.array([b0]), np.array([b1]), penalty, weights)[1][0]
+        _, resids = _fit(t_s, p_m, np.array([b0]), np.array([b1]), penalty, weights, residuals=True)
+        assert resids is not None
+        resid = resids[0]
         norm = np.linalg.norm(resid, axis=-1)
         limit = huber_m[None, :] * scale
         weights = weight * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
