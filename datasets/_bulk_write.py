@@ -20,8 +20,9 @@ from __future__ import annotations
 import struct
 import zlib
 from collections import defaultdict
-from collections.abc import Mapping
-from typing import IO
+from collections.abc import Mapping, Set
+from pathlib import Path
+from typing import IO, BinaryIO
 
 import numpy as np
 import numpy.typing as npt
@@ -41,11 +42,19 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
+from mcap.summary import Summary
 
+from ._bulk_read import (
+    check_message_positions,
+    decompress_chunk,
+    message_index,
+)
+from ._errors import CorruptDatasetError
+from ._info import recover_hint
 from ._scan import MCAP_MAGIC
 from ._wire import Piece, assemble, fixed_piece
 
-__all__ = ["BulkWriter", "message_records"]
+__all__ = ["BulkWriter", "copy_chunks", "message_records"]
 
 _CHUNK_HEAD = struct.Struct("<BQQQQII")
 _MESSAGE_HEAD = 31
@@ -396,3 +405,63 @@ class BulkWriter:
         ).write(footer)
         self._write(footer.end())
         self._write(MCAP_MAGIC)
+
+
+def copy_chunks(
+    f: BinaryIO, path: Path, summary: Summary, w: BulkWriter, *, drop: Set[int]
+) -> None:
+    """Every chunk of the file ``f`` (``path``, for messages) into ``w`` in file order, byte
+    for byte, but those holding messages of the channels in ``drop``: those are rebuilt
+    without them. The channels must be added to ``w`` first.
+
+    Raises
+    ------
+    CorruptDatasetError
+        A chunk or its message index is damaged (the message names the chunk's offset).
+    """
+    for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        f.seek(c.chunk_start_offset)
+        block = f.read(c.chunk_length + c.message_index_length)
+        try:
+            _copy_chunk(block, c, w, drop=drop)
+        except Exception as exc:  # damaged bytes of any kind: a finding, not a traceback
+            at = c.chunk_start_offset
+            raise CorruptDatasetError(
+                f"{path}: damaged chunk at byte {at} ({exc}); {recover_hint(path)}",
+                path=str(path),
+                offset=at,
+            ) from exc
+
+
+def _copy_chunk(block: bytes, c: ChunkIndex, w: BulkWriter, *, drop: Set[int]) -> None:
+    """One chunk (and its message indexes, ``block``) into ``w``, without the message
+    records of the channels in ``drop``."""
+    indexes = {}
+    for cid, at in c.message_index_offsets.items():
+        found, pairs = message_index(block, at - c.chunk_start_offset)
+        if found != cid:
+            raise ValueError(f"message index of channel {cid} names channel {found}")
+        if pairs.size and int(pairs[:, 1].max()) + _MESSAGE_HEAD > c.uncompressed_size:
+            raise ValueError(f"the message index of channel {cid} points outside its chunk")
+        indexes[cid] = pairs
+    if not drop & set(indexes):
+        w.copy_chunk(block, c, {cid: len(p) for cid, p in indexes.items()})
+        return
+    # rebuild this chunk without the dropped channels' message records
+    data, _, _ = decompress_chunk(memoryview(block)[: c.chunk_length])
+    buf = np.frombuffer(data, dtype=np.uint8)
+    keep = np.ones(buf.size, dtype=bool)
+    for cid in drop & set(indexes):
+        rel = np.sort(indexes[cid][:, 1].astype(np.int64))
+        check_message_positions(buf, rel, cid, f"channel {cid}")
+        for off in rel.tolist():
+            keep[off : off + 9 + int(buf[off + 1 : off + 9].view("<u8")[0])] = False
+    shift = np.cumsum(~keep)  # bytes removed up to and including each position
+    kept = {
+        cid: np.stack(
+            [p[:, 0], p[:, 1] - shift[p[:, 1].astype(np.int64)].astype(np.uint64)], axis=1
+        )
+        for cid, p in indexes.items()
+        if cid not in drop
+    }
+    w.add_chunk(buf[keep], kept)

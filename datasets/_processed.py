@@ -23,15 +23,8 @@ from mcap.records import Channel, Schema
 
 from .. import __version__
 from ._atomic import atomic_output
-from ._bulk_read import (
-    _MESSAGE_HEAD,
-    check_message_positions,
-    decompress_chunk,
-    message_index,
-)
-from ._bulk_write import BulkWriter, message_records
-from ._errors import CorruptDatasetError, DatasetWriteError
-from ._info import recover_hint
+from ._bulk_write import BulkWriter, copy_chunks, message_records
+from ._errors import DatasetWriteError
 from ._schemas import ArmAngle, BodyFrame, FusedJoints, SessionInfo, Tcp, file_descriptor_set
 from ._topics import (
     MEDIA_TYPE_TOML,
@@ -318,59 +311,9 @@ def _write(
     w.add_messages(session_id, records, offsets, [first_ns])
     # a processed file processed again: its old derived messages are replaced, not doubled
     drop = {session_id} | {by_topic[t.topic] for t in topics if t.topic in by_topic}
-    _copy_raw_chunks(raw, summary, w, drop=drop)
+    copy_chunks(raw.bulk_file(), raw.path, summary, w, drop=drop)
     for t in topics:
         cid = channel_for(t.topic, t.message_class)
         records, offsets = message_records(cid, t.log_time_ns, t.log_time_ns, t.pieces)
         w.add_messages(cid, records, offsets, t.log_time_ns)
     w.finish()
-
-
-def _copy_raw_chunks(raw: DatasetReader, summary: Any, w: BulkWriter, *, drop: set[int]) -> None:
-    f = raw.bulk_file()
-    for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-        f.seek(c.chunk_start_offset)
-        block = f.read(c.chunk_length + c.message_index_length)
-        try:
-            _copy_chunk(block, c, w, drop=drop)
-        except Exception as exc:  # damaged bytes of any kind: a finding, not a traceback
-            at = c.chunk_start_offset
-            raise CorruptDatasetError(
-                f"{raw.path}: damaged chunk at byte {at} ({exc}); {recover_hint(raw.path)}",
-                path=str(raw.path),
-                offset=at,
-            ) from exc
-
-
-def _copy_chunk(block: bytes, c: Any, w: BulkWriter, *, drop: set[int]) -> None:
-    """One chunk (and its message indexes, ``block``) into ``w``, without the message
-    records of the channels in ``drop``."""
-    indexes = {}
-    for cid, at in c.message_index_offsets.items():
-        found, pairs = message_index(block, at - c.chunk_start_offset)
-        if found != cid:
-            raise ValueError(f"message index of channel {cid} names channel {found}")
-        if pairs.size and int(pairs[:, 1].max()) + _MESSAGE_HEAD > c.uncompressed_size:
-            raise ValueError(f"the message index of channel {cid} points outside its chunk")
-        indexes[cid] = pairs
-    if not drop & set(indexes):
-        w.copy_chunk(block, c, {cid: len(p) for cid, p in indexes.items()})
-        return
-    # rebuild this chunk without the dropped channels' message records
-    data, _, _ = decompress_chunk(memoryview(block)[: c.chunk_length])
-    buf = np.frombuffer(data, dtype=np.uint8)
-    keep = np.ones(buf.size, dtype=bool)
-    for cid in drop & set(indexes):
-        rel = np.sort(indexes[cid][:, 1].astype(np.int64))
-        check_message_positions(buf, rel, cid, f"channel {cid}")
-        for off in rel.tolist():
-            keep[off : off + 9 + int(buf[off + 1 : off + 9].view("<u8")[0])] = False
-    shift = np.cumsum(~keep)  # bytes removed up to and including each position
-    kept = {
-        cid: np.stack(
-            [p[:, 0], p[:, 1] - shift[p[:, 1].astype(np.int64)].astype(np.uint64)], axis=1
-        )
-        for cid, p in indexes.items()
-        if cid not in drop
-    }
-    w.add_chunk(buf[keep], kept)
