@@ -256,6 +256,19 @@ def read_segments(path: str | Path) -> tuple[SegmentRecord, ...]:
     return tuple(sorted(out, key=lambda s: (s.start_ns, s.index)))
 
 
+def _changed_metadata(
+    info: DatasetInfo, changes: Mapping[str, Mapping[str, str] | None]
+) -> dict[str, dict[str, str]]:
+    """The file's metadata records but for ``changes`` (a record set to a new value, or
+    left out where None)."""
+    metadata = {k: dict(v) for k, v in info.metadata.items()}
+    for name, record in changes.items():
+        metadata.pop(name, None)
+        if record is not None:
+            metadata[name] = dict(record)
+    return metadata
+
+
 def _copy_window(
     src: Path,
     out: Path,
@@ -274,11 +287,7 @@ def _copy_window(
     with DatasetReader(src) as reader:
         info = reader.info
         lo = info.start_ns if start_ns is None else start_ns
-        metadata = {k: dict(v) for k, v in info.metadata.items()}
-        for name, record in (metadata_changes or {}).items():
-            metadata.pop(name, None)
-            if record is not None:
-                metadata[name] = dict(record)
+        metadata = _changed_metadata(info, metadata_changes or {})
         attachments = _attachments(src) if info.attachments else []
         with _atomic_output(out) as stream:
             copier = _Copier(
@@ -435,20 +444,91 @@ def write_segments(
     src = check_dataset_path(path)
     ordered = sorted(segments, key=lambda s: s.start_ns)
     renumbered = [dataclasses.replace(s, index=i) for i, s in enumerate(ordered)]
+    target = Path(out) if out is not None else src
+    changes = {METADATA_SEGMENTATION: method}
+    curation = {
+        "operation": "segment",
+        "source": src.name,
+        "segments": str(len(renumbered)),
+        "software_version": f"armcap {__version__}",
+    }
+    with DatasetReader(src) as reader:
+        if reader.bulk_readable:  # its chunks copied as they are
+            return _replace_segments(reader, target, renumbered, changes, curation)
     return _copy_window(
         src,
-        Path(out) if out is not None else src,
+        target,
         start_ns=None,
         end_ns=None,
         segments=renumbered,
-        metadata_changes={METADATA_SEGMENTATION: method},
-        curation={
-            "operation": "segment",
-            "source": src.name,
-            "segments": str(len(renumbered)),
-            "software_version": f"armcap {__version__}",
-        },
+        metadata_changes=changes,
+        curation=curation,
     )
+
+
+def _replace_segments(
+    reader: DatasetReader,
+    out: Path,
+    segments: Sequence[SegmentRecord],
+    metadata_changes: Mapping[str, Mapping[str, str] | None],
+    curation: Mapping[str, str],
+) -> DatasetInfo:
+    """What :func:`_copy_window` writes for the whole file with new ``segments``, but with
+    every chunk copied byte for byte (those holding old ``/segments`` records rebuilt
+    without them) instead of message by message: the same metadata, attachments, channels
+    and messages."""
+    from ._bulk_write import BulkWriter, copy_chunks, message_records
+    from ._info import dataset_info
+    from ._schemas import file_descriptor_set
+    from ._topics import MESSAGE_ENCODING, SCHEMA_ENCODING, SCHEMA_VERSION
+    from ._wire import raw_piece
+
+    summary = reader.bulk_summary()
+    info = reader.info
+    metadata = _changed_metadata(info, metadata_changes)
+    attachments = _attachments(reader.path) if info.attachments else []
+    old = {c.id for c in summary.channels.values() if c.topic == TOPIC_SEGMENTS}
+    kept = [c for c in summary.channels.values() if c.id not in old]
+    with _atomic_output(out) as stream:
+        w = BulkWriter(stream, library=info.library or f"armcap {__version__}", profile=PROFILE)
+        for name, record in metadata.items():
+            if name != METADATA_CURATION:
+                w.add_metadata(name, record)
+        w.add_metadata(METADATA_CURATION, curation)
+        for att_name, media_type, blob, log_time in attachments:
+            w.add_attachment(att_name, blob, media_type=media_type, log_time_ns=log_time)
+        for sid in sorted({c.schema_id for c in kept} - {0}):
+            w.add_schema(summary.schemas[sid])
+        for channel in kept:
+            w.add_channel(channel)
+        copy_chunks(reader.bulk_file(), reader.path, summary, w, drop=old)
+        if segments:
+            sid = max(summary.schemas, default=0) + 1
+            cid = max(summary.channels, default=0) + 1
+            w.add_schema(
+                Schema(
+                    id=sid,
+                    name=Segment.DESCRIPTOR.full_name,
+                    encoding=SCHEMA_ENCODING,
+                    data=file_descriptor_set(Segment).SerializeToString(),
+                )
+            )
+            w.add_channel(
+                Channel(
+                    id=cid,
+                    topic=TOPIC_SEGMENTS,
+                    message_encoding=MESSAGE_ENCODING,
+                    schema_id=sid,
+                    metadata={"schema_version": str(SCHEMA_VERSION)},
+                )
+            )
+            for seg in segments:  # a handful: one record each
+                records, offsets = message_records(
+                    cid, [seg.start_ns], [seg.start_ns], [raw_piece(_segment_message(seg))]
+                )
+                w.add_messages(cid, records, offsets, [seg.start_ns])
+        w.finish()
+    return dataset_info(out)
 
 
 def _merge_metadata(

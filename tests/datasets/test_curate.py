@@ -192,10 +192,13 @@ def test_a_failure_never_leaves_a_partial_file(
     src = _session(tmp_path / "a.mcap")
     before = src.read_bytes()
 
-    def boom(self: _curate._Copier, *args: object, **kwargs: object) -> NoReturn:
+    def boom(self: object, *args: object, **kwargs: object) -> NoReturn:
         raise OSError("disk full (injected)")
 
+    from armcap.datasets._bulk_write import BulkWriter
+
     monkeypatch.setattr(_curate._Copier, "finish", boom)
+    monkeypatch.setattr(BulkWriter, "finish", boom)  # write_segments copies whole chunks
     with pytest.raises(OSError, match="disk full"):
         trim(src, tmp_path / "t.mcap", start_s=0.0, end_s=1.0)
     with pytest.raises(OSError, match="disk full"):
@@ -215,6 +218,57 @@ def test_write_segments_in_place_replaces_old_segments(tmp_path: Path) -> None:
     assert len(read_segments(src)) == 1
     info = dataset_info(src)
     assert info.topics[TOPIC_SEGMENTS].messages == 1 and info.topics[TOPIC_TCP].messages == 300
+
+
+def test_write_segments_copying_chunks_writes_what_the_message_copy_writes(
+    tmp_path: Path, add_json_topic: Callable[[Path, Path, str], Path]
+) -> None:
+    """The whole-chunk copy against the message-by-message one it replaced (still the
+    path of a file without message indexes): the same metadata, attachments and messages
+    (with a file's old segments, a foreign topic, several chunks)."""
+    from mcap.reader import make_reader
+
+    src = _session(tmp_path / "a.mcap", n=20000)  # ~1.3 MB: two chunks
+    write_segments(src, [SegmentRecord(0, T0 + 10 * DT, T0 + 50 * DT)])  # old ones
+    notes = add_json_topic(src, tmp_path / "notes.mcap", "/notes")
+    new = [
+        SegmentRecord(0, T0 + 100 * DT, T0 + 150 * DT, "a", 0.5, 0.004, 0.006),
+        SegmentRecord(1, T0 + 300 * DT, T0 + 450 * DT),
+    ]
+    changes = {_curate.METADATA_SEGMENTATION: {"method": "test"}}
+    for path in (src, notes):
+        chunks, messages = tmp_path / "chunks.mcap", tmp_path / "messages.mcap"
+        write_segments(path, new, chunks, method={"method": "test"})
+        _curate._copy_window(
+            path,
+            messages,
+            start_ns=None,
+            end_ns=None,
+            segments=new,
+            metadata_changes=changes,
+            curation=dict(dataset_info(chunks).metadata[METADATA_CURATION]),
+        )
+        contents = []
+        for out in (chunks, messages):
+            with out.open("rb") as f:
+                reader = make_reader(f)
+                by_topic: dict[str, list[tuple[int, int, bytes]]] = {}
+                for schema, channel, m in reader.iter_messages(log_time_order=False):
+                    by_topic.setdefault(channel.topic, []).append(
+                        (m.log_time, m.publish_time, bytes(m.data))
+                    )
+                    assert schema is not None
+                f.seek(0)
+                meta = {r.name: dict(r.metadata) for r in make_reader(f).iter_metadata()}
+                f.seek(0)
+                atts = {a.name: bytes(a.data) for a in make_reader(f).iter_attachments()}
+            contents.append(({t: sorted(v) for t, v in by_topic.items()}, meta, atts))
+        assert contents[0] == contents[1]
+        assert contents[0][0][TOPIC_SEGMENTS] != []  # the new ones, the old ones gone
+        assert [s.start_ns for s in read_segments(chunks)] == [T0 + 100 * DT, T0 + 300 * DT]
+        assert dataset_info(src).chunk_count >= 2
+        report = validate_dataset(chunks)
+        assert not report.corrupt and report.topics[TOPIC_TCP].messages == 20000
 
 
 def test_boundary_standard_errors_survive_every_curation_step(
