@@ -404,34 +404,43 @@ def _fused_at_tcp_times(reader: Any, times_ns: Any, arm: str, processing: Any) -
     import numpy as np
 
     from .capture import KINECT_N_JOINTS
-    from .datasets import TOPIC_BODY_FRAME, TOPIC_FUSED_JOINTS
+    from .datasets import TOPIC_BODY_FRAME, TOPIC_FUSED_JOINTS, DatasetError
+    from .datasets._derived_arrays import read_body_frame_arrays, read_fused_arrays
     from .processing import arm_points_in_body, shoulder_in_body, tcp_leap_seen, tcp_sigma_m
 
     n = times_ns.size
     flags = np.zeros((n, KINECT_N_JOINTS), dtype=np.uint8)
     joints = np.full((n, KINECT_N_JOINTS, 3), np.nan)
     confidence = np.ones((n, KINECT_N_JOINTS))  # a file without it: every sample Tracked
-    row = {int(t): i for i, t in enumerate(times_ns)}
-    for m in reader.messages(TOPIC_FUSED_JOINTS):
-        i = row.get(int(m.log_time_ns))
-        if i is not None:
-            f = np.frombuffer(m.message.flags, dtype=np.uint8)[:KINECT_N_JOINTS]
-            flags[i, : f.size] = f
-            p = np.asarray(m.message.positions_m, dtype=np.float64)
-            if p.size == 3 * KINECT_N_JOINTS:
-                joints[i] = p.reshape(KINECT_N_JOINTS, 3)
-            c = np.asarray(m.message.confidence, dtype=np.float64)
-            if c.size == KINECT_N_JOINTS:
-                confidence[i] = c
+
+    def rows(times: Any) -> tuple[Any, Any]:
+        """Of messages at ``times``, which are at a TCP time, and that frame."""
+        at = np.clip(np.searchsorted(times_ns, times), 0, max(n - 1, 0))
+        hit = (times_ns[at] == times) if n else np.zeros(times.size, dtype=bool)
+        return hit, at[hit]
+
+    fused = read_fused_arrays(reader)
+    if fused is not None:
+        if fused.positions_m.shape[1] != KINECT_N_JOINTS:
+            raise DatasetError(
+                f"{reader.path}: topic '{TOPIC_FUSED_JOINTS}' has "
+                f"{fused.positions_m.shape[1]} joints, expected {KINECT_N_JOINTS}",
+                path=str(reader.path),
+            )
+        hit, at = rows(fused.times_ns)
+        flags[at], joints[at], confidence[at] = (
+            fused.flags[hit],
+            fused.positions_m[hit],
+            fused.confidence[hit],
+        )
     sigma = tcp_sigma_m(flags, arm=arm, config=processing, confidence=confidence)
     leap = tcp_leap_seen(flags, arm=arm)
-    if TOPIC_BODY_FRAME not in reader.info.topics:
+    frames = read_body_frame_arrays(reader) if TOPIC_BODY_FRAME in reader.info.topics else None
+    if frames is None:
         return sigma, leap, None, None, None
     body = np.full((n, 4, 4), np.nan)
-    for m in reader.messages(TOPIC_BODY_FRAME):
-        i = row.get(int(m.log_time_ns))
-        if i is not None and m.message.valid and len(m.message.body2frame) == 16:
-            body[i] = np.asarray(m.message.body2frame, dtype=np.float64).reshape(4, 4)
+    hit, at = rows(frames.times_ns)
+    body[at] = frames.body2frame[hit]  # NaN where not valid
     points, points_sigma = arm_points_in_body(
         joints, body, flags, arm=arm, config=processing, confidence=confidence
     )
@@ -498,6 +507,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
         SegmentRecord,
         write_segments,
     )
+    from .datasets._derived_arrays import read_tcp_arrays
     from .datasets._schemas import plus_minus_ms
     from .processing import (
         ProcessingError,
@@ -514,19 +524,10 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
     joint_fit: dict[str, Any] = {}
     with DatasetReader(path) as reader:
         if TOPIC_TCP in reader.info.topics:
-            rows = [
-                (
-                    m.log_time_ns,
-                    list(m.message.position_m) if m.message.valid else [np.nan] * 3,
-                    list(m.message.quat_wxyz)
-                    if m.message.valid and len(m.message.quat_wxyz) == 4
-                    else [np.nan] * 4,
-                )
-                for m in reader.messages(TOPIC_TCP)
-            ]
-            times = np.array([r[0] for r in rows], dtype=np.int64)
-            positions = np.array([r[1] for r in rows], dtype=np.float64).reshape(-1, 3)
-            quat_wxyz = np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 4)
+            tcp = read_tcp_arrays(reader)  # NaN where not valid
+            times = np.empty(0, np.int64) if tcp is None else tcp.times_ns
+            positions = np.empty((0, 3)) if tcp is None else tcp.position_m
+            quat_wxyz = np.empty((0, 4)) if tcp is None else tcp.quat_wxyz
             source = f"{TOPIC_TCP} (TCP in the body frame)"
             if TOPIC_FUSED_JOINTS in reader.info.topics:
                 arm = reader.session.get("arm", "right")

@@ -15,7 +15,6 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -25,6 +24,14 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from ._derived_arrays import (
+    BodyFrameArrays,
+    FusedArrays,
+    TcpArrays,
+    read_body_frame_arrays,
+    read_fused_arrays,
+    read_tcp_arrays,
+)
 from ._errors import DatasetError
 from ._reader import DatasetReader, KinectArrays, LeapArrays
 from ._schemas import segment_sigma_s
@@ -60,69 +67,6 @@ BoolArray = npt.NDArray[np.bool_]
 def _frozen(*arrays: np.ndarray) -> None:
     for arr in arrays:
         arr.flags.writeable = False
-
-
-@dataclass(frozen=True, slots=True)
-class FusedArrays:
-    """``/fused/joints`` as arrays.
-
-    Attributes
-    ----------
-    times_ns : ndarray of shape (n,), int64
-    positions_m : ndarray of shape (n, n_joints, 3)
-        In the frame named by ``frame``, metres; NaN where missing.
-    confidence : ndarray of shape (n, n_joints)
-        In [0, 1]; 0 where missing.
-    flags : ndarray of shape (n, n_joints), uint8
-        Bit 0 interpolated, bit 1 outlier replaced.
-    frame : str
-        e.g. ``"kinect"``.
-    """
-
-    times_ns: IntArray
-    positions_m: FloatArray
-    confidence: FloatArray
-    flags: npt.NDArray[np.uint8]
-    frame: str
-
-
-@dataclass(frozen=True, slots=True)
-class BodyFrameArrays:
-    """``/derived/body_frame`` as arrays.
-
-    Attributes
-    ----------
-    times_ns : ndarray of shape (n,), int64
-    body2frame : ndarray of shape (n, 4, 4)
-        Body frame pose in ``frame`` (e.g. ``body2kinect``); NaN where invalid.
-    valid : ndarray of shape (n,), bool
-    frame : str
-    """
-
-    times_ns: IntArray
-    body2frame: FloatArray
-    valid: BoolArray
-    frame: str
-
-
-@dataclass(frozen=True, slots=True)
-class TcpArrays:
-    """``/derived/tcp`` as arrays (TCP pose in the body frame).
-
-    Attributes
-    ----------
-    times_ns : ndarray of shape (n,), int64
-    position_m : ndarray of shape (n, 3)
-        ``body`` frame, metres.
-    quat_wxyz : ndarray of shape (n, 4)
-        tcp2body rotation.
-    valid : ndarray of shape (n,), bool
-    """
-
-    times_ns: IntArray
-    position_m: FloatArray
-    quat_wxyz: FloatArray
-    valid: BoolArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -217,77 +161,6 @@ def leap_hand_keypoints(leap: LeapArrays) -> FloatArray:
     out[:, 26] = leap.wrist_m
     out[:, 27] = leap.elbow_m
     return out
-
-
-def _vector(values: Any, shape: tuple[int, ...], topic: str, i: int, field: str) -> FloatArray:
-    arr = np.asarray(values, dtype=np.float64)
-    size = int(np.prod(shape))
-    if arr.size != size:
-        raise DatasetError(
-            f"topic '{topic}': message {i}: field '{field}' has {arr.size} values, "
-            f"expected {size} for shape {shape}"
-        )
-    return arr.reshape(shape)
-
-
-def _read_fused(reader: DatasetReader) -> FusedArrays | None:
-    items = list(reader.messages(TOPIC_FUSED_JOINTS))
-    if not items:
-        return None
-    n_joints = len(items[0].message.confidence)
-    n = len(items)
-    times = np.empty(n, dtype=np.int64)
-    pos = np.empty((n, n_joints, 3))
-    conf = np.empty((n, n_joints))
-    flags = np.zeros((n, n_joints), dtype=np.uint8)
-    for i, item in enumerate(items):
-        m = item.message
-        times[i] = item.log_time_ns
-        pos[i] = _vector(m.positions_m, (n_joints, 3), TOPIC_FUSED_JOINTS, i, "positions_m")
-        conf[i] = _vector(m.confidence, (n_joints,), TOPIC_FUSED_JOINTS, i, "confidence")
-        if len(m.flags) == n_joints:
-            flags[i] = np.frombuffer(m.flags, dtype=np.uint8)
-    _frozen(times, pos, conf, flags)
-    frame = items[0].message.frame or "kinect"
-    return FusedArrays(times, pos, conf, flags, frame)
-
-
-def _read_body_frame(reader: DatasetReader) -> BodyFrameArrays | None:
-    items = list(reader.messages(TOPIC_BODY_FRAME))
-    if not items:
-        return None
-    n = len(items)
-    times = np.empty(n, dtype=np.int64)
-    poses = np.full((n, 4, 4), np.nan)
-    valid = np.zeros(n, dtype=bool)
-    for i, item in enumerate(items):
-        m = item.message
-        times[i] = item.log_time_ns
-        valid[i] = bool(m.valid)
-        if m.valid:
-            poses[i] = _vector(m.body2frame, (4, 4), TOPIC_BODY_FRAME, i, "body2frame")
-    _frozen(times, poses, valid)
-    return BodyFrameArrays(times, poses, valid, items[0].message.frame or "kinect")
-
-
-def _read_tcp(reader: DatasetReader) -> TcpArrays | None:
-    items = list(reader.messages(TOPIC_TCP))
-    if not items:
-        return None
-    n = len(items)
-    times = np.empty(n, dtype=np.int64)
-    pos = np.full((n, 3), np.nan)
-    quat = np.full((n, 4), np.nan)
-    valid = np.zeros(n, dtype=bool)
-    for i, item in enumerate(items):
-        m = item.message
-        times[i] = item.log_time_ns
-        valid[i] = bool(m.valid)
-        if m.valid:
-            pos[i] = _vector(m.position_m, (3,), TOPIC_TCP, i, "position_m")
-            quat[i] = _vector(m.quat_wxyz, (4,), TOPIC_TCP, i, "quat_wxyz")
-    _frozen(times, pos, quat, valid)
-    return TcpArrays(times, pos, quat, valid)
 
 
 def _read_arm_angle(reader: DatasetReader) -> ArmAngleArrays | None:
@@ -419,9 +292,9 @@ def read_session_view(path: str | Path, *, leap2kinect: npt.ArrayLike | None = N
             names = KINECT_JOINT_NAMES
         kinect = reader.read_kinect_arrays() if TOPIC_KINECT_FRAMES in topics else None
         leap = _leap_side(reader) if TOPIC_LEAP_FRAMES in topics else None
-        fused = _read_fused(reader) if TOPIC_FUSED_JOINTS in topics else None
-        body = _read_body_frame(reader) if TOPIC_BODY_FRAME in topics else None
-        tcp = _read_tcp(reader) if TOPIC_TCP in topics else None
+        fused = read_fused_arrays(reader) if TOPIC_FUSED_JOINTS in topics else None
+        body = read_body_frame_arrays(reader) if TOPIC_BODY_FRAME in topics else None
+        tcp = read_tcp_arrays(reader) if TOPIC_TCP in topics else None
         arm = _read_arm_angle(reader) if TOPIC_ARM_ANGLE in topics else None
         segments = _read_segments(reader) if TOPIC_SEGMENTS in topics else None
         calib = _read_leap2kinect(reader) if TOPIC_CALIBRATION in topics else None

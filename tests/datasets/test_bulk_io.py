@@ -7,6 +7,7 @@ messages in a processed file, and a file the plain ``mcap`` library reads with C
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any, Literal, NoReturn
 
@@ -480,3 +481,59 @@ def test_a_damaged_message_index_is_found_by_the_bulk_read_and_the_chunk_check(
         assert reader.bulk_payloads([TOPIC_LEAP_FRAMES])  # the other topic's are fine
     report = validate_dataset(path)
     assert report.corrupt and match in report.issues[-1].message
+
+
+def test_derived_arrays_in_bulk_equal_message_by_message(
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path
+) -> None:
+    """The derived topics' wire-byte decoding against protobuf's, on a processed file
+    (invalid frames included: the synthetic session's first TCP frames are), and a layout
+    it does not take (a message without its flags) read message by message."""
+    import dataclasses
+
+    from armcap.datasets import TOPIC_BODY_FRAME, TOPIC_FUSED_JOINTS, TOPIC_TCP
+    from armcap.datasets import _derived_arrays as derived
+
+    s, raw = synthetic_raw
+    out = tmp_path / "dataset.mcap"
+    process_file(raw, out, leap2kinect=s.truth.leap2kinect, fsync=False)
+    readers: dict[str, tuple[Callable[..., Any], Callable[..., Any]]] = {
+        TOPIC_FUSED_JOINTS: (derived._fused_from_payloads, derived._fused_by_message),
+        TOPIC_BODY_FRAME: (derived._body_frame_from_payloads, derived._body_frame_by_message),
+        TOPIC_TCP: (derived._tcp_from_payloads, derived._tcp_by_message),
+    }
+    with DatasetReader(out) as reader:
+        for name, (decode, by_message) in readers.items():
+            done, a = derived._bulk(reader, name, decode)
+            b = by_message(reader)
+            assert done, name  # read in bulk, not fallen back
+            assert a is not None and b is not None, name
+            for field in dataclasses.fields(a):
+                x, y = getattr(a, field.name), getattr(b, field.name)
+                if isinstance(x, np.ndarray):
+                    assert x.dtype == y.dtype and not x.flags.writeable, (name, field.name)
+                    np.testing.assert_array_equal(x, y, err_msg=f"{name}.{field.name}")
+                else:
+                    assert x == y, (name, field.name)
+        tcp = derived.read_tcp_arrays(reader)
+        assert tcp is not None and 0 < np.count_nonzero(tcp.valid) <= tcp.valid.size
+    # one fused message without flags: not the layout 'process' writes
+    odd = tmp_path / "odd.mcap"
+    with DatasetWriter(odd, fsync=False) as w:
+        for i in range(3):
+            msg = FusedJoints(
+                time_ns=i, positions_m=[0.1 * i] * 75, confidence=[1.0] * 25, frame="kinect"
+            )
+            if i != 1:
+                msg.flags = bytes([i] * 25)
+            w.write(TOPIC_FUSED_JOINTS, msg, log_time_ns=i)
+        w.write(TOPIC_TCP, Tcp(time_ns=0, valid=False), log_time_ns=0)  # no position at all
+        w.write(TOPIC_BODY_FRAME, BodyFrame(time_ns=0, valid=False), log_time_ns=0)
+    with DatasetReader(odd) as reader:
+        fused = derived.read_fused_arrays(reader)
+        assert fused is not None
+        np.testing.assert_array_equal(fused.flags[:, 0], [0, 0, 2])
+        tcp, body = derived.read_tcp_arrays(reader), derived.read_body_frame_arrays(reader)
+        assert tcp is not None and body is not None
+        assert np.isnan(tcp.position_m).all() and not tcp.valid.any()
+        assert np.isnan(body.body2frame).all()
