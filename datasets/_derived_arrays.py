@@ -38,7 +38,8 @@ BoolArray = npt.NDArray[np.bool_]
 _T = TypeVar("_T")
 
 
-def _frozen(*arrays: np.ndarray) -> None:
+def freeze(*arrays: np.ndarray) -> None:
+    """Make the arrays read-only (the readers' results are shared, not copied)."""
     for arr in arrays:
         arr.flags.writeable = False
 
@@ -140,7 +141,7 @@ def _fused_by_message(reader: DatasetReader) -> FusedArrays | None:
             conf[i] = 1.0
         if len(m.flags) == n_joints:
             flags[i] = np.frombuffer(m.flags, dtype=np.uint8)
-    _frozen(times, pos, conf, flags)
+    freeze(times, pos, conf, flags)
     frame = items[0].message.frame or "kinect"
     return FusedArrays(times, pos, conf, flags, frame)
 
@@ -159,7 +160,7 @@ def _body_frame_by_message(reader: DatasetReader) -> BodyFrameArrays | None:
         valid[i] = bool(m.valid)
         if m.valid:
             poses[i] = _vector(m.body2frame, (4, 4), TOPIC_BODY_FRAME, i, "body2frame")
-    _frozen(times, poses, valid)
+    freeze(times, poses, valid)
     return BodyFrameArrays(times, poses, valid, items[0].message.frame or "kinect")
 
 
@@ -179,7 +180,7 @@ def _tcp_by_message(reader: DatasetReader) -> TcpArrays | None:
         if m.valid:
             pos[i] = _vector(m.position_m, (3,), TOPIC_TCP, i, "position_m")
             quat[i] = _vector(m.quat_wxyz, (4,), TOPIC_TCP, i, "quat_wxyz")
-    _frozen(times, pos, quat, valid)
+    freeze(times, pos, quat, valid)
     return TcpArrays(times, pos, quat, valid)
 
 
@@ -239,7 +240,7 @@ def _fused_from_payloads(p: TopicPayloads) -> FusedArrays:
         flags[ok] = p.buffer[at[:, None] + np.arange(n_joints)]
     times = p.log_time_ns.copy()
     positions = pos.reshape(n, n_joints, 3)
-    _frozen(times, positions, conf, flags)
+    freeze(times, positions, conf, flags)
     return FusedArrays(times, positions, conf, flags, _string(p, fields, 5) or "kinect")
 
 
@@ -251,7 +252,7 @@ def _body_frame_from_payloads(p: TopicPayloads) -> BodyFrameArrays:
     _all_present(present | ~valid, TOPIC_BODY_FRAME, "body2frame")
     poses = np.where(valid[:, None], poses, np.nan).reshape(n, 4, 4)
     times = p.log_time_ns.copy()
-    _frozen(times, poses, valid)
+    freeze(times, poses, valid)
     return BodyFrameArrays(times, poses, valid, _string(p, fields, 4) or "kinect")
 
 
@@ -265,7 +266,7 @@ def _tcp_from_payloads(p: TopicPayloads) -> TcpArrays:
     pos = np.where(valid[:, None], pos, np.nan)
     quat = np.where(valid[:, None], quat, np.nan)
     times = p.log_time_ns.copy()
-    _frozen(times, pos, quat, valid)
+    freeze(times, pos, quat, valid)
     return TcpArrays(times, pos, quat, valid)
 
 

@@ -28,6 +28,7 @@ from ._derived_arrays import (
     BodyFrameArrays,
     FusedArrays,
     TcpArrays,
+    freeze,
     read_body_frame_arrays,
     read_fused_arrays,
     read_tcp_arrays,
@@ -62,11 +63,6 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
-
-
-def _frozen(*arrays: np.ndarray) -> None:
-    for arr in arrays:
-        arr.flags.writeable = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -171,7 +167,7 @@ def _read_arm_angle(reader: DatasetReader) -> ArmAngleArrays | None:
     valid = np.array([bool(it.message.valid) for it in items])
     angle = np.array([it.message.arm_angle_rad for it in items], dtype=np.float64)
     angle[~valid] = np.nan
-    _frozen(times, angle, valid)
+    freeze(times, angle, valid)
     return ArmAngleArrays(times, angle, valid, items[0].message.reference)
 
 
@@ -188,7 +184,7 @@ def _read_segments(reader: DatasetReader) -> SegmentArrays | None:
         np.array([segment_sigma_s(m, name) for m in msgs], dtype=np.float64)
         for name in ("start_sigma_s", "end_sigma_s")
     ]
-    _frozen(index, start, end, peak, *sigmas)
+    freeze(index, start, end, peak, *sigmas)
     return SegmentArrays(index, start, end, tuple(m.label for m in msgs), peak, *sigmas)
 
 
