@@ -201,6 +201,12 @@ class LeapArrays:
     grab_strength: FloatArray
 
 
+#: Largest uncompressed size (bytes) of the chunks holding a topic that
+#: :meth:`DatasetReader.messages` reads by the message indexes, all at once (a 10-minute
+#: processed session: 107 MB, every topic in every chunk); a larger one, a chunk at a time.
+_BULK_MESSAGES_MAX_BYTES = 512 << 20
+
+
 class DatasetReader:
     """Read an armcap (or any protobuf) MCAP file.
 
@@ -355,12 +361,64 @@ class DatasetReader:
         log_time_order : bool
             False: in file order instead, which is much faster for a whole file (a stable
             sort by ``log_time_ns`` then gives the same order).
+
+        All of one topic in log-time order, from a file with message indexes, is found by
+        the indexes (:meth:`bulk_payloads`), reading only the chunks that hold it, instead
+        of parsing every record of the file: the same messages (tested), several times
+        faster (the derived topics of a 10-minute session for ``dataset export``).
         """
-        if isinstance(topics, str):
-            topics = [topics]
-        for schema, channel, msg in self._raw(topics, start_ns, end_ns, log_time_order):
+        wanted = [topics] if isinstance(topics, str) else None if topics is None else list(topics)
+        whole = start_ns is None and end_ns is None and log_time_order
+        if whole and wanted is not None and len(wanted) == 1:
+            try:
+                found = self._topic_messages(wanted[0])
+            except BulkReadUnavailable:
+                pass
+            else:
+                yield from found
+                return
+        for schema, channel, msg in self._raw(wanted, start_ns, end_ns, log_time_order):
             decoded = self._decode(schema, channel, msg.data)
             yield DatasetMessage(channel.topic, msg.log_time, msg.publish_time, decoded)
+
+    def _topic_messages(self, topic: str) -> Iterator[DatasetMessage]:
+        """Every message of ``topic`` in log-time order, by the message indexes (the
+        chunks that hold it in memory at once).
+
+        Raises
+        ------
+        BulkReadUnavailable
+            The file lacks the indexes, or those chunks are larger than
+            ``_BULK_MESSAGES_MAX_BYTES`` (read it record by record, a chunk at a time).
+        """
+        summary = self.bulk_summary()
+        channels = [c for c in summary.channels.values() if c.topic == topic]
+        if len(channels) != 1:  # absent, or one topic on two channels: record by record
+            raise BulkReadUnavailable(f"topic '{topic}' on {len(channels)} channels")
+        (channel,) = channels
+        size = sum(
+            c.uncompressed_size
+            for c in summary.chunk_indexes
+            if channel.id in c.message_index_offsets
+        )
+        if size > _BULK_MESSAGES_MAX_BYTES:
+            raise BulkReadUnavailable(f"topic '{topic}': {size} bytes of chunks")
+        schema = summary.schemas.get(channel.schema_id)
+        p = self.bulk_payloads([topic]).get(topic)
+        if p is None:
+            return iter(())
+        buf = p.buffer
+        rows = zip(
+            p.starts.tolist(),
+            p.ends.tolist(),
+            p.log_time_ns.tolist(),
+            p.publish_time_ns.tolist(),
+            strict=True,
+        )
+        return (
+            DatasetMessage(topic, t, pt, self._decode(schema, channel, buf[a:b].tobytes()))
+            for a, b, t, pt in rows
+        )
 
     def records(
         self,

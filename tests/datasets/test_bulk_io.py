@@ -537,3 +537,38 @@ def test_derived_arrays_in_bulk_equal_message_by_message(
         assert tcp is not None and body is not None
         assert np.isnan(tcp.position_m).all() and not tcp.valid.any()
         assert np.isnan(body.body2frame).all()
+
+
+def test_whole_topic_messages_by_the_indexes_equal_the_record_by_record_ones(
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from armcap.datasets import _reader as armcap_reader
+    from armcap.datasets import dataset_info
+
+    s, raw = synthetic_raw
+    out = tmp_path / "dataset.mcap"
+    process_file(raw, out, leap2kinect=s.truth.leap2kinect, fsync=False)
+
+    def everything(reader: DatasetReader) -> dict[str, list[tuple[int, int, bytes]]]:
+        return {
+            topic: [
+                (m.log_time_ns, m.publish_time_ns, m.message.SerializeToString())
+                for m in reader.messages(topic)
+            ]
+            for topic in reader.topics
+        }
+
+    with DatasetReader(out) as reader:
+        fast = everything(reader)
+        used: list[str] = []
+        original = DatasetReader._topic_messages
+
+        def spy(self: DatasetReader, topic: str) -> Any:
+            used.append(topic)
+            return original(self, topic)
+
+        monkeypatch.setattr(DatasetReader, "_topic_messages", spy)
+        assert everything(reader) == fast and used == list(reader.topics)  # the fast path ran
+        monkeypatch.setattr(armcap_reader, "_BULK_MESSAGES_MAX_BYTES", 0)  # record by record
+        assert everything(reader) == fast
+    assert sum(len(v) for v in fast.values()) == dataset_info(out).message_count
