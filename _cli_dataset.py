@@ -733,17 +733,26 @@ def run_merge(args: argparse.Namespace) -> int:
 
 def run_export(args: argparse.Namespace) -> int:
     """Export every file (exit 2 if any failed)."""
-    from .datasets import export_dataset
+    from .datasets import ALL_TOPICS, dataset_info, export_dataset
 
     config = config_from_args(args).datasets
     files = list(args.files)
 
     def one(path: str) -> dict[str, Any]:
         paths = export_dataset(path, args.format, args.out_dir, trc_units=config.export_trc_units)
+        # another tool's topics (e.g. JSON notes) have no table: say so rather than drop them
+        foreign = [t for t in dataset_info(path).topics if t not in ALL_TOPICS]
         if not args.json:
             for written in paths:
                 print(f"wrote {written}")
-        return {"file": path, "format": args.format, "written": [str(p) for p in paths]}
+            if foreign:
+                print(f"  not exported: {', '.join(foreign)} (not armcap topics)")
+        return {
+            "file": path,
+            "format": args.format,
+            "written": [str(p) for p in paths],
+            "not_exported": foreign,
+        }
 
     return run_files(
         "dataset export",

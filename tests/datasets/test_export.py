@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import builtins
 import csv
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -164,6 +165,21 @@ def test_cli_export_json_lists_the_files(
     data = json.loads(capsys.readouterr().out)
     assert data["format"] == "csv" and data["written"]
     assert sorted(data["written"]) == sorted(str(p) for p in out.iterdir())
+    assert data["not_exported"] == []
+
+
+def test_another_tools_topic_is_named_as_not_exported(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    add_json_topic: Callable[[Path, Path, str], Path],
+) -> None:
+    src, _, _ = _file(tmp_path / "s.mcap")
+    notes = add_json_topic(src, tmp_path / "notes.mcap", "/notes")
+    assert main(["dataset", "export", str(notes), "--format", "npz", "--out-dir",
+                 str(tmp_path / "npz")]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "not exported: /notes (not armcap topics)" in out
+    assert not any("notes.notes" in p.name for p in (tmp_path / "npz").iterdir())
 
 
 def test_cli_export_to_a_folder_that_is_a_file_is_one_line(
