@@ -197,24 +197,29 @@ def _segment_message(seg: SegmentRecord) -> bytes:
     return bytes(msg.SerializeToString())
 
 
-def _segment_channel(copier: _Copier, path: str) -> int:
+def _segment_records(schema_id: int, channel_id: int) -> tuple[Schema, Channel]:
+    """The ``/segments`` Schema and Channel records, with these ids."""
     from ._schemas import file_descriptor_set
     from ._topics import MESSAGE_ENCODING, SCHEMA_ENCODING, SCHEMA_VERSION
 
     schema = Schema(
-        id=0,
+        id=schema_id,
         name=Segment.DESCRIPTOR.full_name,
         encoding=SCHEMA_ENCODING,
         data=file_descriptor_set(Segment).SerializeToString(),
     )
     channel = Channel(
-        id=0,
+        id=channel_id,
         topic=TOPIC_SEGMENTS,
         message_encoding=MESSAGE_ENCODING,
-        schema_id=0,
+        schema_id=schema_id,
         metadata={"schema_version": str(SCHEMA_VERSION)},
     )
-    return copier.channel(path, schema, channel)
+    return schema, channel
+
+
+def _segment_channel(copier: _Copier, path: str) -> int:
+    return copier.channel(path, *_segment_records(0, 0))
 
 
 def _write_segments(copier: _Copier, path: str, segments: Sequence[SegmentRecord]) -> None:
@@ -479,9 +484,7 @@ def _replace_segments(
     and messages."""
     from ._bulk_write import BulkWriter, copy_chunks, message_records
     from ._info import dataset_info
-    from ._schemas import file_descriptor_set
-    from ._topics import MESSAGE_ENCODING, SCHEMA_ENCODING, SCHEMA_VERSION
-    from ._wire import raw_piece
+    from ._wire import rows_piece
 
     summary = reader.bulk_summary()
     info = reader.info
@@ -503,30 +506,16 @@ def _replace_segments(
             w.add_channel(channel)
         copy_chunks(reader.bulk_file(), reader.path, summary, w, drop=old)
         if segments:
-            sid = max(summary.schemas, default=0) + 1
-            cid = max(summary.channels, default=0) + 1
-            w.add_schema(
-                Schema(
-                    id=sid,
-                    name=Segment.DESCRIPTOR.full_name,
-                    encoding=SCHEMA_ENCODING,
-                    data=file_descriptor_set(Segment).SerializeToString(),
-                )
+            schema, channel = _segment_records(
+                max(summary.schemas, default=0) + 1, max(summary.channels, default=0) + 1
             )
-            w.add_channel(
-                Channel(
-                    id=cid,
-                    topic=TOPIC_SEGMENTS,
-                    message_encoding=MESSAGE_ENCODING,
-                    schema_id=sid,
-                    metadata={"schema_version": str(SCHEMA_VERSION)},
-                )
+            w.add_schema(schema)
+            w.add_channel(channel)
+            starts = [seg.start_ns for seg in segments]
+            records, offsets = message_records(
+                channel.id, starts, starts, [rows_piece([_segment_message(s) for s in segments])]
             )
-            for seg in segments:  # a handful: one record each
-                records, offsets = message_records(
-                    cid, [seg.start_ns], [seg.start_ns], [raw_piece(_segment_message(seg))]
-                )
-                w.add_messages(cid, records, offsets, [seg.start_ns])
+            w.add_messages(channel.id, records, offsets, starts)  # one chunk for them all
         w.finish()
     return dataset_info(out)
 

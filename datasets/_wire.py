@@ -40,6 +40,7 @@ __all__ = [
     "packed_doubles",
     "packed_doubles_piece",
     "raw_piece",
+    "rows_piece",
     "varint_piece",
 ]
 
@@ -453,6 +454,16 @@ def raw_piece(payload: bytes) -> Piece:
     fields of one that are the same in every row, in their place)."""
     data = np.frombuffer(payload, dtype=np.uint8)
     return Piece(data[None, :].copy(), np.array([data.size], dtype=np.int64))
+
+
+def rows_piece(payloads: list[bytes]) -> Piece:
+    """Row ``i``'s bytes ``payloads[i]``, untagged (e.g. whole serialised messages of
+    different lengths)."""
+    lengths = np.array([len(b) for b in payloads], dtype=np.int64)
+    data = np.zeros((len(payloads), int(lengths.max(initial=0))), dtype=np.uint8)
+    for i, b in enumerate(payloads):
+        data[i, : len(b)] = np.frombuffer(b, dtype=np.uint8)
+    return Piece(data, lengths)
 
 
 def fixed_piece(values: npt.ArrayLike, dtype: str) -> Piece:

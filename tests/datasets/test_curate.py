@@ -226,7 +226,7 @@ def test_write_segments_copying_chunks_writes_what_the_message_copy_writes(
     """The whole-chunk copy against the message-by-message one it replaced (still the
     path of a file without message indexes): the same metadata, attachments and messages
     (with a file's old segments, a foreign topic, several chunks)."""
-    from mcap.reader import make_reader
+    from mcap.reader import SeekingReader, make_reader
 
     src = _session(tmp_path / "a.mcap", n=20000)  # ~1.3 MB: two chunks
     write_segments(src, [SegmentRecord(0, T0 + 10 * DT, T0 + 50 * DT)])  # old ones
@@ -267,6 +267,12 @@ def test_write_segments_copying_chunks_writes_what_the_message_copy_writes(
         assert contents[0][0][TOPIC_SEGMENTS] != []  # the new ones, the old ones gone
         assert [s.start_ns for s in read_segments(chunks)] == [T0 + 100 * DT, T0 + 300 * DT]
         assert dataset_info(src).chunk_count >= 2
+        # the new segments in one chunk, not one chunk each
+        with chunks.open("rb") as f:
+            summary = SeekingReader(f).get_summary()
+        assert summary is not None
+        (seg,) = [c.id for c in summary.channels.values() if c.topic == TOPIC_SEGMENTS]
+        assert sum(seg in c.message_index_offsets for c in summary.chunk_indexes) == 1
         report = validate_dataset(chunks)
         assert not report.corrupt and report.topics[TOPIC_TCP].messages == 20000
 
