@@ -207,7 +207,7 @@ def _session_row(root: Path, path: Path) -> tuple[SessionRow, list[SegmentRow]]:
             from ._reader import DatasetReader
 
             with DatasetReader(path) as reader:
-                for m in reader.messages(TOPIC_SEGMENTS):
+                for m in reader.topic_messages(TOPIC_SEGMENTS):
                     s = m.message
                     peak = float(s.peak_speed_m_s)
                     segments.append(

@@ -256,7 +256,7 @@ def read_segments(path: str | Path) -> tuple[SegmentRecord, ...]:
                 segment_sigma_s(m.message, "start_sigma_s"),
                 segment_sigma_s(m.message, "end_sigma_s"),
             )
-            for m in reader.messages(TOPIC_SEGMENTS)
+            for m in reader.topic_messages(TOPIC_SEGMENTS)
         ]
     return tuple(sorted(out, key=lambda s: (s.start_ns, s.index)))
 

@@ -122,7 +122,7 @@ def _vector(values: Any, shape: tuple[int, ...], topic: str, i: int, field: str)
 
 
 def _fused_by_message(reader: DatasetReader) -> FusedArrays | None:
-    items = list(reader.messages(TOPIC_FUSED_JOINTS))
+    items = reader.topic_messages(TOPIC_FUSED_JOINTS)
     if not items:
         return None
     n_joints = len(items[0].message.positions_m) // 3
@@ -147,7 +147,7 @@ def _fused_by_message(reader: DatasetReader) -> FusedArrays | None:
 
 
 def _body_frame_by_message(reader: DatasetReader) -> BodyFrameArrays | None:
-    items = list(reader.messages(TOPIC_BODY_FRAME))
+    items = reader.topic_messages(TOPIC_BODY_FRAME)
     if not items:
         return None
     n = len(items)
@@ -165,7 +165,7 @@ def _body_frame_by_message(reader: DatasetReader) -> BodyFrameArrays | None:
 
 
 def _tcp_by_message(reader: DatasetReader) -> TcpArrays | None:
-    items = list(reader.messages(TOPIC_TCP))
+    items = reader.topic_messages(TOPIC_TCP)
     if not items:
         return None
     n = len(items)

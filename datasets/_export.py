@@ -87,7 +87,7 @@ def _leap_table(reader: DatasetReader) -> Table:
 
 
 def _rows(reader: DatasetReader, topic: str, row: Callable[[Any], dict[str, Any]]) -> Table:
-    rows = [{"log_time_ns": m.log_time_ns, **row(m.message)} for m in reader.messages(topic)]
+    rows = [{"log_time_ns": m.log_time_ns, **row(m.message)} for m in reader.topic_messages(topic)]
     if not rows:
         return {}
     return {key: np.asarray([r[key] for r in rows]) for key in rows[0]}
@@ -262,7 +262,7 @@ def _markers(reader: DatasetReader) -> tuple[np.ndarray, list[str], np.ndarray]:
     info = reader.info
     if TOPIC_FUSED_JOINTS in info.topics:
         names = [n for n in info.session.get("joint_names", "").split(",") if n] or _KINECT_NAMES
-        items = list(reader.messages(TOPIC_FUSED_JOINTS))
+        items = reader.topic_messages(TOPIC_FUSED_JOINTS)
         times = np.array([m.message.time_ns for m in items], dtype=np.int64)
         pos = np.array(
             [np.asarray(m.message.positions_m, dtype=np.float64).reshape(-1, 3) for m in items]
@@ -335,11 +335,11 @@ def write_thesis_txt(reader: DatasetReader, out: Path) -> int:
             f"{info.path}: txt export needs '{TOPIC_TCP}' (run 'armcap process' first)",
             path=info.path,
         )
-    tcp = [(m.message.time_ns, _tcp_row(m.message)) for m in reader.messages(TOPIC_TCP)]
+    tcp = [(m.message.time_ns, _tcp_row(m.message)) for m in reader.topic_messages(TOPIC_TCP)]
     arm: dict[int, float] = {}
     reference = ""
     if TOPIC_ARM_ANGLE in info.topics:
-        for m in reader.messages(TOPIC_ARM_ANGLE):
+        for m in reader.topic_messages(TOPIC_ARM_ANGLE):
             arm[int(m.message.time_ns)] = (
                 float(m.message.arm_angle_rad) if m.message.valid else math.nan
             )

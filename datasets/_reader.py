@@ -202,7 +202,7 @@ class LeapArrays:
 
 
 #: Largest uncompressed size (bytes) of the chunks holding a topic that
-#: :meth:`DatasetReader.messages` reads by the message indexes, all at once (a 10-minute
+#: :meth:`DatasetReader.topic_messages` reads by the message indexes, all at once (a 10-minute
 #: processed session: 107 MB, every topic in every chunk); a larger one, a chunk at a time.
 _BULK_MESSAGES_MAX_BYTES = 512 << 20
 
@@ -362,24 +362,27 @@ class DatasetReader:
             False: in file order instead, which is much faster for a whole file (a stable
             sort by ``log_time_ns`` then gives the same order).
 
-        All of one topic in log-time order, from a file with message indexes, is found by
-        the indexes (:meth:`bulk_payloads`), reading only the chunks that hold it, instead
-        of parsing every record of the file: the same messages (tested), several times
-        faster (the derived topics of a 10-minute session for ``dataset export``).
+        A stream: the first message costs a chunk. All of one topic is faster with
+        :meth:`topic_messages`.
         """
         wanted = [topics] if isinstance(topics, str) else None if topics is None else list(topics)
-        whole = start_ns is None and end_ns is None and log_time_order
-        if whole and wanted is not None and len(wanted) == 1:
-            try:
-                found = self._topic_messages(wanted[0])
-            except BulkReadUnavailable:
-                pass
-            else:
-                yield from found
-                return
         for schema, channel, msg in self._raw(wanted, start_ns, end_ns, log_time_order):
             decoded = self._decode(schema, channel, msg.data)
             yield DatasetMessage(channel.topic, msg.log_time, msg.publish_time, decoded)
+
+    def topic_messages(self, topic: str) -> list[DatasetMessage]:
+        """All messages of ``topic``, as ``messages(topic)`` gives them (log-time order).
+
+        From a file with message indexes they are found by the indexes
+        (:meth:`bulk_payloads`), reading only the chunks that hold the topic, up to
+        ``_BULK_MESSAGES_MAX_BYTES`` of them at once, instead of parsing every record of
+        those chunks: the same messages (tested), several times faster (``dataset export``
+        of a 10-minute session). Otherwise, and for a larger topic, :meth:`messages`.
+        """
+        try:
+            return list(self._topic_messages(topic))
+        except BulkReadUnavailable:
+            return list(self.messages(topic))
 
     def _topic_messages(self, topic: str) -> Iterator[DatasetMessage]:
         """Every message of ``topic`` in log-time order, by the message indexes (the

@@ -160,7 +160,7 @@ def leap_hand_keypoints(leap: LeapArrays) -> FloatArray:
 
 
 def _read_arm_angle(reader: DatasetReader) -> ArmAngleArrays | None:
-    items = list(reader.messages(TOPIC_ARM_ANGLE))
+    items = reader.topic_messages(TOPIC_ARM_ANGLE)
     if not items:
         return None
     times = np.array([it.log_time_ns for it in items], dtype=np.int64)
@@ -172,7 +172,7 @@ def _read_arm_angle(reader: DatasetReader) -> ArmAngleArrays | None:
 
 
 def _read_segments(reader: DatasetReader) -> SegmentArrays | None:
-    msgs = [it.message for it in reader.messages(TOPIC_SEGMENTS)]
+    msgs = [it.message for it in reader.topic_messages(TOPIC_SEGMENTS)]
     if not msgs:
         return None
     msgs.sort(key=lambda m: m.start_ns)

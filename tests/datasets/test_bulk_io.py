@@ -549,11 +549,13 @@ def test_whole_topic_messages_by_the_indexes_equal_the_record_by_record_ones(
     out = tmp_path / "dataset.mcap"
     process_file(raw, out, leap2kinect=s.truth.leap2kinect, fsync=False)
 
-    def everything(reader: DatasetReader) -> dict[str, list[tuple[int, int, bytes]]]:
+    def everything(
+        reader: DatasetReader, whole: bool = True
+    ) -> dict[str, list[tuple[int, int, bytes]]]:
         return {
             topic: [
                 (m.log_time_ns, m.publish_time_ns, m.message.SerializeToString())
-                for m in reader.messages(topic)
+                for m in (reader.topic_messages(topic) if whole else reader.messages(topic))
             ]
             for topic in reader.topics
         }
@@ -564,11 +566,14 @@ def test_whole_topic_messages_by_the_indexes_equal_the_record_by_record_ones(
         original = DatasetReader._topic_messages
 
         def spy(self: DatasetReader, topic: str) -> Any:
+            found = original(self, topic)  # raises where it would fall back
             used.append(topic)
-            return original(self, topic)
+            return found
 
         monkeypatch.setattr(DatasetReader, "_topic_messages", spy)
         assert everything(reader) == fast and used == list(reader.topics)  # the fast path ran
+        assert everything(reader, whole=False) == fast  # the stream, record by record
         monkeypatch.setattr(armcap_reader, "_BULK_MESSAGES_MAX_BYTES", 0)  # record by record
-        assert everything(reader) == fast
+        used.clear()
+        assert everything(reader) == fast and used == []
     assert sum(len(v) for v in fast.values()) == dataset_info(out).message_count
