@@ -221,14 +221,14 @@ def _process(
     """Both writers' shared part: the calibration completed from the file, the session
     processed (with its alignment warnings), the output's attachments and its viewer and
     ``/calibration`` topics."""
+    attachments = reader.attachments()
     leap2kinect, clock_offset_ns = _file_calibration(
-        reader, stored, leap, leap2kinect, clock_offset_ns
+        reader.path, attachments, stored, leap, leap2kinect, clock_offset_ns
     )
     result = process_session(
         kinect, leap, leap2kinect=leap2kinect, clock_offset_ns=clock_offset_ns, config=cfg
     )
     _warn_on_alignment(reader.path, result, cfg)
-    attachments = reader.attachments()
     if calibration_toml is not None:
         attachments[ATTACHMENT_CALIBRATION] = calibration_toml.encode("utf-8")
     used = leap2kinect if leap is not None else None
@@ -274,7 +274,8 @@ def _viewer_and_calibration(
 
 
 def _file_calibration(
-    reader: DatasetReader,
+    path: Path,
+    attachments: dict[str, bytes],
     stored: Any,
     leap: LeapArrays | None,
     leap2kinect: Any,
@@ -293,10 +294,10 @@ def _file_calibration(
             leap2kinect = np.asarray(msg.leap2kinect, float).reshape(4, 4)
         if clock_offset_ns is None and msg.clock_offset_ns != 0:
             clock_offset_ns = int(msg.clock_offset_ns)
-    blob = reader.attachments().get(ATTACHMENT_CALIBRATION)
+    blob = attachments.get(ATTACHMENT_CALIBRATION)  # the file's own (before --calibration's)
     if leap is None or given or blob is None:
         return leap2kinect, clock_offset_ns
-    where = f"{reader.path}: attachment {ATTACHMENT_CALIBRATION}"
+    where = f"{path}: attachment {ATTACHMENT_CALIBRATION}"
     attached, clock = attached_calibration(blob.decode("utf-8", errors="replace"), where)
     if leap2kinect is None:
         leap2kinect = attached
