@@ -171,19 +171,45 @@ def topic_tables(reader: DatasetReader) -> dict[str, Table]:
     return out
 
 
+#: Rows formatted at a time by ``_write_csv`` (bounds the strings held at once).
+_CSV_BLOCK_ROWS = 4096
+
+
 def _write_csv(table: Table, out: Path) -> None:
     columns = list(table)
+    n = len(table[columns[0]])
+    # Numbers never need quoting: their rows are joined directly (5x faster than the csv
+    # writer); a table with a text column goes through the writer, which quotes.
+    numeric = all(np.asarray(table[c]).dtype.kind in "fiub" for c in columns)
     with _atomic_output(out) as raw:
         import io
 
         text = io.TextIOWrapper(raw, encoding="utf-8", newline="")
-        writer = csv.writer(text)
+        writer = csv.writer(text)  # its line ends, "\r\n", are the joined rows' too
         writer.writerow(columns)
-        n = len(table[columns[0]])
-        for i in range(n):
-            writer.writerow([_cell(table[c][i]) for c in columns])
+        for start in range(0, n, _CSV_BLOCK_ROWS):
+            block = slice(start, start + _CSV_BLOCK_ROWS)
+            rows = zip(*(_cells(table[c][block]) for c in columns), strict=True)
+            if numeric:
+                text.write("".join([",".join(row) + "\r\n" for row in rows]))
+            else:
+                writer.writerows(rows)
         text.flush()
         text.detach()
+
+
+def _cells(values: np.ndarray) -> list[str]:
+    """A column's CSV cells: floats as their shortest round-trip ``repr`` (``NaN`` for
+    NaN), bytes as UTF-8, everything else as ``str``; formatted a column at a time."""
+    arr = np.asarray(values)
+    if arr.dtype.kind == "f":
+        cells = list(map(float.__repr__, arr.astype(np.float64).tolist()))
+        return [c if c != "nan" else "NaN" for c in cells] if np.isnan(arr).any() else cells
+    if arr.dtype.kind == "S":
+        return [v.decode("utf-8", "replace") for v in arr.tolist()]
+    if arr.dtype.kind == "O":
+        return [_cell(v) for v in arr.tolist()]
+    return list(map(str, arr.tolist()))
 
 
 def _cell(value: Any) -> str:

@@ -239,3 +239,53 @@ def test_matlab_names_are_identifiers() -> None:
     assert _matlab_name("3d pos x", taken) == "x3d_pos_x_1"  # unique
     long = _matlab_name("a" * 80, taken)
     assert len(long) == 63 and _matlab_name("a" * 80, taken) == "a" * 61 + "_1"
+
+
+def _csv_cell_by_cell(table: dict[str, np.ndarray], out: Path) -> None:
+    """The CSV as the csv module writes it cell by cell (the writer's reference)."""
+    with out.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(list(table))
+        for i in range(len(next(iter(table.values())))):
+            row = []
+            for values in table.values():
+                v = values[i]
+                if isinstance(v, float | np.floating):
+                    row.append("NaN" if v != v else repr(float(v)))
+                elif isinstance(v, bytes):
+                    row.append(v.decode())
+                else:
+                    row.append(str(v.item() if isinstance(v, np.generic) else v))
+            writer.writerow(row)
+
+
+@pytest.mark.parametrize("with_text", [False, True])
+def test_csv_writer_matches_cell_by_cell(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, with_text: bool
+) -> None:
+    from armcap.datasets import _export
+
+    monkeypatch.setattr(_export, "_CSV_BLOCK_ROWS", 4)  # rows across several blocks
+    rng = np.random.default_rng(5)
+    n = 11
+    x = rng.normal(size=n) * 10.0 ** rng.integers(-12, 12, size=n)
+    x[[2, 7]] = np.nan
+    x[3], x[4] = np.inf, -0.0
+    table: dict[str, np.ndarray] = {
+        "log_time_ns": np.arange(n, dtype=np.int64) * 33_000_000 + 2**62,
+        "x": x,
+        "x32": rng.normal(size=n).astype(np.float32),
+        "state": rng.integers(0, 3, size=n).astype(np.uint8),
+        "valid": rng.random(n) > 0.5,
+    }
+    if with_text:
+        table["label"] = np.array(["reach, fast", 'say "hi"', "", "line\nbreak"] * 3)[:n]
+    _export._write_csv(table, tmp_path / "fast.csv")
+    _csv_cell_by_cell(table, tmp_path / "ref.csv")
+    assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "ref.csv").read_bytes()
+    with (tmp_path / "fast.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [float(r["x"]) for r in rows][:2] == x[:2].tolist()  # shortest repr, exact
+    assert rows[2]["x"] == "NaN" and rows[3]["x"] == "inf"
+    if with_text:
+        assert [r["label"] for r in rows[:4]] == ["reach, fast", 'say "hi"', "", "line\nbreak"]
