@@ -30,7 +30,9 @@ How the method of ``armcap.processing._segmentation`` was chosen, and what was t
 -------------------------------------------------------------------------------------
 
 (Moved here from that module's docstring on 2026-12-13; "above" means its description
-of the method, "today" the day each sentence was written.)
+of the method, "today" the day each sentence was written. The README's account, until it
+was cut to the method and today's numbers on 2026-12-14, told the same history seed by
+seed: ``git show 722ec26:README.md``, section "Curating datasets".)
 
 Measured (``tests/benchmarks/bench_segmentation.py``, synthetic 30 s sessions). Seeds
 0-31 were used to choose the method; 32-63, first run on 2026-12-12, showed failures the
