@@ -93,21 +93,41 @@ def _rows(reader: DatasetReader, topic: str, row: Callable[[Any], dict[str, Any]
     return {key: np.asarray([r[key] for r in rows]) for key in rows[0]}
 
 
-def _fused_row(names: list[str]) -> Callable[[Any], dict[str, Any]]:
-    def row(m: Any) -> dict[str, Any]:
-        pos = np.asarray(m.positions_m, dtype=np.float64).reshape(-1, 3)
-        conf = np.asarray(m.confidence, dtype=np.float64)
-        flags = np.frombuffer(m.flags, dtype=np.uint8)
-        out: dict[str, Any] = {"time_ns": m.time_ns}
-        for j in range(pos.shape[0]):
-            name = names[j] if j < len(names) else f"joint{j:02d}"
-            for a, axis in enumerate(_XYZ):
-                out[f"{name}_{axis}"] = pos[j, a]
-            out[f"{name}_confidence"] = conf[j] if j < conf.size else math.nan
-            out[f"{name}_flags"] = int(flags[j]) if j < flags.size else 0
-        return out
-
-    return row
+def _fused_table(reader: DatasetReader, names: list[str]) -> Table:
+    """``/fused/joints``: per joint x, y, z, confidence (NaN where a message has none)
+    and flags (0 where none), arrays filled message by message, columns sliced from them."""
+    items = reader.topic_messages(TOPIC_FUSED_JOINTS)
+    if not items:
+        return {}
+    n = len(items)
+    n_joints = len(items[0].message.positions_m) // 3
+    log_time = np.empty(n, dtype=np.int64)
+    time_ns = np.empty(n, dtype=np.int64)
+    pos = np.empty((n, 3 * n_joints))
+    conf = np.full((n, n_joints), math.nan)
+    flags = np.zeros((n, n_joints), dtype=np.int64)
+    for i, item in enumerate(items):
+        m = item.message
+        if len(m.positions_m) != 3 * n_joints:
+            raise DatasetError(
+                f"topic '{TOPIC_FUSED_JOINTS}': message {i} has {len(m.positions_m)} "
+                f"position values, the first {3 * n_joints}"
+            )
+        log_time[i] = item.log_time_ns
+        time_ns[i] = m.time_ns
+        pos[i] = m.positions_m
+        c = np.asarray(m.confidence, dtype=np.float64)[:n_joints]
+        conf[i, : c.size] = c
+        f = np.frombuffer(m.flags, dtype=np.uint8)[:n_joints]
+        flags[i, : f.size] = f
+    table: Table = {"log_time_ns": log_time, "time_ns": time_ns}
+    for j in range(n_joints):
+        name = names[j] if j < len(names) else f"joint{j:02d}"
+        for a, axis in enumerate(_XYZ):
+            table[f"{name}_{axis}"] = pos[:, 3 * j + a]
+        table[f"{name}_confidence"] = conf[:, j]
+        table[f"{name}_flags"] = flags[:, j]
+    return table
 
 
 def _tcp_row(m: Any) -> dict[str, Any]:
@@ -152,7 +172,7 @@ def topic_tables(reader: DatasetReader) -> dict[str, Table]:
     builders: dict[str, Callable[[], Table]] = {
         TOPIC_KINECT_FRAMES: lambda: _kinect_table(reader),
         TOPIC_LEAP_FRAMES: lambda: _leap_table(reader),
-        TOPIC_FUSED_JOINTS: lambda: _rows(reader, TOPIC_FUSED_JOINTS, _fused_row(names)),
+        TOPIC_FUSED_JOINTS: lambda: _fused_table(reader, names),
         TOPIC_BODY_FRAME: lambda: _rows(reader, TOPIC_BODY_FRAME, _body_row),
         TOPIC_TCP: lambda: _rows(reader, TOPIC_TCP, _tcp_row),
         TOPIC_ARM_ANGLE: lambda: _rows(reader, TOPIC_ARM_ANGLE, _arm_row),

@@ -289,3 +289,46 @@ def test_csv_writer_matches_cell_by_cell(
     assert rows[2]["x"] == "NaN" and rows[3]["x"] == "inf"
     if with_text:
         assert [r["label"] for r in rows[:4]] == ["reach, fast", 'say "hi"', "", "line\nbreak"]
+
+
+def _fused_file(path: Path, joints_per_message: list[int]) -> Path:
+    from armcap.datasets import TOPIC_FUSED_JOINTS, FusedJoints
+
+    with DatasetWriter(path, metadata=session_metadata(subject="s7"), fsync=False) as w:
+        for i, n_joints in enumerate(joints_per_message):
+            t = T0 + i * DT
+            message = FusedJoints(
+                time_ns=t,
+                positions_m=[0.001 * (i + k) for k in range(3 * n_joints)],
+                frame="kinect",
+            )
+            if i != 1:  # message 1 without confidence and flags (an older file)
+                message.confidence.extend([0.5] * n_joints)
+                message.flags = bytes([1] * n_joints)
+            w.write(TOPIC_FUSED_JOINTS, message, log_time_ns=t)
+    return path
+
+
+def test_fused_table_columns_and_missing_fields(tmp_path: Path) -> None:
+    from armcap.datasets import TOPIC_FUSED_JOINTS, DatasetReader, topic_tables
+
+    with DatasetReader(_fused_file(tmp_path / "f.mcap", [25, 25, 25])) as reader:
+        table = topic_tables(reader)[TOPIC_FUSED_JOINTS]
+    assert list(table)[:6] == [
+        "log_time_ns", "time_s", "time_ns", "SpineBase_x", "SpineBase_y", "SpineBase_z"
+    ]  # fmt: skip
+    np.testing.assert_array_equal(table["time_ns"], T0 + DT * np.arange(3))
+    assert table["HandRight_y"].tolist() == [0.001 * (i + 3 * 11 + 1) for i in range(3)]
+    np.testing.assert_array_equal(table["HandRight_confidence"], [0.5, np.nan, 0.5])
+    assert table["HandRight_flags"].tolist() == [1, 0, 1]
+
+
+def test_fused_table_with_changing_joint_count_names_the_message(tmp_path: Path) -> None:
+    from armcap.datasets import DatasetReader, topic_tables
+
+    path = _fused_file(tmp_path / "f.mcap", [25, 25, 24])
+    with (
+        DatasetReader(path) as reader,
+        pytest.raises(DatasetError, match=r"'/fused/joints': message 2 has 72 position"),
+    ):
+        topic_tables(reader)
