@@ -79,6 +79,12 @@ from ._topics import (
     TOPIC_TCP_POSE,
     TOPIC_TRANSFORMS,
 )
+from ._trajectory_csv import (
+    TRAJECTORY_COLUMNS,
+    TrajectoryCsvError,
+    TrajectoryTable,
+    read_trajectory_csv,
+)
 from ._validate import Issue, TopicStats, ValidationReport, validate_dataset
 from ._view_data import SessionView, read_session_view
 from ._view_errors import ViewError
@@ -171,6 +177,10 @@ __all__ = [
     "single_message_topic",
     "split",
     "topic_tables",
+    "read_trajectory_csv",
+    "TRAJECTORY_COLUMNS",
+    "TrajectoryCsvError",
+    "TrajectoryTable",
     "trim",
     "validate_dataset",
     "viewer_topics",

@@ -39,7 +39,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -255,30 +254,21 @@ def read_ioc_fit(path: str | Path) -> IocFitTrajectories:
 def _read_trajectory_csv(
     path: Path,
 ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None, FloatArray | None]:
+    from ._trajectory_csv import TrajectoryCsvError, read_trajectory_csv
+
     try:
-        data: Any = np.genfromtxt(path, delimiter=",", names=True, dtype=np.float64)
-    except (OSError, ValueError) as exc:
-        raise ViewError(f"{path}: cannot read trajectory CSV: {exc}", path=str(path)) from exc
-    names = data.dtype.names or ()
-    missing = [c for c in ("t_s", "tcp_x_m", "tcp_y_m", "tcp_z_m") if c not in names]
-    if missing:
-        raise ViewError(
-            f"{path}: trajectory CSV lacks the columns {', '.join(missing)} "
-            f"(has {', '.join(names) or 'none'})",
-            path=str(path),
-        )
-    if data.ndim == 0 or data.shape[0] < 2:
-        raise ViewError(f"{path}: trajectory CSV needs at least 2 rows", path=str(path))
-    t = np.asarray(data["t_s"], dtype=np.float64)
-    pos = np.stack([data["tcp_x_m"], data["tcp_y_m"], data["tcp_z_m"]], axis=1)
+        table = read_trajectory_csv(path)
+    except TrajectoryCsvError as exc:
+        raise ViewError(str(exc), path=str(path)) from exc
+    pos = table.stack(("tcp_x_m", "tcp_y_m", "tcp_z_m"))
     quat_cols = ("tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz")
     rotations = None
-    if all(c in names for c in quat_cols):
-        rotations = _matrices_from_quaternions_wxyz(np.stack([data[c] for c in quat_cols], axis=1))
-    arm = np.asarray(data["arm_angle_rad"], dtype=np.float64) if "arm_angle_rad" in names else None
-    q_names = [n for n in names if n.startswith("q") and n[1:].isdigit()]
-    q = np.stack([data[n] for n in q_names], axis=1) if q_names else None
-    return t, pos, rotations, arm, q
+    if all(c in table for c in quat_cols):
+        rotations = _matrices_from_quaternions_wxyz(table.stack(quat_cols))
+    arm = table.columns.get("arm_angle_rad")
+    q_names = [n for n in table.columns if n.startswith("q") and n[1:].isdigit()]
+    q = table.stack(q_names) if q_names else None
+    return table["t_s"], pos, rotations, arm, q
 
 
 def _matrices_from_quaternions_wxyz(quat: FloatArray) -> FloatArray:

@@ -38,8 +38,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from ..capture import arm_angle_rad, quaternions_wxyz_from_matrices
 from ..configs import ArmcapError, CostWeights, IocConfig
+from ..datasets import TRAJECTORY_COLUMNS
 from ._casadi_model import ArmFunctions
-from ._export import TRAJECTORY_COLUMNS
 from ._features import COST_TERMS, cost_integrals, gauss_legendre, weights_dict
 from ._ocp import OcpResult, vex_rotation_error
 

@@ -60,7 +60,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal, NamedTuple, cast
+from typing import Any, Literal, NamedTuple
 
 import nlopt
 import numpy as np
@@ -68,6 +68,7 @@ import numpy.typing as npt
 
 from ..capture import arm_angle_rad, matrices_from_quaternions_wxyz
 from ..configs import ArmcapError, CostWeights, IocConfig
+from ..datasets import TrajectoryCsvError, read_trajectory_csv
 from ._casadi_model import ArmFunctions
 from ._features import COST_TERMS, weights_dict
 from ._ocp import OcpResult, PointToPointOcp, TcpTarget
@@ -214,34 +215,31 @@ class ReferenceMotion:
         """
         path = Path(path)
         try:
-            # names=True gives a structured array (numpy's stubs say float64)
-            data = cast(
-                "npt.NDArray[np.void]",
-                np.genfromtxt(path, delimiter=",", names=True, dtype=np.float64),
-            )
-        except (OSError, ValueError) as exc:
-            raise ReferenceFormatError(f"{path}: cannot read reference CSV: {exc}") from None
-        names = data.dtype.names or ()
-        for col in ("t_s", "tcp_x_m", "tcp_y_m", "tcp_z_m"):
-            if col not in names:
-                raise ReferenceFormatError(f"{path}: missing column '{col}' (have {names})")
-        if data.ndim == 0 or data.shape[0] < 2:
-            raise ReferenceFormatError(f"{path}: expected at least 2 rows")
-        t = data["t_s"] - data["t_s"][0]
+            table = read_trajectory_csv(path, what="reference CSV")
+        except TrajectoryCsvError as exc:
+            raise ReferenceFormatError(str(exc)) from None
+        t = table["t_s"] - table["t_s"][0]
         duration = float(t[-1])
-        if not duration > 0.0:
-            raise ReferenceFormatError(f"{path}: column 't_s' does not increase")
-        p = np.stack([data["tcp_x_m"], data["tcp_y_m"], data["tcp_z_m"]], axis=1)
-        psi = data["arm_angle_rad"] if "arm_angle_rad" in names else np.full(len(t), np.nan)
+        p = table.stack(("tcp_x_m", "tcp_y_m", "tcp_z_m"))
+        psi = table["arm_angle_rad"] if "arm_angle_rad" in table else np.full(len(t), np.nan)
         rot: tuple[Any, Any] = (None, None)
-        if orientation and all(c in names for c in ("tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz")):
-            quat = np.stack([data[c] for c in ("tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz")], axis=1)
-            mats = matrices_from_quaternions_wxyz(quat[[0, -1]])
+        quat_cols = ("tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz")
+        if orientation and all(c in table for c in quat_cols):
+            ends = table.stack(quat_cols)[[0, -1]]
+            unusable = ~np.isfinite(ends).all(axis=1) | (np.linalg.norm(ends, axis=1) == 0.0)
+            if unusable.any():
+                line = table.lines[[0, -1]][unusable][0]
+                raise ReferenceFormatError(
+                    f"{path}: line {line}: the TCP quaternion (tcp_qw..tcp_qz) at an end is "
+                    "not a rotation (NaN or zero); drop those columns to fit without the "
+                    "end orientations"
+                )
+            mats = matrices_from_quaternions_wxyz(ends)
             rot = (mats[0], mats[1])
-        q_cols = [c for c in names if c.startswith("q") and c[1:].isdigit()]
+        q_cols = [c for c in table.columns if c.startswith("q") and c[1:].isdigit()]
         q_ends: tuple[Any, Any] = (None, None)
         if q_cols:
-            q = np.stack([data[c] for c in sorted(q_cols, key=lambda c: int(c[1:]))], axis=1)
+            q = table.stack(sorted(q_cols, key=lambda c: int(c[1:])))
             if np.all(np.isfinite(q[[0, -1]])):
                 q_ends = (q[0], q[-1])
         return cls(t / duration, p, psi, duration, rot[0], rot[1], path.stem, *q_ends)

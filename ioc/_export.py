@@ -8,25 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from ..capture import quaternions_wxyz_from_matrices
-from ..datasets import write_text_atomic
+from ..datasets import TRAJECTORY_COLUMNS, write_text_atomic
 from ._bilevel import sample_trajectory
 from ._casadi_model import ArmFunctions
 from ._ocp import OcpResult
 
 __all__ = ["TRAJECTORY_COLUMNS", "write_trajectory_csv"]
-
-TRAJECTORY_COLUMNS: tuple[str, ...] = (
-    "t_s",
-    *(f"q{i}" for i in range(1, 8)),
-    "tcp_x_m",
-    "tcp_y_m",
-    "tcp_z_m",
-    "tcp_qw",
-    "tcp_qx",
-    "tcp_qy",
-    "tcp_qz",
-    "arm_angle_rad",
-)
 
 
 def write_trajectory_csv(

@@ -223,7 +223,7 @@ def test_model_csv_needs_a_reference_and_the_columns(data_dir: Path, tmp_path: P
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,tcp_x_m\n0,1\n1,2\n")
     with pytest.raises(
-        ViewError, match=r"bad\.csv: trajectory CSV lacks the columns tcp_y_m, tcp_z_m"
+        ViewError, match=r"bad\.csv: trajectory CSV lacks the column\(s\) 'tcp_y_m', 'tcp_z_m'"
     ):
         ioc_fit_from_csv(bad, model)
 

@@ -55,7 +55,7 @@ def test_recovers_hand_acceleration_weight_from_csv_reference(tmp_path: Path) ->
 def test_reference_csv_errors(tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,tcp_x_m,tcp_y_m\n0,0,0\n1,1,1\n")
-    with pytest.raises(ReferenceFormatError, match="missing column 'tcp_z_m'"):
+    with pytest.raises(ReferenceFormatError, match=r"lacks the column\(s\) 'tcp_z_m'"):
         ReferenceMotion.from_csv(bad)
     flat = tmp_path / "flat.csv"
     flat.write_text("t_s,tcp_x_m,tcp_y_m,tcp_z_m\n0,0,0,0\n0,1,1,1\n")
