@@ -77,6 +77,8 @@ def _parse_pose(text: str, functions: Any, option: str) -> tuple[Any, np.ndarray
             q_deg = np.array([float(v) for v in text[2:].split(",")])
         except ValueError:
             raise PoseArgumentError(f"{option}: joint angles must be numbers: '{text}'") from None
+        if not np.all(np.isfinite(q_deg)):
+            raise PoseArgumentError(f"{option}: joint angles must be finite: '{text}'")
         if q_deg.shape != (functions.n_joints,):
             raise PoseArgumentError(
                 f"{option}: expected {functions.n_joints} joint angles, got {q_deg.size}"
@@ -95,10 +97,15 @@ def _parse_pose(text: str, functions: Any, option: str) -> tuple[Any, np.ndarray
         values = np.array([float(v) for v in text.split(",")])
     except ValueError:
         raise PoseArgumentError(f"{option}: expected numbers, got '{text}'") from None
+    if not np.all(np.isfinite(values)):
+        raise PoseArgumentError(f"{option}: expected finite numbers, got '{text}'")
     if values.size == 3:
         return TcpTarget(values), None
     if values.size == 7:
-        quat = values[3:] / np.linalg.norm(values[3:])
+        norm = float(np.linalg.norm(values[3:]))
+        if norm == 0.0:
+            raise PoseArgumentError(f"{option}: the quaternion qw,qx,qy,qz is zero: '{text}'")
+        quat = values[3:] / norm
         return TcpTarget(values[:3], matrices_from_quaternions_wxyz(quat[None])[0]), None
     raise PoseArgumentError(f"{option}: expected x,y,z or x,y,z,qw,qx,qy,qz, got '{text}'")
 
@@ -459,6 +466,12 @@ def _report(args: argparse.Namespace) -> int:
         report = batch_report(args.paths[0], model=args.model_name)
         if args.json:
             print(json.dumps(report.to_json()))
+        elif not report.fits and not report.failures:
+            only = f" of model '{args.model_name}'" if args.model_name else ""
+            print(
+                f"{args.paths[0]}: no IOC results{only} in its catalog: run "
+                f"'armcap ioc batch {args.paths[0]}'"
+            )
         else:
             print(format_report(report))
         return 0

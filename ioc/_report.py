@@ -112,7 +112,7 @@ def batch_report(root: str | Path, *, model: str | None = None) -> BatchReport:
     root = Path(root)
     cache: dict[str, Any] = {}
     unreadable: dict[str, str] = {}
-    with Catalog(root) as cat:
+    with Catalog(root, readonly=True) as cat:  # a report writes nothing
         sessions = {s.path: s for s in cat.sessions()}
         rows = cat.ioc_results(model=model)
     fits: list[dict[str, Any]] = []

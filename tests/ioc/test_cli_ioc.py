@@ -54,6 +54,10 @@ def test_generate_writes_trajectory_csv(tmp_path: Path, capsys: pytest.CaptureFi
         ("1,2", "expected x,y,z"),
         ("q=1,2,3", "expected 7 joint angles"),
         ("a,b,c", "numbers"),
+        # Before: a ValueError traceback from the TCP target.
+        ("nan,0,0.3", "--start: expected finite numbers, got 'nan,0,0.3'"),
+        ("0.3,0,0.3,0,0,0,0", "--start: the quaternion qw,qx,qy,qz is zero"),
+        ("q=0,0,0,0,inf,0,0", "--start: joint angles must be finite"),
         # Before: an IK failure "for position [...]" that named no joint.
         ("q=0,0,0,0,300,0,0", "--start: joint 5 at 300 deg is outside its limits [-290.0, 290.0]"),
     ],

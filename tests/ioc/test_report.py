@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from armcap._cli import main
 from armcap.configs import IocConfig
-from armcap.datasets import Catalog
+from armcap.datasets import CATALOG_NAME, Catalog
 from armcap.ioc import (
     TcpTarget,
     arm_model_functions,
@@ -110,13 +110,26 @@ def test_cli_report_json(shared_root: Path, capsys: pytest.CaptureFixture[str]) 
     assert {"fits", "spread", "failures"} <= set(data)
     assert len(data["fits"]) == 3 and len(data["failures"]) == 1
     assert main(["ioc", "report", str(shared_root), "--model", "yumi"]) == 0
-    assert "failures: 0" in capsys.readouterr().out
+    assert "no IOC results of model 'yumi' in its catalog" in capsys.readouterr().out
 
 
-def test_report_of_an_empty_root(tmp_path: Path) -> None:
+def test_report_of_a_root_without_results(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: a folder without a catalog got an empty one written into it, and the
+    # report of a root without IOC results was a bare "failures: 0".
+    from armcap.datasets import DatasetError
+
+    with pytest.raises(DatasetError, match=r"no catalog yet: run 'armcap dataset index"):
+        batch_report(tmp_path)
+    assert not (tmp_path / CATALOG_NAME).exists()
+    with Catalog(tmp_path) as cat:
+        cat.update()
     report = batch_report(tmp_path)
     assert report.fits == () and report.failures == ()
     assert format_report(report).endswith("failures: 0")
+    assert main(["ioc", "report", str(tmp_path)]) == 0
+    assert "no IOC results in its catalog: run 'armcap ioc batch" in capsys.readouterr().out
 
 
 def test_an_unreadable_result_file_is_named(tmp_path: Path) -> None:
