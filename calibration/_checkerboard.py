@@ -61,7 +61,7 @@ def read_gray(path: str | Path) -> UInt8Array:
     Raises
     ------
     CalibrationError
-        If the file does not exist, is a JPEG cut short (its last scan has no end marker:
+        If the file does not exist, is empty, is a JPEG cut short (its last scan has no end marker:
         OpenCV would decode its top and leave the rest grey) or is not an image OpenCV can
         read.
     """
@@ -71,6 +71,8 @@ def read_gray(path: str | Path) -> UInt8Array:
     except OSError as exc:
         reason = "no such file" if isinstance(exc, FileNotFoundError) else exc.strerror or exc
         raise CalibrationError(f"{path}: {reason}", files=(str(path),)) from None
+    if not data:  # (cv2.imdecode raises on an empty buffer instead of returning None)
+        raise CalibrationError(f"{path}: empty file (0 bytes)", files=(str(path),))
     if data[:2] == _JPEG_START and data.rfind(_JPEG_END) < data.rfind(_JPEG_SCAN):
         raise CalibrationError(
             f"{path}: JPEG cut short ({len(data)} bytes, no end of image after its last "

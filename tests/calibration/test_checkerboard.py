@@ -64,6 +64,10 @@ def test_no_board_and_bad_file(tmp_path: Path) -> None:
         read_gray(bad)
     with pytest.raises(CalibrationError, match="nope.jpg: no such file"):
         read_gray(tmp_path / "nope.jpg")
+    empty = tmp_path / "empty.png"  # before: a cv2.error traceback from imdecode
+    empty.write_bytes(b"")
+    with pytest.raises(CalibrationError, match=r"empty.png: empty file \(0 bytes\)"):
+        read_gray(empty)
     # a photo cut short: OpenCV decoded its top and filled the rest grey, board and all
     whole = (DATA / "left01.jpg").read_bytes()
     cut = tmp_path / "cut.jpg"
