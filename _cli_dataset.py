@@ -26,6 +26,20 @@ COMMANDS = (
 )
 
 
+def _date_prefix(text: str) -> str:
+    """argparse type: an ISO date or its year or year-month (a catalog's UTC dates)."""
+    import datetime
+
+    formats = {4: "%Y", 7: "%Y-%m", 10: "%Y-%m-%d"}
+    try:
+        datetime.datetime.strptime(text, formats[len(text)])
+    except (KeyError, ValueError):
+        raise argparse.ArgumentTypeError(
+            f"expected a date as YYYY, YYYY-MM or YYYY-MM-DD, got {text!r}"
+        ) from None
+    return text
+
+
 def _add(group: Any, name: str, help_: str, description: str, handler: Any) -> Any:
     p = group.add_parser(name, help=help_, description=description)
     add_common_args(p)
@@ -199,7 +213,12 @@ def register(sub: Any) -> None:
 def _add_filters(p: argparse.ArgumentParser) -> None:
     p.add_argument("--subject", help="only this subject")
     p.add_argument("--task", help="only this task")
-    p.add_argument("--date", metavar="PREFIX", help="recorded on (UTC, ISO prefix: 2026-12)")
+    p.add_argument(
+        "--date",
+        type=_date_prefix,
+        metavar="PREFIX",
+        help="recorded on (UTC, ISO prefix: 2026, 2026-12 or 2026-12-14)",
+    )
     p.add_argument(
         "--min-duration", type=non_negative_float, metavar="S", help="at least S seconds long"
     )

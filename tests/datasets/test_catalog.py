@@ -256,3 +256,16 @@ def test_a_damaged_catalog_is_one_clear_line_and_left_alone(
         assert "not a readable SQLite catalog" in err and "Traceback" not in err
         assert f"move it aside and run 'armcap dataset index {tmp_path}'" in err
     assert damaged.read_bytes() == b"not an SQLite file, e.g. a half-copied one\n"
+
+
+@pytest.mark.parametrize("date", ["2026-13", "garbage", "2026-1-1", "2026-02-30", "26"])
+def test_cli_ls_rejects_a_date_that_is_no_iso_prefix(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], date: str
+) -> None:
+    # Before: any text was taken as a prefix and listed nothing, without a word.
+    with pytest.raises(SystemExit) as exit_info:
+        main(["dataset", "ls", str(tmp_path), "--date", date])
+    assert exit_info.value.code == 2
+    assert f"--date: expected a date as YYYY, YYYY-MM or YYYY-MM-DD, got '{date}'" in (
+        capsys.readouterr().err
+    )
