@@ -38,6 +38,12 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--leap", metavar="SRC", help=f"Leap source: {_HELP_SRC}, or a ws:// service address"
     )
+    parser.add_argument(
+        "--leap-allow-remote",
+        action="store_true",
+        help="allow a ws:// address that is not loopback (a bridge you set up; the Leap "
+        "service itself only listens on 127.0.0.1)",
+    )
     parser.add_argument("--out", required=True, metavar="FILE", help="output .mcap file")
     parser.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds")
     parser.add_argument(
@@ -99,7 +105,14 @@ class _SyntheticCache:
         return self._session
 
 
-def _open(spec: str, device: str, config: ArmcapConfig, synthetic: _SyntheticCache) -> Any:
+def _open(
+    spec: str,
+    device: str,
+    config: ArmcapConfig,
+    synthetic: _SyntheticCache,
+    *,
+    allow_remote: bool = False,
+) -> Any:
     if spec == "synthetic":
         session = synthetic.get()
         return session.kinect_source() if device == "kinect" else session.leap_source()
@@ -114,6 +127,7 @@ def _open(spec: str, device: str, config: ArmcapConfig, synthetic: _SyntheticCac
             reconnect_initial_s=c.reconnect_initial_s,
             reconnect_max_s=c.reconnect_max_s,
             queue_size=c.leap_queue_size,
+            allow_remote=allow_remote,
         )
     path = Path(spec)
     if not path.is_file():
@@ -262,7 +276,9 @@ def run(args: argparse.Namespace) -> int:
         if args.kinect:
             sources.append(_open(args.kinect, "kinect", config, synthetic))
         if args.leap:
-            sources.append(_open(args.leap, "leap", config, synthetic))
+            sources.append(
+                _open(args.leap, "leap", config, synthetic, allow_remote=args.leap_allow_remote)
+            )
 
         tty = sys.stderr.isatty()
         last_print = [0.0]

@@ -94,7 +94,8 @@ def check_leap_url(url: str, *, allow_remote: bool = False) -> str:
     if not loopback:
         raise ConfigError(
             f"Leap service address {url!r}: host {host!r} is not loopback; the Leap service "
-            "only listens on 127.0.0.1 (pass allow_remote=True for a bridge you set up)",
+            "only listens on 127.0.0.1 (for a bridge you set up: allow_remote=True, or "
+            "'armcap capture --leap-allow-remote')",
             key="capture.leap_url",
         )
     return url

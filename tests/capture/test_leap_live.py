@@ -281,3 +281,20 @@ def test_demo_repeat_continues_ids_and_time_stamps(waiting: list[dict[str, Any]]
     assert len(frames) == 15 and len(set(ids)) == 15 and ids == sorted(ids)
     assert np.all(np.diff(stamps) > 0)
     assert frames[5]["hands"] == waiting[0]["hands"]
+
+
+def test_capture_cli_allows_a_remote_leap_only_when_asked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: the error said "pass allow_remote=True", which the command line could not.
+    from armcap._cli import main
+    from armcap._cli_capture import _open, _SyntheticCache
+    from armcap.configs import ArmcapConfig
+
+    remote = "ws://192.168.1.20:6437/v6.json"
+    out = tmp_path / "s.mcap"
+    assert main(["capture", "--leap", remote, "--out", str(out), "--duration", "0.2"]) == 2
+    assert "not loopback" in (err := capsys.readouterr().err) and "--leap-allow-remote" in err
+    config = ArmcapConfig()
+    source = _open(remote, "leap", config, _SyntheticCache(config), allow_remote=True)
+    assert isinstance(source, LeapWebSocketSource) and source.name == remote
