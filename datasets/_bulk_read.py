@@ -30,11 +30,13 @@ from ._wire import PAD_BYTES
 
 __all__ = [
     "BulkReadUnavailable",
+    "ChunkMessages",
     "TopicPayloads",
     "check_chunk_indexes",
     "check_message_positions",
     "check_message_indexes",
     "decompress_chunk",
+    "iter_chunk_messages",
     "message_index",
     "read_topic_payloads",
 ]
@@ -182,7 +184,7 @@ def check_message_positions(
 
 def _indexed_chunks(
     f: BinaryIO, chunks: list[ChunkIndex], wanted: set[int] | None, names: dict[int, str]
-) -> Iterator[tuple[npt.NDArray[np.uint8], dict[int, IntArray]]]:
+) -> Iterator[tuple[bytes, dict[int, IntArray]]]:
     """Each chunk's records and, per channel of ``wanted`` (None: all), the checked offsets
     of its messages there, in file order; one chunk in memory at a time."""
     for c in chunks:
@@ -203,7 +205,60 @@ def _indexed_chunks(
             what = f"topic '{names[cid]}'" if cid in names else f"channel {cid}"
             check_message_positions(records, rel, cid, what)
             positions[cid] = rel
-        yield records, positions
+        yield data, positions
+
+
+@dataclass(frozen=True, slots=True)
+class ChunkMessages:
+    """The messages of one chunk in record order, located by its message indexes.
+
+    Attributes
+    ----------
+    data : bytes
+        The chunk's decompressed records.
+    channel_id, log_time_ns, publish_time_ns : ndarray of shape (n,), int64
+    starts, ends : ndarray of shape (n,), int64
+        Message ``i``'s serialised payload is ``data[starts[i]:ends[i]]``.
+    """
+
+    data: bytes
+    channel_id: IntArray
+    log_time_ns: IntArray
+    publish_time_ns: IntArray
+    starts: IntArray
+    ends: IntArray
+
+
+def iter_chunk_messages(f: BinaryIO, summary: Summary) -> Iterator[ChunkMessages]:
+    """Every chunk's messages, chunks in file order, each chunk's in record order (the
+    storage order), located by the message indexes and checked as
+    :func:`check_chunk_indexes` does; one chunk in memory at a time.
+
+    Raises
+    ------
+    ValueError
+        A chunk or index is damaged (the caller names the file).
+    """
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    names = {ch.id: ch.topic for ch in summary.channels.values()}
+    for data, positions in _indexed_chunks(f, chunks, None, names):
+        if not positions:
+            continue
+        records = np.frombuffer(data, dtype=np.uint8)
+        pos = np.concatenate(list(positions.values()))
+        cids = np.concatenate(
+            [np.full(p.size, cid, dtype=np.int64) for cid, p in positions.items()]
+        )
+        order = np.argsort(pos, kind="stable")
+        pos, cids = pos[order], cids[order]
+        yield ChunkMessages(
+            data=data,
+            channel_id=cids,
+            log_time_ns=_u64(records, pos + 15),
+            publish_time_ns=_u64(records, pos + 23),
+            starts=pos + _MESSAGE_HEAD,
+            ends=pos + 9 + _u64(records, pos + 1),
+        )
 
 
 def check_chunk_indexes(f: BinaryIO, summary: Summary) -> None:
@@ -257,7 +312,8 @@ def read_topic_payloads(
     base = 0
     offsets: dict[int, list[IntArray]] = {cid: [] for cid in wanted}
     names = {cid: topic for topic, cid in ids.items()}
-    for records, positions in _indexed_chunks(f, chunks, wanted, names):
+    for data, positions in _indexed_chunks(f, chunks, wanted, names):
+        records = np.frombuffer(data, dtype=np.uint8)
         buf[base : base + records.size] = records
         for cid, rel in positions.items():
             offsets[cid].append(rel + base)

@@ -20,6 +20,7 @@ from ._bulk_read import (
     TopicPayloads,
     check_chunk_indexes,
     check_message_indexes,
+    iter_chunk_messages,
     read_topic_payloads,
 )
 from ._errors import CorruptDatasetError, DatasetError
@@ -440,6 +441,44 @@ class DatasetReader:
             yield DatasetRecord(
                 channel.topic, msg.log_time, msg.publish_time, msg.data, schema, channel
             )
+
+    def stored_records(self) -> Iterator[DatasetRecord]:
+        """Every message as stored, in storage order (as ``records(log_time_order=False)``
+        gives them), located by the message indexes, which are checked on the way as
+        :meth:`check_indexes` does: one pass over the chunks for both (``validate``).
+
+        Raises
+        ------
+        BulkReadUnavailable
+            At once, where the file lacks the indexes this needs (use :meth:`records`).
+        CorruptDatasetError
+            While iterating: a chunk or index is damaged.
+        """
+        summary = self.bulk_summary()
+        return self._stored_records(summary)
+
+    def _stored_records(self, summary: Any) -> Iterator[DatasetRecord]:
+        channels = {
+            cid: (summary.schemas.get(ch.schema_id), ch) for cid, ch in summary.channels.items()
+        }
+        try:
+            for chunk in iter_chunk_messages(self._file, summary):
+                data = chunk.data
+                rows = zip(
+                    chunk.channel_id.tolist(),
+                    chunk.log_time_ns.tolist(),
+                    chunk.publish_time_ns.tolist(),
+                    chunk.starts.tolist(),
+                    chunk.ends.tolist(),
+                    strict=True,
+                )
+                for cid, log_time, publish_time, a, b in rows:
+                    schema, channel = channels[cid]
+                    yield DatasetRecord(
+                        channel.topic, log_time, publish_time, data[a:b], schema, channel
+                    )
+        except Exception as exc:
+            raise self._corrupt(exc) from exc
 
     def decode(self, record: DatasetRecord) -> Any:
         """The protobuf message of ``record``.

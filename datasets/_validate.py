@@ -401,8 +401,14 @@ def validate_dataset(
         undecodable: dict[str, str] = {}  # topic: why (its messages still timed)
         try:
             # in storage order (no log-time merge of the chunks), which is also the order
-            # the monotonic check is about
-            for record in reader.records(log_time_order=False):
+            # the monotonic check is about; by the message indexes where the file has them,
+            # which checks them in the same pass (process, segment and export read whole
+            # topics by them)
+            try:
+                stored = reader.stored_records()
+            except BulkReadUnavailable:  # nothing reads this file by its indexes
+                stored = reader.records(log_time_order=False)
+            for record in stored:
                 topic = record.topic
                 times[topic].append(record.log_time_ns)
                 if topic in undecodable:
@@ -429,15 +435,10 @@ def validate_dataset(
                             segment_sigma_s(msg, "end_sigma_s"),
                         )
                     )
-            # the message indexes, by which process, segment and export read whole topics
-            if reader.bulk_readable:
-                reader.check_indexes()
         except CorruptDatasetError as exc:
             return ValidationReport(
                 str(path), (*issues, Issue("error", "corrupt", str(exc))), corrupt=True
             )
-        except BulkReadUnavailable:
-            pass  # indexes that do not list every message: those commands go message by message
         except DatasetError as exc:
             issues.append(Issue("error", "decode", str(exc)))
         for topic, why in undecodable.items():

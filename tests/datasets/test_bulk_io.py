@@ -577,3 +577,33 @@ def test_whole_topic_messages_by_the_indexes_equal_the_record_by_record_ones(
         used.clear()
         assert everything(reader) == fast and used == []
     assert sum(len(v) for v in fast.values()) == dataset_info(out).message_count
+
+
+def test_stored_records_by_the_indexes_equal_the_stored_order_and_validate_alike(
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """validate's one pass over the chunks (messages and their indexes together) gives
+    the records ``records(log_time_order=False)`` gives, and the same report."""
+    from armcap.datasets import validate_dataset
+    from armcap.datasets._bulk_read import BulkReadUnavailable
+
+    s, raw = synthetic_raw
+    out = tmp_path / "dataset.mcap"
+    process_file(raw, out, leap2kinect=s.truth.leap2kinect, fsync=False)
+
+    def rows(records: Any) -> list[tuple[str, int, int, bytes, int]]:
+        return [(r.topic, r.log_time_ns, r.publish_time_ns, r.data, r.channel.id) for r in records]
+
+    with DatasetReader(out) as reader:
+        assert reader.info.chunk_count > 1 and len(reader.topics) > 5
+        stored = rows(reader.stored_records())
+        assert stored == rows(reader.records(log_time_order=False))
+        assert len(stored) == reader.info.message_count
+    fast = validate_dataset(out)
+
+    def unavailable(self: DatasetReader) -> Any:
+        raise BulkReadUnavailable("forced")
+
+    monkeypatch.setattr(DatasetReader, "stored_records", unavailable)
+    slow = validate_dataset(out)
+    assert fast.to_json_dict() == slow.to_json_dict() and fast.ok()
