@@ -15,6 +15,7 @@ record-by-record reader instead.
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
 from collections.abc import Iterator
@@ -130,15 +131,37 @@ def message_index(block: bytes | memoryview, pos: int) -> tuple[int, npt.NDArray
     return channel_id, pairs.reshape(-1, 2)
 
 
+def _file_size(f: BinaryIO) -> int:
+    return os.fstat(f.fileno()).st_size
+
+
+def _check_extent(c: ChunkIndex, file_size: int) -> None:
+    """Raise ValueError where a chunk index points past the end of the file (a damaged
+    summary: reading its extent would ask for up to 2**64 bytes)."""
+    end = c.chunk_start_offset + c.chunk_length + c.message_index_length
+    if c.chunk_start_offset < 0 or end > file_size:
+        raise ValueError(
+            f"the chunk index of the chunk at byte {c.chunk_start_offset} points to byte "
+            f"{end}, past the end of the file ({file_size} bytes)"
+        )
+
+
 def check_message_indexes(f: BinaryIO, summary: Summary) -> None:
     """Raise :class:`BulkReadUnavailable` unless the message indexes list every message.
 
     Reads only the MessageIndex records (a few bytes per message), not the chunks.
+
+    Raises
+    ------
+    ValueError
+        A chunk index points past the end of the file.
     """
     if summary.statistics is None or not summary.chunk_indexes:
         raise BulkReadUnavailable("no statistics or no chunk indexes")
     counts: dict[int, int] = {}
+    file_size = _file_size(f)
     for c in summary.chunk_indexes:
+        _check_extent(c, file_size)
         if not c.message_index_offsets:
             continue
         f.seek(c.chunk_start_offset + c.chunk_length)
@@ -187,7 +210,9 @@ def _indexed_chunks(
 ) -> Iterator[tuple[bytes, dict[int, IntArray]]]:
     """Each chunk's records and, per channel of ``wanted`` (None: all), the checked offsets
     of its messages there, in file order; one chunk in memory at a time."""
+    file_size = _file_size(f)
     for c in chunks:
+        _check_extent(c, file_size)
         f.seek(c.chunk_start_offset)
         block = f.read(c.chunk_length + c.message_index_length)
         if len(block) != c.chunk_length + c.message_index_length:

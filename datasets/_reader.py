@@ -42,7 +42,7 @@ from ._schemas import (
     Tcp,
 )
 from ._skeleton import LEAP_HAND_VECTORS
-from ._topics import TOPIC_KINECT_FRAMES, TOPIC_LEAP_FRAMES
+from ._topics import TOPIC_KINECT_FRAMES, TOPIC_LEAP_FRAMES, TOPIC_SCHEMAS
 from ._wire import WireFormatError
 
 __all__ = [
@@ -327,6 +327,13 @@ class DatasetReader:
                 f"(encoding {getattr(schema, 'encoding', '')!r})",
                 path=str(self.path),
             )
+        expected = TOPIC_SCHEMAS.get(channel.topic)
+        if expected is not None and schema.name != expected:
+            raise DatasetError(
+                f"{self.path}: topic '{channel.topic}' has schema {schema.name!r}, expected "
+                f"{expected!r} (a damaged summary, or a file another tool wrote)",
+                path=str(self.path),
+            )
         cls = _ARMCAP_CLASSES.get(schema.name)
         if cls is not None:
             dec = cls.FromString
@@ -339,7 +346,14 @@ class DatasetReader:
         else:
             from mcap_protobuf.decoder import DecoderFactory
 
-            dec = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            try:
+                dec = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            except Exception as exc:  # a damaged schema (e.g. names it cannot resolve)
+                raise DatasetError(
+                    f"{self.path}: topic '{channel.topic}': its schema {schema.name!r} does "
+                    f"not build ({type(exc).__name__}: {exc})",
+                    path=str(self.path),
+                ) from None
         self._decoders[key] = dec
         return dec
 
@@ -541,7 +555,12 @@ class DatasetReader:
                 raise self._corrupt(exc) from exc
             if summary is None or summary.statistics is None:
                 raise BulkReadUnavailable(f"{self.path}: no summary statistics")
-            check_message_indexes(self._file, summary)
+            try:
+                check_message_indexes(self._file, summary)
+            except BulkReadUnavailable:
+                raise
+            except Exception as exc:  # a damaged summary
+                raise self._corrupt(exc) from exc
             self._summary = summary
         return self._summary
 

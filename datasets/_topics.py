@@ -8,6 +8,9 @@ old readers cannot read.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
+
 __all__ = [
     "ALL_TOPICS",
     "ATTACHMENT_CALIBRATION",
@@ -29,6 +32,7 @@ __all__ = [
     "TOPIC_SESSION",
     "TOPIC_TCP",
     "TOPIC_TCP_POSE",
+    "TOPIC_SCHEMAS",
     "TOPIC_TRANSFORMS",
 ]
 
@@ -74,6 +78,25 @@ ALL_TOPICS: tuple[str, ...] = (
     TOPIC_TRANSFORMS,
     TOPIC_KINECT_POINTS,
     TOPIC_TCP_POSE,
+)
+
+#: The message type (full protobuf name) of each topic; a reader refuses a channel whose
+#: schema is another (a damaged summary can point a topic at another topic's schema).
+TOPIC_SCHEMAS: Mapping[str, str] = MappingProxyType(
+    {
+        TOPIC_SESSION: "armcap.v1.SessionInfo",
+        TOPIC_CALIBRATION: "armcap.v1.Calibration",
+        TOPIC_KINECT_FRAMES: "armcap.v1.KinectFrame",
+        TOPIC_LEAP_FRAMES: "armcap.v1.LeapFrame",
+        TOPIC_FUSED_JOINTS: "armcap.v1.FusedJoints",
+        TOPIC_BODY_FRAME: "armcap.v1.BodyFrame",
+        TOPIC_TCP: "armcap.v1.Tcp",
+        TOPIC_ARM_ANGLE: "armcap.v1.ArmAngle",
+        TOPIC_SEGMENTS: "armcap.v1.Segment",
+        TOPIC_TRANSFORMS: "foxglove.FrameTransforms",
+        TOPIC_KINECT_POINTS: "foxglove.PointCloud",
+        TOPIC_TCP_POSE: "foxglove.PoseInFrame",
+    }
 )
 
 #: Name of the MCAP metadata record holding the session facts (written first).

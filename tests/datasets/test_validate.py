@@ -208,3 +208,71 @@ def test_kinect_only_sessions_need_no_calibration(tmp_path: Path) -> None:
             log_time_ns=T0,
         )
     assert len(_issues(validate_dataset(leap_processed), "calibration")) == 1
+
+
+def _protobuf_mcap(path: Path, topic: str, schema_name: str, schema_data: bytes) -> Path:
+    """A file of the plain mcap library: ``topic`` with a protobuf schema of the given
+    name and bytes, and one message of 0 bytes."""
+    from mcap.writer import Writer
+
+    with path.open("wb") as f:
+        writer = Writer(f)
+        writer.start()
+        writer.add_metadata("armcap.session", dict(session_metadata(subject="s")))
+        channel = writer.register_channel(
+            topic, "protobuf", writer.register_schema(schema_name, "protobuf", schema_data)
+        )
+        writer.add_message(channel, log_time=T0, data=b"", publish_time=T0)
+        writer.finish()
+    return path
+
+
+def test_a_topic_on_another_topics_schema_is_an_error(tmp_path: Path) -> None:
+    # Before: a damaged summary that pointed /segments at the Tcp schema decoded its
+    # messages as Tcp, and validate stopped on an AttributeError (found by fuzzing).
+    from armcap.datasets import DatasetError, DatasetReader, Tcp, file_descriptor_set
+
+    path = _protobuf_mcap(
+        tmp_path / "a.mcap",
+        "/segments",
+        "armcap.v1.Tcp",
+        file_descriptor_set(Tcp).SerializeToString(),
+    )
+    report = validate_dataset(path)
+    (decode,) = _issues(report, "decode")
+    assert decode.level == "error" and decode.topic == "/segments"
+    assert "has schema 'armcap.v1.Tcp', expected 'armcap.v1.Segment'" in decode.message
+    with DatasetReader(path) as reader, pytest.raises(DatasetError, match="expected"):
+        list(reader.messages("/segments"))
+
+
+def test_a_schema_that_does_not_build_is_named(tmp_path: Path) -> None:
+    # Before: a TypeError from the protobuf descriptor pool (found by fuzzing).
+    viewer = _protobuf_mcap(tmp_path / "tf.mcap", "/tf", "foxglove.FrameTransforms", b"\x0a\x03abc")
+    (decode,) = _issues(validate_dataset(viewer), "decode")
+    assert decode.level == "error" and "its schema 'foxglove.FrameTransforms' does not build" in (
+        decode.message
+    )
+    other = _protobuf_mcap(tmp_path / "o.mcap", "/notes", "x.Note", b"\x0a\x03abc")
+    report = validate_dataset(other)
+    (foreign,) = _issues(report, "foreign")
+    assert foreign.level == "warning" and "does not build" in foreign.message
+    assert report.topics["/notes"].messages == 1
+
+
+def test_a_chunk_index_past_the_end_of_the_file_is_corrupt(tmp_path: Path) -> None:
+    # Before: a damaged summary's message index length (up to 2**64) was read as one
+    # block: a MemoryError (found by fuzzing).
+    import dataclasses
+
+    from armcap.datasets._bulk_read import check_message_indexes
+    from mcap.reader import SeekingReader
+
+    path = _tcp_file(tmp_path / "a.mcap")
+    with path.open("rb") as f:
+        summary = SeekingReader(f).get_summary()
+        assert summary is not None
+        (chunk,) = summary.chunk_indexes
+        summary.chunk_indexes = [dataclasses.replace(chunk, message_index_length=1 << 62)]
+        with pytest.raises(ValueError, match="points to byte .* past the end of the file"):
+            check_message_indexes(f, summary)
