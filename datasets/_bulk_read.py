@@ -206,10 +206,15 @@ def check_message_positions(
 
 
 def _indexed_chunks(
-    f: BinaryIO, chunks: list[ChunkIndex], wanted: set[int] | None, names: dict[int, str]
+    f: BinaryIO,
+    chunks: list[ChunkIndex],
+    wanted: set[int] | None,
+    names: dict[int, str],
+    crc_checked: set[int] | None = None,
 ) -> Iterator[tuple[bytes, dict[int, IntArray]]]:
     """Each chunk's records and, per channel of ``wanted`` (None: all), the checked offsets
-    of its messages there, in file order; one chunk in memory at a time."""
+    of its messages there, in file order; one chunk in memory at a time. The start
+    offsets of the chunks whose CRC matched are added to ``crc_checked``."""
     file_size = _file_size(f)
     for c in chunks:
         _check_extent(c, file_size)
@@ -218,6 +223,8 @@ def _indexed_chunks(
         if len(block) != c.chunk_length + c.message_index_length:
             raise ValueError(f"file ends inside the chunk at byte {c.chunk_start_offset}")
         data, _, _ = decompress_chunk(memoryview(block)[: c.chunk_length])
+        if crc_checked is not None:
+            crc_checked.add(c.chunk_start_offset)
         records = np.frombuffer(data, dtype=np.uint8)
         positions: dict[int, IntArray] = {}
         for cid, at in c.message_index_offsets.items():
@@ -303,7 +310,7 @@ def check_chunk_indexes(f: BinaryIO, summary: Summary) -> None:
 
 
 def read_topic_payloads(
-    f: BinaryIO, summary: Summary, topics: list[str]
+    f: BinaryIO, summary: Summary, topics: list[str], crc_checked: set[int] | None = None
 ) -> dict[str, TopicPayloads]:
     """Locate every message of ``topics`` (topics absent from the file are left out).
 
@@ -314,6 +321,8 @@ def read_topic_payloads(
     summary : mcap.summary.Summary
         Its summary section.
     topics : list of str
+    crc_checked : set of int, optional
+        The start offsets of the chunks read (their CRCs matched) are added to it.
 
     Raises
     ------
@@ -337,7 +346,7 @@ def read_topic_payloads(
     base = 0
     offsets: dict[int, list[IntArray]] = {cid: [] for cid in wanted}
     names = {cid: topic for topic, cid in ids.items()}
-    for data, positions in _indexed_chunks(f, chunks, wanted, names):
+    for data, positions in _indexed_chunks(f, chunks, wanted, names, crc_checked):
         records = np.frombuffer(data, dtype=np.uint8)
         buf[base : base + records.size] = records
         for cid, rel in positions.items():

@@ -408,11 +408,19 @@ class BulkWriter:
 
 
 def copy_chunks(
-    f: BinaryIO, path: Path, summary: Summary, w: BulkWriter, *, drop: Set[int]
+    f: BinaryIO,
+    path: Path,
+    summary: Summary,
+    w: BulkWriter,
+    *,
+    drop: Set[int],
+    crc_checked: Set[int] = frozenset(),
 ) -> None:
     """Every chunk of the file ``f`` (``path``, for messages) into ``w`` in file order, byte
-    for byte, but those holding messages of the channels in ``drop``: those are rebuilt
-    without them. The channels must be added to ``w`` first.
+    for byte (its CRC checked unless its start offset is in ``crc_checked``: read and
+    checked already, e.g. ``DatasetReader.crc_checked_chunks``), but those holding
+    messages of the channels in ``drop``: those are rebuilt without them. The channels
+    must be added to ``w`` first.
 
     Raises
     ------
@@ -423,7 +431,7 @@ def copy_chunks(
         f.seek(c.chunk_start_offset)
         block = f.read(c.chunk_length + c.message_index_length)
         try:
-            _copy_chunk(block, c, w, drop=drop)
+            _copy_chunk(block, c, w, drop=drop, crc_checked=c.chunk_start_offset in crc_checked)
         except Exception as exc:  # damaged bytes of any kind: a finding, not a traceback
             at = c.chunk_start_offset
             raise CorruptDatasetError(
@@ -433,7 +441,9 @@ def copy_chunks(
             ) from exc
 
 
-def _copy_chunk(block: bytes, c: ChunkIndex, w: BulkWriter, *, drop: Set[int]) -> None:
+def _copy_chunk(
+    block: bytes, c: ChunkIndex, w: BulkWriter, *, drop: Set[int], crc_checked: bool
+) -> None:
     """One chunk (and its message indexes, ``block``) into ``w``, without the message
     records of the channels in ``drop``."""
     indexes = {}
@@ -445,6 +455,10 @@ def _copy_chunk(block: bytes, c: ChunkIndex, w: BulkWriter, *, drop: Set[int]) -
             raise ValueError(f"the message index of channel {cid} points outside its chunk")
         indexes[cid] = pairs
     if not drop & set(indexes):
+        if not crc_checked:
+            # decompressed only for its CRC: a flipped bit is an error here, not a damaged
+            # chunk passed on under a new file's name (0.18 s per 107 MB of records)
+            decompress_chunk(memoryview(block)[: c.chunk_length])
         w.copy_chunk(block, c, {cid: len(p) for cid, p in indexes.items()})
         return
     # rebuild this chunk without the dropped channels' message records

@@ -311,7 +311,9 @@ def _write(
     w.add_messages(session_id, records, offsets, [first_ns])
     # a processed file processed again: its old derived messages are replaced, not doubled
     drop = {session_id} | {by_topic[t.topic] for t in topics if t.topic in by_topic}
-    copy_chunks(raw.bulk_file(), raw.path, summary, w, drop=drop)
+    copy_chunks(
+        raw.bulk_file(), raw.path, summary, w, drop=drop, crc_checked=raw.crc_checked_chunks
+    )
     for t in topics:
         cid = channel_for(t.topic, t.message_class)
         records, offsets = message_records(cid, t.log_time_ns, t.log_time_ns, t.pieces)

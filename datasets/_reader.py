@@ -233,6 +233,8 @@ class DatasetReader:
         self._file = self.path.open("rb")
         self._decoders: dict[str, Any] = {}
         self._summary: Any = None
+        #: Start offsets of the chunks whose CRC the bulk reads have checked.
+        self.crc_checked_chunks: set[int] = set()
 
     def __enter__(self) -> DatasetReader:
         return self
@@ -282,7 +284,7 @@ class DatasetReader:
         if self.info.from_summary and self.info.chunk_count > 0:
             self._file.seek(0)
             try:
-                reader = SeekingReader(self._file)
+                reader = SeekingReader(self._file, validate_crcs=True)  # a flipped bit: an error
                 yield from reader.iter_messages(
                     topics=None if wanted is None else sorted(wanted),
                     starting_at=start_ns,
@@ -591,7 +593,7 @@ class DatasetReader:
         """
         summary = self.bulk_summary()
         try:
-            return read_topic_payloads(self._file, summary, list(topics))
+            return read_topic_payloads(self._file, summary, list(topics), self.crc_checked_chunks)
         except BulkReadUnavailable:
             raise
         except Exception as exc:

@@ -359,3 +359,33 @@ def test_outputs_get_the_permissions_of_a_plain_write(tmp_path: Path) -> None:
         assert src.stat().st_mode & 0o777 == 0o664
     finally:
         os.umask(old)
+
+
+def _flip_in_a_chunk(path: Path) -> Path:
+    """A copy of ``path`` with one bit flipped in the compressed bytes of its last chunk
+    (bit rot: the chunk's CRC no longer matches what it decompresses to)."""
+    from mcap.reader import SeekingReader
+
+    with path.open("rb") as f:
+        summary = SeekingReader(f).get_summary()
+    assert summary is not None
+    last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    data = bytearray(path.read_bytes())
+    data[last.chunk_start_offset + last.chunk_length - 40] ^= 0x10
+    out = path.with_name(f"{path.stem}.rot.mcap")
+    out.write_bytes(bytes(data))
+    return out
+
+
+def test_curation_of_a_damaged_chunk_is_an_error_not_a_copy(tmp_path: Path) -> None:
+    # Before: trim decoded the damaged chunk without checking its CRC and wrote the
+    # damaged messages into a valid new file; write_segments copied the chunk as it was.
+    from armcap.datasets import CorruptDatasetError
+
+    rot = _flip_in_a_chunk(_session(tmp_path / "a.mcap"))
+    assert validate_dataset(rot).corrupt
+    with pytest.raises(CorruptDatasetError, match=r"a\.rot\.mcap: damaged"):
+        trim(rot, tmp_path / "t.mcap", start_s=0.0, end_s=10.0)
+    with pytest.raises(CorruptDatasetError, match=r"a\.rot\.mcap: damaged chunk at byte \d+"):
+        write_segments(rot, [SegmentRecord(0, T0, T0 + 10 * DT)], tmp_path / "s.mcap")
+    assert not (tmp_path / "t.mcap").exists() and not (tmp_path / "s.mcap").exists()
