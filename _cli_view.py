@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -140,11 +141,19 @@ def run(args: argparse.Namespace) -> int:
                 "Ctrl-C stops",
                 flush=True,
             )
+
+            # SIGTERM stops the server like Ctrl-C: it runs in a session of its own, so
+            # ending only this process left it serving (at 100 % of a core) for good
+            def on_term(signum: int, frame: Any) -> None:
+                raise KeyboardInterrupt
+
+            old = signal.signal(signal.SIGTERM, on_term)
             try:
                 code = server.wait()
             except KeyboardInterrupt:
                 return 0
             finally:
+                signal.signal(signal.SIGTERM, old)
                 stop_server(server)
         if code != 0:
             raise ViewError(

@@ -284,3 +284,42 @@ def test_cli_view_help_lists_the_sinks(capsys: pytest.CaptureFixture[str]) -> No
     out = capsys.readouterr().out
     for flag in ("--save", "--spawn", "--serve", "--bind", "--calibration", "--config"):
         assert flag in out
+
+
+def test_sigterm_to_view_serve_stops_its_server(tmp_path: Path) -> None:
+    # Before: the rerun server runs in a session of its own, and SIGTERM ended only
+    # armcap: the server went on serving, at 100 % of a core, until someone killed it.
+    import signal
+    import subprocess
+
+    fit = write_ioc_fit(tmp_path / "f.npz", _tiny_fit())
+    grpc, web = _free_port(), _free_port()
+    config = tmp_path / "view.toml"
+    config.write_text(f"[view]\ngrpc_port = {grpc}\nweb_port = {web}\n")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armcap", "view", str(fit), "--serve", "--config", str(config)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        assert "serving on" in proc.stdout.readline()
+        for _ in range(100):
+            if _listening_addresses(web):
+                break
+            time.sleep(0.1)
+        assert _listening_addresses(web), "the server never listened"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0
+        for _ in range(50):
+            if not (_listening_addresses(web) or _listening_addresses(grpc)):
+                break
+            time.sleep(0.1)
+        assert not _listening_addresses(web) and not _listening_addresses(grpc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        if proc.stdout is not None:
+            proc.stdout.close()
