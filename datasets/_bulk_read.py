@@ -38,6 +38,7 @@ __all__ = [
     "check_message_indexes",
     "decompress_chunk",
     "iter_chunk_messages",
+    "iter_log_time_messages",
     "message_index",
     "read_topic_payloads",
 ]
@@ -291,6 +292,92 @@ def iter_chunk_messages(f: BinaryIO, summary: Summary) -> Iterator[ChunkMessages
             starts=pos + _MESSAGE_HEAD,
             ends=pos + 9 + _u64(records, pos + 1),
         )
+
+
+def iter_log_time_messages(
+    f: BinaryIO,
+    summary: Summary,
+    channel_ids: set[int] | None,
+    start_ns: int | None,
+    end_ns: int | None,
+) -> Iterator[tuple[int, int, int, int, bytes]]:
+    """``(channel id, sequence, log time, publish time, payload)`` of every message of
+    ``channel_ids`` (None: all) with ``start_ns <= log_time < end_ns``, in the order of the
+    ``mcap`` reader's log-time iteration: by log time, then chunk offset, then position in
+    the chunk. Located by the message indexes, a chunk decompressed when the merge reaches
+    its first log time (``message_start_time``), so that only the chunks that overlap in
+    time are in memory at once; the messages before the next chunk's first log time are
+    sorted and given out together (NumPy, not a heap of Python objects).
+
+    Raises
+    ------
+    ValueError
+        A chunk or index is damaged (the caller names the file).
+    """
+    lo = -(1 << 63) if start_ns is None else int(start_ns)
+    hi = (1 << 63) - 1 if end_ns is None else int(end_ns)
+    chunks = sorted(
+        (
+            c
+            for c in summary.chunk_indexes
+            if (channel_ids is None or channel_ids & c.message_index_offsets.keys())
+            and c.message_end_time >= lo
+            and c.message_start_time < hi
+        ),
+        key=lambda c: (c.message_start_time, c.chunk_start_offset),
+    )
+    names = {ch.id: ch.topic for ch in summary.channels.values()}
+    wanted = None if channel_ids is None else set(channel_ids)
+    datas: dict[int, bytes] = {}  # chunk offset: records, while it has messages to give out
+    left: dict[int, int] = {}
+    empty = np.empty(0, dtype=np.int64)
+    # the messages loaded and not given out yet: log time, chunk offset, offset, channel
+    pend = (empty, empty, empty, empty)
+    for k, (data, positions) in enumerate(_indexed_chunks(f, chunks, wanted, names)):
+        offset = chunks[k].chunk_start_offset
+        if positions:
+            records = np.frombuffer(data, dtype=np.uint8)
+            pos = np.concatenate(list(positions.values()))
+            cids = np.concatenate(
+                [np.full(p.size, cid, dtype=np.int64) for cid, p in positions.items()]
+            )
+            log = _u64(records, pos + 15)
+            keep = (log >= lo) & (log < hi)
+            if keep.any():
+                datas[offset] = data
+                left[offset] = int(np.count_nonzero(keep))
+                pend = (
+                    np.concatenate([pend[0], log[keep]]),
+                    np.concatenate([pend[1], np.full(left[offset], offset, dtype=np.int64)]),
+                    np.concatenate([pend[2], pos[keep]]),
+                    np.concatenate([pend[3], cids[keep]]),
+                )
+        # nothing in a later chunk comes before its first log time
+        until = chunks[k + 1].message_start_time if k + 1 < len(chunks) else None
+        out = np.ones(pend[0].size, dtype=bool) if until is None else pend[0] < until
+        if not out.any():
+            continue
+        log, where, pos, cids = (a[out] for a in pend)
+        pend = tuple(a[~out] for a in pend)  # type: ignore[assignment]
+        order = np.lexsort((pos, where, log))
+        for t, at, p, cid in zip(
+            log[order].tolist(),
+            where[order].tolist(),
+            pos[order].tolist(),
+            cids[order].tolist(),
+            strict=True,
+        ):
+            data = datas[at]
+            head = data[p : p + _MESSAGE_HEAD]
+            length, sequence, publish = (
+                int.from_bytes(head[1:9], "little"),
+                int.from_bytes(head[11:15], "little"),
+                int.from_bytes(head[23:31], "little"),
+            )
+            yield cid, sequence, t, publish, data[p + _MESSAGE_HEAD : p + 9 + length]
+            left[at] -= 1
+            if not left[at]:
+                del datas[at], left[at]
 
 
 def check_chunk_indexes(f: BinaryIO, summary: Summary) -> None:

@@ -21,6 +21,7 @@ from ._bulk_read import (
     check_chunk_indexes,
     check_message_indexes,
     iter_chunk_messages,
+    iter_log_time_messages,
     read_topic_payloads,
 )
 from ._errors import CorruptDatasetError, DatasetError
@@ -281,6 +282,9 @@ class DatasetReader:
         log_time_order: bool = True,
     ) -> Iterator[tuple[Schema | None, Channel, Message]]:
         wanted = None if topics is None else set(topics)
+        if log_time_order and self.bulk_readable:
+            yield from self._raw_indexed(wanted, start_ns, end_ns)
+            return
         if self.info.from_summary and self.info.chunk_count > 0:
             self._file.seek(0)
             try:
@@ -317,6 +321,36 @@ class DatasetReader:
                 if end_ns is not None and rec.log_time >= end_ns:
                     continue
                 yield schemas.get(ch.schema_id), ch, rec
+
+    def _raw_indexed(
+        self, wanted: set[str] | None, start_ns: int | None, end_ns: int | None
+    ) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        """:meth:`_raw` in log-time order by the message indexes (the ``mcap`` reader's
+        order; about 3x faster than its heap of Python objects)."""
+        summary = self.bulk_summary()
+        ids = None
+        if wanted is not None:
+            ids = {cid for cid, ch in summary.channels.items() if ch.topic in wanted}
+        channels = {
+            cid: (summary.schemas.get(ch.schema_id), ch) for cid, ch in summary.channels.items()
+        }
+        try:
+            found = iter_log_time_messages(self._file, summary, ids, start_ns, end_ns)
+            for cid, sequence, log_time, publish_time, data in found:
+                schema, channel = channels[cid]
+                yield (
+                    schema,
+                    channel,
+                    Message(
+                        channel_id=cid,
+                        log_time=log_time,
+                        data=data,
+                        publish_time=publish_time,
+                        sequence=sequence,
+                    ),
+                )
+        except Exception as exc:
+            raise self._corrupt(exc) from exc
 
     def _decoder(self, schema: Schema | None, channel: Channel) -> Any:
         key = channel.topic

@@ -607,3 +607,61 @@ def test_stored_records_by_the_indexes_equal_the_stored_order_and_validate_alike
     monkeypatch.setattr(DatasetReader, "stored_records", unavailable)
     slow = validate_dataset(out)
     assert fast.to_json_dict() == slow.to_json_dict() and fast.ok()
+
+
+def test_log_time_order_by_the_indexes_is_the_mcap_readers(
+    synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """messages(), trim, split and merge take log-time order from the message indexes;
+    it is the mcap reader's exactly (log time, then chunk offset, then position), on
+    chunks that overlap in time (a processed file; random stamps in 300-byte chunks,
+    with many equal log times) and with topic and time windows."""
+    import random
+
+    from armcap.datasets import TOPIC_ARM_ANGLE, TOPIC_TCP, ArmAngle
+    from armcap.datasets import _bulk_read as bulk
+    from mcap.reader import SeekingReader
+
+    s, raw = synthetic_raw
+    processed = tmp_path / "dataset.mcap"
+    process_file(raw, processed, leap2kinect=s.truth.leap2kinect, fsync=False)
+    ties = tmp_path / "ties.mcap"
+    rng = random.Random(0)
+    with DatasetWriter(ties, fsync=False, chunk_size_bytes=300) as w:
+        for i in range(400):
+            t = 1000 + rng.randrange(60)
+            if rng.random() < 0.5:
+                w.write(TOPIC_TCP, Tcp(time_ns=i, position_m=[i, 0, 0], valid=True), log_time_ns=t)
+            else:
+                w.write(TOPIC_ARM_ANGLE, ArmAngle(time_ns=i, valid=True), log_time_ns=t)
+    calls: list[int] = []
+    original = bulk.iter_log_time_messages
+
+    def spy(*args: Any) -> Any:
+        calls.append(1)
+        return original(*args)
+
+    monkeypatch.setattr("armcap.datasets._reader.iter_log_time_messages", spy)
+    for path, topics in ((processed, [TOPIC_TCP, TOPIC_KINECT_FRAMES]), (ties, [TOPIC_TCP])):
+        with path.open("rb") as f:
+            summary = SeekingReader(f).get_summary()
+            assert summary is not None and len(summary.chunk_indexes) > 1
+            times = sorted(
+                m.log_time for _, _, m in SeekingReader(f).iter_messages(log_time_order=False)
+            )
+        lo, hi = times[len(times) // 3], times[2 * len(times) // 3]
+        for wanted, start, end in ((None, None, None), (topics, lo, hi), (topics, None, lo)):
+            with path.open("rb") as f:
+                expected = [
+                    (ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
+                    for _, ch, m in SeekingReader(f).iter_messages(
+                        topics=wanted, starting_at=start, ending_before=end
+                    )
+                ]
+            with DatasetReader(path) as reader:
+                got = [
+                    (ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
+                    for _, ch, m in reader._raw(wanted, start, end)
+                ]
+            assert got == expected and got, (path.name, wanted, start, end)
+    assert len(calls) == 6  # the indexed merge gave every one of them
