@@ -262,19 +262,28 @@ class ChunkMessages:
     ends: IntArray
 
 
-def iter_chunk_messages(f: BinaryIO, summary: Summary) -> Iterator[ChunkMessages]:
-    """Every chunk's messages, chunks in file order, each chunk's in record order (the
-    storage order), located by the message indexes and checked as
-    :func:`check_chunk_indexes` does; one chunk in memory at a time.
+def iter_chunk_messages(
+    f: BinaryIO, summary: Summary, channel_ids: set[int] | None = None
+) -> Iterator[ChunkMessages]:
+    """Every chunk's messages (of ``channel_ids``; None: all), chunks in file order, each
+    chunk's in record order (the storage order), located by the message indexes and
+    checked as :func:`check_chunk_indexes` does; one chunk in memory at a time.
 
     Raises
     ------
     ValueError
         A chunk or index is damaged (the caller names the file).
     """
-    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    chunks = sorted(
+        (
+            c
+            for c in summary.chunk_indexes
+            if channel_ids is None or channel_ids & c.message_index_offsets.keys()
+        ),
+        key=lambda c: c.chunk_start_offset,
+    )
     names = {ch.id: ch.topic for ch in summary.channels.values()}
-    for data, positions in _indexed_chunks(f, chunks, None, names):
+    for data, positions in _indexed_chunks(f, chunks, channel_ids, names):
         if not positions:
             continue
         records = np.frombuffer(data, dtype=np.uint8)

@@ -83,6 +83,28 @@ def _frozen(**arrays: np.ndarray) -> dict[str, np.ndarray]:
     return arrays
 
 
+def _stored_messages(
+    f: Any, summary: Any, channel_ids: set[int] | None, start_ns: int | None, end_ns: int | None
+) -> Iterator[tuple[int, int, int, int, bytes]]:
+    """As :func:`iter_log_time_messages`, in storage order (chunks in file order)."""
+    lo = -(1 << 63) if start_ns is None else int(start_ns)
+    hi = (1 << 63) - 1 if end_ns is None else int(end_ns)
+    for chunk in iter_chunk_messages(f, summary, channel_ids):
+        data = chunk.data
+        rows = zip(
+            chunk.channel_id.tolist(),
+            chunk.log_time_ns.tolist(),
+            chunk.publish_time_ns.tolist(),
+            chunk.starts.tolist(),
+            chunk.ends.tolist(),
+            strict=True,
+        )
+        for cid, log_time, publish_time, a, b in rows:
+            if lo <= log_time < hi:
+                sequence = int.from_bytes(data[a - 20 : a - 16], "little")
+                yield cid, sequence, log_time, publish_time, data[a:b]
+
+
 @dataclass(frozen=True, slots=True)
 class DatasetMessage:
     """One decoded message.
@@ -282,8 +304,8 @@ class DatasetReader:
         log_time_order: bool = True,
     ) -> Iterator[tuple[Schema | None, Channel, Message]]:
         wanted = None if topics is None else set(topics)
-        if log_time_order and self.bulk_readable:
-            yield from self._raw_indexed(wanted, start_ns, end_ns)
+        if self.bulk_readable:
+            yield from self._raw_indexed(wanted, start_ns, end_ns, log_time_order)
             return
         if self.info.from_summary and self.info.chunk_count > 0:
             self._file.seek(0)
@@ -323,10 +345,14 @@ class DatasetReader:
                 yield schemas.get(ch.schema_id), ch, rec
 
     def _raw_indexed(
-        self, wanted: set[str] | None, start_ns: int | None, end_ns: int | None
+        self,
+        wanted: set[str] | None,
+        start_ns: int | None,
+        end_ns: int | None,
+        log_time_order: bool,
     ) -> Iterator[tuple[Schema | None, Channel, Message]]:
-        """:meth:`_raw` in log-time order by the message indexes (the ``mcap`` reader's
-        order; about 3x faster than its heap of Python objects)."""
+        """:meth:`_raw` by the message indexes, in the ``mcap`` reader's orders (log time,
+        about 3x faster than its heap of Python objects; or storage order, 2x)."""
         summary = self.bulk_summary()
         ids = None
         if wanted is not None:
@@ -335,7 +361,10 @@ class DatasetReader:
             cid: (summary.schemas.get(ch.schema_id), ch) for cid, ch in summary.channels.items()
         }
         try:
-            found = iter_log_time_messages(self._file, summary, ids, start_ns, end_ns)
+            if log_time_order:
+                found = iter_log_time_messages(self._file, summary, ids, start_ns, end_ns)
+            else:
+                found = _stored_messages(self._file, summary, ids, start_ns, end_ns)
             for cid, sequence, log_time, publish_time, data in found:
                 schema, channel = channels[cid]
                 yield (
@@ -410,8 +439,8 @@ class DatasetReader:
         start_ns, end_ns : int, optional
             Only ``start_ns <= log_time < end_ns``.
         log_time_order : bool
-            False: in file order instead, which is much faster for a whole file (a stable
-            sort by ``log_time_ns`` then gives the same order).
+            False: in storage order instead (a stable sort by ``log_time_ns`` then gives
+            the log-time order).
 
         A stream: the first message costs a chunk. All of one topic is faster with
         :meth:`topic_messages`.
@@ -491,44 +520,6 @@ class DatasetReader:
             yield DatasetRecord(
                 channel.topic, msg.log_time, msg.publish_time, msg.data, schema, channel
             )
-
-    def stored_records(self) -> Iterator[DatasetRecord]:
-        """Every message as stored, in storage order (as ``records(log_time_order=False)``
-        gives them), located by the message indexes, which are checked on the way as
-        :meth:`check_indexes` does: one pass over the chunks for both (``validate``).
-
-        Raises
-        ------
-        BulkReadUnavailable
-            At once, where the file lacks the indexes this needs (use :meth:`records`).
-        CorruptDatasetError
-            While iterating: a chunk or index is damaged.
-        """
-        summary = self.bulk_summary()
-        return self._stored_records(summary)
-
-    def _stored_records(self, summary: Any) -> Iterator[DatasetRecord]:
-        channels = {
-            cid: (summary.schemas.get(ch.schema_id), ch) for cid, ch in summary.channels.items()
-        }
-        try:
-            for chunk in iter_chunk_messages(self._file, summary):
-                data = chunk.data
-                rows = zip(
-                    chunk.channel_id.tolist(),
-                    chunk.log_time_ns.tolist(),
-                    chunk.publish_time_ns.tolist(),
-                    chunk.starts.tolist(),
-                    chunk.ends.tolist(),
-                    strict=True,
-                )
-                for cid, log_time, publish_time, a, b in rows:
-                    schema, channel = channels[cid]
-                    yield DatasetRecord(
-                        channel.topic, log_time, publish_time, data[a:b], schema, channel
-                    )
-        except Exception as exc:
-            raise self._corrupt(exc) from exc
 
     def decode(self, record: DatasetRecord) -> Any:
         """The protobuf message of ``record``.

@@ -33,7 +33,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._bulk_read import BulkReadUnavailable
 from ._errors import CorruptDatasetError, DatasetError
 from ._info import DatasetInfo, recover_hint
 from ._reader import DatasetReader
@@ -401,14 +400,10 @@ def validate_dataset(
         undecodable: dict[str, str] = {}  # topic: why (its messages still timed)
         try:
             # in storage order (no log-time merge of the chunks), which is also the order
-            # the monotonic check is about; by the message indexes where the file has them,
-            # which checks them in the same pass (process, segment and export read whole
-            # topics by them)
-            try:
-                stored = reader.stored_records()
-            except BulkReadUnavailable:  # nothing reads this file by its indexes
-                stored = reader.records(log_time_order=False)
-            for record in stored:
+            # the monotonic check is about; by the message indexes where the file has them
+            # (process, segment and export read whole topics by them), which checks them in
+            # the same pass
+            for record in reader.records(log_time_order=False):
                 topic = record.topic
                 times[topic].append(record.log_time_ns)
                 if topic in undecodable:

@@ -579,32 +579,18 @@ def test_whole_topic_messages_by_the_indexes_equal_the_record_by_record_ones(
     assert sum(len(v) for v in fast.values()) == dataset_info(out).message_count
 
 
-def test_stored_records_by_the_indexes_equal_the_stored_order_and_validate_alike(
+def test_validate_by_the_indexes_reports_as_record_by_record(
     synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """validate's one pass over the chunks (messages and their indexes together) gives
-    the records ``records(log_time_order=False)`` gives, and the same report."""
+    """validate's one pass over the chunks (the messages and their indexes together) gives
+    the report of the mcap reader's record-by-record pass."""
     from armcap.datasets import validate_dataset
-    from armcap.datasets._bulk_read import BulkReadUnavailable
 
     s, raw = synthetic_raw
     out = tmp_path / "dataset.mcap"
     process_file(raw, out, leap2kinect=s.truth.leap2kinect, fsync=False)
-
-    def rows(records: Any) -> list[tuple[str, int, int, bytes, int]]:
-        return [(r.topic, r.log_time_ns, r.publish_time_ns, r.data, r.channel.id) for r in records]
-
-    with DatasetReader(out) as reader:
-        assert reader.info.chunk_count > 1 and len(reader.topics) > 5
-        stored = rows(reader.stored_records())
-        assert stored == rows(reader.records(log_time_order=False))
-        assert len(stored) == reader.info.message_count
     fast = validate_dataset(out)
-
-    def unavailable(self: DatasetReader) -> Any:
-        raise BulkReadUnavailable("forced")
-
-    monkeypatch.setattr(DatasetReader, "stored_records", unavailable)
+    monkeypatch.setattr(DatasetReader, "bulk_readable", property(lambda self: False))
     slow = validate_dataset(out)
     assert fast.to_json_dict() == slow.to_json_dict() and fast.ok()
 
@@ -613,9 +599,11 @@ def test_log_time_order_by_the_indexes_is_the_mcap_readers(
     synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """messages(), trim, split and merge take log-time order from the message indexes;
-    it is the mcap reader's exactly (log time, then chunk offset, then position), on
+    it is the mcap reader's exactly (log time, then chunk offset, then position), and so
+    is the storage order (validate, log_time_order=False), on
     chunks that overlap in time (a processed file; random stamps in 300-byte chunks,
     with many equal log times) and with topic and time windows."""
+    import itertools
     import random
 
     from armcap.datasets import TOPIC_ARM_ANGLE, TOPIC_TCP, ArmAngle
@@ -650,18 +638,22 @@ def test_log_time_order_by_the_indexes_is_the_mcap_readers(
                 m.log_time for _, _, m in SeekingReader(f).iter_messages(log_time_order=False)
             )
         lo, hi = times[len(times) // 3], times[2 * len(times) // 3]
-        for wanted, start, end in ((None, None, None), (topics, lo, hi), (topics, None, lo)):
+        cases = ((None, None, None), (topics, lo, hi), (topics, None, lo))
+        for (wanted, start, end), order in itertools.product(cases, (True, False)):
             with path.open("rb") as f:
                 expected = [
                     (ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
                     for _, ch, m in SeekingReader(f).iter_messages(
-                        topics=wanted, starting_at=start, ending_before=end
+                        topics=wanted,
+                        starting_at=start,
+                        ending_before=end,
+                        log_time_order=order,
                     )
                 ]
             with DatasetReader(path) as reader:
                 got = [
                     (ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
-                    for _, ch, m in reader._raw(wanted, start, end)
+                    for _, ch, m in reader._raw(wanted, start, end, order)
                 ]
-            assert got == expected and got, (path.name, wanted, start, end)
-    assert len(calls) == 6  # the indexed merge gave every one of them
+            assert got == expected and got, (path.name, wanted, start, end, order)
+    assert len(calls) == 6  # the indexed merge gave every log-time one
