@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import TYPE_CHECKING, Any
 
 from ._cli import UsageError, add_common_args, config_from_args, non_negative_float, run_files
@@ -607,15 +608,29 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             )
         start = reader.info.start_ns or 0
     rejected: list[Any] = []
-    found = segment_motions(
-        times,
-        positions,
-        config=config,
-        sigma_m=sigma_m,
-        smoother=smoother,
-        rejected=rejected,
-        **joint_fit,
-    )
+    bar: list[Any] = []  # one file on a terminal: a bar over its motions' fits (8 s a 10 minutes)
+
+    def fitted(done: int, total: int) -> None:
+        from .datasets import Progress
+
+        if not bar:
+            bar.append(Progress(total, "candidate motions fitted", sys.stderr, count_failed=False))
+        bar[0].advance()
+
+    try:
+        found = segment_motions(
+            times,
+            positions,
+            config=config,
+            sigma_m=sigma_m,
+            smoother=smoother,
+            rejected=rejected,
+            progress=fitted if len(args.files) == 1 and sys.stderr.isatty() else None,
+            **joint_fit,
+        )
+    finally:
+        if bar:
+            bar[0].close()
     records = [
         SegmentRecord(
             m.index, m.start_ns, m.end_ns, "", m.peak_speed_m_s, m.start_sigma_s, m.end_sigma_s

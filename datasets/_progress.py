@@ -26,6 +26,8 @@ class Progress:
         Items already done before this run (they count toward the bar, not the eta).
     log_interval_s : float
         Least time between two lines where the stream is not a terminal.
+    count_failed : bool
+        False: items do not fail (the bar leaves out "0 failed").
 
     Examples
     --------
@@ -44,6 +46,7 @@ class Progress:
         *,
         done: int = 0,
         log_interval_s: float = 10.0,
+        count_failed: bool = True,
     ) -> None:
         self.total, self.unit, self.stream = int(total), unit, stream
         self.done, self.failed = int(done), 0
@@ -53,6 +56,7 @@ class Progress:
         isatty = getattr(stream, "isatty", None)
         self._tty = bool(isatty()) if callable(isatty) else False
         self._log_interval_s = float(log_interval_s)
+        self._count_failed = bool(count_failed)
         self._last_log: float | None = None
         self._draw("")
 
@@ -71,8 +75,9 @@ class Progress:
         elapsed = time.perf_counter() - self._start
         new = self.done - self._start_done
         eta = f", eta {elapsed / new * (self.total - self.done):.0f} s" if new else ""
+        failed = f"{self.failed} failed, " if self._count_failed else ""
         line = (
-            f"[{bar:-<{width}}] {self.done}/{self.total} {self.unit}, {self.failed} failed, "
+            f"[{bar:-<{width}}] {self.done}/{self.total} {self.unit}, {failed}"
             f"{elapsed:.0f} s{eta}  {note}"
         )
         if self._tty:

@@ -1146,6 +1146,7 @@ def segment_motions(
     turn_quat_wxyz: FloatArray | None = None,
     smoother: ProcessingConfig | None = None,
     rejected: list[MotionSegment] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[MotionSegment, ...]:
     """Find the rest-to-rest motions of a TCP trajectory.
 
@@ -1211,6 +1212,9 @@ def segment_motions(
         Gets the motions that the noise test (``segment_min_distance_sigmas``) dropped
         appended, as MotionSegment with index -1, so that a caller can say what was not
         kept.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each detected run's boundaries are fitted
+        (the long part: about 18 ms a run), for a progress bar.
 
     Returns
     -------
@@ -1437,7 +1441,11 @@ def segment_motions(
     # its fit, held the reach's start 122 ms late), and not a boundary better determined
     # than its fit's facing one (seed 362: an Inferred hand's 6 cm excursion in the pause,
     # fitted to end at ±36 ms, held the next reach's start, ±15 ms, 233 ms late).
-    fits = [_fit_run(i) for i in range(len(merged))]
+    fits = []
+    for i in range(len(merged)):
+        fits.append(_fit_run(i))
+        if progress is not None:
+            progress(i + 1, len(merged))
     gone: set[int] = set()  # the runs whose motions the first pass dropped
     out: list[MotionSegment] = []
     for second_pass in (False, True):

@@ -244,3 +244,25 @@ def test_segment_records_how_its_segments_were_made(
     write_segments(cut, read_segments(cut)[:1])
     assert METADATA_SEGMENTATION not in dataset_info(cut).metadata
     capsys.readouterr()
+
+
+def test_one_file_on_a_terminal_shows_a_bar_over_its_fits(
+    tmp_path: Path, session: SyntheticSession, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import io
+    import re
+    import sys
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    path, truth = _tcp_file(tmp_path / "p.mcap", session)
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    monkeypatch.setattr(sys, "stdout", io.StringIO())
+    assert main(["dataset", "segment", str(path)]) == 0
+    last = terminal.getvalue().split("\r")[-1]
+    done = re.search(r"\] (\d+)/\1 candidate motions fitted, ", last)
+    assert done and int(done.group(1)) >= len(truth) and "failed" not in last
+    assert terminal.getvalue().endswith("\n")

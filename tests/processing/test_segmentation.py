@@ -85,6 +85,15 @@ def test_min_jerk_reaches_are_found_exactly() -> None:
     assert all(s.peak_speed_m_s > 0.2 and s.distance_m > 0.2 for s in found)
 
 
+def test_progress_is_called_once_per_fitted_run_and_changes_nothing() -> None:
+    spans = [(1.0, 2.2), (3.0, 4.5), (5.1, 6.0)]
+    t, p = _min_jerk_track(spans)
+    calls: list[tuple[int, int]] = []
+    found = segment_motions(t, p, config=CONFIG, progress=lambda d, n: calls.append((d, n)))
+    assert calls == [(1, 3), (2, 3), (3, 3)]
+    assert found == segment_motions(t, p, config=CONFIG)
+
+
 def test_a_reach_whose_end_the_tracking_lost_is_found() -> None:
     # The TCP is lost (NaN) for 0.5 s from 0.2 s before the second reach's end: longer
     # than segment_max_gap_s, so the speed has a gap there. The fit still finds the end
