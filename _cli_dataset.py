@@ -608,7 +608,7 @@ def _segment_one(path: str, out_path: str | None, args: argparse.Namespace) -> d
             )
         start = reader.info.start_ns or 0
     rejected: list[Any] = []
-    bar: list[Any] = []  # one file on a terminal: a bar over its motions' fits (8 s a 10 minutes)
+    bar: list[Any] = []  # one file on a terminal: a bar over its fits (8 s for 10 minutes)
 
     def fitted(done: int, total: int) -> None:
         from .datasets import Progress
