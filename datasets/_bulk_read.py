@@ -39,6 +39,7 @@ __all__ = [
     "decompress_chunk",
     "iter_chunk_messages",
     "iter_log_time_messages",
+    "iter_stored_messages",
     "message_index",
     "read_topic_payloads",
 ]
@@ -387,6 +388,33 @@ def iter_log_time_messages(
             left[at] -= 1
             if not left[at]:
                 del datas[at], left[at]
+
+
+def iter_stored_messages(
+    f: BinaryIO,
+    summary: Summary,
+    channel_ids: set[int] | None,
+    start_ns: int | None,
+    end_ns: int | None,
+) -> Iterator[tuple[int, int, int, int, bytes]]:
+    """As :func:`iter_log_time_messages`, in storage order (chunks in file order, each
+    chunk's messages in record order: the mcap reader's ``log_time_order=False``)."""
+    lo = -(1 << 63) if start_ns is None else int(start_ns)
+    hi = (1 << 63) - 1 if end_ns is None else int(end_ns)
+    for chunk in iter_chunk_messages(f, summary, channel_ids):
+        data = chunk.data
+        rows = zip(
+            chunk.channel_id.tolist(),
+            chunk.log_time_ns.tolist(),
+            chunk.publish_time_ns.tolist(),
+            chunk.starts.tolist(),
+            chunk.ends.tolist(),
+            strict=True,
+        )
+        for cid, log_time, publish_time, a, b in rows:
+            if lo <= log_time < hi:
+                sequence = int.from_bytes(data[a - 20 : a - 16], "little")
+                yield cid, sequence, log_time, publish_time, data[a:b]
 
 
 def check_chunk_indexes(f: BinaryIO, summary: Summary) -> None:

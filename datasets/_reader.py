@@ -20,8 +20,8 @@ from ._bulk_read import (
     TopicPayloads,
     check_chunk_indexes,
     check_message_indexes,
-    iter_chunk_messages,
     iter_log_time_messages,
+    iter_stored_messages,
     read_topic_payloads,
 )
 from ._errors import CorruptDatasetError, DatasetError
@@ -81,28 +81,6 @@ def _frozen(**arrays: np.ndarray) -> dict[str, np.ndarray]:
     for arr in arrays.values():
         arr.flags.writeable = False
     return arrays
-
-
-def _stored_messages(
-    f: Any, summary: Any, channel_ids: set[int] | None, start_ns: int | None, end_ns: int | None
-) -> Iterator[tuple[int, int, int, int, bytes]]:
-    """As :func:`iter_log_time_messages`, in storage order (chunks in file order)."""
-    lo = -(1 << 63) if start_ns is None else int(start_ns)
-    hi = (1 << 63) - 1 if end_ns is None else int(end_ns)
-    for chunk in iter_chunk_messages(f, summary, channel_ids):
-        data = chunk.data
-        rows = zip(
-            chunk.channel_id.tolist(),
-            chunk.log_time_ns.tolist(),
-            chunk.publish_time_ns.tolist(),
-            chunk.starts.tolist(),
-            chunk.ends.tolist(),
-            strict=True,
-        )
-        for cid, log_time, publish_time, a, b in rows:
-            if lo <= log_time < hi:
-                sequence = int.from_bytes(data[a - 20 : a - 16], "little")
-                yield cid, sequence, log_time, publish_time, data[a:b]
 
 
 @dataclass(frozen=True, slots=True)
@@ -364,7 +342,7 @@ class DatasetReader:
             if log_time_order:
                 found = iter_log_time_messages(self._file, summary, ids, start_ns, end_ns)
             else:
-                found = _stored_messages(self._file, summary, ids, start_ns, end_ns)
+                found = iter_stored_messages(self._file, summary, ids, start_ns, end_ns)
             for cid, sequence, log_time, publish_time, data in found:
                 schema, channel = channels[cid]
                 yield (
