@@ -448,6 +448,12 @@ def _batch(args: argparse.Namespace) -> int:
         for o in summary.outcomes:
             if o.status in ("failed", "error"):
                 print(f"  {o.key} {o.status}: {o.reason}")
+        if summary.unreadable:
+            n = len(summary.unreadable)
+            print(
+                f"  not fitted: {n} session{'s' if n > 1 else ''} that the catalog lists as "
+                f"corrupt ({', '.join(summary.unreadable)}; 'armcap dataset validate' says why)"
+            )
     if summary.interrupted:
         print(
             "interrupted: finished fits are stored; run the same command again to resume",

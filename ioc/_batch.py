@@ -101,6 +101,9 @@ class BatchSummary:
     interrupted : bool
         Stopped by Ctrl-C (KeyboardInterrupt) before every fit finished.
     seconds : float
+    unreadable : tuple of str
+        Sessions (paths under the root) that the catalog lists as corrupt: nothing of
+        theirs was fitted (``armcap dataset validate`` says why).
     """
 
     model: str
@@ -109,6 +112,7 @@ class BatchSummary:
     outcomes: tuple[FitOutcome, ...]
     interrupted: bool
     seconds: float
+    unreadable: tuple[str, ...] = ()
 
     @property
     def failed(self) -> int:
@@ -123,6 +127,7 @@ class BatchSummary:
             "interrupted": self.interrupted,
             "seconds": self.seconds,
             "failed": self.failed,
+            "unreadable": list(self.unreadable),
             "outcomes": [
                 {
                     "key": o.key,
@@ -452,6 +457,7 @@ def run_batch(
     model_key = config.model if shared is None else f"{config.model}:shared-{shared}"
     with Catalog(root) as cat:
         cat.update()
+        unreadable = tuple(row.path for row in cat.sessions() if row.status != "ok")
         if not cat.segments():
             raise BatchError(
                 f"{root}: no segments in the catalog (run armcap dataset segment on the "
@@ -507,7 +513,13 @@ def run_batch(
         finally:
             bar.close()
     return BatchSummary(
-        model_key, total, skipped, tuple(outcomes), interrupted, time.perf_counter() - tic
+        model_key,
+        total,
+        skipped,
+        tuple(outcomes),
+        interrupted,
+        time.perf_counter() - tic,
+        unreadable,
     )
 
 

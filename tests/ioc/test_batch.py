@@ -319,3 +319,26 @@ def test_cli_json_summary_of_a_retried_failure(
     (outcome,) = summary["outcomes"]
     assert outcome["key"] == "s3/reach.mcap#0" and outcome["status"] == "failed"
     assert "unreachable" in outcome["reason"] and outcome["segments"] == [["s3/reach.mcap", 0]]
+
+
+@pytest.mark.slow
+def test_sessions_the_catalog_lists_as_corrupt_are_named(
+    sequential: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: the batch said nothing of them; only 'dataset ls' showed them as corrupt.
+    from armcap._cli import main
+
+    root = tmp_path / "root"
+    shutil.copytree(sequential, root)
+    (root / "s9").mkdir()
+    (root / "s9" / "broken.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(100))
+    summary = run_batch(root, config=CONFIG, workers=1, **FIT)
+    assert summary.unreadable == ("s9/broken.mcap",) and summary.skipped == summary.total == 4
+    assert summary.to_json()["unreadable"] == ["s9/broken.mcap"]
+    cfg = tmp_path / "ioc.toml"
+    cfg.write_text(CONFIG_TOML)
+    code = main(["ioc", "batch", str(root), "--config", str(cfg), "--workers", "1",
+                 "--free", "hand_acceleration", "--method", "cobyla", "--no-progress"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0 and "this run: nothing new" in out  # every fit done before
+    assert "not fitted: 1 session that the catalog lists as corrupt (s9/broken.mcap;" in out
