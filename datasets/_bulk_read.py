@@ -31,13 +31,11 @@ from ._wire import PAD_BYTES
 
 __all__ = [
     "BulkReadUnavailable",
-    "ChunkMessages",
     "TopicPayloads",
     "check_chunk_indexes",
     "check_message_positions",
     "check_message_indexes",
     "decompress_chunk",
-    "iter_chunk_messages",
     "iter_log_time_messages",
     "iter_stored_messages",
     "message_index",
@@ -242,66 +240,54 @@ def _indexed_chunks(
         yield data, positions
 
 
-@dataclass(frozen=True, slots=True)
-class ChunkMessages:
-    """The messages of one chunk in record order, located by its message indexes.
-
-    Attributes
-    ----------
-    data : bytes
-        The chunk's decompressed records.
-    channel_id, log_time_ns, publish_time_ns : ndarray of shape (n,), int64
-    starts, ends : ndarray of shape (n,), int64
-        Message ``i``'s serialised payload is ``data[starts[i]:ends[i]]``.
-    """
-
-    data: bytes
-    channel_id: IntArray
-    log_time_ns: IntArray
-    publish_time_ns: IntArray
-    starts: IntArray
-    ends: IntArray
+def _window(start_ns: int | None, end_ns: int | None) -> tuple[int, int]:
+    lo = -(1 << 63) if start_ns is None else int(start_ns)
+    hi = (1 << 63) - 1 if end_ns is None else int(end_ns)
+    return lo, hi
 
 
-def iter_chunk_messages(
-    f: BinaryIO, summary: Summary, channel_ids: set[int] | None = None
-) -> Iterator[ChunkMessages]:
-    """Every chunk's messages (of ``channel_ids``; None: all), chunks in file order, each
-    chunk's in record order (the storage order), located by the message indexes and
-    checked as :func:`check_chunk_indexes` does; one chunk in memory at a time.
-
-    Raises
-    ------
-    ValueError
-        A chunk or index is damaged (the caller names the file).
-    """
-    chunks = sorted(
+def _chunks_holding(
+    summary: Summary, channel_ids: set[int] | None, lo: int, hi: int
+) -> list[ChunkIndex]:
+    """The chunks with messages of ``channel_ids`` (None: any) that may lie in
+    ``lo <= log_time < hi`` (as the ``mcap`` reader picks them), in file order."""
+    return sorted(
         (
             c
             for c in summary.chunk_indexes
-            if channel_ids is None or channel_ids & c.message_index_offsets.keys()
+            if (channel_ids is None or channel_ids & c.message_index_offsets.keys())
+            and c.message_end_time >= lo
+            and c.message_start_time < hi
         ),
         key=lambda c: c.chunk_start_offset,
     )
-    names = {ch.id: ch.topic for ch in summary.channels.values()}
-    for data, positions in _indexed_chunks(f, chunks, channel_ids, names):
-        if not positions:
-            continue
-        records = np.frombuffer(data, dtype=np.uint8)
-        pos = np.concatenate(list(positions.values()))
-        cids = np.concatenate(
-            [np.full(p.size, cid, dtype=np.int64) for cid, p in positions.items()]
-        )
-        order = np.argsort(pos, kind="stable")
-        pos, cids = pos[order], cids[order]
-        yield ChunkMessages(
-            data=data,
-            channel_id=cids,
-            log_time_ns=_u64(records, pos + 15),
-            publish_time_ns=_u64(records, pos + 23),
-            starts=pos + _MESSAGE_HEAD,
-            ends=pos + 9 + _u64(records, pos + 1),
-        )
+
+
+def _chunk_messages(
+    data: bytes, positions: dict[int, IntArray], lo: int, hi: int
+) -> tuple[IntArray, IntArray, IntArray]:
+    """Of one chunk's messages (``positions``, by channel), those with
+    ``lo <= log_time < hi``: their offsets in record order, channels and log times."""
+    records = np.frombuffer(data, dtype=np.uint8)
+    pos = np.concatenate(list(positions.values()))
+    cids = np.repeat(
+        np.fromiter(positions, dtype=np.int64, count=len(positions)),
+        [p.size for p in positions.values()],
+    )
+    order = np.argsort(pos, kind="stable")
+    pos, cids = pos[order], cids[order]
+    log = _u64(records, pos + 15)
+    keep = (log >= lo) & (log < hi)
+    return pos[keep], cids[keep], log[keep]
+
+
+def _message_at(data: bytes, p: int) -> tuple[int, int, bytes]:
+    """``(sequence, publish time, payload)`` of the Message record at ``data[p:]``."""
+    head = data[p : p + _MESSAGE_HEAD]
+    length = int.from_bytes(head[1:9], "little")
+    sequence = int.from_bytes(head[11:15], "little")
+    publish = int.from_bytes(head[23:31], "little")
+    return sequence, publish, data[p + _MESSAGE_HEAD : p + 9 + length]
 
 
 def iter_log_time_messages(
@@ -314,53 +300,39 @@ def iter_log_time_messages(
     """``(channel id, sequence, log time, publish time, payload)`` of every message of
     ``channel_ids`` (None: all) with ``start_ns <= log_time < end_ns``, in the order of the
     ``mcap`` reader's log-time iteration: by log time, then chunk offset, then position in
-    the chunk. Located by the message indexes, a chunk decompressed when the merge reaches
-    its first log time (``message_start_time``), so that only the chunks that overlap in
-    time are in memory at once; the messages before the next chunk's first log time are
-    sorted and given out together (NumPy, not a heap of Python objects).
+    the chunk. Located by the message indexes (checked as :func:`check_chunk_indexes`
+    does), a chunk decompressed when the merge reaches its first log time
+    (``message_start_time``), so that only the chunks that overlap in time are in memory
+    at once; the messages before the next chunk's first log time are sorted and given out
+    together (NumPy, not a heap of Python objects).
 
     Raises
     ------
     ValueError
         A chunk or index is damaged (the caller names the file).
     """
-    lo = -(1 << 63) if start_ns is None else int(start_ns)
-    hi = (1 << 63) - 1 if end_ns is None else int(end_ns)
+    lo, hi = _window(start_ns, end_ns)
     chunks = sorted(
-        (
-            c
-            for c in summary.chunk_indexes
-            if (channel_ids is None or channel_ids & c.message_index_offsets.keys())
-            and c.message_end_time >= lo
-            and c.message_start_time < hi
-        ),
+        _chunks_holding(summary, channel_ids, lo, hi),
         key=lambda c: (c.message_start_time, c.chunk_start_offset),
     )
     names = {ch.id: ch.topic for ch in summary.channels.values()}
-    wanted = None if channel_ids is None else set(channel_ids)
     datas: dict[int, bytes] = {}  # chunk offset: records, while it has messages to give out
     left: dict[int, int] = {}
     empty = np.empty(0, dtype=np.int64)
     # the messages loaded and not given out yet: log time, chunk offset, offset, channel
     pend = (empty, empty, empty, empty)
-    for k, (data, positions) in enumerate(_indexed_chunks(f, chunks, wanted, names)):
+    for k, (data, positions) in enumerate(_indexed_chunks(f, chunks, channel_ids, names)):
         offset = chunks[k].chunk_start_offset
         if positions:
-            records = np.frombuffer(data, dtype=np.uint8)
-            pos = np.concatenate(list(positions.values()))
-            cids = np.concatenate(
-                [np.full(p.size, cid, dtype=np.int64) for cid, p in positions.items()]
-            )
-            log = _u64(records, pos + 15)
-            keep = (log >= lo) & (log < hi)
-            if keep.any():
-                datas[offset] = data
-                left[offset] = int(np.count_nonzero(keep))
+            pos, cids, log = _chunk_messages(data, positions, lo, hi)
+            if pos.size:
+                datas[offset], left[offset] = data, int(pos.size)
                 pend = (
-                    np.concatenate([pend[0], log[keep]]),
-                    np.concatenate([pend[1], np.full(left[offset], offset, dtype=np.int64)]),
-                    np.concatenate([pend[2], pos[keep]]),
-                    np.concatenate([pend[3], cids[keep]]),
+                    np.concatenate([pend[0], log]),
+                    np.concatenate([pend[1], np.full(pos.size, offset, dtype=np.int64)]),
+                    np.concatenate([pend[2], pos]),
+                    np.concatenate([pend[3], cids]),
                 )
         # nothing in a later chunk comes before its first log time
         until = chunks[k + 1].message_start_time if k + 1 < len(chunks) else None
@@ -377,14 +349,8 @@ def iter_log_time_messages(
             cids[order].tolist(),
             strict=True,
         ):
-            data = datas[at]
-            head = data[p : p + _MESSAGE_HEAD]
-            length, sequence, publish = (
-                int.from_bytes(head[1:9], "little"),
-                int.from_bytes(head[11:15], "little"),
-                int.from_bytes(head[23:31], "little"),
-            )
-            yield cid, sequence, t, publish, data[p + _MESSAGE_HEAD : p + 9 + length]
+            sequence, publish, payload = _message_at(datas[at], p)
+            yield cid, sequence, t, publish, payload
             left[at] -= 1
             if not left[at]:
                 del datas[at], left[at]
@@ -398,23 +364,18 @@ def iter_stored_messages(
     end_ns: int | None,
 ) -> Iterator[tuple[int, int, int, int, bytes]]:
     """As :func:`iter_log_time_messages`, in storage order (chunks in file order, each
-    chunk's messages in record order: the mcap reader's ``log_time_order=False``)."""
-    lo = -(1 << 63) if start_ns is None else int(start_ns)
-    hi = (1 << 63) - 1 if end_ns is None else int(end_ns)
-    for chunk in iter_chunk_messages(f, summary, channel_ids):
-        data = chunk.data
-        rows = zip(
-            chunk.channel_id.tolist(),
-            chunk.log_time_ns.tolist(),
-            chunk.publish_time_ns.tolist(),
-            chunk.starts.tolist(),
-            chunk.ends.tolist(),
-            strict=True,
-        )
-        for cid, log_time, publish_time, a, b in rows:
-            if lo <= log_time < hi:
-                sequence = int.from_bytes(data[a - 20 : a - 16], "little")
-                yield cid, sequence, log_time, publish_time, data[a:b]
+    chunk's messages in record order: the mcap reader's ``log_time_order=False``), one
+    chunk in memory at a time."""
+    lo, hi = _window(start_ns, end_ns)
+    chunks = _chunks_holding(summary, channel_ids, lo, hi)
+    names = {ch.id: ch.topic for ch in summary.channels.values()}
+    for data, positions in _indexed_chunks(f, chunks, channel_ids, names):
+        if not positions:
+            continue
+        pos, cids, log = _chunk_messages(data, positions, lo, hi)
+        for cid, t, p in zip(cids.tolist(), log.tolist(), pos.tolist(), strict=True):
+            sequence, publish, payload = _message_at(data, p)
+            yield cid, sequence, t, publish, payload
 
 
 def check_chunk_indexes(f: BinaryIO, summary: Summary) -> None:
