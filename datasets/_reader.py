@@ -203,12 +203,6 @@ class LeapArrays:
     grab_strength: FloatArray
 
 
-#: Largest uncompressed size (bytes) of the chunks holding a topic that
-#: :meth:`DatasetReader.topic_messages` reads by the message indexes, all at once (a 10-minute
-#: processed session: 107 MB, every topic in every chunk); a larger one, a chunk at a time.
-_BULK_MESSAGES_MAX_BYTES = 512 << 20
-
-
 class DatasetReader:
     """Read an armcap (or any protobuf) MCAP file.
 
@@ -429,57 +423,9 @@ class DatasetReader:
             yield DatasetMessage(channel.topic, msg.log_time, msg.publish_time, decoded)
 
     def topic_messages(self, topic: str) -> list[DatasetMessage]:
-        """All messages of ``topic``, as ``messages(topic)`` gives them (log-time order).
-
-        From a file with message indexes they are found by the indexes
-        (:meth:`bulk_payloads`), reading only the chunks that hold the topic, up to
-        ``_BULK_MESSAGES_MAX_BYTES`` of them at once, instead of parsing every record of
-        those chunks: the same messages (tested), several times faster (``dataset export``
-        of a 10-minute session). Otherwise, and for a larger topic, :meth:`messages`.
-        """
-        try:
-            return list(self._topic_messages(topic))
-        except BulkReadUnavailable:
-            return list(self.messages(topic))
-
-    def _topic_messages(self, topic: str) -> Iterator[DatasetMessage]:
-        """Every message of ``topic`` in log-time order, by the message indexes (the
-        chunks that hold it in memory at once).
-
-        Raises
-        ------
-        BulkReadUnavailable
-            The file lacks the indexes, or those chunks are larger than
-            ``_BULK_MESSAGES_MAX_BYTES`` (read it record by record, a chunk at a time).
-        """
-        summary = self.bulk_summary()
-        channels = [c for c in summary.channels.values() if c.topic == topic]
-        if len(channels) != 1:  # absent, or one topic on two channels: record by record
-            raise BulkReadUnavailable(f"topic '{topic}' on {len(channels)} channels")
-        (channel,) = channels
-        size = sum(
-            c.uncompressed_size
-            for c in summary.chunk_indexes
-            if channel.id in c.message_index_offsets
-        )
-        if size > _BULK_MESSAGES_MAX_BYTES:
-            raise BulkReadUnavailable(f"topic '{topic}': {size} bytes of chunks")
-        schema = summary.schemas.get(channel.schema_id)
-        p = self.bulk_payloads([topic]).get(topic)
-        if p is None:
-            return iter(())
-        buf = p.buffer
-        rows = zip(
-            p.starts.tolist(),
-            p.ends.tolist(),
-            p.log_time_ns.tolist(),
-            p.publish_time_ns.tolist(),
-            strict=True,
-        )
-        return (
-            DatasetMessage(topic, t, pt, self._decode(schema, channel, buf[a:b].tobytes()))
-            for a, b, t, pt in rows
-        )
+        """All messages of ``topic``, as ``messages(topic)`` gives them (log-time order),
+        as a list (export, view, the segment readers and the catalog want whole topics)."""
+        return list(self.messages(topic))
 
     def records(
         self,

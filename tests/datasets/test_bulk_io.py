@@ -542,7 +542,7 @@ def test_derived_arrays_in_bulk_equal_message_by_message(
 def test_whole_topic_messages_by_the_indexes_equal_the_record_by_record_ones(
     synthetic_raw: tuple[SyntheticSession, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from armcap.datasets import _reader as armcap_reader
+    from armcap.datasets import _bulk_read as bulk
     from armcap.datasets import dataset_info
 
     s, raw = synthetic_raw
@@ -562,20 +562,19 @@ def test_whole_topic_messages_by_the_indexes_equal_the_record_by_record_ones(
 
     with DatasetReader(out) as reader:
         fast = everything(reader)
-        used: list[str] = []
-        original = DatasetReader._topic_messages
+        used: list[set[int] | None] = []
+        original = bulk.iter_log_time_messages
 
-        def spy(self: DatasetReader, topic: str) -> Any:
-            found = original(self, topic)  # raises where it would fall back
-            used.append(topic)
-            return found
+        def spy(*args: Any) -> Any:
+            used.append(args[2])  # the channels asked for
+            return original(*args)
 
-        monkeypatch.setattr(DatasetReader, "_topic_messages", spy)
-        assert everything(reader) == fast and used == list(reader.topics)  # the fast path ran
-        assert everything(reader, whole=False) == fast  # the stream, record by record
-        monkeypatch.setattr(armcap_reader, "_BULK_MESSAGES_MAX_BYTES", 0)  # record by record
+        monkeypatch.setattr("armcap.datasets._reader.iter_log_time_messages", spy)
+        assert everything(reader) == fast and len(used) == len(reader.topics)  # by the indexes
+        assert everything(reader, whole=False) == fast  # the stream
+        monkeypatch.setattr(DatasetReader, "bulk_readable", property(lambda self: False))
         used.clear()
-        assert everything(reader) == fast and used == []
+        assert everything(reader) == fast and used == []  # record by record (mcap's reader)
     assert sum(len(v) for v in fast.values()) == dataset_info(out).message_count
 
 
