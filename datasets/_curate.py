@@ -504,14 +504,7 @@ def _replace_segments(
             w.add_schema(summary.schemas[sid])
         for channel in kept:
             w.add_channel(channel)
-        copy_chunks(
-            reader.bulk_file(),
-            reader.path,
-            summary,
-            w,
-            drop=old,
-            crc_checked=reader.crc_checked_chunks,
-        )
+        copy_chunks(reader.bulk_file(), reader.path, summary, w, drop=old)  # every CRC checked
         if segments:
             schema, channel = _segment_records(
                 max(summary.schemas, default=0) + 1, max(summary.channels, default=0) + 1
