@@ -414,8 +414,8 @@ class DatasetReader:
             False: in storage order instead (a stable sort by ``log_time_ns`` then gives
             the log-time order).
 
-        A stream: the first message costs a chunk. All of one topic is faster with
-        :meth:`topic_messages`.
+        A stream: the first message costs a chunk (more where chunks overlap in time); by
+        the message indexes where the file has them, in the ``mcap`` reader's order.
         """
         wanted = [topics] if isinstance(topics, str) else None if topics is None else list(topics)
         for schema, channel, msg in self._raw(wanted, start_ns, end_ns, log_time_order):
